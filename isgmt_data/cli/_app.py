@@ -1,0 +1,9 @@
+"""The ``isgmt-data`` command group (commands live in sibling modules, one per command)."""
+
+from isgmt_data.cli._common import new_app
+
+app = new_app(
+    "From levelX drone recordings to a naturalistic density of driver aggressiveness β.\n\n"
+    "Typical chain: [bold]isgmt-data extract --dataset inD --location heckstrasse[/bold] "
+    "→ betas.parquet, then [bold]isgmt-data fit-kde[/bold] → kde.pkl."
+)
