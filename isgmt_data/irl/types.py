@@ -1,0 +1,76 @@
+"""The boundary type between IRL feature extraction and the β estimator.
+
+A *decision* is one point along a vehicle's track where the driver picks one of a finite
+set of candidate speed profiles over a horizon. Decisions of all vehicles are stored flat
+(ragged per vehicle): row ``d`` belongs to vehicle ``vehicle[d]``. Candidate 0 of every
+decision is the observed profile.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class DecisionFeatures:
+    """Summed rewards of every candidate at every decision point.
+
+    Attributes
+    ----------
+    r1 : ndarray of shape (n_decisions, n_candidates), float64
+        ``R1`` of each candidate, the behaviour model's ``r1`` summed over the horizon.
+    r2 : ndarray of shape (n_decisions, n_candidates), float64
+        ``R2`` of each candidate (partner's progress, shared collision cost), summed.
+    valid : ndarray of shape (n_decisions, n_candidates), bool
+        Candidate exists (sets may be smaller than ``n_candidates``). ``valid[:, 0]`` is
+        always True: candidate 0 is the observed profile.
+    vehicle : ndarray of shape (n_decisions,), int64
+        Index into the per-vehicle arrays below; non-decreasing.
+    recording_id, track_id : ndarray of shape (n_vehicles,), int64
+        Identity of each vehicle in its recording.
+    vehicle_class : ndarray of shape (n_vehicles,), object (str)
+        levelX class of each vehicle (``car``, ``truck_bus``, …).
+    settings : dict
+        Plain-data description of how the candidates were built (horizon [s], number of
+        candidates, partner model, …), carried into the artifacts' provenance.
+    """
+
+    r1: np.ndarray
+    r2: np.ndarray
+    valid: np.ndarray
+    vehicle: np.ndarray
+    recording_id: np.ndarray
+    track_id: np.ndarray
+    vehicle_class: np.ndarray
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n_dec, n_cand = np.shape(self.r1)
+        if np.shape(self.r2) != (n_dec, n_cand) or np.shape(self.valid) != (n_dec, n_cand):
+            raise ValueError("r1, r2 and valid must share the shape (n_decisions, n_candidates)")
+        if np.shape(self.vehicle) != (n_dec,):
+            raise ValueError("vehicle must have shape (n_decisions,)")
+        n_veh = len(self.track_id)
+        if len(self.recording_id) != n_veh or len(self.vehicle_class) != n_veh:
+            raise ValueError("recording_id, track_id and vehicle_class must have one entry per vehicle")
+        if n_dec and (self.vehicle.min() < 0 or self.vehicle.max() >= n_veh):
+            raise ValueError("vehicle indices must lie in [0, n_vehicles)")
+        if n_dec and not np.all(self.valid[:, 0]):
+            raise ValueError("candidate 0 (the observed profile) must be valid at every decision")
+
+    @property
+    def n_vehicles(self) -> int:
+        """Number of vehicles (rows of the per-vehicle arrays)."""
+        return len(self.track_id)
+
+    @property
+    def n_decisions(self) -> int:
+        """Number of decision points over all vehicles."""
+        return int(np.shape(self.r1)[0])
+
+    def decisions_per_vehicle(self) -> np.ndarray:
+        """Number of decisions of each vehicle, shape (n_vehicles,)."""
+        return np.bincount(self.vehicle, minlength=self.n_vehicles)
