@@ -5,10 +5,11 @@ and cross-entropy importance-sampling evaluation.
 and ``isgmt/Roundabout-v0``.
 """
 
+import importlib
+import importlib.util
+
 __version__ = "0.1.0"
 
-try:  # registration needs the simulator; keep the package importable while it grows
-    from isgmt_train.sim import registration as _registration  # noqa: F401
-except ModuleNotFoundError as _exc:  # pragma: no cover
-    if _exc.name != "isgmt_train.sim.registration":
-        raise
+# Registration needs the simulator; the check keeps the package importable while it grows.
+if importlib.util.find_spec("isgmt_train.sim.registration") is not None:
+    importlib.import_module("isgmt_train.sim.registration")

@@ -1,0 +1,82 @@
+"""Shared CLI behaviour: one-line errors with exit code 2, --debug tracebacks, atomic output."""
+
+import pytest
+import typer
+
+from isgmt_data._atomic import atomic_path, write_text_atomic
+from isgmt_data.cli._common import new_app, run_app
+from isgmt_data.errors import InputError
+
+
+@pytest.fixture()
+def app():
+    app = new_app("test app")
+
+    @app.command()
+    def square(n: int = typer.Option(2, help="a number")) -> None:
+        """Print n²."""
+        if n < 0:
+            raise InputError(f"--n must be >= 0, got {n}; pass a non-negative number")
+        print(n * n)
+
+    @app.command()
+    def missing() -> None:
+        """Open a file that is not there."""
+        open("/nonexistent/isgmt/file.csv")
+
+    return app
+
+
+def test_success_exit_zero(app, capsys):
+    assert run_app(app, ["square", "--n", "3"], "prog") == 0
+    assert capsys.readouterr().out.strip() == "9"
+
+
+def test_user_error_is_one_line_exit_2(app, capsys):
+    assert run_app(app, ["square", "--n", "-1"], "prog") == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("prog: error: --n must be >= 0")
+    assert "\n" not in err and "Traceback" not in err
+
+
+def test_bad_argument_is_one_line_exit_2(app, capsys):
+    assert run_app(app, ["square", "--n", "abc"], "prog") == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "--n" in err
+    assert run_app(app, ["nosuchcommand"], "prog") == 2
+
+
+def test_missing_file_is_exit_2(app, capsys):
+    assert run_app(app, ["missing"], "prog") == 2
+    assert "/nonexistent/isgmt/file.csv" in capsys.readouterr().err
+
+
+def test_debug_shows_traceback(app):
+    with pytest.raises(InputError):
+        run_app(app, ["square", "--n", "-1", "--debug"], "prog")
+
+
+def test_help_exits_zero(app, capsys):
+    assert run_app(app, ["square", "--help"], "prog") == 0
+    assert "a number" in capsys.readouterr().out
+
+
+def test_atomic_write_keeps_previous_file_on_failure(tmp_path):
+    target = tmp_path / "out.txt"
+    write_text_atomic(target, "old")
+    with pytest.raises(RuntimeError):
+        with atomic_path(target) as tmp:
+            tmp.write_text("half")
+            raise RuntimeError("interrupted")
+    assert target.read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+
+
+def test_entry_points_show_help(capsys):
+    from isgmt_data.cli import run as run_data
+    from isgmt_train.cli import run as run_train
+
+    assert run_data(["--help"]) == 0
+    assert "betas.parquet" in capsys.readouterr().out
+    assert run_train(["--help"]) == 0
+    assert "importance sampling" in capsys.readouterr().out
