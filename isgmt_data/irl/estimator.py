@@ -1,0 +1,578 @@
+"""Batched maximum-entropy IRL estimator of each vehicle's aggressiveness β.
+
+Model (SPEC §3). At decision ``d`` of vehicle ``v = vehicle[d]`` the driver picks
+candidate ``k`` among the valid ones with probability::
+
+    p(k | d) ∝ exp(λ · (R1_dk + β_v · R2_dk))
+
+Candidate 0 is the observed choice. Per vehicle, with a weak normal prior
+``N(μ0, σ0²)`` on β (``prior=(μ0, σ0)``; ``None`` for none)::
+
+    ℓ_v(β)   = Σ_d [λ(R1_d0 + βR2_d0) − logsumexp_k λ(R1_dk + βR2_dk)] − (β − μ0)² / 2σ0²
+    ℓ_v'(β)  = λ Σ_d (R2_d0 − E_p[R2_d]) − (β − μ0) / σ0²
+    ℓ_v''(β) = −λ² Σ_d Var_p[R2_d] − 1 / σ0²  ≤ 0
+
+so ℓ_v is concave and its maximiser over ``[β_min, β_max]`` is unique. All vehicles
+are solved at once: one safeguarded Newton iteration evaluates the softmax of the whole
+flat decision array and reduces per vehicle with :func:`numpy.bincount`; the loop runs
+over iterations only, never over vehicles.
+
+The shared rationality scale λ is, unless given, the maximiser of the profile
+(penalised) log-likelihood ``Σ_v max_β ℓ_v(β; λ)`` over ``log λ``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from isgmt_data.behaviour import BETA_MAX, BETA_MIN
+from isgmt_data.errors import InputError
+from isgmt_data.irl.types import DecisionFeatures
+
+__all__ = ["MaxEntBetaEstimator", "sample_decision_features", "BetaSolution", "solve_betas"]
+
+#: Two candidates whose R2 differ by less than this (absolute, reward units) count as
+#: equal: below it R2 carries no information about β (rounding noise of the features).
+R2_SPREAD_TOL = 1e-9
+
+
+class _Decisions:
+    """Flat decision arrays prepared once for repeated likelihood evaluations.
+
+    Invalid candidates get ``R1 = -inf`` (zero probability) and ``R2 = 0`` (so that
+    products with zero probabilities stay finite).
+    """
+
+    __slots__ = ("r1", "r2", "vehicle", "n_vehicles", "r2_obs")
+
+    def __init__(self, r1: np.ndarray, r2: np.ndarray, valid: np.ndarray, vehicle: np.ndarray, n_vehicles: int):
+        self.r1 = np.where(valid, r1, -np.inf)
+        self.r2 = np.where(valid, r2, 0.0)
+        self.vehicle = vehicle
+        self.n_vehicles = n_vehicles
+        self.r2_obs = self.r2[:, 0].copy()
+
+    def subset(self, rows: np.ndarray) -> _Decisions:
+        out = object.__new__(_Decisions)
+        out.r1 = self.r1[rows]
+        out.r2 = self.r2[rows]
+        out.vehicle = self.vehicle[rows]
+        out.n_vehicles = self.n_vehicles
+        out.r2_obs = self.r2_obs[rows]
+        return out
+
+
+def _evaluate(dec: _Decisions, beta: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Data log-likelihood, gradient and Fisher information of every vehicle at ``beta``.
+
+    Parameters
+    ----------
+    dec : _Decisions
+    beta : ndarray of shape (n_vehicles,)
+    lam : float
+        Rationality scale λ > 0.
+
+    Returns
+    -------
+    loglik, grad, info : ndarray of shape (n_vehicles,)
+        ``Σ_d log p(0 | d)``, its derivative in β and ``λ² Σ_d Var_p[R2_d]`` (no prior).
+    """
+    z = dec.r1 + beta[dec.vehicle][:, None] * dec.r2
+    z *= lam
+    zmax = z.max(axis=1)
+    z -= zmax[:, None]
+    zobs = z[:, 0].copy()
+    np.exp(z, out=z)  # z now holds the unnormalised probabilities
+    norm = z.sum(axis=1)
+    z /= norm[:, None]
+    mean_r2 = np.einsum("dk,dk->d", z, dec.r2)
+    dev = dec.r2 - mean_r2[:, None]
+    dev *= dev
+    var_r2 = np.einsum("dk,dk->d", z, dev)
+    ll_d = zobs - np.log(norm)
+    n = dec.n_vehicles
+    loglik = np.bincount(dec.vehicle, weights=ll_d, minlength=n)
+    grad = lam * np.bincount(dec.vehicle, weights=dec.r2_obs - mean_r2, minlength=n)
+    info = lam * lam * np.bincount(dec.vehicle, weights=var_r2, minlength=n)
+    return loglik, grad, info
+
+
+class BetaSolution:
+    """Result of :func:`solve_betas` for one λ (plain arrays of shape (n_vehicles,)).
+
+    Attributes
+    ----------
+    beta : β̂ (MAP under the prior, within the bounds).
+    loglik : data log-likelihood at β̂ (no prior term).
+    objective : ``loglik`` plus the prior's log-density up to a constant (what β̂ maximises).
+    info : observed information at β̂ including the prior's precision.
+    grad : derivative of ``objective`` at β̂ (≈ 0 in the interior).
+    converged : bool; see :class:`MaxEntBetaEstimator`.
+    at_bound : bool; β̂ is a bound of the support.
+    n_iter : number of Newton iterations used.
+    """
+
+    __slots__ = ("beta", "loglik", "objective", "info", "grad", "converged", "at_bound", "n_iter")
+
+    def __init__(self, **kw: Any) -> None:
+        for k, v in kw.items():
+            setattr(self, k, v)
+
+
+def solve_betas(
+    dec: _Decisions,
+    lam: float,
+    *,
+    bounds: tuple[float, float] = (BETA_MIN, BETA_MAX),
+    prior: tuple[float, float] | None = None,
+    beta0: np.ndarray | None = None,
+    max_iter: int = 50,
+    tol: float = 1e-8,
+) -> BetaSolution:
+    """β̂ of every vehicle for a fixed λ by safeguarded, projected Newton (batched).
+
+    Per vehicle a bracket ``[lo, hi]`` of the maximiser is kept (the objective is
+    concave, so the sign of its derivative tells on which side the maximiser lies). A
+    Newton step is clipped to the bounds and accepted when it lands inside the bracket or
+    on a bound not yet evaluated; otherwise the bracket is bisected. This converges for
+    every vehicle, including flat (saturated) likelihoods and maximisers on a bound.
+
+    Parameters
+    ----------
+    dec : _Decisions
+        Prepared decision arrays.
+    lam : float
+        Rationality scale λ > 0.
+    bounds : (float, float)
+        Support ``[β_min, β_max]``.
+    prior : (mean, sd) or None
+        Weak normal prior on β.
+    beta0 : ndarray of shape (n_vehicles,), optional
+        Starting point (warm start); the prior mean or the centre of the bounds otherwise.
+    max_iter : int
+        Newton iterations at most.
+    tol : float
+        Convergence threshold on |Δβ|.
+
+    Returns
+    -------
+    BetaSolution
+    """
+    lo_b, hi_b = float(bounds[0]), float(bounds[1])
+    n = dec.n_vehicles
+    if prior is None:
+        mu0, prec0 = 0.0, 0.0
+    else:
+        mu0, prec0 = float(prior[0]), 1.0 / float(prior[1]) ** 2
+    if beta0 is None:
+        start = mu0 if prior is not None else 0.5 * (lo_b + hi_b)
+        beta = np.full(n, min(max(start, lo_b), hi_b))
+    else:
+        beta = np.clip(np.asarray(beta0, dtype=float), lo_b, hi_b)
+    lo = np.full(n, lo_b)
+    hi = np.full(n, hi_b)
+    lo_tested = np.zeros(n, bool)
+    hi_tested = np.zeros(n, bool)
+    active = np.ones(n, bool)
+    converged = np.zeros(n, bool)
+    n_iter = 0
+    sub = dec
+    for n_iter in range(1, max_iter + 1):  # noqa: B007 (n_iter is reported)
+        _, g_data, h_data = _evaluate(sub, beta, lam)
+        g = g_data - prec0 * (beta - mu0)
+        h = h_data + prec0
+        # Bracket update (only for active vehicles; converged ones are frozen).
+        up = active & (g > 0)
+        down = active & (g < 0)
+        lo = np.where(up, beta, lo)
+        lo_tested |= up
+        hi = np.where(down, beta, hi)
+        hi_tested |= down
+        # A bound with the derivative pointing outward is the constrained maximiser.
+        done_bound = active & (((beta >= hi_b) & (g >= 0)) | ((beta <= lo_b) & (g <= 0)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = np.where(h > 0, g / h, np.sign(g) * np.inf)
+        cand = np.clip(beta + np.nan_to_num(step, nan=0.0), lo_b, hi_b)
+        inside = (cand > lo) & (cand < hi)
+        on_open_bound = ((cand == lo) & ~lo_tested) | ((cand == hi) & ~hi_tested)
+        # A Newton step below tol is accepted as is: it may round onto the bracket end.
+        tiny = np.abs(cand - beta) < tol
+        ok = inside | on_open_bound | tiny
+        new = np.where(ok, cand, 0.5 * (lo + hi))
+        new = np.where(active & ~done_bound, new, beta)
+        delta = np.abs(new - beta)
+        newly = active & (done_bound | (delta < tol) | (hi - lo < tol))
+        converged |= newly
+        beta = new
+        active &= ~newly
+        if not active.any():
+            break
+        # Only decisions of still-active vehicles are evaluated next time.
+        if active.mean() < 0.75:
+            sub = dec.subset(np.flatnonzero(active[dec.vehicle]))
+    loglik, g_data, h_data = _evaluate(dec, beta, lam)
+    prior_term = -0.5 * prec0 * (beta - mu0) ** 2
+    return BetaSolution(
+        beta=beta,
+        loglik=loglik,
+        objective=loglik + prior_term,
+        info=h_data + prec0,
+        grad=g_data - prec0 * (beta - mu0),
+        converged=converged,
+        at_bound=(beta <= lo_b) | (beta >= hi_b),
+        n_iter=n_iter,
+    )
+
+
+def _check_params(est: MaxEntBetaEstimator) -> None:
+    """Validate the constructor parameters from one table (sklearn style)."""
+
+    def _pair(x: Any) -> bool:
+        return isinstance(x, tuple | list) and len(x) == 2 and all(np.isfinite(x))
+
+    table: list[tuple[str, Callable[[Any], bool], str]] = [
+        ("lam", lambda x: x is None or (np.isscalar(x) and np.isfinite(x) and x > 0), "None or a number > 0"),
+        ("beta_bounds", lambda x: _pair(x) and x[0] < x[1], "a pair (low, high) with low < high"),
+        ("prior", lambda x: x is None or (_pair(x) and x[1] > 0), "None or a pair (mean, sd) with sd > 0"),
+        ("max_iter", lambda x: isinstance(x, int | np.integer) and x >= 1, "an integer >= 1"),
+        ("tol", lambda x: np.isscalar(x) and x > 0, "a number > 0"),
+        ("lambda_bounds", lambda x: _pair(x) and 0 < x[0] < x[1], "a pair (low, high) with 0 < low < high"),
+    ]
+    for name, ok, expected in table:
+        value = getattr(est, name)
+        try:
+            good = bool(ok(value))
+        except (TypeError, ValueError):
+            good = False
+        if not good:
+            raise InputError(f"MaxEntBetaEstimator: {name} must be {expected}, got {value!r}")
+
+
+class MaxEntBetaEstimator:
+    """Per-vehicle aggressiveness β by maximum-entropy IRL, all vehicles at once.
+
+    Parameters
+    ----------
+    lam : float or None, default None
+        Rationality scale λ > 0 shared by all vehicles. ``None``: estimated by pooled
+        (profile) maximum likelihood.
+    beta_bounds : (float, float), default (-1, 3)
+        Support of β (SPEC §3). β̂ is the maximiser within it.
+    prior : (float, float) or None, default (1.0, 2.0)
+        ``(mean, sd)`` of a weak normal prior on β; ``None`` for bounds only. The prior
+        makes β̂ the posterior mode: it matters only for vehicles with little
+        information (shrinkage factor ``1/(1 + σ0²·I)`` towards the mean, ≈ 1% at a
+        standard error of 0.2) and gives a finite answer where the likelihood has no
+        finite maximiser (the observed candidate has the largest R2 at every decision, so
+        ℓ grows without end as β → ∞). Without a prior such vehicles sit on a bound and
+        vehicles whose R2 never varies get ``beta = nan``, ``beta_se = inf``.
+    max_iter : int, default 50
+        Newton iterations at most (per λ).
+    tol : float, default 1e-8
+        Convergence threshold on the Newton step |Δβ|.
+    lambda_bounds : (float, float), default (1e-2, 1e4)
+        Search interval of λ when it is estimated.
+
+    Attributes
+    ----------
+    lambda_ : float
+        λ used (given or estimated).
+    lambda_se_ : float
+        Standard error of λ̂ from the curvature of the profile log-likelihood in log λ
+        (delta method); ``nan`` when λ was given.
+    beta_ : ndarray of shape (n_vehicles,)
+        β̂ of each vehicle (dimensionless).
+    beta_se_ : ndarray of shape (n_vehicles,)
+        ``1 / sqrt(I)``, ``I`` = observed information at β̂ including the prior's
+        precision (the same formula at a bound, where it is only indicative).
+    identifiable_ : ndarray of shape (n_vehicles,), bool
+        R2 differs between the valid candidates of at least one of the vehicle's
+        decisions (by more than :data:`R2_SPREAD_TOL`), so its data carries information
+        about β.
+    finite_root_ : ndarray of shape (n_vehicles,), bool
+        The likelihood alone has a finite maximiser: at some decision the observed
+        candidate is not the one with the largest R2, and at some decision not the one
+        with the smallest. False marks the no-root cases (β̂ from prior/bounds only).
+    at_bound_ : ndarray of shape (n_vehicles,), bool
+        β̂ equals a bound of ``beta_bounds``.
+    converged_ : ndarray of shape (n_vehicles,), bool
+        The Newton step fell below ``tol`` within ``max_iter`` iterations, in the
+        interior, or β̂ is on a bound with the derivative pointing out of the support
+        (then the bound is the constrained maximiser, which also counts as converged).
+    n_decisions_ : ndarray of shape (n_vehicles,), int64
+    log_likelihood_ : float
+        Data log-likelihood Σ_v ℓ_v(β̂_v; λ) (no prior term).
+    vehicle_log_likelihood_ : ndarray of shape (n_vehicles,)
+    n_iter_ : int
+        Newton iterations of the final β solve.
+    n_lambda_evals_ : int
+        Profile evaluations used to estimate λ (0 when given).
+
+    Examples
+    --------
+    >>> feats = sample_decision_features(np.array([0.0, 1.0, 2.0]), lam=10.0, seed=0)
+    >>> est = MaxEntBetaEstimator(lam=10.0).fit(feats)
+    >>> est.beta_.shape
+    (3,)
+    """
+
+    def __init__(
+        self,
+        lam: float | None = None,
+        beta_bounds: tuple[float, float] = (BETA_MIN, BETA_MAX),
+        prior: tuple[float, float] | None = (1.0, 2.0),
+        max_iter: int = 50,
+        tol: float = 1e-8,
+        lambda_bounds: tuple[float, float] = (1e-2, 1e4),
+    ) -> None:
+        self.lam = lam
+        self.beta_bounds = beta_bounds
+        self.prior = prior
+        self.max_iter = max_iter
+        self.tol = tol
+        self.lambda_bounds = lambda_bounds
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, features: DecisionFeatures) -> MaxEntBetaEstimator:
+        """Estimate λ (unless given) and β̂ of every vehicle.
+
+        Parameters
+        ----------
+        features : DecisionFeatures
+            Candidate rewards of all decisions (candidate 0 observed).
+
+        Returns
+        -------
+        self
+
+        Raises
+        ------
+        InputError
+            No vehicles, no decisions, or a non-finite R1/R2 at a valid candidate.
+        """
+        _check_params(self)
+        dec = self._prepare(features)
+        n_dec = features.decisions_per_vehicle().astype(np.int64)
+        kw = dict(
+            bounds=tuple(self.beta_bounds),
+            prior=None if self.prior is None else tuple(self.prior),
+            max_iter=int(self.max_iter),
+            tol=float(self.tol),
+        )
+        if self.lam is None:
+            lam, lam_se, n_evals, beta0 = self._fit_lambda(dec, kw)
+        else:
+            lam, lam_se, n_evals, beta0 = float(self.lam), math.nan, 0, None
+        sol = solve_betas(dec, lam, beta0=beta0, **kw)
+
+        valid = features.valid
+        r2 = np.where(valid, features.r2, np.nan)
+        spread = np.nanmax(r2, axis=1) - np.nanmin(r2, axis=1) if len(r2) else np.zeros(0)
+        identifiable = np.bincount(features.vehicle, weights=spread > R2_SPREAD_TOL, minlength=features.n_vehicles) > 0
+        r2_obs = features.r2[:, 0]
+        obs_is_max = r2_obs >= np.nanmax(r2, axis=1) - R2_SPREAD_TOL
+        obs_is_min = r2_obs <= np.nanmin(r2, axis=1) + R2_SPREAD_TOL
+        n_not_max = np.bincount(features.vehicle, weights=~obs_is_max, minlength=features.n_vehicles)
+        n_not_min = np.bincount(features.vehicle, weights=~obs_is_min, minlength=features.n_vehicles)
+        finite_root = (n_not_max > 0) & (n_not_min > 0)
+
+        beta = sol.beta.copy()
+        with np.errstate(divide="ignore"):
+            se = 1.0 / np.sqrt(sol.info)
+        if self.prior is None:
+            # Nothing pins β down: say so rather than report an arbitrary number.
+            beta[~identifiable] = np.nan
+            se[~identifiable] = np.inf
+
+        self._features = features
+        self.lambda_ = lam
+        self.lambda_se_ = lam_se
+        self.beta_ = beta
+        self.beta_se_ = se
+        self.identifiable_ = identifiable
+        self.finite_root_ = finite_root & identifiable
+        self.at_bound_ = sol.at_bound
+        self.converged_ = sol.converged
+        self.n_decisions_ = n_dec
+        self.vehicle_log_likelihood_ = sol.loglik
+        self.log_likelihood_ = float(sol.loglik.sum())
+        self.n_iter_ = int(sol.n_iter)
+        self.n_lambda_evals_ = n_evals
+        return self
+
+    @staticmethod
+    def _prepare(features: DecisionFeatures) -> _Decisions:
+        if not isinstance(features, DecisionFeatures):
+            raise InputError(
+                f"MaxEntBetaEstimator.fit expects DecisionFeatures, got {type(features).__name__}; "
+                "build them with isgmt_data.irl.build_features"
+            )
+        if features.n_vehicles == 0:
+            raise InputError("no vehicles to fit: the features hold 0 vehicles; check the vehicle selection")
+        if features.n_decisions == 0:
+            raise InputError(
+                f"no decision points for any of the {features.n_vehicles} vehicles; "
+                "the tracks are too short or have no interaction partners"
+            )
+        r1 = np.asarray(features.r1, dtype=float)
+        r2 = np.asarray(features.r2, dtype=float)
+        valid = np.asarray(features.valid, dtype=bool)
+        bad = valid & ~(np.isfinite(r1) & np.isfinite(r2))
+        if bad.any():
+            d, k = np.argwhere(bad)[0]
+            v = int(features.vehicle[d])
+            raise InputError(
+                f"non-finite R1/R2 in {int(bad.sum())} valid candidate(s), first at decision {d}, "
+                f"candidate {k} (recordingId {int(features.recording_id[v])}, trackId "
+                f"{int(features.track_id[v])}); mark such candidates invalid"
+            )
+        vehicle = np.asarray(features.vehicle, dtype=np.int64)
+        return _Decisions(r1, r2, valid, vehicle, features.n_vehicles)
+
+    def _fit_lambda(self, dec: _Decisions, kw: dict) -> tuple[float, float, int, np.ndarray]:
+        """λ̂ maximising the profile objective Σ_v max_β ℓ_v(β; λ) over log λ."""
+        from scipy.optimize import minimize_scalar
+
+        state = {"beta": None, "evals": 0}
+
+        def neg_profile(log_lam: float) -> float:
+            sol = solve_betas(dec, math.exp(log_lam), beta0=state["beta"], **kw)
+            # Warm start: neighbouring λ's have nearby β̂'s, saving Newton iterations.
+            state["beta"] = sol.beta
+            state["evals"] += 1
+            return -float(sol.objective.sum())
+
+        lo, hi = (math.log(x) for x in self.lambda_bounds)
+        res = minimize_scalar(neg_profile, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6})
+        log_lam = float(res.x)
+        # Curvature of the profile in log λ by central differences → se(log λ).
+        h = 1e-2
+        f0 = neg_profile(log_lam)
+        fp = neg_profile(log_lam + h)
+        fm = neg_profile(log_lam - h)
+        curv = (fp - 2 * f0 + fm) / h**2
+        lam = math.exp(log_lam)
+        lam_se = lam / math.sqrt(curv) if curv > 0 else math.inf
+        neg_profile(log_lam)  # leave the warm start at λ̂
+        return lam, lam_se, state["evals"], state["beta"]
+
+    # ------------------------------------------------------------------ output
+    def to_frame(self):
+        """Per-vehicle results as a pandas DataFrame (one row per vehicle).
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``recordingId``, ``trackId`` (int64), ``class`` (string), ``beta``,
+            ``beta_se`` (float64), ``n_decisions`` (int64), ``identifiable``,
+            ``converged``, ``finite_root``, ``at_bound`` (bool).
+        """
+        import pandas as pd
+
+        if not hasattr(self, "beta_"):
+            raise InputError("MaxEntBetaEstimator is not fitted yet; call fit(features) first")
+        f = self._features
+        return pd.DataFrame(
+            {
+                "recordingId": np.asarray(f.recording_id, dtype=np.int64),
+                "trackId": np.asarray(f.track_id, dtype=np.int64),
+                "class": pd.array(np.asarray(f.vehicle_class, dtype=object).astype(str), dtype="string"),
+                "beta": self.beta_.astype(np.float64),
+                "beta_se": self.beta_se_.astype(np.float64),
+                "n_decisions": self.n_decisions_.astype(np.int64),
+                "identifiable": self.identifiable_.astype(bool),
+                "converged": self.converged_.astype(bool),
+                "finite_root": self.finite_root_.astype(bool),
+                "at_bound": self.at_bound_.astype(bool),
+            }
+        )
+
+    def settings(self) -> dict[str, Any]:
+        """Plain-data description of the estimator's settings (for provenance)."""
+        return {
+            "estimator": "MaxEntBetaEstimator",
+            "lam": self.lam,
+            "beta_bounds": list(self.beta_bounds),
+            "prior": None if self.prior is None else list(self.prior),
+            "max_iter": int(self.max_iter),
+            "tol": float(self.tol),
+            "lambda_bounds": list(self.lambda_bounds),
+        }
+
+
+def sample_decision_features(
+    beta: np.ndarray,
+    lam: float,
+    *,
+    n_decisions: int | np.ndarray = 30,
+    n_candidates: int = 9,
+    min_candidates: int = 5,
+    seed: int = 0,
+) -> DecisionFeatures:
+    """Decision features drawn from the IRL's own choice model (for tests and benchmarks).
+
+    Each decision has between ``min_candidates`` and ``n_candidates`` candidate speed
+    profiles. A candidate's "aggressiveness" ``s`` in [0, 1] raises its R1 (own
+    progress over a 3 s horizon, ≈ 30 steps · c_v · Δv/v_ref) and lowers R2 (the
+    partner yields); a few fast candidates carry the shared collision cost. The observed
+    candidate is drawn with probability ∝ exp(λ(R1 + βR2)) (Gumbel-max) and moved to
+    column 0.
+
+    Parameters
+    ----------
+    beta : ndarray of shape (n_vehicles,)
+        True β of each vehicle.
+    lam : float
+        True rationality scale λ.
+    n_decisions : int or ndarray of shape (n_vehicles,), default 30
+        Decisions per vehicle.
+    n_candidates, min_candidates : int
+        Largest and smallest candidate set.
+    seed : int
+        Seed of :func:`numpy.random.default_rng`.
+
+    Returns
+    -------
+    DecisionFeatures
+        ``recording_id`` 0, ``track_id`` = vehicle index, class ``car``.
+    """
+    rng = np.random.default_rng(seed)
+    beta = np.asarray(beta, dtype=float)
+    n_veh = len(beta)
+    counts = np.broadcast_to(np.asarray(n_decisions, dtype=np.int64), (n_veh,))
+    vehicle = np.repeat(np.arange(n_veh, dtype=np.int64), counts)
+    n_dec, k = len(vehicle), n_candidates
+    s = np.sort(rng.uniform(0.0, 1.0, (n_dec, k)), axis=1)
+    gain_self = rng.uniform(0.4, 1.5, (n_dec, 1))  # R1 spread across candidates
+    gain_other = rng.uniform(0.1, 1.0, (n_dec, 1))  # R2 loss of the partner
+    r1 = gain_self * s + rng.normal(0.0, 0.05, (n_dec, k))
+    r2 = 1.0 - gain_other * s + rng.normal(0.0, 0.05, (n_dec, k))
+    crash = (s > 0.85) & (rng.uniform(size=(n_dec, k)) < 0.1)
+    r1 -= 3.0 * crash
+    r2 -= 3.0 * crash
+    n_valid = rng.integers(min_candidates, k + 1, n_dec)
+    # Keep the candidate set spread over [0, 1]: drop random columns, not the fast end.
+    order = np.argsort(rng.uniform(size=(n_dec, k)), axis=1)
+    valid = np.zeros((n_dec, k), bool)
+    np.put_along_axis(valid, order, np.arange(k)[None, :] < n_valid[:, None], axis=1)
+    util = np.where(valid, lam * (r1 + beta[vehicle][:, None] * r2), -np.inf)
+    choice = np.argmax(util + rng.gumbel(size=(n_dec, k)), axis=1)
+    rows = np.arange(n_dec)
+    for arr in (r1, r2, valid):
+        first = arr[:, 0].copy()
+        arr[:, 0] = arr[rows, choice]
+        arr[rows, choice] = first
+    return DecisionFeatures(
+        r1=r1,
+        r2=r2,
+        valid=valid,
+        vehicle=vehicle,
+        recording_id=np.zeros(n_veh, np.int64),
+        track_id=np.arange(n_veh, dtype=np.int64),
+        vehicle_class=np.array(["car"] * n_veh, dtype=object),
+        settings={"source": "sample_decision_features", "lam": lam, "seed": seed},
+    )
