@@ -1,0 +1,169 @@
+"""Background image of a scene (in the levelX pixel frame) and a matplotlib drawing helper.
+
+:func:`render_background` draws a plausible top view from the lanes alone: grey asphalt
+within half a lane width of every route's centre line (and the ring road of a
+roundabout), green elsewhere, white edge lines. Pixel ``(col, row)`` covers the local
+point ``((col + 0.5) · m_px, -(row + 0.5) · m_px)`` with ``m_px = orthoPxToMeter ·
+scale_down``, the mapping of the datasets' own ``XX_background.png``, so the positions of
+a recording land on its roads.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from isgmt_data.scenes.scene import Scene
+
+_ASPHALT = np.array([96.0, 96.0, 100.0])
+_GRASS = np.array([86.0, 122.0, 64.0])
+_ISLAND = np.array([74.0, 112.0, 58.0])
+_WHITE = np.array([235.0, 235.0, 235.0])
+#: Width of painted edge lines [m].
+EDGE_LINE: float = 0.15
+#: How far route ends are drawn beyond the route (arms run off the image) [m].
+_RUN_OFF: float = 30.0
+
+
+def _centre_line_mask(scene: Scene, shape: tuple[int, int]) -> np.ndarray:
+    """Pixels holding a sample of some route centre line (arms extended off the image)."""
+    h_px, w_px = shape
+    m_px = scene.m_per_px
+    pts = []
+    for r in scene.routes.values():
+        p = r.path.points
+        # extend the first and last segment so the arms reach the image border
+        d0 = p[0] - p[1]
+        d1 = p[-1] - p[-2]
+        head = p[0] + np.outer(np.linspace(_RUN_OFF, 0, 64), d0 / np.linalg.norm(d0))
+        tail = p[-1] + np.outer(np.linspace(0, _RUN_OFF, 64), d1 / np.linalg.norm(d1))
+        pts.append(head)
+        pts.append(r.path.resample(0.25 * m_px))
+        pts.append(tail)
+    xy = np.vstack(pts)
+    # densify the run-off parts too
+    px = scene.to_pixels(xy)
+    col = np.floor(px[:, 0]).astype(np.int64)
+    row = np.floor(px[:, 1]).astype(np.int64)
+    ok = (col >= 0) & (col < w_px) & (row >= 0) & (row < h_px)
+    mask = np.zeros(shape, dtype=bool)
+    mask[row[ok], col[ok]] = True
+    return mask
+
+
+def road_distance(scene: Scene) -> np.ndarray:
+    """Distance [m] from every background pixel centre to the nearest route centre line.
+
+    Returns
+    -------
+    ndarray of shape (H, W), float32
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    w_px, h_px = scene.image_size
+    mask = _centre_line_mask(scene, (h_px, w_px))
+    return distance_transform_edt(~mask, sampling=scene.m_per_px).astype(np.float32)
+
+
+def road_mask(scene: Scene) -> np.ndarray:
+    """Boolean (H, W) mask of the asphalt pixels: lanes and, at roundabouts, the ring road."""
+    w_px, h_px = scene.image_size
+    road = road_distance(scene) <= scene.lane_width / 2
+    if scene.ring is not None:
+        rc = _ring_radius_grid(scene, (h_px, w_px))
+        road |= (rc >= scene.ring[0]) & (rc <= scene.ring[2])
+    return road
+
+
+def _ring_radius_grid(scene: Scene, shape: tuple[int, int]) -> np.ndarray:
+    h_px, w_px = shape
+    m_px = scene.m_per_px
+    x = (np.arange(w_px) + 0.5) * m_px - scene.centre[0]
+    y = -(np.arange(h_px) + 0.5) * m_px - scene.centre[1]
+    return np.hypot(x[None, :], y[:, None]).astype(np.float32)
+
+
+def render_background(scene: Scene, seed: int = 0) -> np.ndarray:
+    """A plausible top view of ``scene`` in the dataset's background pixel frame.
+
+    Parameters
+    ----------
+    scene : Scene
+    seed : int
+        Seed of the faint texture noise (the same seed gives the same bytes).
+
+    Returns
+    -------
+    ndarray of shape (H, W, 3), uint8
+        ``(H, W) = scene.image_size[::-1]``; pixel ``[row, col]`` shows the local point
+        ``((col + 0.5) · m_px, -(row + 0.5) · m_px)`` [m].
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    w_px, h_px = scene.image_size
+    road = road_mask(scene)
+    # distance of each road pixel to the nearest non-road pixel gives the edge lines
+    inner = distance_transform_edt(road, sampling=scene.m_per_px)
+    edge = road & (inner <= EDGE_LINE + scene.m_per_px)
+    img = np.empty((h_px, w_px, 3), dtype=np.float64)
+    img[:] = _GRASS
+    if scene.ring is not None:
+        rc = _ring_radius_grid(scene, (h_px, w_px))
+        img[rc < scene.ring[0]] = _ISLAND
+    img[road] = _ASPHALT
+    img[edge] = _WHITE
+    rng = np.random.default_rng(seed)
+    img += rng.normal(0.0, 4.0, size=(h_px, w_px, 1))
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def draw_scene(ax, scene: Scene, *, background: bool = True, routes=None, conflicts: bool = True,
+               labels: bool = True) -> None:
+    """Draw a scene on a matplotlib axis in local metres.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    scene : Scene
+    background : bool
+        Show :func:`render_background` under the lanes (placed with its pixel mapping).
+    routes : sequence of str, optional
+        Routes to draw (default all), each in its own colour with an arrow at its end.
+    conflicts : bool
+        Mark conflict points: x = cross, o = merge, triangle = diverge.
+    labels : bool
+        Write route names near their ends and a legend.
+    """
+    import matplotlib.pyplot as plt
+
+    names = list(routes) if routes is not None else scene.route_names()
+    if background:
+        w_px, h_px = scene.image_size
+        m = scene.m_per_px
+        ax.imshow(render_background(scene), extent=(0, w_px * m, -h_px * m, 0),
+                  origin="upper", interpolation="nearest")
+    cmap = plt.get_cmap("tab20" if len(names) > 10 else "tab10")
+    for i, n in enumerate(names):
+        p = scene.routes[n].path.points
+        c = cmap(i % cmap.N)
+        ax.plot(p[:, 0], p[:, 1], color=c, lw=1.4, label=n)
+        ax.annotate("", xy=p[-1], xytext=p[-1] - 4 * (p[-1] - p[-2]) / np.linalg.norm(p[-1] - p[-2]),
+                    arrowprops=dict(arrowstyle="-|>", color=c, lw=1.4))
+    if conflicts:
+        marker = {"cross": "x", "merge": "o", "diverge": "^"}
+        shown = set()
+        for cf in scene.conflicts:
+            if cf.route_a not in names or cf.route_b not in names:
+                continue
+            xy = scene.routes[cf.route_a].path.position(cf.point_a)
+            lab = cf.kind if cf.kind not in shown else None
+            shown.add(cf.kind)
+            ax.plot(xy[0], xy[1], marker[cf.kind], color="red" if cf.kind == "cross" else "k",
+                    ms=6, mfc="none", label=lab)
+    ex = scene.extent
+    ax.set_xlim(ex[0], ex[1])
+    ax.set_ylim(ex[2], ex[3])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    if labels:
+        ax.legend(fontsize=6, ncol=2, loc="upper right", framealpha=0.8)
