@@ -1,0 +1,191 @@
+"""``isgmt-data fit-kde``: β tables → the naturalistic density artifact ``kde.pkl``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from isgmt_data.behaviour import BETA_MAX, BETA_MIN
+from isgmt_data.cli._app import app
+
+
+def _derived(path: Path, suffix: str) -> Path:
+    """``kde.pkl`` → ``kde-test.pkl`` (same folder, same extension)."""
+    return path.with_name(f"{path.stem}{suffix}{path.suffix}")
+
+
+def _parse_ids(text: str) -> list[int]:
+    from isgmt_data.errors import InputError
+
+    try:
+        return [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise InputError(
+            f"--holdout-recordings must be comma-separated recording ids (e.g. 31,32), got {text!r}"
+        ) from None
+
+
+@app.command("fit-kde")
+def fit_kde(
+    betas: Annotated[
+        list[Path] | None,
+        typer.Argument(
+            help="β tables (parquet from 'extract'); several are pooled. Default: ./betas.parquet."
+        ),
+    ] = None,
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out", "-o", help="Output density artifact (the held-out one gets '-test' added)."
+        ),
+    ] = Path("kde.pkl"),
+    bandwidth: Annotated[
+        str,
+        typer.Option(
+            help="scott | silverman | cv (leave-one-out likelihood) | a number: kernel std in β units."
+        ),
+    ] = "scott",
+    plot: Annotated[
+        Path | None,
+        typer.Option(help="Write a PNG: histogram of β̂, the KDE, support, ground truth."),
+    ] = None,
+    support: Annotated[
+        str, typer.Option(help="LO,HI support of β (β units), or 'none' for the real line.")
+    ] = f"{BETA_MIN:g},{BETA_MAX:g}",
+    boundary: Annotated[
+        str, typer.Option(help="Boundary correction at the support ends: reflect | truncate.")
+    ] = "reflect",
+    keep_all: Annotated[
+        bool,
+        typer.Option(
+            "--keep-all",
+            help="Keep non-identifiable and non-converged β (NaN β are always dropped).",
+        ),
+    ] = False,
+    weights: Annotated[
+        str,
+        typer.Option(
+            help="none | se: weight each β̂ by 1/(se² + h²), h = the unweighted bandwidth."
+        ),
+    ] = "none",
+    holdout_recordings: Annotated[
+        str | None,
+        typer.Option(
+            help="Comma-separated recording ids kept apart as the test density (e.g. 31,32)."
+        ),
+    ] = None,
+    holdout_fraction: Annotated[
+        float | None,
+        typer.Option(
+            help="Fraction of whole recordings (0..1, seeded) kept apart as the test density."
+        ),
+    ] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the --holdout-fraction draw.")] = 0,
+    truth: Annotated[
+        Path | None,
+        typer.Option(
+            help="Ground-truth density.json (x, density). Default: <isgmt.root>/groundtruth/density.json if it exists."
+        ),
+    ] = None,
+    grid_json: Annotated[
+        Path | None,
+        typer.Option(
+            "--grid-json", help="Also write the density on a 512-point grid as JSON (x, density)."
+        ),
+    ] = None,
+) -> None:
+    """Fit the naturalistic density of β (Gaussian KDE) and write it as kde.pkl.
+
+    Non-identifiable and non-converged β are left out unless --keep-all; the counts are
+    printed. With a holdout option, the held-out recordings get their own density
+    (kde-test.pkl), as the paper keeps the ego's test data apart.
+    """
+    from isgmt_data.density import artifact
+    from isgmt_data.density import fit as fitlib
+    from isgmt_data.density.distributions import tv_distance
+    from isgmt_data.errors import InputError
+
+    paths = list(betas) if betas else [Path("betas.parquet")]
+    bw = fitlib.parse_bandwidth(bandwidth)
+    sup = fitlib.parse_support(support)
+    if boundary not in ("reflect", "truncate"):
+        raise InputError(f"--boundary must be reflect or truncate, got {boundary!r}")
+    if weights not in ("none", "se"):
+        raise InputError(f"--weights must be none or se, got {weights!r}")
+    if holdout_recordings is not None and holdout_fraction is not None:
+        raise InputError("give either --holdout-recordings or --holdout-fraction, not both")
+
+    table, inputs = fitlib.read_betas(paths)
+    selection = fitlib.select_betas(table, keep_all=keep_all, support=sup)
+    settings = {
+        "bandwidth": bw,
+        "support": None if sup is None else list(sup),
+        "boundary": boundary,
+        "weights": weights,
+        "keep_all": keep_all,
+    }
+
+    parts: list[tuple[str, Path, object]] = []
+    split = None
+    if holdout_recordings is not None or holdout_fraction is not None:
+        ids = _parse_ids(holdout_recordings) if holdout_recordings is not None else None
+        train, test, split = fitlib.split_by_recording(selection.table, ids, holdout_fraction, seed)
+        parts = [("train", out, train), ("test", _derived(out, "-test"), test)]
+    else:
+        parts = [("all", out, selection.table)]
+
+    truth_path = truth if truth is not None else fitlib.find_truth(inputs)
+    truth_doc = fitlib.load_truth(truth_path) if truth_path is not None else None
+
+    fitted = {}
+    for part, target, rows in parts:
+        kde = fitlib.fit_betas(rows, bandwidth=bw, support=sup, boundary=boundary, weights=weights)
+        prov = fitlib.build_provenance(rows, inputs, selection, settings, split, part)
+        artifact.save_kde(kde, target, prov)
+        fitted[part] = (kde, target, rows, prov)
+
+    # Report.
+    reasons = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in selection.left_out.items() if v)
+    typer.echo(
+        f"read {selection.n_rows} β from {len(paths)} table(s); used {selection.n_used}, "
+        f"left out {selection.n_left_out}"
+        + (f" ({reasons})" if reasons else "")
+        + (
+            ""
+            if keep_all or not selection.n_left_out
+            else "; --keep-all keeps non-identifiable/non-converged"
+        )
+    )
+    main_kde = None
+    for part, (kde, target, _rows, prov) in fitted.items():
+        stats = artifact.describe(kde)
+        label = {"all": "density", "train": "training density", "test": "test density"}[part]
+        recs = ",".join(map(str, prov["recordings"]))
+        typer.echo(
+            f"{label}: n = {kde.samples_.size} (recordings {recs}), bandwidth {kde.bandwidth_:.4f} "
+            f"({bw}), mean {stats['mean']:.3f}, std {stats['std']:.3f}, mode {stats['mode']:.3f} → {target}"
+        )
+        if main_kde is None:
+            main_kde = kde
+    tv = None
+    if truth_doc is not None and main_kde is not None:
+        tv = tv_distance(main_kde, truth_doc["x"], truth_doc["density"])
+        typer.echo(f"total-variation distance to the ground truth ({truth_doc['path']}): {tv:.4f}")
+    if grid_json is not None:
+        for part, (kde, _target, _rows, prov) in fitted.items():
+            gpath = grid_json if part in ("all", "train") else _derived(grid_json, "-test")
+            artifact.export_grid(
+                kde, gpath, location=prov["location"], dataset=prov["dataset"], part=part
+            )
+            typer.echo(f"grid: {gpath}")
+    if plot is not None:
+        from isgmt_data.density.plot import plot_kde
+
+        kde, _target, rows, prov = next(iter(fitted.values()))
+        test_kde = fitted["test"][0] if "test" in fitted else None
+        title = f"β density — {prov['dataset']} / {prov['location']}"
+        label = "KDE, training recordings" if test_kde is not None else "KDE"
+        plot_kde(kde, plot, truth=truth_doc, test_kde=test_kde, title=title, tv=tv, label=label)
+        typer.echo(f"plot: {plot}")

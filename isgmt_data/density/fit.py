@@ -1,0 +1,460 @@
+"""From ``betas.parquet`` tables to a fitted density: reading, filtering, splitting, fitting.
+
+The library side of ``isgmt-data fit-kde`` (the command only parses arguments and prints).
+Input: one or more β tables with the SPEC §5 columns (``dataset, location, recordingId,
+trackId, class, beta, beta_se, n_decisions, identifiable, converged``), pooled.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from isgmt_data.density.kde import GaussianKDE, se_weights
+from isgmt_data.errors import InputError, MissingInputError
+
+__all__ = [
+    "BETA_COLUMNS",
+    "Selection",
+    "build_provenance",
+    "find_truth",
+    "fit_betas",
+    "load_truth",
+    "read_betas",
+    "select_betas",
+    "split_by_recording",
+]
+
+#: Columns every β table must have (SPEC §5).
+BETA_COLUMNS = (
+    "dataset",
+    "location",
+    "recordingId",
+    "trackId",
+    "class",
+    "beta",
+    "beta_se",
+    "n_decisions",
+    "identifiable",
+    "converged",
+)
+
+#: Parquet key-value metadata key holding the dataset root (written by ``extract``).
+ROOT_METADATA_KEY = "isgmt.root"
+
+
+def _sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _decode_metadata(raw: dict[bytes, bytes] | None) -> dict[str, Any]:
+    """Key-value metadata of a parquet file, minus pandas/arrow internals; JSON decoded."""
+    out: dict[str, Any] = {}
+    for k, v in (raw or {}).items():
+        key = k.decode("utf-8", "replace")
+        if key in ("pandas", "ARROW:schema") or key.startswith("ARROW:"):
+            continue
+        text = v.decode("utf-8", "replace")
+        try:
+            out[key] = json.loads(text)
+        except ValueError:
+            out[key] = text
+    return out
+
+
+def read_betas(paths: list[str | os.PathLike[str]]) -> tuple[pd.DataFrame, list[dict[str, Any]]]:
+    """Read and pool β tables.
+
+    Parameters
+    ----------
+    paths : list of path-like
+        ``betas.parquet`` files (at least one).
+
+    Returns
+    -------
+    table : pandas.DataFrame
+        All rows of all files, with the :data:`BETA_COLUMNS` (plus any others) and a
+        column ``source`` (index of the file in ``paths``).
+    inputs : list of dict
+        Per file: ``path``, ``sha256`` of its bytes, ``rows``, ``metadata`` (its parquet
+        key-value metadata, JSON-decoded where possible).
+
+    Raises
+    ------
+    MissingInputError
+        A file does not exist.
+    InputError
+        A file is not parquet, or lacks columns (the message names them and the file).
+    """
+    import pyarrow.parquet as pq
+
+    if not paths:
+        raise InputError("no β table given; pass betas.parquet (written by 'isgmt-data extract')")
+    frames, inputs = [], []
+    for i, p in enumerate(paths):
+        path = Path(p)
+        if not path.is_file():
+            raise MissingInputError(
+                f"β table {path} not found; run 'isgmt-data extract' first or pass the file"
+            )
+        try:
+            table = pq.read_table(path)
+        except Exception as exc:  # noqa: BLE001 — arrow raises several types for bad files
+            raise InputError(f"{path}: not a readable parquet β table ({exc})") from None
+        missing = [c for c in BETA_COLUMNS if c not in table.column_names]
+        if missing:
+            raise InputError(
+                f"{path}: missing column(s) {', '.join(missing)}; a β table needs "
+                f"{', '.join(BETA_COLUMNS)} (as written by 'isgmt-data extract')"
+            )
+        df = table.to_pandas()
+        df["source"] = i
+        frames.append(df)
+        inputs.append(
+            {
+                "path": os.fspath(path.resolve()),
+                "sha256": _sha256_file(path),
+                "rows": int(len(df)),
+                "metadata": _decode_metadata(table.schema.metadata),
+            }
+        )
+    return pd.concat(frames, ignore_index=True), inputs
+
+
+@dataclass
+class Selection:
+    """Rows kept for the fit and why the others were left out.
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        The kept rows.
+    n_rows : int
+        Rows read.
+    left_out : dict[str, int]
+        Counts by reason, in the order the filters apply: ``nan_beta``,
+        ``not_identifiable``, ``not_converged``, ``outside_support``.
+    """
+
+    table: pd.DataFrame
+    n_rows: int
+    left_out: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def n_used(self) -> int:
+        return int(len(self.table))
+
+    @property
+    def n_left_out(self) -> int:
+        return int(sum(self.left_out.values()))
+
+
+def _as_bool(col: pd.Series, name: str) -> np.ndarray:
+    try:
+        return col.fillna(False).astype(bool).to_numpy()
+    except (TypeError, ValueError):
+        raise InputError(f"column {name} must be boolean (true/false)") from None
+
+
+def select_betas(
+    table: pd.DataFrame, keep_all: bool = False, support: tuple[float, float] | None = None
+) -> Selection:
+    """Drop rows that should not enter the density, counting each reason.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        Pooled β table (see :func:`read_betas`).
+    keep_all : bool, default=False
+        Keep non-identifiable and non-converged rows (NaN β are always dropped).
+    support : (float, float), optional
+        Rows with β outside ``[lo, hi]`` are dropped (the density is 0 there).
+
+    Returns
+    -------
+    Selection
+
+    Raises
+    ------
+    InputError
+        No row is left (empty table, all NaN, or all filtered): the message gives the counts.
+    """
+    beta = pd.to_numeric(table["beta"], errors="coerce").to_numpy(dtype=np.float64)
+    keep = np.isfinite(beta)
+    left: dict[str, int] = {"nan_beta": int((~keep).sum())}
+    if not keep_all:
+        for col, reason in (("identifiable", "not_identifiable"), ("converged", "not_converged")):
+            ok = _as_bool(table[col], col)
+            left[reason] = int((keep & ~ok).sum())
+            keep &= ok
+    if support is not None:
+        lo, hi = support
+        inside = (beta >= lo) & (beta <= hi)
+        left["outside_support"] = int((keep & ~inside).sum())
+        keep &= inside
+    sel = Selection(
+        table=table.loc[keep].reset_index(drop=True), n_rows=int(len(table)), left_out=left
+    )
+    if sel.n_used == 0:
+        if sel.n_rows == 0:
+            raise InputError("the β table is empty (0 rows); nothing to fit")
+        reasons = ", ".join(f"{k.replace('_', ' ')}: {v}" for k, v in left.items() if v)
+        hint = "" if keep_all else "; --keep-all keeps non-identifiable / non-converged rows"
+        raise InputError(f"no usable β among {sel.n_rows} rows ({reasons}){hint}")
+    return sel
+
+
+def _recording_keys(table: pd.DataFrame) -> pd.Series:
+    """One label per recording, unique across pooled datasets/locations."""
+    return (
+        table["dataset"].astype(str)
+        + "/"
+        + table["location"].astype(str)
+        + "/"
+        + table["recordingId"].astype(str)
+    )
+
+
+def split_by_recording(
+    table: pd.DataFrame,
+    holdout_recordings: list[int] | None = None,
+    holdout_fraction: float | None = None,
+    seed: int = 0,
+) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, Any]]:
+    """Split the rows into training and test sets by whole recordings.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        Selected β rows.
+    holdout_recordings : list of int, optional
+        Recording ids that form the test set (in every pooled dataset/location).
+    holdout_fraction : float in (0, 1), optional
+        Fraction of the recordings (rounded, at least 1, at most all but one) drawn for
+        the test set with ``numpy.random.default_rng(seed)``.
+    seed : int, default=0
+
+    Returns
+    -------
+    train, test : pandas.DataFrame
+    info : dict
+        ``train_recordings``, ``test_recordings`` (lists of "dataset/location/id"), and
+        the arguments.
+    """
+    if (holdout_recordings is None) == (holdout_fraction is None):
+        raise InputError("give exactly one of --holdout-recordings and --holdout-fraction")
+    keys = _recording_keys(table)
+    all_keys = sorted(keys.unique())
+    if len(all_keys) < 2:
+        raise InputError(
+            f"a split by recording needs at least 2 recordings, the input has {len(all_keys)}"
+        )
+    rec_ids = pd.to_numeric(table["recordingId"], errors="coerce")
+    if holdout_recordings is not None:
+        wanted = {int(r) for r in holdout_recordings}
+        present = {int(r) for r in rec_ids.dropna().unique()}
+        unknown = sorted(wanted - present)
+        if unknown:
+            raise InputError(
+                f"--holdout-recordings {','.join(map(str, unknown))} not in the input; "
+                f"recordings present: {','.join(map(str, sorted(present)))}"
+            )
+        test_mask = rec_ids.isin(wanted).to_numpy()
+    else:
+        frac = float(holdout_fraction)  # type: ignore[arg-type]
+        if not 0.0 < frac < 1.0:
+            raise InputError(f"--holdout-fraction must lie in (0, 1), got {holdout_fraction}")
+        n_test = min(max(1, round(frac * len(all_keys))), len(all_keys) - 1)
+        rng = np.random.default_rng(seed)
+        chosen = set(rng.choice(np.array(all_keys, dtype=object), size=n_test, replace=False))
+        test_mask = keys.isin(chosen).to_numpy()
+    train, test = table.loc[~test_mask], table.loc[test_mask]
+    if len(train) == 0 or len(test) == 0:
+        raise InputError("the split leaves no usable β on one side; choose other recordings")
+    info = {
+        "by": "recording",
+        "holdout_recordings": None
+        if holdout_recordings is None
+        else sorted(int(r) for r in holdout_recordings),
+        "holdout_fraction": holdout_fraction,
+        "seed": seed,
+        "train_recordings": sorted(keys[~test_mask].unique().tolist()),
+        "test_recordings": sorted(keys[test_mask].unique().tolist()),
+    }
+    return train.reset_index(drop=True), test.reset_index(drop=True), info
+
+
+def fit_betas(
+    table: pd.DataFrame,
+    bandwidth: str | float = "scott",
+    support: tuple[float, float] | None = None,
+    boundary: str = "reflect",
+    weights: str = "none",
+) -> GaussianKDE:
+    """Fit a :class:`GaussianKDE` to the ``beta`` column.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        Selected rows (``beta`` finite and inside ``support``; ``beta_se`` for weights).
+    bandwidth, support, boundary
+        As :class:`GaussianKDE`.
+    weights : {"none", "se"}, default="none"
+        ``"se"``: weights ``∝ 1/(se² + h₀²)`` (:func:`se_weights`) with ``h₀`` the
+        bandwidth of an unweighted pilot fit; the bandwidth is then chosen again with
+        those weights (its rule uses their effective sample size).
+
+    Returns
+    -------
+    GaussianKDE
+        Fitted.
+    """
+    if weights not in ("none", "se"):
+        raise InputError(f"--weights must be 'none' or 'se', got {weights!r}")
+    beta = table["beta"].to_numpy(dtype=np.float64)
+    kde = GaussianKDE(bandwidth=bandwidth, support=support, boundary=boundary).fit(beta)
+    if weights == "se":
+        se = pd.to_numeric(table["beta_se"], errors="coerce").to_numpy(dtype=np.float64)
+        w = se_weights(se, kde.bandwidth_)
+        kde = GaussianKDE(bandwidth=bandwidth, support=support, boundary=boundary).fit(
+            beta, sample_weight=w
+        )
+    return kde
+
+
+def _unique(values: pd.Series) -> Any:
+    u = sorted({str(v) for v in values.dropna().unique()})
+    return u[0] if len(u) == 1 else u
+
+
+def build_provenance(
+    table: pd.DataFrame,
+    inputs: list[dict[str, Any]],
+    selection: Selection,
+    settings: dict[str, Any],
+    split: dict[str, Any] | None = None,
+    part: str = "all",
+) -> dict[str, Any]:
+    """Provenance block of the artifact (plain types, JSON-ready).
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        Rows used for this density.
+    inputs : list of dict
+        From :func:`read_betas` (paths, sha256, metadata with λ̂ / IRL settings).
+    selection : Selection
+        Filter counts (over all rows read, before any split).
+    settings : dict
+        Fit settings (bandwidth method, support, boundary, weights, keep_all).
+    split : dict, optional
+        From :func:`split_by_recording`.
+    part : {"all", "train", "test"}
+    """
+    rec = pd.to_numeric(table["recordingId"], errors="coerce").dropna().astype(int)
+    return {
+        "dataset": _unique(table["dataset"]),
+        "location": _unique(table["location"]),
+        "recordings": sorted({int(r) for r in rec}),
+        "n_vehicles": int(len(table)),
+        "n_rows_read": selection.n_rows,
+        "n_left_out": selection.n_left_out,
+        "left_out": dict(selection.left_out),
+        "classes": {str(k): int(v) for k, v in table["class"].astype(str).value_counts().items()},
+        "part": part,
+        "split": split,
+        "fit": settings,
+        "inputs": inputs,
+    }
+
+
+def load_truth(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read a ground-truth ``density.json`` (``{"x": [...], "density": [...], ...}``).
+
+    Raises
+    ------
+    MissingInputError, InputError
+        Missing file; not JSON; ``x``/``density`` missing, of different lengths, not
+        increasing or not finite.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise MissingInputError(f"ground-truth density {path} not found")
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not a JSON document ({exc})") from None
+    if not isinstance(doc, dict) or "x" not in doc or "density" not in doc:
+        raise InputError(f"{path}: a ground-truth density needs fields 'x' and 'density'")
+    try:
+        x = np.asarray(doc["x"], dtype=np.float64)
+        p = np.asarray(doc["density"], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{path}: 'x' and 'density' must be lists of numbers") from None
+    if x.ndim != 1 or x.shape != p.shape or x.size < 2:
+        raise InputError(f"{path}: 'x' and 'density' must be lists of equal length >= 2")
+    if (
+        not (np.isfinite(x).all() and np.isfinite(p).all())
+        or np.any(np.diff(x) <= 0)
+        or np.any(p < 0)
+    ):
+        raise InputError(f"{path}: 'x' must increase and 'density' be finite and >= 0")
+    doc["x"], doc["density"], doc["path"] = x, p, os.fspath(path)
+    return doc
+
+
+def find_truth(inputs: list[dict[str, Any]]) -> Path | None:
+    """``<isgmt.root>/groundtruth/density.json`` of the first input that has one, else None."""
+    for inp in inputs:
+        root = inp.get("metadata", {}).get(ROOT_METADATA_KEY)
+        if isinstance(root, str) and root:
+            cand = Path(root) / "groundtruth" / "density.json"
+            if cand.is_file():
+                return cand
+    return None
+
+
+def parse_support(text: str | None) -> tuple[float, float] | None:
+    """``"lo,hi"`` → (lo, hi); ``"none"`` → None (the real line)."""
+    if text is None:
+        return None
+    if text.strip().lower() in ("none", "inf", "real"):
+        return None
+    parts = text.split(",")
+    try:
+        lo, hi = (float(p) for p in parts)
+    except ValueError:
+        raise InputError(
+            f"--support must be LO,HI (β units, e.g. -1,3) or 'none', got {text!r}"
+        ) from None
+    if math.isnan(lo) or math.isnan(hi) or not lo < hi:
+        raise InputError(f"--support needs LO < HI, got {text!r}")
+    return lo, hi
+
+
+def parse_bandwidth(text: str) -> str | float:
+    """``scott`` | ``silverman`` | ``cv`` | a positive number (kernel std, β units)."""
+    t = text.strip().lower()
+    if t in ("scott", "silverman", "cv"):
+        return t
+    try:
+        v = float(t)
+    except ValueError:
+        raise InputError(
+            f"--bandwidth must be scott, silverman, cv or a positive number (β units), got {text!r}"
+        ) from None
+    if not (math.isfinite(v) and v > 0):
+        raise InputError(f"--bandwidth must be > 0 (β units), got {text!r}")
+    return v
