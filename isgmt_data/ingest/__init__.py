@@ -12,6 +12,19 @@ Public API:
 - :class:`RecordingFormatError` and its subclasses — validation failures.
 """
 
+from isgmt_data.ingest.errors import (
+    EmptyFileError,
+    MalformedRowError,
+    MissingColumnError,
+    NonContiguousFramesError,
+    NonFiniteValueError,
+    NonNumericValueError,
+    RecordingFormatError,
+    RecordingIdMismatchError,
+    TrackMetaInconsistentError,
+    TrackMismatchError,
+    TruncatedFileError,
+)
 from isgmt_data.ingest.locations import (
     BACKGROUND_SCALE,
     DATASETS,
@@ -21,13 +34,42 @@ from isgmt_data.ingest.locations import (
     location_for_recording,
     normalize_dataset,
 )
+from isgmt_data.ingest.reader import read_recording
+from isgmt_data.ingest.recording import Recording
+from isgmt_data.ingest.schema import (
+    RECORDING_META_COLUMNS,
+    TRACKS_COLUMNS,
+    TRACKS_META_COLUMNS,
+    VEHICLE_CLASSES,
+    VRU_CLASSES,
+)
+from isgmt_data.ingest.writer import write_recording
 
 __all__ = [
     "BACKGROUND_SCALE",
     "DATASETS",
+    "RECORDING_META_COLUMNS",
+    "TRACKS_COLUMNS",
+    "TRACKS_META_COLUMNS",
+    "VEHICLE_CLASSES",
+    "VRU_CLASSES",
+    "EmptyFileError",
     "Location",
+    "MalformedRowError",
+    "MissingColumnError",
+    "NonContiguousFramesError",
+    "NonFiniteValueError",
+    "NonNumericValueError",
+    "Recording",
+    "RecordingFormatError",
+    "RecordingIdMismatchError",
+    "TrackMetaInconsistentError",
+    "TrackMismatchError",
+    "TruncatedFileError",
     "get_location",
     "list_locations",
     "location_for_recording",
     "normalize_dataset",
+    "read_recording",
+    "write_recording",
 ]

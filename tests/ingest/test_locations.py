@@ -8,8 +8,18 @@ from isgmt_data.ingest import get_location, list_locations, normalize_dataset
 
 @pytest.mark.parametrize(
     "query",
-    ["heckstrasse", "Heckstraße", "HECKSTRASSE", "heckstraße", "Heckstrasse, Aachen", "3", 3, "03",
-     "T-intersection #1", "t-intersection-1"],
+    [
+        "heckstrasse",
+        "Heckstraße",
+        "HECKSTRASSE",
+        "heckstraße",
+        "Heckstrasse, Aachen",
+        "3",
+        3,
+        "03",
+        "T-intersection #1",
+        "t-intersection-1",
+    ],
 )
 def test_heckstrasse_spellings(query):
     loc = get_location("inD", query)
@@ -18,8 +28,17 @@ def test_heckstrasse_spellings(query):
 
 @pytest.mark.parametrize(
     "query",
-    ["aseag", "ASEAG", "neukoellner", "Neuköllner Straße", "Neukoellner Strasse",
-     "neukollner strasse", "Neuköllner Str.", "4", "T-intersection #2"],
+    [
+        "aseag",
+        "ASEAG",
+        "neukoellner",
+        "Neuköllner Straße",
+        "Neukoellner Strasse",
+        "neukollner strasse",
+        "Neuköllner Str.",
+        "4",
+        "T-intersection #2",
+    ],
 )
 def test_neukoellner_spellings(query):
     assert get_location("ind", query).location_id == 4
@@ -27,9 +46,15 @@ def test_neukoellner_spellings(query):
 
 @pytest.mark.parametrize(
     ("dataset", "query", "loc_id"),
-    [("rounD", "neuweiler", 0), ("round", "Kackertstraße", 1), ("ROUND", "kackertstrasse", 1),
-     ("rounD", "Thiergarten", 2), ("rounD", "Roundabout #2", 2), ("inD", "Bendplatz", 1),
-     ("inD", "frankenburg", 2)],
+    [
+        ("rounD", "neuweiler", 0),
+        ("round", "Kackertstraße", 1),
+        ("ROUND", "kackertstrasse", 1),
+        ("rounD", "Thiergarten", 2),
+        ("rounD", "Roundabout #2", 2),
+        ("inD", "Bendplatz", 1),
+        ("inD", "frankenburg", 2),
+    ],
 )
 def test_other_locations(dataset, query, loc_id):
     assert get_location(dataset, query).location_id == loc_id
@@ -69,5 +94,7 @@ def test_registry_covers_reference_recordings():
     assert get_location("inD", 3).speed_limit == pytest.approx(50 / 3.6)
     assert get_location("rounD", 0).shape == "roundabout"
     assert get_location("inD", 1).shape == "4-way"
-    assert all(loc.dataset in ("uniD", "exiD") for loc in list_locations() if loc.recording_ids is None)
+    assert all(
+        loc.dataset in ("uniD", "exiD") for loc in list_locations() if loc.recording_ids is None
+    )
     assert get_location("inD", 3).background_scale == 12
