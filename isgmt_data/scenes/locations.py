@@ -73,8 +73,9 @@ def _v_desired(r_min: float, limit: float) -> float:
     return float(min(limit, math.sqrt(A_LAT_MAX * r_min)))
 
 
-def _arm_length(centre: np.ndarray, u: np.ndarray, box: tuple[float, float, float, float],
-                offset: float) -> float:
+def _arm_length(
+    centre: np.ndarray, u: np.ndarray, box: tuple[float, float, float, float], offset: float
+) -> float:
     """Longest arm along ``u`` from ``centre`` whose lanes stay ``EDGE_MARGIN`` inside ``box``."""
     xmin, xmax, ymin, ymax = box
     lim = MAX_ARM
@@ -87,8 +88,9 @@ def _arm_length(centre: np.ndarray, u: np.ndarray, box: tuple[float, float, floa
     return float(lim)
 
 
-def _fillet(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray, radius: float
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+def _fillet(
+    p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray, radius: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Arc of ``radius`` tangent to line 1 (through p1, direction d1) then line 2.
 
     Returns the two tangent points, the arc points and the signed turn angle [rad]
@@ -174,30 +176,74 @@ class _Site:
 _SITES: dict[str, _Site] = {
     s.slug: s
     for s in (
-        _Site("heckstrasse", "inD", "t-intersection", (1100, 700),
-              IntersectionSpec({"W": 180.0, "E": 0.0, "S": 270.0}, ("W", "E")),
-              "main road west-east, the stem joins from the south"),
-        _Site("neukoellner", "inD", "t-intersection", (1300, 760),
-              IntersectionSpec({"W": 185.0, "E": 5.0, "N": 100.0}, ("W", "E")),
-              "main road west-east (tilted 5 deg), the stem joins from the north"),
-        _Site("bendplatz", "inD", "4-way", (1100, 700),
-              IntersectionSpec({"E": 0.0, "N": 95.0, "W": 180.0, "S": 275.0}, ("W", "E")),
-              "main road west-east, minor road north-south crossing at 95 deg"),
-        _Site("frankenburg", "inD", "4-way", (1000, 620),
-              IntersectionSpec({"E": 10.0, "N": 90.0, "W": 190.0, "S": 270.0}, ("N", "S")),
-              "main road north-south, minor road crossing at 80 deg"),
-        _Site("neuweiler", "rounD", "roundabout", (1600, 926),
-              RoundaboutSpec({"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}),
-              "four arms at right angles"),
-        _Site("kackertstrasse", "rounD", "roundabout", (1560, 954),
-              RoundaboutSpec({"E": 10.0, "N": 100.0, "W": 190.0, "S": 280.0},
-                             r_ring=16.0, r_island=12.5, r_outer=19.5, r_entry=11.0,
-                             r_exit=13.0),
-              "a smaller ring, arms rotated by 10 deg"),
-        _Site("thiergarten", "rounD", "roundabout", (2026, 898),
-              RoundaboutSpec({"E": 15.0, "N": 100.0, "W": 195.0, "S": 285.0},
-                             r_ring=19.0, r_island=15.0, r_outer=23.0),
-              "four arms, rotated by 15 deg (the north arm by 10 deg)"),
+        _Site(
+            "heckstrasse",
+            "inD",
+            "t-intersection",
+            (1100, 700),
+            IntersectionSpec({"W": 180.0, "E": 0.0, "S": 270.0}, ("W", "E")),
+            "main road west-east, the stem joins from the south",
+        ),
+        _Site(
+            "neukoellner",
+            "inD",
+            "t-intersection",
+            (1300, 760),
+            IntersectionSpec({"W": 185.0, "E": 5.0, "N": 100.0}, ("W", "E")),
+            "main road west-east (tilted 5 deg), the stem joins from the north",
+        ),
+        _Site(
+            "bendplatz",
+            "inD",
+            "4-way",
+            (1100, 700),
+            IntersectionSpec({"E": 0.0, "N": 95.0, "W": 180.0, "S": 275.0}, ("W", "E")),
+            "main road west-east, minor road north-south crossing at 95 deg",
+        ),
+        _Site(
+            "frankenburg",
+            "inD",
+            "4-way",
+            (1000, 620),
+            IntersectionSpec({"E": 10.0, "N": 90.0, "W": 190.0, "S": 270.0}, ("N", "S")),
+            "main road north-south, minor road crossing at 80 deg",
+        ),
+        _Site(
+            "neuweiler",
+            "rounD",
+            "roundabout",
+            (1600, 926),
+            RoundaboutSpec({"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}),
+            "four arms at right angles",
+        ),
+        _Site(
+            "kackertstrasse",
+            "rounD",
+            "roundabout",
+            (1560, 954),
+            RoundaboutSpec(
+                {"E": 10.0, "N": 100.0, "W": 190.0, "S": 280.0},
+                r_ring=16.0,
+                r_island=12.5,
+                r_outer=19.5,
+                r_entry=11.0,
+                r_exit=13.0,
+            ),
+            "a smaller ring, arms rotated by 10 deg",
+        ),
+        _Site(
+            "thiergarten",
+            "rounD",
+            "roundabout",
+            (2026, 898),
+            RoundaboutSpec(
+                {"E": 15.0, "N": 100.0, "W": 195.0, "S": 285.0},
+                r_ring=19.0,
+                r_island=15.0,
+                r_outer=23.0,
+            ),
+            "four arms, rotated by 15 deg (the north arm by 10 deg)",
+        ),
     )
 }
 
@@ -206,8 +252,9 @@ _SITES: dict[str, _Site] = {
 # builders
 
 
-def _intersection_routes(spec: IntersectionSpec, centre: np.ndarray, box, w: float,
-                         limit: float) -> dict[str, Route]:
+def _intersection_routes(
+    spec: IntersectionSpec, centre: np.ndarray, box, w: float, limit: float
+) -> dict[str, Route]:
     h = w / 2
     u = {a: _unit(d) for a, d in spec.arms.items()}
     length = {a: _arm_length(centre, u[a], box, h) for a in spec.arms}
@@ -238,8 +285,9 @@ def _intersection_routes(spec: IntersectionSpec, centre: np.ndarray, box, w: flo
     return routes
 
 
-def _roundabout_routes(spec: RoundaboutSpec, centre: np.ndarray, box, w: float,
-                       limit: float) -> tuple[dict[str, Route], dict[str, float]]:
+def _roundabout_routes(
+    spec: RoundaboutSpec, centre: np.ndarray, box, w: float, limit: float
+) -> tuple[dict[str, Route], dict[str, float]]:
     """Routes from every arm to every other arm, counter-clockwise round the ring.
 
     Returns the routes and, per route, the arc length where it joins the ring (the
@@ -306,8 +354,9 @@ def _roundabout_yielder(ring_in: Mapping[str, float]) -> Callable[..., str | Non
     return yielder
 
 
-def _lat_lon(utm: tuple[float, float] | None, centre: Sequence[float]
-             ) -> tuple[float, float] | None:
+def _lat_lon(
+    utm: tuple[float, float] | None, centre: Sequence[float]
+) -> tuple[float, float] | None:
     """Latitude, longitude [deg] of the scene centre from UTM zone 32N (WGS84)."""
     if utm is None:
         return None
@@ -318,20 +367,27 @@ def _lat_lon(utm: tuple[float, float] | None, centre: Sequence[float]
     m = n / k0
     mu = m / (a * (1 - e2 / 4 - 3 * e2**2 / 64 - 5 * e2**3 / 256))
     e1 = (1 - math.sqrt(1 - e2)) / (1 + math.sqrt(1 - e2))
-    phi1 = (mu + (3 * e1 / 2 - 27 * e1**3 / 32) * math.sin(2 * mu)
-            + (21 * e1**2 / 16 - 55 * e1**4 / 32) * math.sin(4 * mu)
-            + (151 * e1**3 / 96) * math.sin(6 * mu))
+    phi1 = (
+        mu
+        + (3 * e1 / 2 - 27 * e1**3 / 32) * math.sin(2 * mu)
+        + (21 * e1**2 / 16 - 55 * e1**4 / 32) * math.sin(4 * mu)
+        + (151 * e1**3 / 96) * math.sin(6 * mu)
+    )
     c1 = ep2 * math.cos(phi1) ** 2
     t1 = math.tan(phi1) ** 2
     n1 = a / math.sqrt(1 - e2 * math.sin(phi1) ** 2)
     r1 = a * (1 - e2) / (1 - e2 * math.sin(phi1) ** 2) ** 1.5
     d = e / (n1 * k0)
     lat = phi1 - (n1 * math.tan(phi1) / r1) * (
-        d**2 / 2 - (5 + 3 * t1 + 10 * c1 - 4 * c1**2 - 9 * ep2) * d**4 / 24
-        + (61 + 90 * t1 + 298 * c1 + 45 * t1**2 - 252 * ep2 - 3 * c1**2) * d**6 / 720)
-    lon = (d - (1 + 2 * t1 + c1) * d**3 / 6
-           + (5 - 2 * c1 + 28 * t1 - 3 * c1**2 + 8 * ep2 + 24 * t1**2) * d**5 / 120
-           ) / math.cos(phi1)
+        d**2 / 2
+        - (5 + 3 * t1 + 10 * c1 - 4 * c1**2 - 9 * ep2) * d**4 / 24
+        + (61 + 90 * t1 + 298 * c1 + 45 * t1**2 - 252 * ep2 - 3 * c1**2) * d**6 / 720
+    )
+    lon = (
+        d
+        - (1 + 2 * t1 + c1) * d**3 / 6
+        + (5 - 2 * c1 + 28 * t1 - 3 * c1**2 + 8 * ep2 + 24 * t1**2) * d**5 / 120
+    ) / math.cos(phi1)
     return (round(math.degrees(lat), 6), round(9.0 + math.degrees(lon), 6))
 
 
@@ -359,8 +415,10 @@ def _build(site: _Site) -> Scene:
     if ring is not None:
         pts = np.vstack([pts, centre - ring[2], centre + ring[2]])
     extent = (
-        max(box[0], float(pts[:, 0].min()) - pad), min(box[1], float(pts[:, 0].max()) + pad),
-        max(box[2], float(pts[:, 1].min()) - pad), min(box[3], float(pts[:, 1].max()) + pad),
+        max(box[0], float(pts[:, 0].min()) - pad),
+        min(box[1], float(pts[:, 0].max()) + pad),
+        max(box[2], float(pts[:, 1].min()) - pad),
+        min(box[3], float(pts[:, 1].max()) + pad),
     )
     desc = (
         f"{loc.name} ({site.dataset} location {loc.location_id}), {site.kind}: {site.note}. "
@@ -368,12 +426,24 @@ def _build(site: _Site) -> Scene:
         "only the metadata (ids, orthoPxToMeter, UTM origin, centre) is the real site's."
     )
     return Scene(
-        name=site.slug, dataset=site.dataset, location_id=loc.location_id, kind=site.kind,
-        lane_width=w, speed_limit=float(limit), centre=(float(centre[0]), float(centre[1])),
-        extent=extent, routes=dict(sorted(routes.items())), conflicts=conflicts,
-        image_size=(W, H), ortho_px_to_meter=loc.ortho_px_to_meter, scale_down=scale,
-        utm_origin=loc.utm_origin, lat_lon=_lat_lon(loc.utm_origin, centre),
-        v_ref=max(r.v_desired for r in routes.values()), ring=ring, description=desc,
+        name=site.slug,
+        dataset=site.dataset,
+        location_id=loc.location_id,
+        kind=site.kind,
+        lane_width=w,
+        speed_limit=float(limit),
+        centre=(float(centre[0]), float(centre[1])),
+        extent=extent,
+        routes=dict(sorted(routes.items())),
+        conflicts=conflicts,
+        image_size=(W, H),
+        ortho_px_to_meter=loc.ortho_px_to_meter,
+        scale_down=scale,
+        utm_origin=loc.utm_origin,
+        lat_lon=_lat_lon(loc.utm_origin, centre),
+        v_ref=max(r.v_desired for r in routes.values()),
+        ring=ring,
+        description=desc,
     )
 
 
@@ -386,8 +456,10 @@ def list_scenes() -> list[str]:
     """Slugs of every scene, inD first then rounD, by locationId."""
     from isgmt_data.ingest.locations import get_location
 
-    return sorted(_SITES, key=lambda s: (_SITES[s].dataset != "inD",
-                                         get_location(_SITES[s].dataset, s).location_id))
+    return sorted(
+        _SITES,
+        key=lambda s: (_SITES[s].dataset != "inD", get_location(_SITES[s].dataset, s).location_id),
+    )
 
 
 def get_scene(name: str | int, dataset: str | None = None) -> Scene:
@@ -440,5 +512,13 @@ def get_scene(name: str | int, dataset: str | None = None) -> Scene:
     raise InputError(f"unknown scene {name!r}; known scenes: {known}")
 
 
-__all__ = ["Conflict", "Route", "Scene", "get_scene", "list_scenes", "IntersectionSpec",
-           "RoundaboutSpec", "LANE_WIDTH"]
+__all__ = [
+    "Conflict",
+    "Route",
+    "Scene",
+    "get_scene",
+    "list_scenes",
+    "IntersectionSpec",
+    "RoundaboutSpec",
+    "LANE_WIDTH",
+]

@@ -34,13 +34,13 @@ def _centre_line_mask(scene: Scene, shape: tuple[int, int]) -> np.ndarray:
         # extend the first and last segment so the arms reach the image border
         d0 = p[0] - p[1]
         d1 = p[-1] - p[-2]
-        head = p[0] + np.outer(np.linspace(_RUN_OFF, 0, 64), d0 / np.linalg.norm(d0))
-        tail = p[-1] + np.outer(np.linspace(0, _RUN_OFF, 64), d1 / np.linalg.norm(d1))
+        n_off = int(_RUN_OFF / (0.25 * m_px)) + 1
+        head = p[0] + np.outer(np.linspace(_RUN_OFF, 0, n_off), d0 / np.linalg.norm(d0))
+        tail = p[-1] + np.outer(np.linspace(0, _RUN_OFF, n_off), d1 / np.linalg.norm(d1))
         pts.append(head)
         pts.append(r.path.resample(0.25 * m_px))
         pts.append(tail)
     xy = np.vstack(pts)
-    # densify the run-off parts too
     px = scene.to_pixels(xy)
     col = np.floor(px[:, 0]).astype(np.int64)
     row = np.floor(px[:, 1]).astype(np.int64)
@@ -67,7 +67,9 @@ def road_distance(scene: Scene) -> np.ndarray:
 def road_mask(scene: Scene) -> np.ndarray:
     """Boolean (H, W) mask of the asphalt pixels: lanes and, at roundabouts, the ring road."""
     w_px, h_px = scene.image_size
-    road = road_distance(scene) <= scene.lane_width / 2
+    # half a pixel of slack: two opposite lanes exactly one lane width apart must leave
+    # no unpainted seam between them
+    road = road_distance(scene) <= scene.lane_width / 2 + 0.5 * scene.m_per_px
     if scene.ring is not None:
         rc = _ring_radius_grid(scene, (h_px, w_px))
         road |= (rc >= scene.ring[0]) & (rc <= scene.ring[2])
@@ -116,8 +118,15 @@ def render_background(scene: Scene, seed: int = 0) -> np.ndarray:
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
-def draw_scene(ax, scene: Scene, *, background: bool = True, routes=None, conflicts: bool = True,
-               labels: bool = True) -> None:
+def draw_scene(
+    ax,
+    scene: Scene,
+    *,
+    background: bool = True,
+    routes=None,
+    conflicts: bool = True,
+    labels: bool = True,
+) -> None:
     """Draw a scene on a matplotlib axis in local metres.
 
     Parameters
@@ -139,15 +148,23 @@ def draw_scene(ax, scene: Scene, *, background: bool = True, routes=None, confli
     if background:
         w_px, h_px = scene.image_size
         m = scene.m_per_px
-        ax.imshow(render_background(scene), extent=(0, w_px * m, -h_px * m, 0),
-                  origin="upper", interpolation="nearest")
+        ax.imshow(
+            render_background(scene),
+            extent=(0, w_px * m, -h_px * m, 0),
+            origin="upper",
+            interpolation="nearest",
+        )
     cmap = plt.get_cmap("tab20" if len(names) > 10 else "tab10")
     for i, n in enumerate(names):
         p = scene.routes[n].path.points
         c = cmap(i % cmap.N)
         ax.plot(p[:, 0], p[:, 1], color=c, lw=1.4, label=n)
-        ax.annotate("", xy=p[-1], xytext=p[-1] - 4 * (p[-1] - p[-2]) / np.linalg.norm(p[-1] - p[-2]),
-                    arrowprops=dict(arrowstyle="-|>", color=c, lw=1.4))
+        ax.annotate(
+            "",
+            xy=p[-1],
+            xytext=p[-1] - 4 * (p[-1] - p[-2]) / np.linalg.norm(p[-1] - p[-2]),
+            arrowprops=dict(arrowstyle="-|>", color=c, lw=1.4),
+        )
     if conflicts:
         marker = {"cross": "x", "merge": "o", "diverge": "^"}
         shown = set()
@@ -157,8 +174,15 @@ def draw_scene(ax, scene: Scene, *, background: bool = True, routes=None, confli
             xy = scene.routes[cf.route_a].path.position(cf.point_a)
             lab = cf.kind if cf.kind not in shown else None
             shown.add(cf.kind)
-            ax.plot(xy[0], xy[1], marker[cf.kind], color="red" if cf.kind == "cross" else "k",
-                    ms=6, mfc="none", label=lab)
+            ax.plot(
+                xy[0],
+                xy[1],
+                marker[cf.kind],
+                color="red" if cf.kind == "cross" else "k",
+                ms=6,
+                mfc="none",
+                label=lab,
+            )
     ex = scene.extent
     ax.set_xlim(ex[0], ex[1])
     ax.set_ylim(ex[2], ex[3])

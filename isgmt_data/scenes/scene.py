@@ -109,8 +109,14 @@ class Conflict:
     def swapped(self) -> Conflict:
         """The same conflict seen from ``route_b`` (a and b exchanged)."""
         return Conflict(
-            self.route_b, self.route_a, self.kind, self.s_b, self.s_a,
-            self.point_b, self.point_a, self.yielder,
+            self.route_b,
+            self.route_a,
+            self.kind,
+            self.s_b,
+            self.s_a,
+            self.point_b,
+            self.point_a,
+            self.yielder,
         )
 
     def involves(self, route: str) -> bool:
@@ -211,7 +217,9 @@ class Scene:
             raise InputError(
                 f"scene {self.name!r} has no route {route!r}; routes: {', '.join(self.route_names())}"
             )
-        out = [c if c.route_a == route else c.swapped() for c in self.conflicts if c.involves(route)]
+        out = [
+            c if c.route_a == route else c.swapped() for c in self.conflicts if c.involves(route)
+        ]
         return sorted(out, key=lambda c: c.point_a)
 
     def to_pixels(self, xy: np.ndarray) -> np.ndarray:
@@ -260,9 +268,33 @@ class _Side:
 
 
 def _side(p: Polyline, q: Polyline, ds: float) -> _Side:
+    """Distance from samples of ``p`` to ``q`` and the arc length of their feet on ``q``.
+
+    ``q`` is resampled every ``ds / 2`` metres (chord error < 1 mm at the radii used);
+    a k-d tree finds each sample's nearest resampled vertex and the exact foot is then
+    taken on the two segments beside it, so the cost is O(n log n), not O(n · m).
+    """
+    from scipy.spatial import cKDTree
+
     s = np.linspace(0.0, p.length, max(int(np.ceil(p.length / ds)), 1) + 1)
-    foot, off = q.project(p.position(s))
-    return _Side(s, np.abs(off), foot)
+    xy = p.position(s)
+    nq = max(int(np.ceil(q.length / (ds / 2))), 1) + 1
+    sq = np.linspace(0.0, q.length, nq)
+    vq = q.position(sq)
+    _, k = cKDTree(vq).query(xy)
+    best_d = np.full(len(s), np.inf)
+    best_f = np.zeros(len(s))
+    for lo in (k - 1, k):  # the segments [k-1, k] and [k, k+1]
+        i = np.clip(lo, 0, nq - 2)
+        a, b = vq[i], vq[i + 1]
+        d = b - a
+        len2 = np.einsum("ij,ij->i", d, d)
+        t = np.clip(np.einsum("ij,ij->i", xy - a, d) / len2, 0.0, 1.0)
+        dist = np.linalg.norm(a + t[:, None] * d - xy, axis=1)
+        better = dist < best_d
+        best_d = np.where(better, dist, best_d)
+        best_f = np.where(better, sq[i] + t * (sq[i + 1] - sq[i]), best_f)
+    return _Side(s, best_d, best_f)
 
 
 def _pair_conflicts(
