@@ -12,6 +12,7 @@ Public API:
 - :class:`RecordingFormatError` and its subclasses — validation failures.
 """
 
+from isgmt_data.ingest.discover import DatasetInfo, discover_dataset
 from isgmt_data.ingest.errors import (
     EmptyFileError,
     MalformedRowError,
@@ -53,6 +54,7 @@ __all__ = [
     "TRACKS_META_COLUMNS",
     "VEHICLE_CLASSES",
     "VRU_CLASSES",
+    "DatasetInfo",
     "EmptyFileError",
     "Location",
     "MalformedRowError",
@@ -66,6 +68,7 @@ __all__ = [
     "TrackMetaInconsistentError",
     "TrackMismatchError",
     "TruncatedFileError",
+    "discover_dataset",
     "get_location",
     "list_locations",
     "location_for_recording",
