@@ -40,33 +40,54 @@ __all__ = ["MaxEntBetaEstimator", "sample_decision_features", "BetaSolution", "s
 R2_SPREAD_TOL = 1e-9
 
 
+def _transpose(x: np.ndarray, block: int = 4096) -> np.ndarray:
+    """C-contiguous transpose of a tall ``(n, k)`` array, copied in cache-sized blocks
+    (≈ 3× faster than one strided copy of the whole array)."""
+    out = np.empty(x.shape[::-1], dtype=x.dtype)
+    for a in range(0, x.shape[0], block):
+        out[:, a : a + block] = x[a : a + block].T
+    return out
+
+
 class _Decisions:
     """Flat decision arrays prepared once for repeated likelihood evaluations.
 
-    Invalid candidates get ``R1 = -inf`` (zero probability) and ``R2 = 0`` (so that
-    products with zero probabilities stay finite).
+    R2 is stored relative to the observed candidate, ``c_dk = R2_dk − R2_d0``: a
+    per-decision constant does not change the softmax, and then the observed term of
+    the gradient vanishes (``c_d0 = 0``) and ``Var_p[R2] = E_p[c²] − E_p[c]²`` is computed
+    from small, already-centred numbers. Invalid candidates get ``R1 = -inf`` (zero
+    probability) and ``c = 0`` (so that products with zero probabilities stay finite).
     """
 
-    __slots__ = ("r1", "r2", "vehicle", "n_vehicles", "r2_obs")
+    __slots__ = ("r1", "c", "c2", "vehicle", "n_vehicles")
 
     def __init__(self, r1: np.ndarray, r2: np.ndarray, valid: np.ndarray, vehicle: np.ndarray, n_vehicles: int):
-        self.r1 = np.where(valid, r1, -np.inf)
-        self.r2 = np.where(valid, r2, 0.0)
+        # Stored candidate-major, shape (n_candidates, n_decisions): reductions over the
+        # few candidates become elementwise operations on long contiguous rows, which is
+        # several times faster than numpy's reduce along a short last axis.
+        self.r1 = _transpose(np.where(valid, r1, -np.inf))
+        self.c = _transpose(np.where(valid, r2 - r2[:, :1], 0.0))
+        self.c2 = self.c * self.c
         self.vehicle = vehicle
         self.n_vehicles = n_vehicles
-        self.r2_obs = self.r2[:, 0].copy()
 
     def subset(self, rows: np.ndarray) -> _Decisions:
         out = object.__new__(_Decisions)
-        out.r1 = self.r1[rows]
-        out.r2 = self.r2[rows]
+        out.r1, out.c, out.c2 = self.r1[:, rows], self.c[:, rows], self.c2[:, rows]
         out.vehicle = self.vehicle[rows]
         out.n_vehicles = self.n_vehicles
-        out.r2_obs = self.r2_obs[rows]
         return out
 
 
-def _evaluate(dec: _Decisions, beta: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+#: Decisions per block in :func:`_evaluate`: a block's arrays (≈ 9 × 8192 × 8 B each)
+#: stay in the CPU cache across the softmax's passes, which is ≈ 2× faster than passes
+#: over the whole flat array.
+_BLOCK = 8192
+
+
+def _evaluate(
+    dec: _Decisions, beta: np.ndarray, lam: float, lam_r1: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Data log-likelihood, gradient and Fisher information of every vehicle at ``beta``.
 
     Parameters
@@ -75,30 +96,40 @@ def _evaluate(dec: _Decisions, beta: np.ndarray, lam: float) -> tuple[np.ndarray
     beta : ndarray of shape (n_vehicles,)
     lam : float
         Rationality scale λ > 0.
+    lam_r1 : ndarray of shape (n_candidates, n_decisions), optional
+        ``λ · dec.r1`` when the caller has it (saves one pass per Newton iteration).
 
     Returns
     -------
     loglik, grad, info : ndarray of shape (n_vehicles,)
         ``Σ_d log p(0 | d)``, its derivative in β and ``λ² Σ_d Var_p[R2_d]`` (no prior).
     """
-    z = dec.r1 + beta[dec.vehicle][:, None] * dec.r2
-    z *= lam
-    zmax = z.max(axis=1)
-    z -= zmax[:, None]
-    zobs = z[:, 0].copy()
-    np.exp(z, out=z)  # z now holds the unnormalised probabilities
-    norm = z.sum(axis=1)
-    z /= norm[:, None]
-    mean_r2 = np.einsum("dk,dk->d", z, dec.r2)
-    dev = dec.r2 - mean_r2[:, None]
-    dev *= dev
-    var_r2 = np.einsum("dk,dk->d", z, dev)
-    ll_d = zobs - np.log(norm)
+    if lam_r1 is None:
+        lam_r1 = lam * dec.r1
+    n_dec = dec.c.shape[1]
+    coef = (lam * beta)[dec.vehicle]
+    ll_d = np.empty(n_dec)
+    mean_c = np.empty(n_dec)
+    var_c = np.empty(n_dec)
+    for a in range(0, n_dec, _BLOCK):  # blocks of decisions, not vehicles
+        s = slice(a, a + _BLOCK)
+        c = dec.c[:, s]
+        z = c * coef[s]
+        z += lam_r1[:, s]
+        zmax = z.max(axis=0)
+        z -= zmax
+        zobs = z[0].copy()
+        np.exp(z, out=z)  # z now holds the unnormalised probabilities
+        norm = z.sum(axis=0)
+        m1 = np.einsum("kd,kd->d", z, c) / norm
+        mean_c[s] = m1
+        var_c[s] = np.einsum("kd,kd->d", z, dec.c2[:, s]) / norm - m1 * m1
+        ll_d[s] = zobs - np.log(norm)
     n = dec.n_vehicles
-    loglik = np.bincount(dec.vehicle, weights=ll_d, minlength=n)
-    grad = lam * np.bincount(dec.vehicle, weights=dec.r2_obs - mean_r2, minlength=n)
-    info = lam * lam * np.bincount(dec.vehicle, weights=var_r2, minlength=n)
-    return loglik, grad, info
+    ll = np.bincount(dec.vehicle, weights=ll_d, minlength=n)
+    grad = -lam * np.bincount(dec.vehicle, weights=mean_c, minlength=n)
+    info = lam * lam * np.bincount(dec.vehicle, weights=np.maximum(var_c, 0.0), minlength=n)
+    return ll, grad, info
 
 
 class BetaSolution:
@@ -180,9 +211,19 @@ def solve_betas(
     active = np.ones(n, bool)
     converged = np.zeros(n, bool)
     n_iter = 0
-    sub = dec
+    sub, n_in_sub = dec, n
+    lam_r1 = lam * dec.r1
+    # Statistics of each vehicle's last evaluation. A converged vehicle's final Newton
+    # step is < tol, so they hold at β̂ to that accuracy (objective to O(tol²)), which
+    # spares a last pass over all decisions.
+    ll_at = np.zeros(n)
+    g_at = np.zeros(n)
+    h_at = np.zeros(n)
     for n_iter in range(1, max_iter + 1):  # noqa: B007 (n_iter is reported)
-        _, g_data, h_data = _evaluate(sub, beta, lam)
+        ll_data, g_data, h_data = _evaluate(sub, beta, lam, lam_r1)
+        ll_at = np.where(active, ll_data, ll_at)
+        g_at = np.where(active, g_data, g_at)
+        h_at = np.where(active, h_data, h_at)
         g = g_data - prec0 * (beta - mu0)
         h = h_data + prec0
         # Bracket update (only for active vehicles; converged ones are frozen).
@@ -211,17 +252,21 @@ def solve_betas(
         active &= ~newly
         if not active.any():
             break
-        # Only decisions of still-active vehicles are evaluated next time.
-        if active.mean() < 0.75:
-            sub = dec.subset(np.flatnonzero(active[dec.vehicle]))
-    loglik, g_data, h_data = _evaluate(dec, beta, lam)
+        # Only decisions of still-active vehicles are evaluated next time; re-cut the
+        # subset when it has shrunk enough to pay for the copy.
+        n_active = int(active.sum())
+        if n_active < 0.6 * n_in_sub:
+            rows = np.flatnonzero(active[sub.vehicle])
+            sub, lam_r1, n_in_sub = sub.subset(rows), lam_r1[:, rows], n_active
+    if active.any():  # not converged within max_iter: report the statistics at β
+        ll_at, g_at, h_at = _evaluate(dec, beta, lam, lam_r1 if sub is dec else None)
     prior_term = -0.5 * prec0 * (beta - mu0) ** 2
     return BetaSolution(
         beta=beta,
-        loglik=loglik,
-        objective=loglik + prior_term,
-        info=h_data + prec0,
-        grad=g_data - prec0 * (beta - mu0),
+        loglik=ll_at,
+        objective=ll_at + prior_term,
+        info=h_at + prec0,
+        grad=g_at - prec0 * (beta - mu0),
         converged=converged,
         at_bound=(beta <= lo_b) | (beta >= hi_b),
         n_iter=n_iter,
@@ -369,15 +414,13 @@ class MaxEntBetaEstimator:
             lam, lam_se, n_evals, beta0 = float(self.lam), math.nan, 0, None
         sol = solve_betas(dec, lam, beta0=beta0, **kw)
 
-        valid = features.valid
-        r2 = np.where(valid, features.r2, np.nan)
-        spread = np.nanmax(r2, axis=1) - np.nanmin(r2, axis=1) if len(r2) else np.zeros(0)
-        identifiable = np.bincount(features.vehicle, weights=spread > R2_SPREAD_TOL, minlength=features.n_vehicles) > 0
-        r2_obs = features.r2[:, 0]
-        obs_is_max = r2_obs >= np.nanmax(r2, axis=1) - R2_SPREAD_TOL
-        obs_is_min = r2_obs <= np.nanmin(r2, axis=1) + R2_SPREAD_TOL
-        n_not_max = np.bincount(features.vehicle, weights=~obs_is_max, minlength=features.n_vehicles)
-        n_not_min = np.bincount(features.vehicle, weights=~obs_is_min, minlength=features.n_vehicles)
+        # c = R2 − R2_obs with 0 at invalid candidates, so its max/min over all
+        # candidates are those over the valid ones (c_0 = 0 is always valid).
+        cmax, cmin = dec.c.max(axis=0), dec.c.min(axis=0)
+        nv = features.n_vehicles
+        identifiable = np.bincount(dec.vehicle, weights=cmax - cmin > R2_SPREAD_TOL, minlength=nv) > 0
+        n_not_max = np.bincount(dec.vehicle, weights=cmax > R2_SPREAD_TOL, minlength=nv)
+        n_not_min = np.bincount(dec.vehicle, weights=cmin < -R2_SPREAD_TOL, minlength=nv)
         finite_root = (n_not_max > 0) & (n_not_min > 0)
 
         beta = sol.beta.copy()

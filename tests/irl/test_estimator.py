@@ -44,7 +44,9 @@ def test_two_candidate_optimum_is_analytic(n_a, n_b, lam):
     # ℓ = n_a log σ(x) + n_b log σ(−x), x = λ(β − 1): maximum at σ(x) = n_a / (n_a + n_b).
     q = n_a / (n_a + n_b)
     expected = 1.0 + logit(q) / lam
-    est = MaxEntBetaEstimator(lam=lam, prior=None, beta_bounds=(-50.0, 50.0)).fit(_two_choice(n_a, n_b))
+    # SE and log-likelihood come from the last Newton evaluation, within tol of β̂.
+    est = MaxEntBetaEstimator(lam=lam, prior=None, beta_bounds=(-50.0, 50.0), tol=1e-12)
+    est.fit(_two_choice(n_a, n_b))
     assert est.beta_[0] == pytest.approx(expected, abs=1e-9)
     info = lam**2 * (n_a + n_b) * q * (1 - q)
     assert est.beta_se_[0] == pytest.approx(1 / math.sqrt(info), rel=1e-9)
