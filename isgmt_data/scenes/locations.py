@@ -280,7 +280,15 @@ def _intersection_routes(
                 pts, r_min = np.vstack([p1, arc_pts, p2]), r
             priority = a in spec.main
             routes[f"{a}-{b}"] = Route(
-                f"{a}-{b}", Polyline(pts), a, b, turn, priority, _v_desired(r_min, limit), r_min
+                f"{a}-{b}",
+                Polyline(pts),
+                a,
+                b,
+                turn,
+                priority,
+                _v_desired(r_min, limit),
+                r_min,
+                limit,
             )
     return routes
 
@@ -336,7 +344,9 @@ def _roundabout_routes(
             r_min = min(spec.r_entry, spec.r_exit, rr)
             name = f"{a}-{b}"
             path = Polyline(pts)
-            routes[name] = Route(name, path, a, b, turn, False, _v_desired(r_min, limit), r_min)
+            routes[name] = Route(
+                name, path, a, b, turn, False, _v_desired(r_min, limit), r_min, limit
+            )
             ring_in[name] = float(path.project(entry_arc[-1])[0])
     return routes, ring_in
 

@@ -118,6 +118,16 @@ def render_background(scene: Scene, seed: int = 0) -> np.ndarray:
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
+def save_background(scene: Scene, path, seed: int = 0) -> None:
+    """Write :func:`render_background` as a PNG (atomically), like a dataset's ``XX_background.png``."""
+    from PIL import Image
+
+    from isgmt_data._atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        Image.fromarray(render_background(scene, seed=seed)).save(tmp, format="PNG")
+
+
 def draw_scene(
     ax,
     scene: Scene,
@@ -126,6 +136,7 @@ def draw_scene(
     routes=None,
     conflicts: bool = True,
     labels: bool = True,
+    highlight: str | None = None,
 ) -> None:
     """Draw a scene on a matplotlib axis in local metres.
 
@@ -138,9 +149,11 @@ def draw_scene(
     routes : sequence of str, optional
         Routes to draw (default all), each in its own colour with an arrow at its end.
     conflicts : bool
-        Mark conflict points: x = cross, o = merge, triangle = diverge.
+        Mark the conflict points: red x = cross, black o = merge, black triangle = diverge.
     labels : bool
-        Write route names near their ends and a legend.
+        Arm names at the arms' ends and a legend of the routes.
+    highlight : str, optional
+        A route drawn thicker (e.g. the simulator's ego route).
     """
     import matplotlib.pyplot as plt
 
@@ -158,36 +171,97 @@ def draw_scene(
     for i, n in enumerate(names):
         p = scene.routes[n].path.points
         c = cmap(i % cmap.N)
-        ax.plot(p[:, 0], p[:, 1], color=c, lw=1.4, label=n)
-        ax.annotate(
-            "",
-            xy=p[-1],
-            xytext=p[-1] - 4 * (p[-1] - p[-2]) / np.linalg.norm(p[-1] - p[-2]),
-            arrowprops=dict(arrowstyle="-|>", color=c, lw=1.4),
-        )
+        lw = 3.0 if n == highlight else 1.3
+        ax.plot(p[:, 0], p[:, 1], color=c, lw=lw, label=n + (" (ego)" if n == highlight else ""))
+        tip = p[-1] - 4 * (p[-1] - p[-2]) / np.linalg.norm(p[-1] - p[-2])
+        ax.annotate("", xy=p[-1], xytext=tip, arrowprops=dict(arrowstyle="-|>", color=c, lw=lw))
     if conflicts:
-        marker = {"cross": "x", "merge": "o", "diverge": "^"}
+        style = {"cross": ("x", "red"), "merge": ("o", "black"), "diverge": ("^", "black")}
         shown = set()
         for cf in scene.conflicts:
             if cf.route_a not in names or cf.route_b not in names:
                 continue
             xy = scene.routes[cf.route_a].path.position(cf.point_a)
-            lab = cf.kind if cf.kind not in shown else None
-            shown.add(cf.kind)
+            mk, col = style[cf.kind]
             ax.plot(
                 xy[0],
                 xy[1],
-                marker[cf.kind],
-                color="red" if cf.kind == "cross" else "k",
+                mk,
+                color=col,
                 ms=6,
                 mfc="none",
-                label=lab,
+                mew=1.2,
+                label=cf.kind if cf.kind not in shown else None,
             )
+            shown.add(cf.kind)
+    if labels:
+        c0 = np.asarray(scene.centre)
+        for arm in sorted({r.entry for r in scene.routes.values()}):
+            start = next(r for r in scene.routes.values() if r.entry == arm).path.points[0]
+            d = start - c0
+            pos = c0 + d * (1 - 6.0 / np.linalg.norm(d))
+            ax.text(
+                pos[0],
+                pos[1],
+                arm,
+                fontsize=11,
+                weight="bold",
+                ha="center",
+                va="center",
+                color="white",
+                bbox=dict(boxstyle="round", fc="black", alpha=0.6),
+            )
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), framealpha=0.9)
     ex = scene.extent
     ax.set_xlim(ex[0], ex[1])
     ax.set_ylim(ex[2], ex[3])
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    if labels:
-        ax.legend(fontsize=6, ncol=2, loc="upper right", framealpha=0.8)
+
+
+def save_scene_figure(scene: Scene, path, highlight: str | None = None, dpi: int = 110) -> None:
+    """Write a PNG picture of ``scene`` (background, routes, conflict points), atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from isgmt_data._atomic import atomic_path
+
+    ex = scene.extent
+    aspect = (ex[3] - ex[2]) / (ex[1] - ex[0])
+    fig, ax = plt.subplots(figsize=(9.2, max(3.5, 8.0 * aspect) + 0.6))
+    try:
+        draw_scene(ax, scene, highlight=highlight)
+        ax.set_title(
+            f"{scene.name} ({scene.dataset} location {scene.location_id}, {scene.kind})",
+            fontsize=10,
+        )
+        fig.tight_layout()
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=dpi)
+    finally:
+        plt.close(fig)
+
+
+def write_scene_figures(out_dir, names=None) -> list:
+    """Write ``<out_dir>/<scene>.png`` for every scene (the pictures of ``docs/scenes.md``).
+
+    The T-intersections highlight the simulator's ego route (left turn out of the stem).
+    Returns the written paths.
+    """
+    from pathlib import Path
+
+    from isgmt_data.scenes.locations import get_scene, list_scenes
+
+    out = []
+    for n in names or list_scenes():
+        sc = get_scene(n)
+        ego = None
+        if sc.kind == "t-intersection":
+            ego = next(r.name for r in sc.routes.values() if not r.priority and r.turn == "left")
+        path = Path(out_dir) / f"{sc.name}.png"
+        save_scene_figure(sc, path, highlight=ego)
+        out.append(path)
+    return out

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -57,6 +58,8 @@ class Route:
         with ``R_min`` the tightest turn radius on the route.
     r_min : float
         Tightest turn radius on the route [m] (``inf`` for a straight route).
+    v_free : float
+        Free speed on the straight parts [m/s] (the speed limit; ``inf`` if unknown).
     """
 
     name: str
@@ -67,11 +70,40 @@ class Route:
     priority: bool
     v_desired: float
     r_min: float = float("inf")
+    v_free: float = float("inf")
 
     @property
     def length(self) -> float:
         """Arc length of the route [m]."""
         return self.path.length
+
+    @cached_property
+    def _kappa_grid(self) -> tuple[np.ndarray, np.ndarray]:
+        # curvature from chord headings 0.5 m apart: smooth enough for polyline arcs
+        ds = 0.5
+        s = np.arange(0.0, self.length + ds, ds)
+        xy = self.path.position(s)
+        d = np.diff(xy, axis=0)
+        yaw = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+        kappa = np.zeros_like(s)
+        kappa[1:-1] = np.diff(yaw) / np.maximum(np.hypot(*d[1:].T), 1e-9)
+        return s, kappa
+
+    def curvature(self, s: np.ndarray | float) -> np.ndarray:
+        """Signed curvature [1/m] at arc lengths ``s`` [m] (positive = turning left)."""
+        grid, kappa = self._kappa_grid
+        return np.interp(np.asarray(s, dtype=np.float64), grid, kappa)
+
+    def max_speed(self, s: np.ndarray | float, a_lat: float = A_LAT_MAX) -> np.ndarray:
+        """Curvature speed cap ``min(v_free, sqrt(a_lat / |κ(s)|))`` [m/s] at arc lengths ``s``.
+
+        Lets a driver model run at the free speed on the arms and slow down only in the
+        turn; its minimum over the route is :attr:`v_desired`.
+        """
+        k = np.abs(self.curvature(s))
+        with np.errstate(divide="ignore"):
+            v = np.sqrt(a_lat / k)
+        return np.minimum(v, self.v_free)
 
 
 @dataclass(frozen=True)

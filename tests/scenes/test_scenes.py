@@ -347,3 +347,49 @@ def test_background_is_deterministic_per_seed():
         render_background(sc, seed=2),
     )
     assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+def test_max_speed_is_free_on_the_arms_and_capped_in_the_turn():
+    sc = get_scene("heckstrasse")
+    r = sc.routes["S-W"]
+    s = np.linspace(0.0, r.length, 600)
+    v = r.max_speed(s)
+    assert v[0] == pytest.approx(sc.speed_limit) and v[-1] == pytest.approx(sc.speed_limit)
+    assert v.min() == pytest.approx(r.v_desired, rel=0.05)
+    # the slow part is the 9 m arc: a left turn of a quarter circle, 14.1 m long
+    slow = s[v < 0.9 * sc.speed_limit]
+    assert slow.max() - slow.min() == pytest.approx(9.0 * np.pi / 2, abs=1.5)
+    assert np.all(r.curvature(slow) > 0)  # left turn: positive curvature
+    assert np.all(sc.routes["S-E"].curvature(r.length / 2) <= 0)
+    ring = get_scene("neuweiler")
+    rr = ring.routes["E-W"]
+    on_ring = rr.max_speed(rr.length / 2)  # half-way round: on the ring
+    assert on_ring == pytest.approx(math.sqrt(A_LAT_MAX * ring.ring[1]), rel=0.05)
+
+
+def test_scene_is_immutable_and_path_table_follows_route_names():
+    sc = get_scene("neuweiler")
+    with pytest.raises(AttributeError):
+        sc.name = "x"
+    table, names = sc.path_table(ds=0.5)
+    assert names == sc.route_names()
+    idx = np.arange(len(names))
+    np.testing.assert_allclose(
+        table.position(idx, np.zeros(len(names))),
+        [sc.routes[n].path.points[0] for n in names],
+    )
+    np.testing.assert_allclose(table.lengths, [sc.routes[n].length for n in names])
+
+
+def test_save_background_and_figure(tmp_path):
+    from PIL import Image
+
+    from isgmt_data.scenes.render import save_background, save_scene_figure
+
+    sc = get_scene("heckstrasse")
+    save_background(sc, tmp_path / "30_background.png", seed=3)
+    img = np.asarray(Image.open(tmp_path / "30_background.png"))
+    assert np.array_equal(img, render_background(sc, seed=3))
+    save_scene_figure(sc, tmp_path / "fig.png", highlight="S-W")
+    assert Image.open(tmp_path / "fig.png").size[0] > 500
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["30_background.png", "fig.png"]
