@@ -1,0 +1,89 @@
+"""Collisions of oriented boxes by the separating axis theorem, vectorised over pairs.
+
+Every unordered pair ``i < j`` of every world is tested. A cheap bounding-circle test
+first keeps only pairs whose centres are closer than a box diagonal; SAT then runs on
+those candidates only (a compact index list), so the cost stays low with many worlds.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+
+@functools.lru_cache(maxsize=8)
+def pair_index(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index arrays ``(i, j)`` of the ``n·(n-1)/2`` unordered pairs with ``i < j``."""
+    i, j = np.triu_indices(n, k=1)
+    return i, j
+
+
+def obb_overlap(xa, ya, yawa, xb, yb, yawb, length: float, width: float):
+    """Whether two oriented boxes (length × width, centred on their positions) overlap.
+
+    Parameters
+    ----------
+    xa, ya, yawa, xb, yb, yawb : ndarray of the same shape
+        Centres [m] and headings [rad] of the boxes.
+    length, width : float
+        Box size [m].
+
+    Returns
+    -------
+    ndarray of bool of the same shape
+        True when the boxes intersect (touching within 1 mm counts as apart).
+    """
+    hl, hw = 0.5 * length, 0.5 * width
+    dx, dy = xb - xa, yb - ya
+    ca, sa, cb, sb = np.cos(yawa), np.sin(yawa), np.cos(yawb), np.sin(yawb)
+    # |cos| of the angles between the two boxes' axes
+    c_aa = np.abs(ca * cb + sa * sb)  # a.long · b.long  (= a.lat · b.lat)
+    c_ab = np.abs(ca * -sb + sa * cb)  # a.long · b.lat  (= a.lat · b.long)
+    sep = np.zeros(np.shape(dx), bool)
+    # axes of a: projections of b's half-extents onto a.long and a.lat
+    sep |= np.abs(dx * ca + dy * sa) > hl + hl * c_aa + hw * c_ab + 1e-3
+    sep |= np.abs(-dx * sa + dy * ca) > hw + hl * c_ab + hw * c_aa + 1e-3
+    sep |= np.abs(dx * cb + dy * sb) > hl + hl * c_aa + hw * c_ab + 1e-3
+    sep |= np.abs(-dx * sb + dy * cb) > hw + hl * c_ab + hw * c_aa + 1e-3
+    return ~sep
+
+
+def collisions(valid, x, y, yaw, length: float, width: float):
+    """Vehicles in contact with another vehicle of the same world.
+
+    Parameters
+    ----------
+    valid, x, y, yaw : ndarray of shape (n_worlds, n_vehicles)
+        Occupied slots, centres [m], headings [rad].
+    length, width : float
+        Box size of every vehicle [m].
+
+    Returns
+    -------
+    hit : ndarray of shape (n_worlds, n_vehicles), bool
+        True for every vehicle overlapping at least one other.
+    hit_ego : ndarray of shape (n_worlds, n_vehicles), bool
+        True for the social vehicles (slots >= 1) overlapping the ego (slot 0).
+    """
+    n_w, n_v = x.shape
+    hit = np.zeros((n_w, n_v), bool)
+    hit_ego = np.zeros((n_w, n_v), bool)
+    if n_v < 2:
+        return hit, hit_ego
+    pi, pj = pair_index(n_v)
+    r2 = length * length + width * width  # (2 · half-diagonal)²
+    dx = x[:, pj] - x[:, pi]
+    dy = y[:, pj] - y[:, pi]
+    near = (dx * dx + dy * dy < r2) & valid[:, pi] & valid[:, pj]
+    w, p = np.nonzero(near)
+    if len(w) == 0:
+        return hit, hit_ego
+    i, j = pi[p], pj[p]
+    over = obb_overlap(x[w, i], y[w, i], yaw[w, i], x[w, j], y[w, j], yaw[w, j], length, width)
+    w, i, j = w[over], i[over], j[over]
+    hit[w, i] = True
+    hit[w, j] = True
+    ego = i == 0
+    hit_ego[w[ego], j[ego]] = True
+    return hit, hit_ego

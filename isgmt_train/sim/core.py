@@ -1,0 +1,543 @@
+"""The simulator core: pure functions over batched :class:`WorldState` arrays.
+
+``reset(config, seed, n_worlds) -> state`` and ``step(state, ego_action, social_action)
+-> (state, reward, terminated, truncated, info)``. Nothing is hidden in objects: the
+state holds every array, the config and the compiled layout are static. One call of
+:func:`step` advances every world by one policy step (``config.action_repeat`` physics
+steps of ``DT``); worlds whose episode ended are *not* reset here (see
+:func:`reset_worlds`; the vector envs do it).
+
+Outcome codes (``info["outcome"]``): 0 running, 1 success (the ego reached the end of its
+route), 2 collision (contact of the ego, or the deadlock rule), 3 timeout.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from isgmt_data.behaviour import DT, RewardParams, step_reward
+from isgmt_data.errors import InputError
+from isgmt_train.sim import _random
+from isgmt_train.sim.collision import collisions
+from isgmt_train.sim.config import SimConfig
+from isgmt_train.sim.dynamics import FREE_GAP, idm_acceleration, integrate, leaders, poses
+from isgmt_train.sim.scenarios import Layout, layout_for
+from isgmt_train.sim.social import ScriptedSocial, SocialCommand, command_from_actions
+from isgmt_train.sim.state import EGO, WorldState
+
+RUNNING, SUCCESS, COLLISION, TIMEOUT = 0, 1, 2, 3
+OUTCOMES = ("running", "success", "collision", "timeout")
+#: Speed below which a vehicle counts as standing [m/s].
+STANDING_SPEED = 0.1
+_SCRIPTED = ScriptedSocial()
+
+# ---------------------------------------------------------------------------------------
+# β sources
+
+
+class _BetaSource:
+    """β sampling resolved once from a number, a spec string, a density or a callable."""
+
+    def __init__(self, source: Any) -> None:
+        self.const: float | None = None
+        self.ppf = None
+        self.sampler = None
+        if isinstance(source, (int, float, np.number)) and not isinstance(source, bool):
+            self.const = float(source)
+            return
+        if isinstance(source, str):
+            try:
+                self.const = float(source)
+                return
+            except ValueError:
+                pass
+            from isgmt_data.density.distributions import parse_spec
+
+            source = parse_spec(source)
+        if hasattr(source, "ppf"):
+            self.ppf = source.ppf
+        elif hasattr(source, "sample"):
+            self.sampler = lambda rng, n, d=source: d.sample(n, random_state=rng)
+        elif callable(source):
+            self.sampler = source
+        else:
+            raise InputError(
+                f"beta must be a number, a spec like 'normal:1.5,0.5', a density with "
+                f".sample/.ppf or a callable (rng, n) -> betas; got {type(source).__name__}"
+            )
+
+    def draw(self, key: np.ndarray, counter: np.ndarray, n: int) -> np.ndarray:
+        """``n`` βs per world, shape (len(key), n), from each world's own stream."""
+        if self.const is not None:
+            return np.full((len(key), n), self.const)
+        if self.ppf is not None:
+            u = _random.uniform(key, counter, n)
+            return np.asarray(self.ppf(np.clip(u, 1e-12, 1 - 1e-12).ravel()), dtype=np.float64).reshape(u.shape)
+        out = np.empty((len(key), n))
+        for w in range(len(key)):  # a user callable: one generator per world keeps splits exact
+            vals = np.asarray(self.sampler(_random.generator_for(key[w], counter[w]), n), float)
+            if vals.shape != (n,):
+                raise InputError(f"beta sampler returned shape {vals.shape}, expected ({n},)")
+            out[w] = vals
+        return out
+
+
+_BETA_CACHE: dict[int, tuple[Any, _BetaSource]] = {}
+
+
+def _beta_source(config: SimConfig) -> _BetaSource:
+    hit = _BETA_CACHE.get(id(config))
+    if hit is None or hit[0] is not config:
+        hit = (config, _BetaSource(config.beta))
+        _BETA_CACHE[id(config)] = hit
+    return hit[1]
+
+
+# ---------------------------------------------------------------------------------------
+# reset
+
+
+def _blank(config: SimConfig, layout: Layout, keys: np.ndarray, world_index: np.ndarray,
+           episode: np.ndarray) -> WorldState:
+    n_w, n_v = len(keys), 1 + config.n_social
+    f = lambda val: np.full((n_w, n_v), val, dtype=np.float64)  # noqa: E731
+    return WorldState(
+        config=config, layout=layout,
+        valid=np.zeros((n_w, n_v), bool), route=np.zeros((n_w, n_v), np.int64),
+        s=f(0.0), v=f(0.0), x=f(0.0), y=f(0.0), yaw=f(0.0), v_des=f(0.0), beta=f(np.nan),
+        idm_s0=f(config.idm_s0), idm_T=f(config.idm_time_headway), idm_a=f(config.idm_accel),
+        idm_b=f(config.idm_decel), vehicle_id=np.full((n_w, n_v), -1, np.int64),
+        standing=np.zeros(n_w), t=np.zeros(n_w, np.int64), episode=episode.astype(np.int64),
+        n_spawned=np.zeros(n_w, np.int64), world_beta=np.full(n_w, np.nan),
+        beta_pool=np.full((n_w, config.max_vehicles_per_episode), np.nan),
+        key=keys.astype(np.uint64), counter=np.zeros(n_w, np.uint64),
+        world_index=world_index.astype(np.int64),
+    )
+
+
+def _new_episodes(config: SimConfig, layout: Layout, keys, world_index, episode) -> WorldState:
+    """Fresh episodes: ego at its start, social vehicles along their routes."""
+    st = _blank(config, layout, keys, world_index, episode)
+    n_w, n_v = st.valid.shape
+    # every episode's draws start at a counter derived from its index: episodes of one
+    # world never share random numbers, whatever happened in the previous ones
+    counter = (st.episode.astype(np.uint64) << np.uint64(32))
+    src = _beta_source(config)
+    pool = src.draw(st.key, counter, config.max_vehicles_per_episode if config.beta_mode == "vehicle" else 1)
+    counter = counter + np.uint64(1)
+    if config.beta_mode == "scenario":
+        world_beta, beta_pool = pool[:, 0], st.beta_pool
+    else:
+        world_beta, beta_pool = st.world_beta, pool
+
+    valid = st.valid.copy()
+    route = st.route.copy()
+    s = st.s.copy()
+    v = st.v.copy()
+    v_des = st.v_des.copy()
+    vid = st.vehicle_id.copy()
+    valid[:, EGO] = True
+    route[:, EGO] = layout.ego_route
+    vid[:, EGO] = 0
+
+    n_soc = n_v - 1
+    sr = layout.social_routes
+    n_sr = len(sr)
+    if n_soc > 0 and n_sr > 0:
+        gap0 = config.spawn_clearance + config.initial_gap_mean
+        m = int(np.ceil(layout.lengths[sr].max() / max(config.spawn_clearance, 1.0))) + 1
+        m = min(m, n_soc)
+        u = _random.uniform(st.key, counter, n_sr * m * 3 + 1).reshape(n_w, -1)
+        counter = counter + np.uint64(1)
+        ug = u[:, : n_sr * m].reshape(n_w, n_sr, m)
+        gaps = config.spawn_clearance - config.initial_gap_mean * np.log1p(-ug)
+        gaps[:, :, 0] = ug[:, :, 0] * gap0  # the first vehicle anywhere within one mean gap
+        pos = np.cumsum(gaps, axis=2)
+        routes_c = np.broadcast_to(sr[None, :, None], pos.shape)
+        ok = pos < (layout.lengths[sr][None, :, None] - config.vehicle_length)
+        order_key = np.where(ok, u[:, n_sr * m : 2 * n_sr * m].reshape(pos.shape), np.inf)
+        order = np.argsort(order_key.reshape(n_w, -1), axis=1)[:, :n_soc]
+        flat_ok = np.take_along_axis(ok.reshape(n_w, -1), order, axis=1)
+        k = order.shape[1]
+        valid[:, 1 : 1 + k] = flat_ok
+        route[:, 1 : 1 + k] = np.take_along_axis(routes_c.reshape(n_w, -1), order, axis=1)
+        s[:, 1 : 1 + k] = np.take_along_axis(pos.reshape(n_w, -1), order, axis=1)
+        jit = u[:, 2 * n_sr * m : 2 * n_sr * m + k]
+        v_des[:, 1 : 1 + k] = layout.v_desired[route[:, 1 : 1 + k]] * (
+            1.0 + config.speed_jitter * (2.0 * jit - 1.0)
+        )
+        v[:, 1:] = np.where(valid[:, 1:], v_des[:, 1:], 0.0)
+        # drop vehicles placed on top of an earlier slot (shared lanes, the ego's start)
+        x, y, _ = poses(layout, route, s)
+        d2 = (x[:, :, None] - x[:, None, :]) ** 2 + (y[:, :, None] - y[:, None, :]) ** 2
+        earlier = np.tril(np.ones((n_v, n_v), bool), k=-1)[None]  # [w, j, i]: i < j
+        clash = (d2 < config.spawn_clearance**2) & earlier & valid[:, None, :]
+        valid &= ~clash.any(axis=2)
+        valid[:, EGO] = True
+        v = np.where(valid, v, 0.0)
+    n_new = valid[:, 1:].sum(axis=1)
+    ids = np.cumsum(valid[:, 1:], axis=1)
+    vid[:, 1:] = np.where(valid[:, 1:], ids, -1)
+    beta = _vehicle_beta(config, valid, vid, world_beta, beta_pool)
+    x, y, yaw = poses(layout, route, s)
+    return st.replace(
+        valid=valid, route=route, s=np.where(valid, s, 0.0), v=v, v_des=np.where(valid, v_des, 0.0),
+        x=x, y=y, yaw=yaw, vehicle_id=vid, beta=beta, n_spawned=n_new.astype(np.int64),
+        world_beta=world_beta, beta_pool=beta_pool, counter=counter,
+    )
+
+
+def _vehicle_beta(config, valid, vid, world_beta, beta_pool):
+    if config.beta_mode == "scenario":
+        b = np.broadcast_to(world_beta[:, None], valid.shape)
+    else:
+        P = beta_pool.shape[1]
+        b = np.take_along_axis(beta_pool, np.maximum(vid - 1, 0) % P, axis=1)
+    out = np.where(valid, b, np.nan)
+    out[:, EGO] = np.nan
+    return out
+
+
+def reset(
+    config: SimConfig,
+    seed: int | None = None,
+    n_worlds: int = 1,
+    *,
+    world_offset: int = 0,
+    layout: Layout | None = None,
+) -> WorldState:
+    """Start ``n_worlds`` episodes.
+
+    Parameters
+    ----------
+    config : SimConfig
+    seed : int or None
+        Seed of the run; world ``w`` draws from a stream keyed by ``(seed,
+        world_offset + w)``. None: fresh entropy.
+    n_worlds : int
+    world_offset : int
+        Global index of the first world, so that worlds split over several envs draw
+        exactly what they would draw in one big env.
+    layout : Layout, optional
+        Compiled geometry; default :func:`~isgmt_train.sim.scenarios.layout_for`.
+
+    Returns
+    -------
+    WorldState
+    """
+    if n_worlds < 1:
+        raise InputError(f"n_worlds must be >= 1, got {n_worlds}")
+    if seed is None:
+        seed = int(np.random.SeedSequence().entropy % (1 << 63))
+    layout = layout if layout is not None else layout_for(config)
+    world_index = np.arange(world_offset, world_offset + n_worlds)
+    keys = _random.world_keys(int(seed), world_index)
+    return _new_episodes(config, layout, keys, world_index, np.zeros(n_worlds, np.int64))
+
+
+def reset_worlds(state: WorldState, mask: np.ndarray) -> WorldState:
+    """Start the next episode in the worlds where ``mask`` (shape (n_worlds,)) is True."""
+    mask = np.asarray(mask, bool)
+    if not mask.any():
+        return state
+    idx = np.flatnonzero(mask)
+    sub = _new_episodes(
+        state.config, state.layout, state.key[idx], state.world_index[idx], state.episode[idx] + 1
+    )
+    out = {}
+    for name in state.array_fields():
+        a = getattr(state, name).copy()
+        a[idx] = getattr(sub, name)
+        out[name] = a
+    return state.replace(**out)
+
+
+# ---------------------------------------------------------------------------------------
+# step
+
+
+def _spawn(state: WorldState) -> WorldState:
+    cfg, lay = state.config, state.layout
+    n_w, n_v = state.valid.shape
+    E = len(lay.entry_count)
+    if n_v < 2 or E == 0 or cfg.spawn_rate <= 0:
+        return state
+    u = _random.uniform(state.key, state.counter, 3 * E)
+    counter = state.counter + np.uint64(1)
+    p = 1.0 - np.exp(-cfg.spawn_rate * DT)
+    arrive = u[:, :E] < p
+    dx = state.x[:, :, None] - lay.entry_xy[None, None, :, 0]
+    dy = state.y[:, :, None] - lay.entry_xy[None, None, :, 1]
+    dist = np.where(state.valid[:, :, None], np.sqrt(dx * dx + dy * dy), np.inf).min(axis=1)
+    want = arrive & (dist > cfg.spawn_clearance)
+    free = ~state.valid[:, 1:]
+    if not (want.any() and free.any()):
+        return state.replace(counter=counter)
+    rank = np.cumsum(free, axis=1) - 1
+    order = np.cumsum(want, axis=1) - 1  # the k-th arrival of a world takes its k-th free slot
+    target = free[:, None, :] & (rank[:, None, :] == order[:, :, None])  # (n_w, E, n_soc)
+    has = want & target.any(axis=2)
+    w, e = np.nonzero(has)
+    slot = 1 + np.argmax(target[w, e], axis=1)
+    pick = np.minimum((u[w, E + e] * lay.entry_count[e]).astype(np.int64), lay.entry_count[e] - 1)
+    r = lay.entry_routes[e, pick]
+    vd = lay.v_desired[r] * (1.0 + cfg.speed_jitter * (2.0 * u[w, 2 * E + e] - 1.0))
+    room = np.maximum(dist[w, e] - cfg.vehicle_length - cfg.idm_s0, 0.0)
+    v0 = np.minimum(vd, np.sqrt(2.0 * cfg.idm_decel * room))
+    ids = state.n_spawned[w] + 1 + (np.cumsum(has, axis=1) - 1)[w, e]
+    new = {n: getattr(state, n).copy() for n in ("valid", "route", "s", "v", "v_des", "vehicle_id",
+                                                  "x", "y", "yaw", "beta")}
+    new["valid"][w, slot] = True
+    new["route"][w, slot] = r
+    new["s"][w, slot] = 0.0
+    new["v"][w, slot] = v0
+    new["v_des"][w, slot] = vd
+    new["vehicle_id"][w, slot] = ids
+    xy = lay.table.xy[r, 0]
+    new["x"][w, slot], new["y"][w, slot] = xy[:, 0], xy[:, 1]
+    new["yaw"][w, slot] = lay.table.yaw[r, 0]
+    if cfg.beta_mode == "scenario":
+        new["beta"][w, slot] = state.world_beta[w]
+    else:
+        P = state.beta_pool.shape[1]
+        new["beta"][w, slot] = state.beta_pool[w, (ids - 1) % P]
+    return state.replace(counter=counter, n_spawned=state.n_spawned + has.sum(axis=1), **new)
+
+
+def _in_zone(layout: Layout, route: np.ndarray, s: np.ndarray, half: float) -> np.ndarray:
+    lo = layout.zone_lo[route]
+    hi = layout.zone_hi[route]
+    with np.errstate(invalid="ignore"):
+        return np.any((s[..., None] + half >= lo) & (s[..., None] - half <= hi), axis=-1)
+
+
+def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialCommand):
+    """Advance every world by one physics step of ``DT`` (no autoreset, no time limit).
+
+    Parameters
+    ----------
+    state : WorldState
+    ego_v_des : ndarray of shape (n_worlds,)
+        Desired speed of the ego [m/s].
+    command : SocialCommand
+        Desired speeds / stop lines of the social slots.
+
+    Returns
+    -------
+    state : WorldState
+    events : dict of str to ndarray
+        ``goal``, ``ego_collision``, ``deadlock`` (n_worlds,); ``social_exited``,
+        ``social_collided``, ``social_reward`` (n_worlds, n_social) for the vehicles of
+        this step (before despawn), ``social_present`` (n_worlds, n_social), ``ego_speed``.
+    """
+    cfg, lay = state.config, state.layout
+    L, half = cfg.vehicle_length, 0.5 * cfg.vehicle_length
+    v_des = np.array(command.v_des, dtype=np.float64, copy=True)
+    v_des[:, EGO] = ego_v_des
+    gap, v_lead = leaders(state, L)
+    if command.stop_gap is not None:
+        line = command.stop_gap < gap
+        gap = np.where(line, command.stop_gap, gap)
+        v_lead = np.where(line, 0.0, v_lead)
+    acc = idm_acceleration(state.v, v_des, gap, v_lead, state.idm_s0, state.idm_T,
+                           state.idm_a, state.idm_b, cfg.idm_delta)
+    s, v = integrate(state.s, state.v, acc, DT, cfg.max_brake)
+    s = np.where(state.valid, s, state.s)
+    v = np.where(state.valid, v, 0.0)
+    length = lay.lengths[state.route]
+    exited = state.valid & (s >= length)
+    s = np.minimum(s, length)
+    x, y, yaw = poses(lay, state.route, s)
+    present = state.valid & ~exited
+    present[:, EGO] = True
+    hit, _ = collisions(present, x, y, yaw, L, cfg.vehicle_width)
+    ego_col = hit[:, EGO]
+    goal = exited[:, EGO] & ~ego_col
+    in_zone = _in_zone(lay, state.route[:, EGO], s[:, EGO], half)
+    standing = np.where(in_zone & (v[:, EGO] < STANDING_SPEED), state.standing + DT, 0.0)
+    deadlock = (standing >= cfg.deadlock_time - 1e-9) & ~ego_col & ~goal
+
+    soc_valid = state.valid[:, 1:]
+    soc_exit = exited[:, 1:]
+    soc_col = hit[:, 1:] & soc_valid
+    params = RewardParams(v_ref=lay.v_ref)
+    r_soc = step_reward(v[:, 1:], v[:, EGO : EGO + 1], soc_exit, soc_col, np.nan_to_num(state.beta[:, 1:]), params)
+    r_soc = np.where(soc_valid, r_soc, 0.0)
+
+    valid = state.valid & ~exited & ~hit
+    valid[:, EGO] = True
+    new = state.replace(
+        valid=valid, s=s, v=v, x=x, y=y, yaw=yaw, v_des=np.where(valid, v_des, 0.0),
+        beta=np.where(valid, state.beta, np.nan), vehicle_id=np.where(valid, state.vehicle_id, -1),
+        standing=standing, t=state.t + 1,
+    )
+    new = _spawn(new)
+    events = {
+        "goal": goal, "ego_collision": ego_col, "deadlock": deadlock, "social_exited": soc_exit,
+        "social_collided": soc_col, "social_reward": r_soc, "social_present": soc_valid,
+        "ego_speed": v[:, EGO],
+    }
+    return new, events
+
+
+def _social_command(state: WorldState, social_action) -> SocialCommand:
+    if social_action is None or social_action == "scripted":
+        return _SCRIPTED(state)
+    if isinstance(social_action, SocialCommand):
+        return social_action
+    if callable(social_action):
+        return social_action(state)
+    return command_from_actions(state, social_action)
+
+
+def step(state: WorldState, ego_action, social_action=None):
+    """Advance every world by one policy step.
+
+    Parameters
+    ----------
+    state : WorldState
+    ego_action : array-like of int, shape (n_worlds,)
+        Index into ``config.ego_speeds`` (slowest to fastest).
+    social_action : None, callable, SocialCommand or array of int (n_worlds, n_social)
+        None: the scripted model; a callable ``state -> SocialCommand`` (a social
+        policy, re-evaluated every physics step); a fixed command; or discrete speed
+        indices of a learned policy.
+
+    Returns
+    -------
+    state : WorldState
+        Not reset where an episode ended (the caller decides; see :func:`reset_worlds`).
+    reward : ndarray of shape (n_worlds,), float32
+        Ego reward summed over the physics steps.
+    terminated, truncated : ndarray of shape (n_worlds,), bool
+        Ego collision / goal (terminated) and time limit (truncated, never both).
+    info : dict of str to ndarray
+        ``outcome`` (n_worlds,) int8 (see the module docstring); ``social_reward``
+        (n_worlds, n_social) summed over the physics steps; ``social_exited``,
+        ``social_collided``, ``social_present`` (n_worlds, n_social) accumulated with OR;
+        ``deadlock`` (n_worlds,).
+    """
+    cfg = state.config
+    a = np.asarray(ego_action).reshape(-1)
+    if a.shape != (state.n_worlds,):
+        raise InputError(f"ego_action must have shape ({state.n_worlds},), got {np.shape(ego_action)}")
+    speeds = np.asarray(cfg.ego_speeds)
+    ego_v_des = speeds[np.clip(a.astype(np.int64), 0, len(speeds) - 1)]
+    n_w = state.n_worlds
+    reward = np.zeros(n_w)
+    done = np.zeros(n_w, bool)
+    outcome = np.zeros(n_w, np.int8)
+    acc: dict[str, np.ndarray] = {}
+    for _ in range(cfg.action_repeat):
+        cmd = _social_command(state, social_action)
+        nxt, ev = physics_step(state, ego_v_des, cmd)
+        live = ~done
+        # worlds that already finished inside this policy step stay frozen
+        state = nxt if not done.any() else state.where(live, nxt)
+        col = (ev["ego_collision"] | ev["deadlock"]) & live
+        goal = ev["goal"] & live
+        r = cfg.speed_reward * ev["ego_speed"] / cfg.v_max
+        r = r + cfg.goal_reward * goal + cfg.collision_reward * col
+        reward += np.where(live, r, 0.0)
+        outcome = np.where(col, COLLISION, np.where(goal, SUCCESS, outcome)).astype(np.int8)
+        for k in ("social_reward", "social_exited", "social_collided", "social_present"):
+            val = np.where(live[:, None], ev[k], 0 if k == "social_reward" else False)
+            acc[k] = val if k not in acc else (acc[k] + val if k == "social_reward" else acc[k] | val)
+        acc["deadlock"] = acc.get("deadlock", np.zeros(n_w, bool)) | (ev["deadlock"] & live)
+        done |= col | goal
+        if done.all():
+            break
+    terminated = done
+    truncated = ~terminated & (state.t >= cfg.max_steps)
+    outcome = np.where(truncated, TIMEOUT, outcome).astype(np.int8)
+    info = dict(acc, outcome=outcome)
+    return state, reward.astype(np.float32), terminated, truncated, info
+
+
+# ---------------------------------------------------------------------------------------
+# observations
+
+
+def ego_observation_size(config: SimConfig) -> int:
+    """Length of the ego observation vector: 8 + 7·K."""
+    return 8 + 7 * config.n_neighbours
+
+
+def _next_zone(layout: Layout, route, s, half):
+    lo = layout.zone_lo[route]
+    hi = layout.zone_hi[route]
+    with np.errstate(invalid="ignore"):
+        ahead = np.where(hi + half > s[..., None], lo - half - s[..., None], np.inf)
+    return np.nanmin(np.where(np.isnan(ahead), np.inf, ahead), axis=-1)
+
+
+def ego_observation(state: WorldState) -> np.ndarray:
+    """The ego's observation, shape (n_worlds, 8 + 7·K), float32. No β in it.
+
+    Layout (positions / distances divided by ``obs_range`` [m], speeds by ``v_max``
+    [m/s]):
+
+    - 0 ego speed / v_max; 1 progress s / route length; 2 distance from the front bumper
+      to the next conflict zone (0 inside, clipped to [-1, 1]); 3, 4 cos, sin of the ego
+      heading; 5 elapsed time / time limit; 6 time standing in a zone / deadlock time;
+      7 ego desired speed / v_max (its last action).
+    - then K blocks of 7 for the K nearest social vehicles (nearest first): presence
+      flag (1/0), dx, dy in the ego frame, relative velocity dvx, dvy in the ego frame,
+      cos and sin of the relative heading. Absent blocks are all zero.
+    """
+    cfg, lay = state.config, state.layout
+    n_w, n_v = state.valid.shape
+    K, R = cfg.n_neighbours, cfg.obs_range
+    vmax = cfg.v_max
+    half = 0.5 * cfg.vehicle_length
+    out = np.zeros((n_w, 8 + 7 * K), np.float32)
+    e_s, e_v, e_yaw = state.s[:, EGO], state.v[:, EGO], state.yaw[:, EGO]
+    e_route = state.route[:, EGO]
+    nz = _next_zone(lay, e_route, e_s, half)
+    out[:, 0] = e_v / vmax
+    out[:, 1] = e_s / lay.lengths[e_route]
+    out[:, 2] = np.clip(np.maximum(nz, 0.0) / R, -1.0, 1.0)
+    c, s_ = np.cos(e_yaw), np.sin(e_yaw)
+    out[:, 3], out[:, 4] = c, s_
+    out[:, 5] = state.t / cfg.max_steps
+    out[:, 6] = np.minimum(state.standing / cfg.deadlock_time, 1.0)
+    out[:, 7] = state.v_des[:, EGO] / vmax
+    if n_v < 2:
+        return out
+    dx = state.x[:, 1:] - state.x[:, :1]
+    dy = state.y[:, 1:] - state.y[:, :1]
+    d2 = dx * dx + dy * dy
+    present = state.valid[:, 1:] & (d2 < R * R)
+    d2 = np.where(present, d2, np.inf)
+    k = min(K, n_v - 1)
+    nearest = np.argsort(d2, axis=1)[:, :k]
+    take = lambda a: np.take_along_axis(a, nearest, axis=1)  # noqa: E731
+    p = take(present)
+    ddx, ddy = take(dx), take(dy)
+    vx = state.v[:, 1:] * np.cos(state.yaw[:, 1:]) - (e_v * c)[:, None]
+    vy = state.v[:, 1:] * np.sin(state.yaw[:, 1:]) - (e_v * s_)[:, None]
+    dvx, dvy = take(vx), take(vy)
+    dyaw = take(state.yaw[:, 1:]) - e_yaw[:, None]
+    cc, ss = c[:, None], s_[:, None]
+    blocks = np.stack([
+        np.ones_like(ddx),
+        (ddx * cc + ddy * ss) / R, (-ddx * ss + ddy * cc) / R,
+        (dvx * cc + dvy * ss) / vmax, (-dvx * ss + dvy * cc) / vmax,
+        np.cos(dyaw), np.sin(dyaw),
+    ], axis=-1)
+    blocks = np.where(p[..., None], blocks, 0.0)
+    out[:, 8 : 8 + 7 * k] = blocks.reshape(n_w, 7 * k)
+    return out
+
+
+def outcome_names(codes: np.ndarray) -> np.ndarray:
+    """Outcome strings (object array) of integer outcome codes."""
+    return np.asarray(OUTCOMES, dtype=object)[np.asarray(codes, dtype=np.int64)]
+
+
+__all__ = [
+    "COLLISION", "OUTCOMES", "RUNNING", "SUCCESS", "TIMEOUT", "FREE_GAP", "ego_observation",
+    "ego_observation_size", "outcome_names", "physics_step", "reset", "reset_worlds", "step",
+]

@@ -1,0 +1,183 @@
+"""Longitudinal dynamics: IDM car following along route paths, by arc length.
+
+Every function is elementwise or pairwise over ``(n_worlds, n_vehicles)`` arrays; pairs
+are ``(n_worlds, n_vehicles, n_vehicles)`` with ``[w, i, j]`` = vehicle ``i`` looking at
+vehicle ``j``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from isgmt_train.sim.scenarios import MAX_SHARED, Layout
+
+#: Gap reported when there is no leader [m].
+FREE_GAP = 1e6
+
+
+def idm_acceleration(v, v_des, gap, v_lead, s0, T, a, b, delta: float = 4.0):
+    """Intelligent Driver Model acceleration [m/s²] (Treiber et al. 2000).
+
+    Parameters
+    ----------
+    v, v_des : ndarray
+        Own speed and desired speed [m/s].
+    gap : ndarray
+        Bumper-to-bumper distance to the leader [m] (``FREE_GAP`` when free).
+    v_lead : ndarray
+        Leader speed [m/s].
+    s0, T, a, b : ndarray or float
+        Jam gap [m], time headway [s], maximum acceleration and comfortable
+        deceleration [m/s²].
+    delta : float
+        Acceleration exponent.
+
+    Returns
+    -------
+    ndarray of the broadcast shape
+        Acceleration [m/s²]; a vehicle with desired speed 0 brakes towards standstill.
+    """
+    dv = v - v_lead
+    s_star = s0 + np.maximum(0.0, v * T + v * dv / (2.0 * np.sqrt(a * b)))
+    free = np.where(v_des > 0.0, 1.0 - (v / np.maximum(v_des, 1e-3)) ** delta, -v / 0.5)
+    interaction = (s_star / np.maximum(gap, 0.1)) ** 2
+    return a * (np.minimum(free, 1.0) - interaction)
+
+
+def idm_inverse_desired_speed(v, acc, a, delta: float = 4.0):
+    """Inverse dynamics for a free vehicle: the desired speed [m/s] giving acceleration ``acc``.
+
+    Useful to recover policy actions from logged free-flow states (IRL); undefined
+    (returns ``inf``) when ``acc >= a``.
+    """
+    ratio = 1.0 - np.asarray(acc) / a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(ratio > 0, v / ratio ** (1.0 / delta), np.inf)
+
+
+def route_pairs(state) -> np.ndarray:
+    """Ordered route-pair index ``route[w, i] · R + route[w, j]``, shape (n_worlds, n_v, n_v).
+
+    Computed once per state and memoised on it (states are immutable).
+    """
+    cached = state.__dict__.get("_route_pairs")
+    if cached is None:
+        r = state.route.astype(np.int32)
+        cached = (r * state.layout.n_routes)[:, :, None] + r[:, None, :]
+        object.__setattr__(state, "_route_pairs", cached)
+    return cached
+
+
+def related_pairs(rows, cols, pair, relation, bit: int):
+    """Compact list of vehicle pairs ``(w, i, j)``, ``i != j``, whose routes are related.
+
+    Parameters
+    ----------
+    rows, cols : ndarray of shape (n_worlds, n_vehicles), bool
+        Which vehicles may be ``i`` (the one deciding) and ``j`` (the one looked at).
+    pair : ndarray of shape (n_worlds, n_vehicles, n_vehicles), int
+        Route-pair index (:func:`route_pairs`).
+    relation : ndarray of shape (R * R,), uint8
+        Relation bits of each ordered route pair (``Layout.relation``).
+    bit : int
+        Relation bit to select (1: shared lane, 2: conflict zone).
+
+    Returns
+    -------
+    fi, fj : ndarray of shape (n_pairs,), int
+        Flat indices ``w · n_vehicles + i`` and ``w · n_vehicles + j``, sorted by (w, i, j).
+    p : ndarray of shape (n_pairs,), int
+        Route-pair index of each pair.
+    """
+    n_w, n_v = rows.shape
+    m = (relation & np.uint8(bit)).astype(bool).take(pair)
+    m &= rows[:, :, None]
+    m &= cols[:, None, :]
+    m &= ~np.eye(n_v, dtype=bool)[None]
+    idx = np.flatnonzero(m)
+    w = idx // (n_v * n_v)
+    rem = idx - w * (n_v * n_v)
+    i = rem // n_v
+    fi = w * n_v + i
+    fj = w * n_v + (rem - i * n_v)
+    return fi, fj, pair.reshape(-1).take(idx)
+
+
+def leaders(state, length: float):
+    """Nearest vehicle ahead on the same lane or a lane it merges into / diverges from.
+
+    A vehicle ``j`` leads ``i`` when both are on a lane segment their routes share (``j``
+    already on it, ``i`` on it or approaching it) and ``j``'s position mapped onto ``i``'s
+    route is ahead of ``i``. A vehicle still on its own approach before a merge is not a
+    leader: that is the conflict zones' business (yielding, gap acceptance). Only pairs
+    of vehicles whose routes share a lane are evaluated (a compact pair list).
+
+    Parameters
+    ----------
+    state : WorldState
+        Uses ``valid``, ``route``, ``s``, ``v`` (n_worlds, n_vehicles) and the layout.
+    length : float
+        Vehicle length [m].
+
+    Returns
+    -------
+    gap : ndarray of shape (n_worlds, n_vehicles)
+        Bumper-to-bumper gap to the leader [m] (``FREE_GAP`` if none).
+    v_lead : ndarray of shape (n_worlds, n_vehicles)
+        Leader speed [m/s] (own speed if none).
+    """
+    layout = state.layout
+    n_w, n_v = state.s.shape
+    fi, fj, p = related_pairs(state.valid, state.valid, route_pairs(state), layout.relation, 1)
+    best = np.full(n_w * n_v, FREE_GAP)
+    v_flat = state.v.reshape(-1)
+    v_lead = v_flat.copy()
+    if len(fi):
+        s_flat = state.s.reshape(-1)
+        s_i = s_flat.take(fi)
+        s_j = s_flat.take(fj)
+        rows = layout.share_rows.take(p, axis=0)  # (n_pairs, MAX_SHARED, 5)
+        g = np.full(len(fi), FREE_GAP)
+        for k in range(MAX_SHARED):
+            a0, a1, b0, b1, ok = (rows[:, k, c] for c in range(5))
+            proj = s_j - b0 + a0  # j's position in i's arc length
+            cond = (ok > 0) & (s_j >= b0) & (s_j <= b1) & (s_i <= a1) & (proj > s_i)
+            g = np.where(cond, np.minimum(g, proj - s_i - length), g)
+        np.minimum.at(best, fi, g)
+        lead = (g < FREE_GAP) & (g == best.take(fi))
+        v_lead[fi[lead]] = v_flat.take(fj[lead])
+    return best.reshape(n_w, n_v), v_lead.reshape(n_w, n_v)
+
+
+def integrate(s, v, acc, dt: float, max_brake: float):
+    """Advance arc length and speed one step (speeds never negative).
+
+    Parameters
+    ----------
+    s, v, acc : ndarray
+        Arc length [m], speed [m/s], commanded acceleration [m/s²].
+    dt : float
+        Time step [s].
+    max_brake : float
+        Braking limit [m/s²] (acceleration is clipped to ``>= -max_brake``).
+
+    Returns
+    -------
+    s_new, v_new : ndarray
+    """
+    acc = np.maximum(acc, -max_brake)
+    v_new = np.maximum(v + acc * dt, 0.0)
+    # trapezoid with the stop inside the step handled by the clipped end speed
+    s_new = s + 0.5 * (v + v_new) * dt
+    return s_new, v_new
+
+
+def poses(layout: Layout, route, s):
+    """Position [m] and heading [rad] of vehicles at arc lengths ``s`` on ``route``.
+
+    Returns
+    -------
+    x, y, yaw : ndarray of the shape of ``s``
+    """
+    xy = layout.table.position(route, s)
+    return xy[..., 0], xy[..., 1], layout.table.heading(route, s)

@@ -1,0 +1,310 @@
+"""Scenario layouts: a scene's routes and conflicts compiled into lookup arrays.
+
+The geometry is the scene module's (``isgmt_data.scenes``), never redrawn here. A
+:class:`Layout` turns it into small tables indexed by route (``R`` routes), so that the
+step function resolves "who follows whom" and "who yields to whom" for every pair of
+vehicles of every world with array gathers:
+
+- shared lane segments of each ordered route pair (leaders across merges and diverges);
+- conflict zones (crossings and merges) with the right of way;
+- spawn entries and the routes that start there.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from isgmt_data.errors import InputError
+from isgmt_data.scenes.geometry import PathTable
+
+#: Most shared segments / conflict zones one ordered route pair can have.
+MAX_SHARED = 2
+MAX_CONFLICTS = 2
+#: Grid step of the path lookup table [m].
+TABLE_DS = 0.25
+
+
+@dataclass(frozen=True)
+class Layout:
+    """A scene compiled for the simulator (all arrays read-only by convention).
+
+    Attributes
+    ----------
+    scene : object
+        The ``isgmt_data.scenes.Scene`` it came from.
+    names : list of str
+        Route names; route index ``r`` is ``names[r]``.
+    table : PathTable
+        Positions / headings by (route index, arc length).
+    lengths : ndarray of shape (R,)
+        Route lengths [m].
+    v_desired : ndarray of shape (R,)
+        Free speed of each route [m/s].
+    ego_route : int
+        Route index of the ego.
+    social_routes : ndarray of shape (n_social_routes,)
+        Route indices social vehicles use.
+    entry_routes : ndarray of shape (E, max_routes_per_entry)
+        Social route indices per spawn entry, padded with -1.
+    entry_count : ndarray of shape (E,)
+        Number of routes per entry.
+    entry_xy : ndarray of shape (E, 2)
+        Start point of each entry [m].
+    share_ok : ndarray of shape (R, R, MAX_SHARED), bool
+        Whether the ordered pair (a, b) has shared segment k.
+    share_a0, share_a1, share_b0, share_b1 : ndarray of shape (R, R, MAX_SHARED)
+        Arc lengths [m] where the shared lane starts / ends on a and on b.
+    conf_ok : ndarray of shape (R, R, MAX_CONFLICTS), bool
+        Whether the ordered pair has conflict zone k (crossing or merge).
+    conf_alo, conf_ahi, conf_blo, conf_bhi : ndarray of shape (R, R, MAX_CONFLICTS)
+        Zone interval [m] on a and on b (a merge zone ends at the joining point).
+    conf_a_yields : ndarray of shape (R, R, MAX_CONFLICTS), bool
+        Whether a vehicle on a gives way to one on b in that zone.
+    zone_lo, zone_hi : ndarray of shape (R, MAX_ZONES)
+        The conflict zones of each route (union over partners), padded with NaN [m];
+        used by the deadlock rule.
+    v_ref : float
+        Reference speed of the behaviour model [m/s].
+    lane_width : float
+        [m].
+    """
+
+    scene: object
+    names: list[str]
+    table: PathTable
+    lengths: np.ndarray
+    v_desired: np.ndarray
+    ego_route: int
+    social_routes: np.ndarray
+    entry_routes: np.ndarray
+    entry_count: np.ndarray
+    entry_xy: np.ndarray
+    share_ok: np.ndarray
+    share_a0: np.ndarray
+    share_a1: np.ndarray
+    share_b0: np.ndarray
+    share_b1: np.ndarray
+    conf_ok: np.ndarray
+    conf_alo: np.ndarray
+    conf_ahi: np.ndarray
+    conf_blo: np.ndarray
+    conf_bhi: np.ndarray
+    conf_a_yields: np.ndarray
+    zone_lo: np.ndarray
+    zone_hi: np.ndarray
+    v_ref: float
+    lane_width: float
+
+    @property
+    def n_routes(self) -> int:
+        """Number of routes R."""
+        return len(self.names)
+
+    @functools.cached_property
+    def share_rows(self) -> np.ndarray:
+        """Shared segments as rows ``[a0, a1, b0, b1, ok]``, shape (R·R, MAX_SHARED, 5).
+
+        Row ``a·R + b`` (one gather per vehicle pair fetches all its segments).
+        """
+        R = self.n_routes
+        cols = (self.share_a0, self.share_a1, self.share_b0, self.share_b1, self.share_ok)
+        return np.stack([c.astype(np.float64) for c in cols], axis=-1).reshape(R * R, MAX_SHARED, 5)
+
+    @functools.cached_property
+    def conf_rows(self) -> np.ndarray:
+        """Conflict zones as rows ``[alo, ahi, blo, bhi, a_yields, ok]``, shape (R·R, MAX_CONFLICTS, 6)."""
+        R = self.n_routes
+        cols = (self.conf_alo, self.conf_ahi, self.conf_blo, self.conf_bhi, self.conf_a_yields,
+                self.conf_ok)
+        return np.stack([c.astype(np.float64) for c in cols], axis=-1).reshape(R * R, MAX_CONFLICTS, 6)
+
+    @functools.cached_property
+    def relation(self) -> np.ndarray:
+        """Per ordered route pair ``a·R + b``: bit 1 = shares a lane, bit 2 = conflict zone."""
+        R = self.n_routes
+        share = self.share_ok.reshape(R * R, -1).any(axis=1)
+        conf = self.conf_ok.reshape(R * R, -1).any(axis=1)
+        return (share * 1 + conf * 2).astype(np.uint8)
+
+
+def default_routes(scene, scenario: str) -> tuple[str, tuple[str, ...]]:
+    """The ego route and social routes a scenario uses on ``scene`` by default.
+
+    T-intersection: the ego turns left out of the stem (the non-priority approach) into
+    the far main-road lane; social vehicles drive straight along the main road, both
+    directions. Roundabout: the ego goes "straight" (second exit) from the first arm (by
+    name); social vehicles take every route from the other arms.
+    """
+    routes = scene.routes
+    names = sorted(routes)
+    if scenario == "t-intersection":
+        ego = [n for n in names if not routes[n].priority and routes[n].turn == "left"]
+        social = tuple(n for n in names if routes[n].priority and routes[n].turn == "straight")
+    else:
+        ego = [n for n in names if routes[n].turn == "straight"]
+        social = tuple(
+            n for n in names
+            if ego and routes[n].entry != routes[ego[0]].entry and routes[n].turn != "ring"
+        )
+    if not ego or not social:
+        raise InputError(
+            f"scene {getattr(scene, 'name', '?')!r} has no default {scenario} routes "
+            f"(routes: {', '.join(names)}); pass ego_route= and social_routes= explicitly"
+        )
+    return ego[0], social
+
+
+def _shared_segments(conflicts, lengths: Mapping[str, float]):
+    """Shared-lane segments ``(a, b, a0, a1, b0, b1)`` of ordered pairs, from merge/diverge zones."""
+    out = []
+    by_pair: dict[tuple[str, str], list] = {}
+    for c in conflicts:
+        for cc in (c, c.swapped()):
+            by_pair.setdefault((cc.route_a, cc.route_b), []).append(cc)
+    for (a, b), cs in by_pair.items():
+        joins = sorted((c for c in cs if c.kind == "merge"), key=lambda c: c.point_a)
+        splits = sorted((c for c in cs if c.kind == "diverge"), key=lambda c: c.point_a)
+        used = set()
+        for m in joins:
+            after = [d for d in splits if d.point_a > m.point_a and id(d) not in used]
+            if after:
+                d = after[0]
+                used.add(id(d))
+                a1, b1 = d.point_a, d.point_b
+            else:
+                rest = min(lengths[a] - m.point_a, lengths[b] - m.point_b)
+                a1, b1 = m.point_a + rest, m.point_b + rest
+            out.append((a, b, m.point_a, a1, m.point_b, b1))
+        for d in splits:
+            if id(d) in used:
+                continue
+            back = min(d.point_a, d.point_b)  # shared from the start of the shorter approach
+            out.append((a, b, d.point_a - back, d.point_a, d.point_b - back, d.point_b))
+    return out
+
+
+def build_layout(
+    scene,
+    scenario: str = "t-intersection",
+    ego_route: str | None = None,
+    social_routes: Sequence[str] | None = None,
+) -> Layout:
+    """Compile ``scene`` into a :class:`Layout`.
+
+    Parameters
+    ----------
+    scene : isgmt_data.scenes.Scene
+        Routes, conflicts (``scene.conflicts``), ``v_ref`` and ``lane_width``.
+    scenario : {"t-intersection", "roundabout"}
+        Chooses the default routes (:func:`default_routes`).
+    ego_route, social_routes : optional
+        Route names overriding the defaults.
+    """
+    d_ego, d_social = default_routes(scene, scenario) if (ego_route is None or social_routes is None) else (None, None)
+    ego_route = ego_route or d_ego
+    social_routes = tuple(social_routes) if social_routes is not None else d_social
+    names = sorted(scene.routes)
+    for n in (ego_route, *social_routes):
+        if n not in scene.routes:
+            raise InputError(
+                f"scene {getattr(scene, 'name', '?')!r} has no route {n!r}; routes: {', '.join(names)}"
+            )
+    idx = {n: i for i, n in enumerate(names)}
+    R = len(names)
+    table = PathTable.from_polylines([scene.routes[n].path for n in names], ds=TABLE_DS)
+    lengths = np.array([scene.routes[n].path.length for n in names])
+    lens = dict(zip(names, lengths.tolist(), strict=True))
+
+    shape_s = (R, R, MAX_SHARED)
+    share_ok = np.zeros(shape_s, bool)
+    share = {k: np.zeros(shape_s) for k in ("a0", "a1", "b0", "b1")}
+    count = np.zeros((R, R), int)
+    for r in range(R):  # a route shares its whole lane with itself
+        share_ok[r, r, 0] = True
+        share["a1"][r, r, 0] = share["b1"][r, r, 0] = lengths[r]
+        count[r, r] = 1
+    for a, b, a0, a1, b0, b1 in _shared_segments(scene.conflicts, lens):
+        i, j = idx[a], idx[b]
+        k = count[i, j]
+        if k >= MAX_SHARED:
+            raise InputError(f"routes {a!r} and {b!r} share more than {MAX_SHARED} lane segments")
+        share_ok[i, j, k] = True
+        for key, val in zip(("a0", "a1", "b0", "b1"), (a0, a1, b0, b1), strict=True):
+            share[key][i, j, k] = val
+        count[i, j] += 1
+
+    shape_c = (R, R, MAX_CONFLICTS)
+    conf_ok = np.zeros(shape_c, bool)
+    conf = {k: np.zeros(shape_c) for k in ("alo", "ahi", "blo", "bhi")}
+    a_yields = np.zeros(shape_c, bool)
+    ccount = np.zeros((R, R), int)
+    zones: list[list[tuple[float, float]]] = [[] for _ in range(R)]
+    for c0 in scene.conflicts:
+        if c0.kind == "diverge":
+            continue
+        for c in (c0, c0.swapped()):
+            i, j = idx[c.route_a], idx[c.route_b]
+            k = ccount[i, j]
+            if k >= MAX_CONFLICTS:
+                raise InputError(
+                    f"routes {c.route_a!r} and {c.route_b!r} have more than {MAX_CONFLICTS} conflict zones"
+                )
+            # a merge zone ends where the lanes join: from there on it is car following
+            ahi = c.point_a if c.kind == "merge" else c.s_a[1]
+            bhi = c.point_b if c.kind == "merge" else c.s_b[1]
+            conf_ok[i, j, k] = True
+            conf["alo"][i, j, k], conf["ahi"][i, j, k] = c.s_a[0], ahi
+            conf["blo"][i, j, k], conf["bhi"][i, j, k] = c.s_b[0], bhi
+            if c.yielder is not None:
+                a_yields[i, j, k] = c.yielder == c.route_a
+            else:  # equal rank: a fixed tie-break keeps two vehicles from waiting on each other
+                a_yields[i, j, k] = c.route_a > c.route_b
+            ccount[i, j] += 1
+            zones[i].append((c.s_a[0], ahi))
+    n_z = max(1, max(len(z) for z in zones))
+    zone_lo = np.full((R, n_z), np.nan)
+    zone_hi = np.full((R, n_z), np.nan)
+    for r, z in enumerate(zones):
+        for k, (lo, hi) in enumerate(z):
+            zone_lo[r, k], zone_hi[r, k] = lo, hi
+
+    social_idx = np.array([idx[n] for n in social_routes], dtype=np.int64)
+    entries = sorted({scene.routes[n].entry for n in social_routes})
+    per_entry = [[idx[n] for n in social_routes if scene.routes[n].entry == e] for e in entries]
+    width = max(len(p) for p in per_entry)
+    entry_routes = np.full((len(entries), width), -1, dtype=np.int64)
+    for e, p in enumerate(per_entry):
+        entry_routes[e, : len(p)] = p
+    entry_xy = np.array([table.xy[p[0], 0] for p in per_entry])
+    v_desired = np.array([scene.routes[n].v_desired for n in names])
+    return Layout(
+        scene=scene, names=names, table=table, lengths=lengths, v_desired=v_desired,
+        ego_route=idx[ego_route], social_routes=social_idx, entry_routes=entry_routes,
+        entry_count=np.array([len(p) for p in per_entry]), entry_xy=entry_xy,
+        share_ok=share_ok, share_a0=share["a0"], share_a1=share["a1"], share_b0=share["b0"],
+        share_b1=share["b1"], conf_ok=conf_ok, conf_alo=conf["alo"], conf_ahi=conf["ahi"],
+        conf_blo=conf["blo"], conf_bhi=conf["bhi"], conf_a_yields=a_yields,
+        zone_lo=zone_lo, zone_hi=zone_hi, v_ref=float(scene.v_ref),
+        lane_width=float(scene.lane_width),
+    )
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_layout(scene_name: str, scenario: str, ego_route, social_routes) -> Layout:
+    try:
+        from isgmt_data.scenes import get_scene
+    except ImportError as exc:  # pragma: no cover - the scene module is a sibling stage
+        raise InputError(
+            "isgmt_data.scenes.get_scene is not available; build a Layout from a Scene with "
+            "isgmt_train.sim.scenarios.build_layout"
+        ) from exc
+    return build_layout(get_scene(scene_name), scenario, ego_route, social_routes)
+
+
+def layout_for(config) -> Layout:
+    """The (cached) layout of a :class:`~isgmt_train.sim.config.SimConfig`."""
+    return _cached_layout(config.scene_name, config.scenario, config.ego_route, config.social_routes)
