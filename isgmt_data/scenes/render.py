@@ -84,7 +84,7 @@ def _ring_radius_grid(scene: Scene, shape: tuple[int, int]) -> np.ndarray:
     return np.hypot(x[None, :], y[:, None]).astype(np.float32)
 
 
-def render_background(scene: Scene, seed: int = 0) -> np.ndarray:
+def render_background(scene: Scene, seed: int = 0, noise: float = 4.0) -> np.ndarray:
     """A plausible top view of ``scene`` in the dataset's background pixel frame.
 
     Parameters
@@ -92,6 +92,8 @@ def render_background(scene: Scene, seed: int = 0) -> np.ndarray:
     scene : Scene
     seed : int
         Seed of the faint texture noise (the same seed gives the same bytes).
+    noise : float
+        Standard deviation of that noise [grey levels]; 0 for flat colours (small PNGs).
 
     Returns
     -------
@@ -113,8 +115,9 @@ def render_background(scene: Scene, seed: int = 0) -> np.ndarray:
         img[rc < scene.ring[0]] = _ISLAND
     img[road] = _ASPHALT
     img[edge] = _WHITE
-    rng = np.random.default_rng(seed)
-    img += rng.normal(0.0, 4.0, size=(h_px, w_px, 1))
+    if noise > 0:
+        rng = np.random.default_rng(seed)
+        img += rng.normal(0.0, noise, size=(h_px, w_px, 1))
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
@@ -162,7 +165,7 @@ def draw_scene(
         w_px, h_px = scene.image_size
         m = scene.m_per_px
         ax.imshow(
-            render_background(scene),
+            render_background(scene, noise=0.0),
             extent=(0, w_px * m, -h_px * m, 0),
             origin="upper",
             interpolation="nearest",
