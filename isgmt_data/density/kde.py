@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from typing import Any
 
 import numpy as np
@@ -40,6 +41,13 @@ __all__ = ["GaussianKDE", "NotFittedError", "se_weights"]
 _CHUNK_ELEMENTS = 2_000_000
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+
+#: A reflected component whose centre is more than this many bandwidths outside the
+#: support adds < exp(-800) relative density inside it (0 in float64): it is left out.
+_REACH = 40.0
+#: The "cv" search spans [h_scott / _CV_LOW, _CV_HIGH · h_scott].
+_CV_LOW = 30.0
+_CV_HIGH = 3.0
 
 
 class NotFittedError(IsgmtError, ValueError, AttributeError):
@@ -154,6 +162,36 @@ def _log_ndtr_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         out = lb + np.log1p(-np.exp(la - lb))
     return np.where(hi > lo, out, -np.inf)
+
+
+def _exp_clamped(a: np.ndarray) -> np.ndarray:
+    """``exp(max(a, -700))`` in place of ``a``.
+
+    Without the clamp, exp of arguments below ~-708 yields subnormal numbers, which
+    make exp and the following BLAS product 10-100x slower; e^-700 ≈ 1e-304 is
+    negligible next to any sum that is not itself redone in log space.
+    """
+    np.maximum(a, -700.0, out=a)
+    return np.exp(a, out=a)
+
+
+def _components(
+    x: np.ndarray, lo: float, hi: float, boundary: str, reach: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Kernel centres of the mixture and the sample each belongs to, shapes (K,).
+
+    The samples themselves, then (``boundary="reflect"``) their mirror images about each
+    finite end, for the samples within ``reach`` of that end only.
+    """
+    idx = np.arange(x.size)
+    centers, owner = [x], [idx]
+    if boundary == "reflect":
+        for edge in (lo, hi):
+            if math.isfinite(edge):
+                near = np.abs(x - edge) <= reach
+                centers.append(2.0 * edge - x[near])
+                owner.append(idx[near])
+    return np.concatenate(centers), np.concatenate(owner)
 
 
 class GaussianKDE:
@@ -331,21 +369,14 @@ class GaussianKDE:
         self.bandwidth_ = float(h)
         self.n_eff_ = 1.0 / float(np.sum(w**2))
         self.support_ = (lo, hi)
-        centers = [x]
-        if self.boundary == "reflect":
-            if math.isfinite(lo):
-                centers.append(2.0 * lo - x)
-            if math.isfinite(hi):
-                centers.append(2.0 * hi - x)
-        self._centers = np.concatenate(centers)
-        comp_w = np.tile(w, len(centers))
+        self._centers, owner = _components(x, lo, hi, self.boundary, reach=_REACH * h)
+        comp_w = w[owner]
         if math.isfinite(lo) or math.isfinite(hi):
             log_mass_in = _log_ndtr_diff((lo - self._centers) / h, (hi - self._centers) / h)
             log_norm = special.logsumexp(np.log(comp_w) + log_mass_in)
         else:
             log_mass_in = np.zeros_like(self._centers)
             log_norm = 0.0
-        # Components whose mass inside is 0 carry no density on the support.
         self._comp_logw = np.log(comp_w) - log_norm
         self._comp_log_mass = log_mass_in
         self._log_norm = float(log_norm)
@@ -359,35 +390,51 @@ class GaussianKDE:
     # ------------------------------------------------------------------ CV bandwidth
     def _loo_log_likelihood(self, h: float) -> float:
         """Weighted mean leave-one-out log-likelihood of the samples at bandwidth ``h``."""
+        return float(self._loo_scores(np.array([h]))[0])
+
+    def _loo_scores(self, hs: np.ndarray) -> np.ndarray:
+        """Weighted mean LOO log-likelihood for each bandwidth in ``hs``, shape (len(hs),).
+
+        ``log p_{-i}(x_i)`` with the boundary correction of the estimator: the density
+        without sample ``i``'s components (itself and its reflections), renormalised by
+        the mass inside the support of the remaining components. The squared distances of
+        a chunk of points are computed once and reused for every ``h``; each ``h`` then
+        costs one exp and one matrix-vector product.
+        """
         x, w = self.samples_, self.weights_
         lo, hi = self.support_
-        k = len(self._centers) // x.size
-        comp_w = np.tile(w, k)
-        if math.isfinite(lo) or math.isfinite(hi):
-            mass = np.exp(_log_ndtr_diff((lo - self._centers) / h, (hi - self._centers) / h))
-        else:
-            mass = np.ones_like(self._centers)
-        # Leave-one-out: drop all k components of sample i; the normaliser loses them too.
-        total = float(np.sum(comp_w * mass))
-        own_mass = (w * mass.reshape(k, -1).sum(axis=0)) if k > 1 else w * mass
-        ll = np.empty(x.size)
-        step = max(1, _CHUNK_ELEMENTS // self._centers.size)
-        for s in range(0, x.size, step):
-            xs = x[s : s + step]
-            z = (xs[:, None] - self._centers[None, :]) / h
-            dens = np.exp(-0.5 * z * z) * comp_w[None, :]
-            idx = np.arange(s, s + xs.size)
-            own = sum(dens[np.arange(xs.size), idx + j * x.size] for j in range(k))
-            num = dens.sum(axis=1) - own
-            # Relative floor: guards log(0) for an isolated sample at tiny h.
-            num = np.maximum(num, 1e-300)
-            ll[s : s + xs.size] = (
-                np.log(num)
-                - np.log(h)
-                - _LOG_SQRT_2PI
-                - np.log(np.maximum(total - own_mass[idx], 1e-300))
+        n = x.size
+        centers, owner = _components(x, lo, hi, self.boundary, reach=_REACH * float(hs.max()))
+        comp_w = w[owner]
+        bounded = math.isfinite(lo) or math.isfinite(hi)
+        d2_own = (x[owner] - centers) ** 2
+        totals, own_mass, own_kernel = [], [], []
+        for h in hs:
+            if bounded:
+                mass = np.exp(_log_ndtr_diff((lo - centers) / h, (hi - centers) / h))
+            else:
+                mass = np.ones_like(centers)
+            totals.append(float(comp_w @ mass))
+            own_mass.append(np.bincount(owner, comp_w * mass, minlength=n))
+            own_kernel.append(
+                np.bincount(owner, comp_w * np.exp(-0.5 * d2_own / h**2), minlength=n)
             )
-        return float(np.sum(w * ll))
+        ll = np.empty((hs.size, n))
+        step = max(1, _CHUNK_ELEMENTS // centers.size)
+        for s in range(0, n, step):
+            d2 = (x[s : s + step, None] - centers[None, :]) ** 2
+            for j, h in enumerate(hs):
+                num = _exp_clamped(d2 * (-0.5 / h**2)) @ comp_w - own_kernel[j][s : s + step]
+                den = totals[j] - own_mass[j][s : s + step]
+                # Floors guard log(0) for an isolated sample at a tiny h (a very low
+                # score, which is the right verdict for that h).
+                ll[j, s : s + step] = (
+                    np.log(np.maximum(num, 1e-300))
+                    - math.log(h)
+                    - _LOG_SQRT_2PI
+                    - np.log(np.maximum(den, 1e-300))
+                )
+        return ll @ w
 
     def _cv_bandwidth(self, h_ref: float) -> tuple[float, float]:
         """Bandwidth maximising the LOO likelihood: log grid, then bounded Brent."""
@@ -397,16 +444,29 @@ class GaussianKDE:
             raise InputError(
                 f"bandwidth='cv' needs at least 3 samples with weight > 0, got {self.samples_.size}"
             )
-        log_grid = np.linspace(math.log(h_ref / 30.0), math.log(3.0 * h_ref), int(self.cv_grid))
-        scores = np.array([self._loo_log_likelihood(math.exp(g)) for g in log_grid])
+        log_grid = np.linspace(
+            math.log(h_ref / _CV_LOW), math.log(_CV_HIGH * h_ref), int(self.cv_grid)
+        )
+        scores = self._loo_scores(np.exp(log_grid))
         i = int(np.nanargmax(scores))
+        if i == 0:
+            # Likelihood CV degenerates when samples repeat (e.g. β̂ clipped at a bound):
+            # the LOO likelihood of a tied pair grows without limit as h → 0.
+            n_tied = int(self.samples_.size - np.unique(self.samples_).size)
+            warnings.warn(
+                f"bandwidth='cv' chose the smallest bandwidth searched (h_scott/{_CV_LOW:g}); "
+                f"{n_tied} sample(s) repeat a value, which drives likelihood CV to h → 0. "
+                "Consider 'scott' or a numeric bandwidth.",
+                UserWarning,
+                stacklevel=3,
+            )
         a = log_grid[max(i - 1, 0)]
         b = log_grid[min(i + 1, log_grid.size - 1)]
         res = minimize_scalar(
             lambda g: -self._loo_log_likelihood(math.exp(g)),
             bounds=(a, b),
             method="bounded",
-            options={"xatol": 1e-4},
+            options={"xatol": 1e-3},
         )
         if res.success and -res.fun >= scores[i]:
             return math.exp(float(res.x)), float(-res.fun)
@@ -431,9 +491,20 @@ class GaussianKDE:
         h = self.bandwidth_
         out = np.empty(x.size)
         step = max(1, _CHUNK_ELEMENTS // self._centers.size)
+        comp_w = np.exp(self._comp_logw)
         for s in range(0, x.size, step):
             z = (x[s : s + step, None] - self._centers[None, :]) / h
-            out[s : s + step] = special.logsumexp(self._comp_logw[None, :] - 0.5 * z * z, axis=1)
+            # Sum of exponentials first (what scipy computes, and a fast mat-vec); only
+            # rows whose sum underflows are redone in log space, so far-tail log
+            # densities stay finite (importance ratios need them).
+            with np.errstate(divide="ignore"):
+                chunk = np.log(_exp_clamped(-0.5 * z * z) @ comp_w)
+            tiny = chunk < -600.0
+            if tiny.any():
+                chunk[tiny] = special.logsumexp(
+                    self._comp_logw[None, :] - 0.5 * z[tiny] ** 2, axis=1
+                )
+            out[s : s + step] = chunk
         out -= math.log(h) + _LOG_SQRT_2PI
         lo, hi = self.support_
         out[(x < lo) | (x > hi)] = -np.inf
