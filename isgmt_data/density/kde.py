@@ -449,14 +449,15 @@ class GaussianKDE:
         )
         scores = self._loo_scores(np.exp(log_grid))
         i = int(np.nanargmax(scores))
-        if i == 0:
+        n_tied = int(self.samples_.size - np.unique(self.samples_).size)
+        if i == 0 or n_tied > 0.01 * self.samples_.size:
             # Likelihood CV degenerates when samples repeat (e.g. β̂ clipped at a bound):
-            # the LOO likelihood of a tied pair grows without limit as h → 0.
-            n_tied = int(self.samples_.size - np.unique(self.samples_).size)
+            # each tied pair's LOO likelihood grows without limit as h → 0.
+            where = "the smallest bandwidth searched" if i == 0 else "its bandwidth"
             warnings.warn(
-                f"bandwidth='cv' chose the smallest bandwidth searched (h_scott/{_CV_LOW:g}); "
-                f"{n_tied} sample(s) repeat a value, which drives likelihood CV to h → 0. "
-                "Consider 'scott' or a numeric bandwidth.",
+                f"bandwidth='cv': {n_tied} of {self.samples_.size} samples repeat a value, "
+                f"which biases likelihood CV towards h → 0 (it chose {where}); "
+                "consider 'scott' or a numeric bandwidth",
                 UserWarning,
                 stacklevel=3,
             )
