@@ -393,3 +393,39 @@ def test_save_background_and_figure(tmp_path):
     save_scene_figure(sc, tmp_path / "fig.png", highlight="S-W")
     assert Image.open(tmp_path / "fig.png").size[0] > 500
     assert sorted(p.name for p in tmp_path.iterdir()) == ["30_background.png", "fig.png"]
+
+
+def test_find_conflicts_on_hand_made_merge_and_diverge():
+    from isgmt_data.scenes import Polyline, Route, arc
+
+    # a right turn (radius 10) onto a straight lane x in [-30, 40] at y = 0, joining at x = 0
+    main = Route("main", Polyline([[-30.0, 0.0], [40.0, 0.0]]), "W", "E", "straight", True, 14.0)
+    # ramp: north along x = -10, then a quarter circle from (-10, -10) to (0, 0), then east
+    quarter = arc((0.0, -10.0), 10.0, np.pi, np.pi / 2, 200)
+    ramp_pts = np.vstack([[[-10.0, -30.0]], quarter, [[40.0, 0.0]]])
+    ramp = Route("ramp", Polyline(ramp_pts), "S", "E", "right", False, 5.0)
+    (m,) = find_conflicts({"main": main, "ramp": ramp}, lane_width=3.5)
+    assert m.kind == "merge" and m.yielder == "ramp" and m.route_a == "main"
+    # joins at (0, 0): s = 30 on main, 20 + 10·π/2 on the ramp (within the 2 cm offset band)
+    assert m.point_a == pytest.approx(30.0, abs=0.8)
+    assert m.point_b == pytest.approx(20.0 + 5 * np.pi, abs=0.8)
+    assert m.s_a[1] == pytest.approx(main.length) and m.s_b[1] == pytest.approx(ramp.length)
+    # reversing both routes turns the merge into a diverge at the same place
+    rev = {
+        "main": Route("main", Polyline(main.path.points[::-1]), "E", "W", "straight", True, 14.0),
+        "ramp": Route("ramp", Polyline(ramp.path.points[::-1]), "E", "S", "left", False, 5.0),
+    }
+    (d,) = find_conflicts(rev, lane_width=3.5)
+    assert d.kind == "diverge" and d.yielder is None
+    assert d.point_a == pytest.approx(main.length - m.point_a, abs=0.8)
+    assert d.s_a[0] == 0.0 and d.s_b[0] == 0.0
+
+
+def test_lat_lon_from_utm_on_the_central_meridian():
+    from isgmt_data.scenes.locations import _lat_lon
+
+    # 50°N on zone 32's central meridian (9°E): northing 0.9996 · 5 540 847.04 m
+    lat, lon = _lat_lon((500000.0, 0.9996 * 5540847.04), (0.0, 0.0))
+    assert lat == pytest.approx(50.0, abs=1e-4) and lon == pytest.approx(9.0, abs=1e-6)
+    lat, lon = get_scene("heckstrasse").lat_lon
+    assert 50.5 < lat < 51.0 and 5.9 < lon < 6.4  # near Aachen
