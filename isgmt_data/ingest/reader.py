@@ -146,7 +146,7 @@ def _diagnose(path: Path, names: list[str], schema: dict[str, pa.DataType], exc:
 def _convert_extras(table: pa.Table, schema: dict[str, pa.DataType]) -> pa.Table:
     """Extra columns (read as text) become int64 or float64 when every value allows it."""
     for i, name in enumerate(table.column_names):
-        if name in schema:
+        if name in schema or table.num_rows == 0:  # nothing to tell the type from
             continue
         col = table.column(i)
         for typ in (pa.int64(), pa.float64()):

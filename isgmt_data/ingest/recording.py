@@ -323,7 +323,17 @@ def _as_table(data: Mapping[str, Any] | pa.Table) -> pa.Table:
         )
     cols = {}
     for k, v in data.items():
-        cols[k] = v if isinstance(v, pa.Array | pa.ChunkedArray) else pa.array(np.asarray(v))
+        if isinstance(v, pa.Array | pa.ChunkedArray):
+            cols[k] = v
+            continue
+        arr = np.asarray(v)
+        # Text columns stay text even when empty (an empty object array has no type).
+        if arr.dtype.kind in "OUS":
+            cols[k] = pa.array(
+                arr.astype(object) if arr.dtype.kind != "O" else arr, type=pa.string()
+            )
+        else:
+            cols[k] = pa.array(arr)
     return pa.table(cols)
 
 
