@@ -135,7 +135,7 @@ class SimConfig:
         for name in ("ego_speeds", "social_speeds"):
             speeds = tuple(float(v) for v in getattr(self, name))
             object.__setattr__(self, name, speeds)
-            if len(speeds) < 2 or any(b <= a for a, b in zip(speeds, speeds[1:])) or speeds[0] < 0:
+            if len(speeds) < 2 or any(b <= a for a, b in zip(speeds, speeds[1:], strict=False)) or speeds[0] < 0:
                 raise InputError(
                     f"SimConfig.{name} must hold >= 2 speeds >= 0 m/s in increasing order "
                     f"(action indices slowest to fastest), got {speeds}"

@@ -31,6 +31,8 @@ RUNNING, SUCCESS, COLLISION, TIMEOUT = 0, 1, 2, 3
 OUTCOMES = ("running", "success", "collision", "timeout")
 #: Speed below which a vehicle counts as standing [m/s].
 STANDING_SPEED = 0.1
+#: Every ego observation entry lies in [-OBS_BOUND, OBS_BOUND] (clipped).
+OBS_BOUND = 4.0
 _SCRIPTED = ScriptedSocial()
 
 # ---------------------------------------------------------------------------------------
@@ -529,7 +531,7 @@ def ego_observation(state: WorldState) -> np.ndarray:
     ], axis=-1)
     blocks = np.where(p[..., None], blocks, 0.0)
     out[:, 8 : 8 + 7 * k] = blocks.reshape(n_w, 7 * k)
-    return out
+    return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
 
 
 def outcome_names(codes: np.ndarray) -> np.ndarray:

@@ -1,0 +1,136 @@
+"""Multi-agent view for training social policies: every social slot is an agent.
+
+Each world has ``n_social`` agent slots. Per step the view returns, for every slot, an
+observation (including its own β — social agents know their type; the ego never sees
+it), the behaviour-model reward ``r1 + β·r2`` with the ego as partner (SPEC §3), and a
+presence mask (a slot is an agent only while a vehicle occupies it). The ego is driven
+by a fixed ego policy (a callable on the ego observation, or a constant action).
+
+Agent observation (float32, ``AGENT_OBS_DIM`` = 14; distances / ``obs_range`` [m],
+speeds / ``v_ref`` [m/s]): 0 presence, 1 β, 2 own speed, 3 progress s / route length,
+4 distance to the next conflict zone, 5, 6 cos, sin heading, 7, 8 ego position in the
+own frame, 9, 10 ego velocity relative, own frame, 11 ego distance to its next conflict
+zone, 12 gap to the leader (1 if none), 13 leader speed minus own speed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from isgmt_train.sim import core
+from isgmt_train.sim.config import SimConfig
+from isgmt_train.sim.dynamics import FREE_GAP, leaders
+from isgmt_train.sim.scenarios import Layout, layout_for
+from isgmt_train.sim.social import command_from_actions
+from isgmt_train.sim.state import EGO, WorldState
+
+AGENT_OBS_DIM = 14
+
+
+def agent_observations(state: WorldState) -> np.ndarray:
+    """Observations of every social slot, shape (n_worlds, n_social, AGENT_OBS_DIM), float32."""
+    cfg, lay = state.config, state.layout
+    R, vref = cfg.obs_range, lay.v_ref
+    half = 0.5 * cfg.vehicle_length
+    sl = slice(1, None)
+    valid = state.valid[:, sl]
+    out = np.zeros(valid.shape + (AGENT_OBS_DIM,), np.float32)
+    s, v, yaw, route = state.s[:, sl], state.v[:, sl], state.yaw[:, sl], state.route[:, sl]
+    c, sn = np.cos(yaw), np.sin(yaw)
+    dx = state.x[:, :1] - state.x[:, sl]
+    dy = state.y[:, :1] - state.y[:, sl]
+    ev = state.v[:, :1]
+    evx, evy = ev * np.cos(state.yaw[:, :1]) - v * c, ev * np.sin(state.yaw[:, :1]) - v * sn
+    nz = core._next_zone(lay, route, s, half)
+    enz = core._next_zone(lay, state.route[:, EGO], state.s[:, EGO], half)
+    gap, v_lead = leaders(state, cfg.vehicle_length)
+    gap, v_lead = gap[:, sl], v_lead[:, sl]
+    feats = [
+        np.ones_like(s), np.nan_to_num(state.beta[:, sl]), v / vref, s / lay.lengths[route],
+        np.clip(np.maximum(nz, 0) / R, 0, 1), c, sn,
+        (dx * c + dy * sn) / R, (-dx * sn + dy * c) / R,
+        (evx * c + evy * sn) / vref, (-evx * sn + evy * c) / vref,
+        np.broadcast_to(np.clip(np.maximum(enz, 0) / R, 0, 1)[:, None], s.shape),
+        np.where(gap < FREE_GAP, np.minimum(gap / R, 1.0), 1.0),
+        np.where(gap < FREE_GAP, (v_lead - v) / vref, 0.0),
+    ]
+    out[:] = np.stack(feats, axis=-1)
+    out[~valid] = 0.0
+    return out
+
+
+class MultiAgentSocialEnv:
+    """Batched worlds seen from the social vehicles.
+
+    Parameters
+    ----------
+    config : SimConfig
+    num_envs : int
+        Worlds; agents are ``num_envs × n_social`` slots.
+    seed : int, optional
+    ego_policy : int or callable
+        Constant ego action index, or ``ego_obs (n_worlds, obs_dim) -> actions``.
+    world_offset : int
+    layout : Layout, optional
+
+    Notes
+    -----
+    ``step(actions)`` takes social action indices (n_worlds, n_social) into
+    ``config.social_speeds`` and returns ``obs (n_worlds, n_social, AGENT_OBS_DIM)``,
+    ``rewards (n_worlds, n_social)`` (0 for empty slots), ``agent_done`` (the slot's
+    vehicle left or collided this step), ``present`` (the slot held a vehicle during the
+    step), and ``infos`` (``world_done``, ``outcome`` codes, ``world_beta``). Worlds whose
+    ego episode ended are reset in the same step (SAME_STEP).
+    """
+
+    def __init__(self, config: SimConfig, num_envs: int, seed: int | None = None,
+                 ego_policy: int | Callable[[np.ndarray], Any] = 1, world_offset: int = 0,
+                 layout: Layout | None = None) -> None:
+        self.config = config
+        self.num_envs = int(num_envs)
+        self.seed = seed
+        self.ego_policy = ego_policy
+        self.world_offset = world_offset
+        self.layout = layout if layout is not None else layout_for(config)
+        self.state: WorldState | None = None
+
+    @property
+    def n_agents(self) -> int:
+        """Agent slots per world."""
+        return self.config.n_social
+
+    def reset(self, seed: int | None = None):
+        """Start every world; returns ``(obs, present)``."""
+        self.state = core.reset(self.config, seed if seed is not None else self.seed, self.num_envs,
+                                world_offset=self.world_offset, layout=self.layout)
+        return agent_observations(self.state), self.state.valid[:, 1:].copy()
+
+    def _ego_actions(self) -> np.ndarray:
+        if callable(self.ego_policy):
+            return np.asarray(self.ego_policy(core.ego_observation(self.state)))
+        return np.full(self.num_envs, int(self.ego_policy))
+
+    def step(self, actions):
+        """One step of every world with the social slots' discrete speed actions."""
+        actions = np.asarray(actions)
+        policy = lambda st: command_from_actions(st, actions)  # noqa: E731
+        st, _, term, trunc, info = core.step(self.state, self._ego_actions(), policy)
+        done = term | trunc
+        present = info["social_present"]
+        agent_done = (info["social_exited"] | info["social_collided"]) | (done[:, None] & present)
+        out_info = {"world_done": done, "outcome": info["outcome"], "world_beta": st.world_beta.copy()}
+        self.state = core.reset_worlds(st, done)
+        return agent_observations(self.state), info["social_reward"], agent_done, present, out_info
+
+
+def make_multiagent_env(scenario: str = "t-intersection", num_envs: int = 64, seed: int | None = None,
+                        beta: Any = "uniform:-1,3", beta_mode: str = "vehicle",
+                        ego_policy: int | Callable = 1, **config: Any) -> MultiAgentSocialEnv:
+    """A :class:`MultiAgentSocialEnv` (β per vehicle from ``U(−1, 3)`` by default)."""
+    from isgmt_train.sim.vector_env import normalise_scenario
+
+    cfg = SimConfig.from_kwargs(scenario=normalise_scenario(scenario), beta=beta, beta_mode=beta_mode, **config)
+    return MultiAgentSocialEnv(cfg, num_envs, seed=seed, ego_policy=ego_policy)
