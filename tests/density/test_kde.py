@@ -83,7 +83,8 @@ def test_cv_bandwidth_on_known_mixture():
 
 def test_cv_with_support_and_weights_runs_and_is_bounded():
     rng = np.random.default_rng(5)
-    x = np.clip(rng.normal(0.0, 0.7, 200), -1, 3)
+    x = rng.normal(0.0, 0.7, 220)
+    x = x[(x >= -1) & (x <= 3)]
     w = rng.uniform(0.5, 1.0, x.size)
     kde = GaussianKDE(bandwidth="cv", support=(-1, 3)).fit(x, sample_weight=w)
     scott = GaussianKDE(support=(-1, 3)).fit(x, sample_weight=w).bandwidth_
