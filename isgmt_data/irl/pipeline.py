@@ -1,0 +1,389 @@
+"""The IRL pipeline: dataset discovery → reader → vehicle selection → features → estimator.
+
+:func:`extract_betas` gives the betas table (SPEC §5) and its provenance;
+:func:`write_betas` writes it atomically as Parquet with the provenance in the file's
+key-value metadata (JSON values under ``isgmt.*`` keys, ``isgmt.root`` = the resolved
+dataset root, which ``fit-kde`` uses to find a synthetic dataset's ground truth).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from isgmt_data.errors import InputError
+
+__all__ = [
+    "BETAS_COLUMNS",
+    "extract_betas",
+    "write_betas",
+    "read_betas_metadata",
+    "sample_root",
+    "SAMPLE_PARAMS",
+]
+
+#: How the embedded synthetic sample dataset is generated (deterministic: fixed seed).
+SAMPLE_PARAMS: dict[str, Any] = {"n_recordings": 1, "duration_s": 900.0, "seed": 0}
+
+#: Columns of ``betas.parquet`` in order (SPEC §5 plus the two estimator flags at the end:
+#: ``finite_root`` False = the likelihood alone has no finite maximiser, β̂ comes from the
+#: prior/bounds; ``at_bound`` = β̂ is a bound of the support).
+BETAS_COLUMNS: tuple[str, ...] = (
+    "dataset",
+    "location",
+    "recordingId",
+    "trackId",
+    "class",
+    "beta",
+    "beta_se",
+    "n_decisions",
+    "identifiable",
+    "converged",
+    "finite_root",
+    "at_bound",
+)
+
+
+def _ranges(ids: Sequence[int]) -> str:
+    """``[0, 1, 2, 5]`` → ``"00-02, 05"`` (compact recording lists for messages)."""
+    ids = sorted(int(i) for i in ids)
+    out: list[str] = []
+    i = 0
+    while i < len(ids):
+        j = i
+        while j + 1 < len(ids) and ids[j + 1] == ids[j] + 1:
+            j += 1
+        out.append(f"{ids[i]:02d}" if i == j else f"{ids[i]:02d}-{ids[j]:02d}")
+        i = j + 1
+    return ", ".join(out)
+
+
+def _what_is_there(info: Any, dataset: str) -> str:
+    """Human summary of the locations and recordings under a root, for error messages."""
+    from isgmt_data.ingest import list_locations
+
+    by_loc: dict[int | None, list[int]] = {}
+    for r in info.recording_ids:
+        by_loc.setdefault(info.location_ids.get(r), []).append(r)
+    try:
+        names = {loc.location_id: loc.slug for loc in list_locations(info.dataset or dataset)}
+    except InputError:
+        names = {}
+    parts = []
+    for lid, recs in sorted(by_loc.items(), key=lambda kv: (kv[0] is None, kv[0] or 0)):
+        label = "unknown location" if lid is None else f"{names.get(lid, 'locationId')} ({lid})"
+        parts.append(f"{label}: recordings {_ranges(recs)}")
+    return "; ".join(parts) if parts else "no recordings"
+
+
+def _resolve_recordings(
+    info: Any, loc: Any, dataset: str, recordings: Sequence[int] | None
+) -> list[int]:
+    available = list(info.recordings_at(loc.location_id))
+    root = info.root
+    if not available:
+        raise InputError(
+            f"{root}: no {dataset} recordings of {loc.slug} (locationId {loc.location_id}); "
+            f"it holds {_what_is_there(info, dataset)}. Pass one of those locations or another --root"
+        )
+    if recordings is None:
+        return available
+    wanted = [int(r) for r in recordings]
+    if not wanted:
+        raise InputError("--recordings is empty; pass ids such as 30,31 or leave it out for all")
+    missing = [r for r in wanted if r not in available]
+    if missing:
+        raise InputError(
+            f"{root}: recording(s) {_ranges(missing)} are not {loc.slug} recordings here; "
+            f"{loc.slug} has {_ranges(available)}"
+        )
+    return sorted(set(wanted))
+
+
+def extract_betas(
+    root: str | os.PathLike[str],
+    dataset: str,
+    location: str | int,
+    recordings: Sequence[int] | None = None,
+    lam: float | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+    *,
+    estimator_params: dict[str, Any] | None = None,
+    feature_params: dict[str, Any] | None = None,
+) -> tuple[Any, dict[str, Any]]:
+    """β̂ of every selected road user of a location's recordings.
+
+    Parameters
+    ----------
+    root : path-like
+        Dataset folder (``inD-dataset-v1.1/``), its ``data/`` folder, or a folder
+        holding one dataset folder.
+    dataset : str
+        ``inD``, ``rounD``, … (case-insensitive).
+    location : str or int
+        Location name or id (``heckstrasse``, ``Heckstraße``, ``3``).
+    recordings : sequence of int, optional
+        Recording ids to use (default: all of the location under ``root``).
+    lam : float, optional
+        Rationality scale λ; estimated by pooled maximum likelihood when None.
+    progress : callable, optional
+        ``progress(stage, done, total)`` after each step, stages ``"read"``,
+        ``"features"`` (per recording) and ``"estimate"`` (0/1, then 1/1).
+    estimator_params : dict, optional
+        Further keyword arguments of :class:`~isgmt_data.irl.MaxEntBetaEstimator`.
+    feature_params : dict, optional
+        Keyword arguments of :func:`~isgmt_data.irl.features.build_features`
+        (``horizon_s`` [s], ``n_candidates``, ``config``).
+
+    Returns
+    -------
+    table : pandas.DataFrame
+        One row per selected road user, columns :data:`BETAS_COLUMNS` typed int64,
+        float64, bool and string.
+    provenance : dict
+        Plain data: package version, dataset, location, root, recordings, ``lambda``
+        (λ̂ or the given λ), ``lambda_se``, ``lambda_given``, counts, IRL settings
+        (features and estimator), seconds per stage.
+
+    Raises
+    ------
+    MissingInputError
+        ``root`` does not exist.
+    InputError
+        Unknown dataset/location, a root holding another dataset, no recordings of the
+        location (the message lists what is there), unknown recording ids, no vehicles.
+    """
+    import pandas as pd
+
+    import isgmt_data
+    from isgmt_data.ingest import discover_dataset, get_location, normalize_dataset, read_recording
+    from isgmt_data.irl.estimator import MaxEntBetaEstimator
+    from isgmt_data.irl.features import build_features
+
+    t_start = time.perf_counter()
+    ds = normalize_dataset(dataset)
+    loc = get_location(ds, location)
+    info = discover_dataset(root)
+    if info.dataset is not None and info.dataset != ds:
+        raise InputError(
+            f"{info.root}: holds the {info.dataset} dataset, not {ds}; pass --dataset "
+            f"{info.dataset} or the root of a {ds} dataset"
+        )
+    rec_ids = _resolve_recordings(info, loc, ds, recordings)
+    report = progress or (lambda stage, done, total: None)
+
+    recs = []
+    for i, rid in enumerate(rec_ids):
+        recs.append(read_recording(info.data_dir, rid))
+        report("read", i + 1, len(rec_ids))
+    t_read = time.perf_counter()
+
+    done = [0]
+
+    def _feature_step(_n: int) -> None:
+        done[0] += 1
+        report("features", done[0], len(rec_ids))
+
+    features = build_features(recs, progress=_feature_step, **(feature_params or {}))
+    t_feat = time.perf_counter()
+    if features.n_vehicles == 0:
+        n_tracks = sum(r.n_tracks for r in recs)
+        raise InputError(
+            f"no vehicles to estimate in {loc.slug} recording(s) {_ranges(rec_ids)} "
+            f"({n_tracks} tracks, none a moving car/truck/bus); check the recordings"
+        )
+    if features.n_decisions == 0:
+        raise InputError(
+            f"no decision points for the {features.n_vehicles} vehicles of {loc.slug} recording(s) "
+            f"{_ranges(rec_ids)}: tracks too short for the decision horizon or without partners"
+        )
+    report("estimate", 0, 1)
+    est = MaxEntBetaEstimator(lam=lam, **(estimator_params or {})).fit(features)
+    report("estimate", 1, 1)
+    t_est = time.perf_counter()
+
+    frame = est.to_frame()
+    n = len(frame)
+    frame.insert(0, "location", pd.array([loc.slug] * n, dtype="string"))
+    frame.insert(0, "dataset", pd.array([ds] * n, dtype="string"))
+    table = frame[list(BETAS_COLUMNS)].reset_index(drop=True)
+
+    ident = table["identifiable"].to_numpy()
+    beta_id = table["beta"].to_numpy()[ident]
+    provenance: dict[str, Any] = {
+        "isgmt_version": isgmt_data.__version__,
+        "dataset": ds,
+        "location": loc.slug,
+        "location_id": int(loc.location_id),
+        "root": os.fspath(Path(info.root).resolve()),
+        "recordings": [int(r) for r in rec_ids],
+        "lambda": float(est.lambda_),
+        "lambda_se": None if not np.isfinite(est.lambda_se_) else float(est.lambda_se_),
+        "lambda_given": lam is not None,
+        "n_vehicles": int(n),
+        "n_identifiable": int(ident.sum()),
+        "n_converged": int(table["converged"].sum()),
+        "n_decisions": int(features.n_decisions),
+        "beta_mean": float(np.mean(beta_id)) if len(beta_id) else None,
+        "beta_std": float(np.std(beta_id)) if len(beta_id) else None,
+        "log_likelihood": float(est.log_likelihood_),
+        "irl": {"features": dict(features.settings), "estimator": est.settings()},
+        "seconds": {
+            "read": round(t_read - t_start, 3),
+            "features": round(t_feat - t_read, 3),
+            "estimate": round(t_est - t_feat, 3),
+        },
+    }
+    return table, provenance
+
+
+def write_betas(table: Any, path: str | os.PathLike[str], provenance: dict[str, Any]) -> Path:
+    """Write the betas table atomically as Parquet with provenance metadata.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        As returned by :func:`extract_betas`.
+    path : path-like
+        Output file (its folder is created when missing).
+    provenance : dict
+        Plain-data provenance; each top-level key ``k`` is stored as ``isgmt.k`` with a
+        JSON value (``isgmt.root`` holds the resolved dataset root as a JSON string).
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    import json
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from isgmt_data._atomic import atomic_path
+
+    schema = pa.schema(
+        [
+            ("dataset", pa.string()),
+            ("location", pa.string()),
+            ("recordingId", pa.int64()),
+            ("trackId", pa.int64()),
+            ("class", pa.string()),
+            ("beta", pa.float64()),
+            ("beta_se", pa.float64()),
+            ("n_decisions", pa.int64()),
+            ("identifiable", pa.bool_()),
+            ("converged", pa.bool_()),
+            ("finite_root", pa.bool_()),
+            ("at_bound", pa.bool_()),
+        ]
+    )
+    arrow = pa.Table.from_pandas(table[list(BETAS_COLUMNS)], schema=schema, preserve_index=False)
+    meta = {f"isgmt.{k}".encode(): json.dumps(v, default=_json_default).encode() for k, v in provenance.items()}
+    arrow = arrow.replace_schema_metadata({**(arrow.schema.metadata or {}), **meta})
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        pq.write_table(arrow, tmp)
+    return path
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return os.fspath(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def read_betas_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The ``isgmt.*`` provenance of a betas file, keys without the prefix, JSON-decoded."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    raw = pq.read_schema(path).metadata or {}
+    return {
+        k.decode()[len("isgmt.") :]: json.loads(v)
+        for k, v in raw.items()
+        if k.decode().startswith("isgmt.")
+    }
+
+
+def sample_root(dataset: str, location: str | int, *, cache_dir: str | os.PathLike[str] | None = None) -> tuple[Path, bool]:
+    """The embedded synthetic sample dataset of a location, generated on first use.
+
+    It lives in ``<cache>/sample/<dataset>-dataset-v1.1-<location>/`` (``<cache>`` =
+    ``$ISGMT_CACHE_DIR``, ``$XDG_CACHE_HOME/isgmt`` or ``~/.cache/isgmt``) and is made by
+    :func:`isgmt_data.synth.generate_dataset` with :data:`SAMPLE_PARAMS`. It is generated
+    into a temporary folder beside it and renamed into place, so an interrupted run never
+    leaves a half sample; a stamp file ``sample.json`` records the parameters and the
+    package version, and a sample with another stamp is generated again.
+
+    Parameters
+    ----------
+    dataset : str
+    location : str or int
+    cache_dir : path-like, optional
+        Cache root instead of the default.
+
+    Returns
+    -------
+    (Path, bool)
+        The dataset root and whether it was generated by this call.
+    """
+    import json
+    import shutil
+    import tempfile
+
+    import isgmt_data
+    from isgmt_data.ingest import get_location, normalize_dataset
+    from isgmt_data.ingest.cache import cache_root
+    from isgmt_data.synth import generate_dataset
+
+    ds = normalize_dataset(dataset)
+    loc = get_location(ds, location)
+    base = Path(cache_dir) if cache_dir is not None else cache_root()
+    target = base / "sample" / f"{ds}-dataset-v1.1-{loc.slug}"
+    stamp = {"isgmt_version": isgmt_data.__version__, "dataset": ds, "location": loc.slug, **SAMPLE_PARAMS}
+    stamp_file = target / "sample.json"
+    try:
+        if json.loads(stamp_file.read_text(encoding="utf-8")) == stamp:
+            return target, False
+    except (OSError, ValueError):
+        pass
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{target.name}-", dir=target.parent))
+    try:
+        # The generator writes the dataset folder itself; give it the final name inside tmp
+        # so that names derived from the folder (dataset, version) are the real ones.
+        built = Path(
+            generate_dataset(
+                tmp / target.name,
+                dataset=ds,
+                location=loc.slug,
+                n_recordings=SAMPLE_PARAMS["n_recordings"],
+                duration_s=SAMPLE_PARAMS["duration_s"],
+                seed=SAMPLE_PARAMS["seed"],
+            )
+        )
+        (built / "sample.json").write_text(json.dumps(stamp), encoding="utf-8")
+        if target.exists():  # stale sample (other stamp): move it away, then replace
+            old = Path(tempfile.mkdtemp(prefix=f".old-{target.name}-", dir=target.parent))
+            os.replace(target, old / "x")
+            shutil.rmtree(old, ignore_errors=True)
+        try:
+            os.replace(built, target)
+        except OSError:  # another process put a complete sample there first
+            if not stamp_file.is_file():
+                raise
+            return target, False
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return target, True

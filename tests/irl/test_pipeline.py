@@ -1,0 +1,149 @@
+"""extract_betas / write_betas: discovery → reader → features → estimator → betas.parquet."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from isgmt_data.errors import InputError, MissingInputError
+from isgmt_data.ingest import Recording, read_recording, write_recording
+from isgmt_data.ingest.sample import random_recording
+from isgmt_data.irl.features import select_vehicles
+from isgmt_data.irl.pipeline import BETAS_COLUMNS, extract_betas, read_betas_metadata, write_betas
+
+
+def _only_pedestrians(rec: Recording) -> Recording:
+    meta = {c: rec.tracks_meta.column(c).to_numpy(zero_copy_only=False) for c in rec.tracks_meta.column_names}
+    meta["class"] = np.array(["pedestrian"] * rec.n_tracks, dtype=object)
+    tracks = {c: rec.tracks.column(c).to_numpy() for c in rec.tracks.column_names}
+    return Recording.from_columns(rec.recording_meta, meta, tracks)
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory):
+    """A small inD root: heckstrasse (locationId 3) recordings 30, 31; frankenburg 00."""
+    root = tmp_path_factory.mktemp("ds") / "inD-dataset-v1.1"
+    for rid in (30, 31):
+        rec = random_recording(n_tracks=12, mean_frames=150, recording_id=rid, location_id=3, seed=rid)
+        write_recording(root / "data", rec)
+    write_recording(root / "data", random_recording(n_tracks=4, recording_id=0, location_id=1, seed=5))
+    return root
+
+
+@pytest.fixture(scope="module")
+def extracted(root):
+    return extract_betas(root, "inD", "heckstrasse")
+
+
+def test_table_has_one_typed_row_per_selected_vehicle(root, extracted):
+    table, prov = extracted
+    assert tuple(table.columns) == BETAS_COLUMNS
+    n_sel = sum(int(select_vehicles(read_recording(root / "data", r)).sum()) for r in (30, 31))
+    assert len(table) == n_sel > 0
+    assert set(table["recordingId"]) == {30, 31}
+    assert (table["dataset"] == "inD").all() and (table["location"] == "heckstrasse").all()
+    types = {c: str(t) for c, t in table.dtypes.items()}
+    assert types["recordingId"] == types["trackId"] == types["n_decisions"] == "int64"
+    assert types["beta"] == types["beta_se"] == "float64"
+    assert types["identifiable"] == types["converged"] == "bool"
+    assert types["class"] == types["dataset"] == "string"
+    assert not table.duplicated(["recordingId", "trackId"]).any()
+    assert prov["recordings"] == [30, 31] and prov["n_vehicles"] == len(table)
+    assert prov["lambda"] > 0 and not prov["lambda_given"]
+    assert prov["root"] == str(root.resolve())
+    ident = table["identifiable"]
+    assert np.isfinite(table.loc[ident, "beta"]).all()
+    assert table.loc[ident, "beta"].between(-1, 3).all()
+
+
+def test_written_file_types_and_metadata(tmp_path, root, extracted):
+    table, prov = extracted
+    path = write_betas(table, tmp_path / "sub" / "betas.parquet", prov)
+    arrow = pq.read_table(path)
+    assert arrow.schema.field("trackId").type == pa.int64()
+    assert arrow.schema.field("beta").type == pa.float64()
+    assert arrow.schema.field("identifiable").type == pa.bool_()
+    assert arrow.schema.field("class").type == pa.string()
+    meta = arrow.schema.metadata
+    assert json.loads(meta[b"isgmt.root"]) == str(root.resolve())
+    md = read_betas_metadata(path)
+    assert md["lambda"] == prov["lambda"] and md["recordings"] == [30, 31]
+    assert md["dataset"] == "inD" and md["isgmt_version"]
+    assert md["irl"]["estimator"]["estimator"] == "MaxEntBetaEstimator"
+    # The consumer (fit-kde) reads it back.
+    from isgmt_data.density.fit import read_betas
+
+    back, inputs = read_betas([path])
+    assert len(back) == len(table)
+    assert inputs[0]["metadata"]["isgmt.root"] == str(root.resolve())
+    assert [p.name for p in path.parent.iterdir()] == ["betas.parquet"]  # no temp files left
+
+
+def test_failed_write_keeps_previous_file(tmp_path, extracted, monkeypatch):
+    table, prov = extracted
+    path = write_betas(table, tmp_path / "betas.parquet", prov)
+    before = path.read_bytes()
+
+    def boom(*a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(pq, "write_table", boom)
+    with pytest.raises(OSError):
+        write_betas(table.iloc[:1], path, prov)
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["betas.parquet"]
+
+
+def test_recording_subset_given_lambda_and_determinism(root, extracted):
+    table, prov = extract_betas(root, "ind", "3", recordings=[31], lam=2.0)
+    assert set(table["recordingId"]) == {31}
+    assert prov["lambda"] == 2.0 and prov["lambda_given"] and prov["recordings"] == [31]
+    again, prov2 = extract_betas(root, "ind", "3", recordings=[31], lam=2.0)
+    assert table.equals(again)
+    full, _ = extracted
+    assert extract_betas(root, "inD", "Heckstraße")[0].equals(full)
+
+
+def test_progress_callback_sees_every_stage(root):
+    seen = []
+    extract_betas(root, "inD", "heckstrasse", recordings=[30], lam=1.0, progress=lambda *a: seen.append(a))
+    assert ("read", 1, 1) in seen and ("features", 1, 1) in seen and seen[-1] == ("estimate", 1, 1)
+
+
+def test_unknown_location(root):
+    with pytest.raises(InputError, match="unknown inD location 'nowhere'.*heckstrasse"):
+        extract_betas(root, "inD", "nowhere")
+
+
+def test_location_without_recordings_lists_what_is_there(root):
+    with pytest.raises(InputError) as exc:
+        extract_betas(root, "inD", "Neuköllner Straße")
+    msg = str(exc.value)
+    assert "no inD recordings of neukoellner (locationId 4)" in msg
+    assert "heckstrasse (3): recordings 30-31" in msg and "bendplatz (1): recordings 00" in msg
+
+
+def test_unknown_recording_ids(root):
+    with pytest.raises(InputError, match="recording.*32.*heckstrasse has 30-31"):
+        extract_betas(root, "inD", "heckstrasse", recordings=[30, 32])
+
+
+def test_wrong_dataset_and_missing_root(root, tmp_path):
+    with pytest.raises(InputError, match="holds the inD dataset, not rounD"):
+        extract_betas(root, "rounD", "neuweiler")
+    with pytest.raises(MissingInputError):
+        extract_betas(tmp_path / "nope", "inD", "heckstrasse")
+    with pytest.raises(InputError, match="no levelX recordings"):
+        extract_betas(tmp_path, "inD", "heckstrasse")
+
+
+def test_recording_without_vehicles(tmp_path):
+    root = tmp_path / "inD-dataset-v1.1"
+    rec = random_recording(n_tracks=5, mean_frames=100, recording_id=30, location_id=3, seed=2)
+    write_recording(root / "data", _only_pedestrians(rec))
+    with pytest.raises(InputError, match="no vehicles to estimate in heckstrasse recording"):
+        extract_betas(root, "inD", "heckstrasse")
