@@ -72,19 +72,32 @@ def _package_version() -> str:
     return __version__
 
 
+class _ForbiddenGlobal(pickle.UnpicklingError):
+    """The pickle names a Python global (a function or class); carries its name."""
+
+
 class _PlainDataUnpickler(pickle.Unpickler):
     """Unpickler that resolves no global at all, so nothing in the file can be called."""
 
-    def find_class(self, module: str, name: str) -> Any:  # noqa: D401
-        raise pickle.UnpicklingError(f"global '{module}.{name}' is forbidden")
+    def find_class(self, module: str, name: str) -> Any:
+        raise _ForbiddenGlobal(f"{module}.{name}")
 
 
 def _to_plain(obj: Any, where: str = "provenance") -> Any:
     """Convert numpy scalars/arrays, tuples and paths to plain types; refuse the rest."""
-    if isinstance(obj, bool) or obj is None or isinstance(obj, (str, int, float)):
-        return obj
+    # numpy scalars first: np.float64 subclasses float but pickles as a numpy global.
     if isinstance(obj, np.generic):
-        return obj.item()
+        return _to_plain(obj.item(), where)
+    if obj is None or type(obj) in (bool, str, int, float):
+        return obj
+    if isinstance(obj, bool):
+        return bool(obj)
+    if isinstance(obj, int):
+        return int(obj)
+    if isinstance(obj, float):
+        return float(obj)
+    if isinstance(obj, str):
+        return str(obj)
     if isinstance(obj, np.ndarray):
         return [_to_plain(v, where) for v in obj.tolist()]
     if isinstance(obj, os.PathLike):
@@ -208,13 +221,13 @@ def read_artifact(path: str | os.PathLike[str]) -> dict[str, Any]:
     data = path.read_bytes()
     try:
         doc = _PlainDataUnpickler(io.BytesIO(data)).load()
+    except _ForbiddenGlobal as exc:
+        raise InputError(
+            f"{path}: refused to load: the file asks for the Python global '{exc}'; a density "
+            "artifact holds plain data only, so this file was not written by isgmt and may "
+            "be malicious (nothing in it was executed)"
+        ) from None
     except pickle.UnpicklingError as exc:
-        if "forbidden" in str(exc):
-            raise InputError(
-                f"{path}: refused to load: the file asks for the Python {exc}; a density "
-                "artifact holds plain data only, so this file was not written by isgmt and may "
-                "be malicious (nothing in it was executed)"
-            ) from None
         raise InputError(
             f"{path}: not a valid density artifact (unreadable pickle: {exc})"
         ) from None
