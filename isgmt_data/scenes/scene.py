@@ -30,6 +30,9 @@ A_LAT_MAX: float = 3.0
 CONFLICT_DS: float = 0.25
 #: Two centre lines closer than this are "joined" (same lane) [m].
 JOIN_TOL: float = 0.02
+#: Offset below which a sample counts as exactly on the other lane, for placing the
+#: joining / splitting point [m] (well above the < 1 mm chord error of the arcs).
+POINT_TOL: float = 0.003
 #: Heading difference above which a conflict is a crossing, not a merge / diverge [rad].
 CROSS_ANGLE: float = np.deg2rad(20.0)
 
@@ -359,8 +362,10 @@ def _pair_conflicts(
             # close and parallel but never in the same lane: a near miss of two lanes
             out.append(("cross", seg_a, seg_b, float(sa.s[k]), float(fb)))
             continue
-        join_a, split_a = float(sa.s[ja[0]]), float(sa.s[ja[-1]])
-        join_b, split_b = float(sb.s[jb[0]]), float(sb.s[jb[-1]])
+        # the joining / splitting point: where the offset falls below POINT_TOL (tangent
+        # arcs leave a lane quadratically, so JOIN_TOL alone would place it ~0.5 m early)
+        # on b, take the feet of a's points, so both name the same place on the ground
+        (join_a, split_a), (join_b, split_b) = _ends(sa, ja, i0, i1)
         joins = ja[0] > i0 or jb[0] > j0  # apart before the shared stretch
         splits = ja[-1] < i1 or jb[-1] < j1  # apart after it
         if joins and splits:
@@ -373,6 +378,14 @@ def _pair_conflicts(
             out.append(("diverge", seg_a, seg_b, split_a, split_b))
         # neither: the same lane throughout, i.e. a duplicate route: nothing to resolve
     return out
+
+
+def _ends(side: _Side, joined: np.ndarray, lo: int, hi: int):
+    """(first, last) arc length of the shared stretch on this route and their feet on the other."""
+    tight = np.flatnonzero(side.d[lo : hi + 1] < POINT_TOL) + lo
+    idx = tight if len(tight) else joined
+    k0, k1 = idx[0], idx[-1]
+    return (float(side.s[k0]), float(side.s[k1])), (float(side.foot[k0]), float(side.foot[k1]))
 
 
 def _refine_crossing(p: Polyline, q: Polyline, sp: float, sq: float) -> tuple[float, float]:

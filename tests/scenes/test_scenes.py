@@ -222,7 +222,7 @@ def test_conflict_intervals_are_where_centre_lines_are_closer_than_a_lane(name):
         # where the centre lines cross or join)
         gap = np.linalg.norm(a.position(c.point_a) - b.position(c.point_b))
         closest = np.abs(b.project(a.position(np.linspace(*c.s_a, 200)))[1]).min()
-        assert gap < closest + (0.05 if c.kind == "cross" else 0.6), (c, gap, closest)
+        assert gap < closest + 0.05, (c, gap, closest)
 
 
 @pytest.mark.parametrize("name", ["heckstrasse", "neuweiler", "bendplatz"])
@@ -407,8 +407,8 @@ def test_find_conflicts_on_hand_made_merge_and_diverge():
     (m,) = find_conflicts({"main": main, "ramp": ramp}, lane_width=3.5)
     assert m.kind == "merge" and m.yielder == "ramp" and m.route_a == "main"
     # joins at (0, 0): s = 30 on main, 20 + 10·π/2 on the ramp (within the 2 cm offset band)
-    assert m.point_a == pytest.approx(30.0, abs=0.8)
-    assert m.point_b == pytest.approx(20.0 + 5 * np.pi, abs=0.8)
+    assert m.point_a == pytest.approx(30.0, abs=0.25)
+    assert m.point_b == pytest.approx(20.0 + 5 * np.pi, abs=0.25)
     assert m.s_a[1] == pytest.approx(main.length) and m.s_b[1] == pytest.approx(ramp.length)
     # reversing both routes turns the merge into a diverge at the same place
     rev = {
@@ -417,7 +417,7 @@ def test_find_conflicts_on_hand_made_merge_and_diverge():
     }
     (d,) = find_conflicts(rev, lane_width=3.5)
     assert d.kind == "diverge" and d.yielder is None
-    assert d.point_a == pytest.approx(main.length - m.point_a, abs=0.8)
+    assert d.point_a == pytest.approx(main.length - m.point_a, abs=0.25)
     assert d.s_a[0] == 0.0 and d.s_b[0] == 0.0
 
 
