@@ -80,3 +80,14 @@ def test_entry_points_show_help(capsys):
     assert "betas.parquet" in capsys.readouterr().out
     assert run_train(["--help"]) == 0
     assert "importance sampling" in capsys.readouterr().out
+
+
+def test_atomic_write_has_ordinary_permissions(tmp_path):
+    import os
+    import stat
+
+    target = tmp_path / "plain.txt"
+    write_text_atomic(target, "x")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(target.stat().st_mode) == 0o666 & ~umask
