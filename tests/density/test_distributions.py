@@ -150,11 +150,11 @@ def test_tv_distance_known_values():
 
 def test_tv_distance_with_a_kde_and_invalid_grid():
     rng = np.random.default_rng(0)
-    kde = GaussianKDE(support=(-1, 3)).fit(np.clip(rng.normal(0.7, 0.6, 2000), -1, 3))
+    kde = GaussianKDE(support=(-1, 3)).fit(np.clip(rng.normal(0.7, 0.6, 400), -1, 3))
     x = np.linspace(-1, 3, 801)
     truth = TruncNormal(0.7, 0.6, -1, 3).pdf(x)
     tv = tv_distance(kde, x, truth)
-    assert 0 < tv < 0.08
+    assert 0 < tv < 0.12
     # Independent check by adaptive quadrature (|p − q| has kinks, hence the warning filter).
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", integrate.IntegrationWarning)

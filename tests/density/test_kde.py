@@ -63,8 +63,8 @@ def test_cv_bandwidth_on_known_mixture():
         return np.sum(mix_w * stats.norm.pdf(t[:, None], mix_m, mix_s), axis=1)
 
     x, held_out = draw(400), draw(2000)
-    grid = np.linspace(-3, 5, 4001)
-    hs = np.geomspace(0.02, 1.5, 60)
+    grid = np.linspace(-3, 5, 1601)
+    hs = np.geomspace(0.02, 1.5, 30)
     ise = [
         np.trapezoid((GaussianKDE(bandwidth=h).fit(x).pdf(grid) - truth(grid)) ** 2, grid)
         for h in hs

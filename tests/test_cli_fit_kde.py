@@ -1,0 +1,173 @@
+"""``isgmt-data fit-kde`` end to end on fake β tables (in a temporary working directory)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent / "density"))
+from betas_factory import make_betas_table, write_betas, write_truth  # noqa: E402
+
+from isgmt_data.cli import run  # noqa: E402
+from isgmt_data.density import load_kde, summarize  # noqa: E402
+
+
+@pytest.fixture
+def workdir(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def test_defaults_chain_from_extract_output(workdir, capsys):
+    root = workdir / "inD-dataset-v1.1"
+    write_truth(root)
+    write_betas(workdir / "betas.parquet", make_betas_table(600, seed=0), root=root)
+    assert run(["fit-kde"]) == 0
+    out = capsys.readouterr().out
+    kde = load_kde(workdir / "kde.pkl")
+    assert kde.support_ == (-1.0, 3.0) and kde.boundary == "reflect" and kde.bandwidth == "scott"
+    prov = kde.provenance_
+    assert prov["location"] == "heckstrasse" and prov["recordings"] == [30, 31, 32]
+    assert prov["n_vehicles"] == kde.samples_.size
+    assert prov["n_vehicles"] + prov["n_left_out"] == 600
+    assert f"used {kde.samples_.size}" in out and "4 nan beta" in out and "not identifiable" in out
+    line = next(ln for ln in out.splitlines() if ln.startswith("total-variation"))
+    tv = float(line.rsplit(":", 1)[1])
+    assert 0 < tv < 0.1  # 570 samples of a smooth density
+
+
+def test_plot_grid_pooling_and_options(workdir, capsys):
+    from PIL import Image
+
+    a = write_betas(workdir / "a.parquet", make_betas_table(150, seed=1))
+    b = write_betas(workdir / "b.parquet", make_betas_table(150, seed=2, recordings=(40, 41)))
+    code = run(
+        [
+            "fit-kde",
+            str(a),
+            str(b),
+            "--out",
+            "out/dens.pkl",
+            "--bandwidth",
+            "0.2",
+            "--support",
+            "-1,3",
+            "--boundary",
+            "truncate",
+            "--plot",
+            "out/kde.png",
+            "--grid-json",
+            "out/grid.json",
+            "--weights",
+            "se",
+            "--keep-all",
+        ]
+    )
+    assert code == 0, capsys.readouterr().err
+    kde = load_kde("out/dens.pkl")
+    assert kde.bandwidth_ == 0.2 and kde.boundary == "truncate"
+    assert kde.provenance_["recordings"] == [30, 31, 32, 40, 41]
+    assert kde.samples_.size == 300 - 2 * 4 and len(kde.provenance_["inputs"]) == 2
+    assert not np.allclose(kde.weights_, kde.weights_[0])  # SE weights
+    img = Image.open("out/kde.png")
+    assert img.format == "PNG" and img.size[0] > 400
+    grid = json.loads(Path("out/grid.json").read_text())
+    assert len(grid["x"]) == 512 and grid["x"][0] == -1.0
+    np.testing.assert_allclose(grid["density"], kde.pdf(grid["x"]), rtol=1e-12)
+
+
+def test_holdout_recordings_write_train_and_test(workdir, capsys):
+    write_betas(workdir / "betas.parquet", make_betas_table(400, seed=3))
+    assert run(["fit-kde", "--holdout-recordings", "31,32", "--grid-json", "g.json"]) == 0
+    train, test = load_kde("kde.pkl"), load_kde("kde-test.pkl")
+    assert train.provenance_["recordings"] == [30] and test.provenance_["recordings"] == [31, 32]
+    assert train.provenance_["part"] == "train" and test.provenance_["part"] == "test"
+    assert (
+        train.provenance_["split"]["test_recordings"]
+        == test.provenance_["split"]["test_recordings"]
+    )
+    assert Path("g.json").exists() and Path("g-test.json").exists()
+    out = capsys.readouterr().out
+    assert "training density" in out and "test density" in out
+
+
+def test_holdout_fraction_is_seeded(workdir):
+    write_betas(
+        workdir / "betas.parquet", make_betas_table(400, recordings=tuple(range(8)), seed=4)
+    )
+    assert run(["fit-kde", "--holdout-fraction", "0.25", "--seed", "3", "-o", "a.pkl"]) == 0
+    assert run(["fit-kde", "--holdout-fraction", "0.25", "--seed", "3", "-o", "b.pkl"]) == 0
+    ta, tb = load_kde("a-test.pkl"), load_kde("b-test.pkl")
+    assert ta.provenance_["recordings"] == tb.provenance_["recordings"]
+    assert len(ta.provenance_["recordings"]) == 2
+    np.testing.assert_array_equal(ta.samples_, tb.samples_)
+
+
+def test_explicit_truth_and_cv(workdir, capsys):
+    truth = write_truth(workdir / "gt")
+    write_betas(workdir / "betas.parquet", make_betas_table(300, seed=5))
+    assert run(["fit-kde", "--truth", str(truth), "--bandwidth", "cv", "--plot", "k.png"]) == 0
+    out = capsys.readouterr().out
+    assert "total-variation distance" in out and "(cv)" in out
+    assert Path("k.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    ("args", "setup", "needle"),
+    [
+        ([], None, "betas.parquet not found"),
+        (["--bandwidth", "wide"], "ok", "--bandwidth"),
+        (["--support", "3,-1"], "ok", "--support"),
+        (["--boundary", "mirror"], "ok", "--boundary"),
+        (["--weights", "magic"], "ok", "--weights"),
+        (["--holdout-recordings", "31", "--holdout-fraction", "0.5"], "ok", "not both"),
+        (["--holdout-recordings", "99"], "ok", "not in the input"),
+        (["--truth", "missing.json"], "ok", "missing.json"),
+        ([], "nocols", "missing column(s) beta_se"),
+        ([], "allnan", "no usable β"),
+        ([], "empty", "empty"),
+    ],
+)
+def test_bad_input_exit_2_one_line(workdir, capsys, args, setup, needle):
+    df = make_betas_table(60, seed=6)
+    if setup == "nocols":
+        df = df.drop(columns=["beta_se"])
+    elif setup == "allnan":
+        df["beta"] = np.nan
+    elif setup == "empty":
+        df = df.iloc[:0]
+    if setup is not None:
+        write_betas(workdir / "betas.parquet", df)
+    assert run(["fit-kde", *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("isgmt-data: error:")
+    assert needle in err
+    assert "Traceback" not in err
+    # Nothing written on failure.
+    assert not Path("kde.pkl").exists()
+
+
+def test_summary_of_the_written_artifact(workdir):
+    write_betas(workdir / "betas.parquet", make_betas_table(200, seed=7))
+    assert run(["fit-kde"]) == 0
+    d = summarize("kde.pkl")
+    assert d["n"] == d["provenance"]["n_vehicles"]
+    assert d["quantiles"]["5"] < d["quantiles"]["50"] < d["quantiles"]["95"]
+
+
+def test_inspect_delegates_to_summarize(workdir, capsys):
+    if importlib.util.find_spec("isgmt_data.cli.inspect") is None:
+        pytest.skip("the inspect command (another module) is not in the tree yet")
+    write_betas(workdir / "betas.parquet", make_betas_table(200, seed=8))
+    assert run(["fit-kde"]) == 0
+    capsys.readouterr()
+    assert run(["inspect", "kde.pkl", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["n"] == summarize("kde.pkl")["n"]
+    assert run(["inspect", "kde.pkl"]) == 0
+    assert "heckstrasse" in capsys.readouterr().out
