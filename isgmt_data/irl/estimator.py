@@ -286,6 +286,7 @@ def _check_params(est: MaxEntBetaEstimator) -> None:
         ("max_iter", lambda x: isinstance(x, int | np.integer) and x >= 1, "an integer >= 1"),
         ("tol", lambda x: np.isscalar(x) and x > 0, "a number > 0"),
         ("lambda_bounds", lambda x: _pair(x) and 0 < x[0] < x[1], "a pair (low, high) with 0 < low < high"),
+        ("min_information", lambda x: np.isscalar(x) and x >= 0, "a number >= 0"),
     ]
     for name, ok, expected in table:
         value = getattr(est, name)
@@ -321,6 +322,11 @@ class MaxEntBetaEstimator:
         Convergence threshold on the Newton step |Δβ|.
     lambda_bounds : (float, float), default (1e-2, 1e4)
         Search interval of λ when it is estimated.
+    min_information : float, default 1.0
+        Least data Fisher information ``λ² Σ_d Var_p[R2_d]`` at β̂ [1/β²] for a vehicle
+        to count as identifiable. 1.0 means the data alone pin β down to a standard error
+        of at most 1 (a quarter of the support's width); below it β̂ is mostly the prior.
+        0 keeps every vehicle whose R2 varies.
 
     Attributes
     ----------
@@ -336,8 +342,10 @@ class MaxEntBetaEstimator:
         precision (the same formula at a bound, where it is only indicative).
     identifiable_ : ndarray of shape (n_vehicles,), bool
         R2 differs between the valid candidates of at least one of the vehicle's
-        decisions (by more than :data:`R2_SPREAD_TOL`), so its data carries information
-        about β.
+        decisions (by more than :data:`R2_SPREAD_TOL`), so its data carry information
+        about β, and that information reaches ``min_information``.
+    information_ : ndarray of shape (n_vehicles,)
+        Data Fisher information at β̂ (without the prior's precision) [1/β²].
     finite_root_ : ndarray of shape (n_vehicles,), bool
         The likelihood alone has a finite maximiser: at some decision the observed
         candidate is not the one with the largest R2, and at some decision not the one
@@ -373,6 +381,7 @@ class MaxEntBetaEstimator:
         max_iter: int = 50,
         tol: float = 1e-8,
         lambda_bounds: tuple[float, float] = (1e-2, 1e4),
+        min_information: float = 1.0,
     ) -> None:
         self.lam = lam
         self.beta_bounds = beta_bounds
@@ -380,6 +389,7 @@ class MaxEntBetaEstimator:
         self.max_iter = max_iter
         self.tol = tol
         self.lambda_bounds = lambda_bounds
+        self.min_information = min_information
 
     # ------------------------------------------------------------------ fitting
     def fit(self, features: DecisionFeatures) -> MaxEntBetaEstimator:
@@ -418,7 +428,7 @@ class MaxEntBetaEstimator:
         # candidates are those over the valid ones (c_0 = 0 is always valid).
         cmax, cmin = dec.c.max(axis=0), dec.c.min(axis=0)
         nv = features.n_vehicles
-        identifiable = np.bincount(dec.vehicle, weights=cmax - cmin > R2_SPREAD_TOL, minlength=nv) > 0
+        r2_varies = np.bincount(dec.vehicle, weights=cmax - cmin > R2_SPREAD_TOL, minlength=nv) > 0
         n_not_max = np.bincount(dec.vehicle, weights=cmax > R2_SPREAD_TOL, minlength=nv)
         n_not_min = np.bincount(dec.vehicle, weights=cmin < -R2_SPREAD_TOL, minlength=nv)
         finite_root = (n_not_max > 0) & (n_not_min > 0)
@@ -428,8 +438,11 @@ class MaxEntBetaEstimator:
             se = 1.0 / np.sqrt(sol.info)
         if self.prior is None:
             # Nothing pins β down: say so rather than report an arbitrary number.
-            beta[~identifiable] = np.nan
-            se[~identifiable] = np.inf
+            beta[~r2_varies] = np.nan
+            se[~r2_varies] = np.inf
+        info_data = sol.info - (0.0 if self.prior is None else 1.0 / float(self.prior[1]) ** 2)
+        info_data = np.maximum(info_data, 0.0)
+        identifiable = r2_varies & (info_data >= float(self.min_information))
 
         self._features = features
         self.lambda_ = lam
@@ -437,7 +450,8 @@ class MaxEntBetaEstimator:
         self.beta_ = beta
         self.beta_se_ = se
         self.identifiable_ = identifiable
-        self.finite_root_ = finite_root & identifiable
+        self.finite_root_ = finite_root & r2_varies
+        self.information_ = info_data
         self.at_bound_ = sol.at_bound
         self.converged_ = sol.converged
         self.n_decisions_ = n_dec
@@ -544,6 +558,7 @@ class MaxEntBetaEstimator:
             "max_iter": int(self.max_iter),
             "tol": float(self.tol),
             "lambda_bounds": list(self.lambda_bounds),
+            "min_information": float(self.min_information),
         }
 
 

@@ -45,13 +45,14 @@ def test_two_candidate_optimum_is_analytic(n_a, n_b, lam):
     q = n_a / (n_a + n_b)
     expected = 1.0 + logit(q) / lam
     # SE and log-likelihood come from the last Newton evaluation, within tol of β̂.
-    est = MaxEntBetaEstimator(lam=lam, prior=None, beta_bounds=(-50.0, 50.0), tol=1e-12)
+    est = MaxEntBetaEstimator(lam=lam, prior=None, beta_bounds=(-50.0, 50.0), tol=1e-12, min_information=0)
     est.fit(_two_choice(n_a, n_b))
     assert est.beta_[0] == pytest.approx(expected, abs=1e-9)
     info = lam**2 * (n_a + n_b) * q * (1 - q)
     assert est.beta_se_[0] == pytest.approx(1 / math.sqrt(info), rel=1e-9)
     assert est.converged_[0] and est.identifiable_[0] and est.finite_root_[0]
     assert not est.at_bound_[0]
+    assert est.information_[0] == pytest.approx(info, rel=1e-9)
 
 
 def test_prior_moves_the_optimum_as_the_penalised_equation_says():
@@ -114,7 +115,7 @@ def test_no_root_observed_always_r2_max():
     r1 = np.array([[0.0, 0.5, 1.0], [0.1, 0.3, 0.9]])
     r2 = np.array([[1.0, 0.5, 0.0], [0.8, 0.4, 0.2]])
     f = _features(r1, r2)
-    est = MaxEntBetaEstimator(lam=3.0, prior=None).fit(f)
+    est = MaxEntBetaEstimator(lam=3.0, prior=None, min_information=0).fit(f)
     assert est.beta_[0] == 3.0
     assert est.at_bound_[0] and est.converged_[0] and est.identifiable_[0]
     assert not est.finite_root_[0]
@@ -125,6 +126,17 @@ def test_no_root_observed_always_r2_max():
     # points out of the support at the bound.
     est = MaxEntBetaEstimator(lam=0.5, prior=(1.0, 2.0)).fit(f)
     assert 1.0 < est.beta_[0] < 3.0 and not est.finite_root_[0] and est.converged_[0]
+
+
+def test_identifiable_needs_enough_information():
+    # Information λ²·n·q(1 − q) = 0.25 · 9 · (7/9)(2/9) ≈ 0.39 at λ = 0.5, ≈ 6.2 at λ = 2.
+    f = _two_choice(7, 2)
+    wide = (-50.0, 50.0)  # keep β̂ = 1 + logit(7/9)/λ interior
+    weak = MaxEntBetaEstimator(lam=0.5, prior=None, beta_bounds=wide).fit(f)
+    strong = MaxEntBetaEstimator(lam=2.0, prior=None, beta_bounds=wide).fit(f)
+    assert weak.information_[0] == pytest.approx(0.25 * 9 * 14 / 81, rel=1e-6)
+    assert not weak.identifiable_[0] and strong.identifiable_[0]
+    assert MaxEntBetaEstimator(lam=0.5, prior=None, beta_bounds=wide, min_information=0.3).fit(f).identifiable_[0]
 
 
 def test_unidentifiable_when_r2_never_varies():
