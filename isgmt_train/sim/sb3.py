@@ -41,6 +41,7 @@ class Sb3VecEnv(VecEnv):
                  world_offset: int = 0, layout: Layout | None = None) -> None:
         self._b = BatchedEpisodes(config, num_envs, seed, social, world_offset, layout)
         self.config = config
+        self.render_mode = "rgb_array"
         super().__init__(num_envs, observation_space(config), gym.spaces.Discrete(len(config.ego_speeds)))
         self._actions: np.ndarray | None = None
         self._base_seed = seed

@@ -11,9 +11,10 @@ The scripted model (default) is IDM with β-dependent gap acceptance at conflict
 (crossings and merges): a vehicle goes when the time windows in which it and another
 vehicle occupy the zone are separated by at least a margin ``τ(β) = gap_base +
 gap_slope·(β + 1)``; a vehicle with the right of way only gives way to a vehicle that
-is already committed (inside the zone or unable to stop), with the margin reduced by
-``priority_relief``. So low β forces its way (small, even negative, margins) and high
-β yields early and generously.
+is already committed (inside the zone or unable to stop) or would arrive first, with the
+margin reduced by ``priority_relief``. How hard a driver brakes to give way also grows
+with β (below that, it treats the zone as committed and goes). So low β forces its way
+(small, even negative, margins; little braking) and high β yields early and generously.
 """
 
 from __future__ import annotations
@@ -29,8 +30,12 @@ from isgmt_train.sim.state import EGO, WorldState
 
 #: Distance a yielding vehicle keeps to the zone entry [m].
 STOP_MARGIN = 1.0
-#: Deceleration used to judge whether a vehicle can still stop before a zone [m/s²].
+#: Deceleration used to judge whether another vehicle can still stop before a zone [m/s²].
 COMMIT_DECEL = 4.0
+#: A social vehicle's own braking for giving way: COMMIT_DECEL_MIN + SLOPE·(β + 1) [m/s²],
+#: capped at ``max_brake``.
+COMMIT_DECEL_MIN = 2.0
+COMMIT_DECEL_SLOPE = 1.5
 
 
 class SocialCommand(NamedTuple):
@@ -126,7 +131,11 @@ class ScriptedSocial:
         tau = cfg.gap_base + cfg.gap_slope * (vi[:, 4] + 1.0)
         vj_pos = np.maximum(v_j, 0.1)
         stop_j = v_j * v_j / (2.0 * COMMIT_DECEL)
-        stop_i = v_i * v_i / (2.0 * COMMIT_DECEL)
+        # how hard a driver is willing to brake to give way grows with β: aggressive
+        # drivers treat a zone as committed long before they could no longer stop
+        brake_i = np.clip(COMMIT_DECEL_MIN + COMMIT_DECEL_SLOPE * (vi[:, 4] + 1.0),
+                          COMMIT_DECEL_MIN, cfg.max_brake)
+        stop_i = v_i * v_i / (2.0 * brake_i)
         rows = lay.conf_rows.take(p, axis=0)  # (n_pairs, MAX_CONFLICTS, 6)
         gap = np.full(len(fi), np.inf)
         for k in range(MAX_CONFLICTS):
@@ -149,7 +158,8 @@ class ScriptedSocial:
             C_j = dj_out / vq
             yq = yields[q] > 0
             margin = np.where(yq, tau[q], tau[q] - cfg.priority_relief)
-            must = (A_j < C_i + margin) & (A_i < C_j + margin) & (yq | commit_j)
+            # right of way: give way only to a vehicle already committed or arriving first
+            must = (A_j < C_i + margin) & (A_i < C_j + margin) & (yq | commit_j | (A_j <= A_i))
             gap[q] = np.where(must, np.minimum(gap[q], di - STOP_MARGIN), gap[q])
         np.minimum.at(out, fi, gap)
         return np.maximum(out, 0.0).reshape(n_w, n_v)

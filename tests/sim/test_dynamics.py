@@ -1,0 +1,133 @@
+"""Kinematics: IDM convergence, free flow, leaders across shared lanes, collisions."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from isgmt_train.sim import core
+from isgmt_train.sim.collision import collisions, obb_overlap
+from isgmt_train.sim.dynamics import FREE_GAP, idm_acceleration, idm_inverse_desired_speed, leaders
+from isgmt_train.sim.social import SocialCommand
+
+
+def _place(state, slot, route, s, v, v_des):
+    """Put a vehicle in ``slot`` of every world (test helper; copies arrays)."""
+    new = {n: getattr(state, n).copy() for n in ("valid", "route", "s", "v", "v_des", "beta", "vehicle_id")}
+    new["valid"][:, slot] = True
+    new["route"][:, slot] = route
+    new["s"][:, slot] = s
+    new["v"][:, slot] = v
+    new["v_des"][:, slot] = v_des
+    new["beta"][:, slot] = np.nan if slot == 0 else 1.0
+    new["vehicle_id"][:, slot] = slot
+    st = state.replace(**new)
+    x, y, yaw = core.poses(st.layout, st.route, st.s)
+    return st.replace(x=x, y=y, yaw=yaw)
+
+
+def _free_command(state):
+    return SocialCommand(v_des=state.v_des)
+
+
+def test_free_vehicle_reaches_desired_speed(quiet_config, cross_layout):
+    st = core.reset(quiet_config, 0, 1, layout=cross_layout)
+    st = _place(st, 0, cross_layout.names.index("B"), 0.0, 0.0, 0.0)
+    st = st.replace(valid=np.array([[True, False]]))
+    for _ in range(150):  # 15 s
+        st, _ = core.physics_step(st, np.array([7.0]), _free_command(st))
+    assert abs(st.v[0, 0] - 7.0) < 0.05
+    # and it never overshoots
+    assert st.v[0, 0] <= 7.0 + 1e-9
+
+
+def test_idm_follower_converges_to_equilibrium_gap(quiet_config, cross_layout):
+    a = cross_layout.names.index("A")
+    st = core.reset(quiet_config, 0, 1, layout=cross_layout)
+    st = _place(st, 1, a, 60.0, 6.0, 6.0)  # leader: 6 m/s, desired 6 m/s
+    # the ego slot follows on the same route (ego on A here: it is just a vehicle)
+    st = _place(st, 0, a, 0.0, 12.0, 0.0)
+    for _ in range(600):  # 60 s; stop before the leader reaches the route end
+        st, _ = core.physics_step(st, np.array([12.0]), _free_command(st))
+        if st.s[0, 1] > 190:
+            break
+    cfg = quiet_config
+    v = 6.0
+    s_star = cfg.idm_s0 + v * cfg.idm_time_headway
+    s_eq = s_star / np.sqrt(1.0 - (v / 12.0) ** cfg.idm_delta)
+    gap = st.s[0, 1] - st.s[0, 0] - cfg.vehicle_length
+    assert abs(st.v[0, 0] - v) < 0.05
+    assert abs(gap - s_eq) < 0.3, (gap, s_eq)
+
+
+def test_idm_acceleration_limits_and_inverse():
+    # free road, standing: full acceleration a; at desired speed: zero
+    assert np.isclose(idm_acceleration(0.0, 10.0, FREE_GAP, 0.0, 3.0, 1.5, 3.0, 2.0), 3.0, atol=1e-6)
+    assert abs(idm_acceleration(10.0, 10.0, FREE_GAP, 10.0, 3.0, 1.5, 3.0, 2.0)) < 1e-6
+    # closing in on a standing leader brakes harder than b
+    assert idm_acceleration(10.0, 10.0, 10.0, 0.0, 3.0, 1.5, 3.0, 2.0) < -2.0
+    v, vd = np.array([3.0, 5.0]), np.array([8.0, 9.0])
+    acc = idm_acceleration(v, vd, FREE_GAP, v, 3.0, 1.5, 3.0, 2.0)
+    assert np.allclose(idm_inverse_desired_speed(v, acc, 3.0), vd, rtol=1e-4)
+
+
+def test_leader_across_shared_lane(cross_layout, quiet_config):
+    a = cross_layout.names.index("A")
+    st = core.reset(quiet_config, 0, 1, layout=cross_layout)
+    st = _place(st, 1, a, 50.0, 5.0, 5.0)
+    st = _place(st, 0, a, 20.0, 5.0, 5.0)
+    gap, v_lead = leaders(st, quiet_config.vehicle_length)
+    assert np.isclose(gap[0, 0], 50.0 - 20.0 - quiet_config.vehicle_length)
+    assert gap[0, 1] == FREE_GAP  # nobody ahead of the front vehicle
+    assert v_lead[0, 0] == 5.0
+
+
+def test_obb_overlap_sat_vs_near_miss():
+    L, W = 4.5, 1.8
+    # corner contact of a 45° box: bounding circles overlap in both cases
+    assert obb_overlap(0.0, 0.0, 0.0, 3.0, 1.5, np.pi / 4, L, W)
+    # two parallel boxes side by side, 0.2 m apart: near miss, no contact
+    assert not obb_overlap(0.0, 0.0, 0.0, 0.0, W + 0.2, 0.0, L, W)
+    # end to end 0.1 m apart
+    assert not obb_overlap(0.0, 0.0, 0.0, L + 0.1, 0.0, 0.0, L, W)
+    # rotated 90°: the T-bone at 0.2 m clearance is a miss, 0.2 m overlap a hit
+    assert not obb_overlap(0.0, 0.0, 0.0, L / 2 + W / 2 + 0.2, 0.0, np.pi / 2, L, W)
+    assert obb_overlap(0.0, 0.0, 0.0, L / 2 + W / 2 - 0.2, 0.0, np.pi / 2, L, W)
+    # rotated 30°, the circles overlap, SAT separates them along a box axis
+    c, s = np.cos(np.pi / 6), np.sin(np.pi / 6)
+    ext = L / 2 * abs(s) + W / 2 * abs(c)  # half-extent of box b along a's lateral axis
+    assert not obb_overlap(0.0, 0.0, 0.0, 0.0, W / 2 + ext + 0.05, np.pi / 6, L, W)
+    assert obb_overlap(0.0, 0.0, 0.0, 0.0, W / 2 + ext - 0.05, np.pi / 6, L, W)
+
+
+def test_collisions_vectorised_over_worlds():
+    valid = np.ones((3, 3), bool)
+    x = np.array([[0, 3.0, 50], [0, 0, 50], [0, 4.6, 50]])
+    y = np.array([[0, 0.0, 0], [0, 2.0, 0], [0, 0.0, 0]])
+    yaw = np.zeros((3, 3))
+    hit, hit_ego = collisions(valid, x, y, yaw, 4.5, 1.8)
+    assert hit.tolist() == [[True, True, False], [False, False, False], [False, False, False]]
+    assert hit_ego[0, 1] and not hit_ego[1:].any()
+    # an empty slot never collides
+    valid[0, 1] = False
+    assert not collisions(valid, x, y, yaw, 4.5, 1.8)[0].any()
+
+
+def test_staged_crossing_collision_and_near_miss(cross_layout, quiet_config):
+    a, b = cross_layout.names.index("A"), cross_layout.names.index("B")
+    L, W = quiet_config.vehicle_length, quiet_config.vehicle_width
+    # ego on B and a social car on A, both at 6 m/s towards the crossing at s = 100.
+    # Axis-aligned boxes overlap iff the arc-length offset δ between them is < L/2 + W/2
+    # on both sides, i.e. |δ| < L + W (= 6.3 m): δ = 6.0 hits, δ = 6.6 passes 0.3 m clear.
+    st = core.reset(quiet_config, 0, 2, layout=cross_layout)
+    st = _place(st, 0, b, 70.0, 6.0, 6.0)
+    st = _place(st, 1, a, 70.0, 6.0, 6.0)
+    s1 = st.s.copy()
+    s1[0, 1] = 70.0 + (L + W) - 0.3
+    s1[1, 1] = 70.0 + (L + W) + 0.3
+    st = st.replace(s=s1)
+    hit_any = np.zeros(2, bool)
+    for _ in range(100):
+        st, ev = core.physics_step(st, np.array([6.0, 6.0]), _free_command(st))
+        hit_any |= ev["ego_collision"]
+    assert hit_any[0]
+    assert not hit_any[1]
