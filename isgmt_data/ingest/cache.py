@@ -97,9 +97,13 @@ def store_entry(parent: Path, key: str, rec: Recording) -> bool:
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{key}-", dir=parent))
     try:
         # Uncompressed, no dictionaries: the cache trades disk for load speed.
+        # One row group per table: each column loads as one chunk, so nothing is copied
+        # to make the columns contiguous (numpy views need that).
         opts = {"compression": "none", "use_dictionary": False, "write_statistics": False}
-        pq.write_table(rec.tracks, tmp / "tracks.parquet", **opts)
-        pq.write_table(rec.tracks_meta, tmp / "tracks_meta.parquet", **opts)
+        for name, table in (("tracks", rec.tracks), ("tracks_meta", rec.tracks_meta)):
+            pq.write_table(
+                table, tmp / f"{name}.parquet", row_group_size=max(table.num_rows, 1), **opts
+            )
         meta = {
             "format": CACHE_FORMAT,
             "recording_meta": rec.recording_meta,
