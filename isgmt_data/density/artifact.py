@@ -412,12 +412,30 @@ def format_summary(d: dict[str, Any]) -> str:
         lines.append(
             f"  recordings    {', '.join(map(str, recs)) if isinstance(recs, list) else recs}"
         )
-    if prov.get("split"):
-        lines.append(f"  split         {prov['split']}")
-    if prov.get("n_vehicles") is not None:
+    split = prov.get("split")
+    if isinstance(split, dict):
+        held = ", ".join(map(str, split.get("test_recordings") or []))
         lines.append(
-            f"  vehicles      {prov['n_vehicles']} used, {prov.get('n_left_out', 0)} left out"
+            f"  split         {prov.get('part')} part of a split by recording (test: {held})"
         )
+    if prov.get("n_vehicles") is not None:
+        reasons = ", ".join(
+            f"{v} {k.replace('_', ' ')}" for k, v in (prov.get("left_out") or {}).items() if v
+        )
+        lines.append(
+            f"  vehicles      {prov['n_vehicles']} used; the filters left out "
+            f"{prov.get('n_left_out', 0)} of {prov.get('n_rows_read', '?')} rows read"
+            + (f" ({reasons})" if reasons else "")
+        )
+    lams = [
+        inp["metadata"]["isgmt.lambda"]
+        for inp in (prov.get("inputs") or [])
+        if isinstance(inp, dict)
+        and isinstance(inp.get("metadata"), dict)
+        and isinstance(inp["metadata"].get("isgmt.lambda"), (int, float))
+    ]
+    if lams:
+        lines.append("  IRL λ̂         " + ", ".join(f"{v:.4g}" for v in lams))
     sup = d.get("support")
     sup_txt = (
         "none (real line)"
