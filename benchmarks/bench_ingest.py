@@ -12,9 +12,10 @@ next):
 (d) isgmt warm: ``read_recording()`` from the Parquet cache.
 
 Times are medians over interleaved rounds (a, b, c, d, a, b, …; a fresh process per
-read). Peak memory is the peak resident set size (Linux
-``VmHWM``, reset through ``/proc/self/clear_refs``) above the process's resident size
-before the read: it counts Arrow, numpy and pandas memory alike. The parsed table size is
+read). Peak memory is given two ways: the rise of the peak resident set size (Linux
+``VmHWM``, reset through ``/proc/self/clear_refs``) over the resident size before the
+read, which counts Arrow, numpy and pandas memory alike but also allocator slack; and
+the peak of pyarrow's memory pool (``max_memory``), which counts Arrow buffers only. The parsed table size is
 ``Recording.tracks.nbytes + tracks_meta.nbytes``.
 """
 
@@ -110,18 +111,26 @@ LABELS = {
 
 def _child(key: str, data_dir: str, rid: int, q) -> None:
     fn = METHODS[key]
+    import pyarrow as pa
+
+    pool = pa.default_memory_pool()
+    pool.release_unused()
+    arrow0 = pa.total_allocated_bytes()
     can_reset = _reset_peak()
     base = _status_kb("VmRSS")
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     result = fn(Path(data_dir), rid)
-    elapsed = time.perf_counter() - t0
+    elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
     peak_kb = _status_kb("VmHWM") - base if can_reset else -1
+    # The pool's peak is process-wide; the parent allocated no Arrow data before forking.
+    arrow_peak = pool.max_memory() - arrow0
     del result
-    q.put((elapsed, peak_kb * 1024))
+    q.put((elapsed, cpu, peak_kb * 1024, arrow_peak))
 
 
-def run_once(key: str, data_dir: Path, rid: int) -> tuple[float, int]:
-    """One timed read in a fresh forked process: (seconds, peak RSS increase in bytes)."""
+def run_once(key: str, data_dir: Path, rid: int) -> tuple[float, float, int, int]:
+    """One read in a fresh forked process: wall [s], CPU [s], peak RSS rise [B], Arrow
+    memory pool peak [B]."""
     ctx = mp.get_context("fork")
     q = ctx.Queue()
     p = ctx.Process(target=_child, args=(key, str(data_dir), rid, q))
@@ -138,6 +147,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=5, help="rounds over all methods (median)")
     args = ap.parse_args(argv)
 
+    # Import everything the readers use before forking, so neither import time nor the
+    # modules' memory count for any method; the parent holds no table data.
+    import pandas  # noqa: F401
+    import pyarrow.csv  # noqa: F401
+    import pyarrow.parquet  # noqa: F401
+
+    import isgmt_data.ingest  # noqa: F401
+    import isgmt_data.ingest.cache  # noqa: F401
+
+    load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="isgmt-bench-") as tmp:
         tmp = Path(tmp)
         os.environ["ISGMT_CACHE_DIR"] = str(tmp / "cache")
@@ -152,48 +171,65 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         size_mb = (data_dir / f"{rid:02d}_tracks.csv").stat().st_size / 1e6
 
-        # Fill the cache once (not timed), then learn the parsed size.
-        from isgmt_data.ingest import read_recording
-
-        rec = read_recording(data_dir, rid, background=False)
-        n_rows, parsed = rec.n_rows, rec.tracks.nbytes + rec.tracks_meta.nbytes
-        del rec
+        # Fill the cache once (not timed) and learn the parsed size, in a child: memory
+        # the parent's allocator kept would be reused by the readers and hide their peaks.
+        q = ctx.Queue()
+        p = ctx.Process(target=_fill_cache, args=(data_dir, rid, q))
+        p.start()
+        n_rows, parsed = q.get()
+        p.join()
 
         # Rounds interleave the methods, so load from other processes on the machine
         # affects all of them alike; medians over the rounds.
-        runs: dict[str, list[tuple[float, int]]] = {k: [] for k in METHODS}
+        runs: dict[str, list[tuple[float, float, int, int]]] = {k: [] for k in METHODS}
         for _ in range(args.repeats):
             for k in METHODS:
                 runs[k].append(run_once(k, data_dir, rid))
         res = {
-            k: (statistics.median(t for t, _ in v), int(statistics.median(m for _, m in v)))
-            for k, v in runs.items()
+            k: tuple(statistics.median(r[i] for r in v) for i in range(4)) for k, v in runs.items()
         }
 
     t = {k: v[0] for k, v in res.items()}
+    cpu = {k: v[1] for k, v in res.items()}
     print(
         f"recording: {n_rows:,} rows, {args.tracks} tracks, tracks CSV {size_mb:.1f} MB, "
-        f"parsed tables {parsed / 1e6:.1f} MB; cores: {os.cpu_count()}; "
-        f"median of {args.repeats} interleaved rounds, a fresh process per read; "
-        f"load average {os.getloadavg()[0]:.1f}"
+        f"parsed tables {parsed / 1e6:.1f} MB; cores: {os.cpu_count()}; median of "
+        f"{args.repeats} interleaved rounds, a fresh process per read; load average before "
+        f"{load0:.1f}, after {os.getloadavg()[0]:.1f}"
     )
     print(
-        f"{'method':<36} {'time [s]':>9} {'rows/s':>12} {'peak RSS +[MB]':>15} {'peak/parsed':>12}"
+        f"{'method':<36} {'wall [s]':>9} {'CPU [s]':>8} {'rows/s':>12} "
+        f"{'RSS peak+ [MB]':>15} {'/parsed':>8} {'Arrow peak [MB]':>16} {'/parsed':>8}"
     )
     for k in METHODS:
-        tm, peak = res[k]
-        mem = f"{peak / 1e6:15.1f}" if peak >= 0 else f"{'n/a':>15}"
-        ratio = f"{peak / parsed:12.2f}" if peak >= 0 else f"{'n/a':>12}"
-        print(f"({k}) {LABELS[k]:<32} {tm:9.3f} {n_rows / tm:12,.0f} {mem} {ratio}")
-    ratios = {"a/c": t["a"] / t["c"], "b/c": t["b"] / t["c"], "d/c": t["c"] / t["d"]}
+        tm, c, peak, apeak = res[k]
+        mem = f"{peak / 1e6:15.1f} {peak / parsed:8.2f}" if peak >= 0 else f"{'n/a':>24}"
+        print(
+            f"({k}) {LABELS[k]:<32} {tm:9.3f} {c:8.3f} {n_rows / tm:12,.0f} {mem} "
+            f"{apeak / 1e6:16.1f} {apeak / parsed:8.2f}"
+        )
     print()
-    print(f"a/c  official / isgmt cold  = {ratios['a/c']:6.2f}x  (target >= 5)")
-    print(f"c/b  isgmt cold / raw arrow = {t['c'] / t['b']:6.2f}x  (target <= 1.5)")
-    print(f"c/d  cold / warm cache      = {ratios['d/c']:6.2f}x  (target >= 10)")
-    peak_c = res["c"][1]
-    if peak_c >= 0:
-        print(f"peak memory of (c) / parsed table = {peak_c / parsed:.2f}  (target <= 3)")
+    print("ratio                          wall     CPU   target")
+    print(f"a/c  official / isgmt cold  {t['a'] / t['c']:7.2f}x {cpu['a'] / cpu['c']:6.2f}x   >= 5")
+    print(
+        f"c/b  isgmt cold / raw arrow {t['c'] / t['b']:7.2f}x {cpu['c'] / cpu['b']:6.2f}x   <= 1.5"
+    )
+    print(
+        f"c/d  cold / warm cache      {t['c'] / t['d']:7.2f}x {cpu['c'] / cpu['d']:6.2f}x   >= 10"
+    )
+    peak_c, arrow_c = res["c"][2], res["c"][3]
+    print(
+        f"peak memory of (c) / parsed table: RSS rise {peak_c / parsed:.2f}, Arrow pool "
+        f"{arrow_c / parsed:.2f}  (target <= 3; pandas/numpy memory shows in RSS only)"
+    )
     return 0
+
+
+def _fill_cache(data_dir: Path, rid: int, q) -> None:
+    from isgmt_data.ingest import read_recording
+
+    rec = read_recording(data_dir, rid, background=False)
+    q.put((rec.n_rows, rec.tracks.nbytes + rec.tracks_meta.nbytes))
 
 
 def _generate(data_dir: Path, rid: int, n_tracks: int, frames: int) -> None:

@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 
 from isgmt_data.ingest.recording import Recording
@@ -71,18 +72,35 @@ def entry_paths(data_dir: Path, recording_id: int) -> tuple[Path, str]:
     return cache_root() / "recordings" / f"{int(recording_id):02d}-{src_hash}", key
 
 
+def _read_contiguous(path: Path) -> pa.Table:
+    """A Parquet table with every column in one chunk, read one column at a time.
+
+    Parquet decodes into many chunks; combining the whole table at once would hold two
+    copies. Column by column the peak is the table plus one column, and a single thread
+    per column is as fast as the thread pool here (the work is a memory copy).
+    """
+    pf = pq.ParquetFile(path, memory_map=False, pre_buffer=False)
+    schema = pf.schema_arrow
+    cols = []
+    for name in schema.names:
+        col = pf.read(columns=[name], use_threads=False).column(0)
+        cols.append(pa.chunked_array([col.combine_chunks()], type=col.type))
+        del col
+    return pa.Table.from_arrays(cols, schema=schema)
+
+
 def load_entry(entry: Path) -> Recording | None:
     """The recording stored in ``entry``, or None when it is absent or unreadable."""
     try:
         meta = json.loads((entry / "meta.json").read_text(encoding="utf-8"))
         if meta.get("format") != CACHE_FORMAT:
             return None
-        tracks = pq.read_table(entry / "tracks.parquet", memory_map=True)
-        tracks_meta = pq.read_table(entry / "tracks_meta.parquet", memory_map=True)
+        tracks = _read_contiguous(entry / "tracks.parquet")
+        tracks_meta = _read_contiguous(entry / "tracks_meta.parquet")
         return Recording(
             recording_meta=meta["recording_meta"],
-            tracks_meta=tracks_meta.combine_chunks(),
-            tracks=tracks.combine_chunks(),
+            tracks_meta=tracks_meta,
+            tracks=tracks,
             track_offsets=np.asarray(meta["track_offsets"], dtype=np.int64),
             warnings=tuple(meta["warnings"]),
             source=meta.get("source"),

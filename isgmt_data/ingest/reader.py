@@ -232,7 +232,31 @@ def read_csv_table(path: Path, schema: dict[str, pa.DataType]) -> pa.Table:
                         file=path.name,
                         column=name,
                     )
-    return _convert_extras(table, schema)
+    # Hand over the only reference, so _contiguous can free chunks as it goes.
+    holder = [table]
+    del table
+    return _convert_extras(_contiguous(holder), schema)
+
+
+def _contiguous(holder: list[pa.Table]) -> pa.Table:
+    """The table in ``holder`` (taken out of it) with every column in one chunk.
+
+    Columns are combined one at a time and each chunked original is dropped as soon as
+    its copy exists, so the peak is the table plus one column, not twice the table. The
+    table comes in a list so that the caller keeps no reference to the chunks.
+    """
+    table = holder.pop()
+    if all(c.num_chunks <= 1 for c in table.columns):
+        return table
+    schema = table.schema
+    columns = list(table.columns)
+    del table  # now ``columns`` owns the chunks
+    for i in range(len(columns)):
+        col = columns[i]
+        columns[i] = None  # type: ignore[call-overload]
+        columns[i] = pa.chunked_array([col.combine_chunks()], type=col.type)
+        del col
+    return pa.Table.from_arrays(columns, schema=schema)
 
 
 def read_recording_meta(path: Path) -> dict[str, str]:

@@ -576,8 +576,9 @@ def build_recording(
         warn.append(f"{src_tm.label}: rows not in ascending trackId order; sorted")
 
     # tracks: grouped by trackId (sort stably by trackId then frame when not).
-    tid = _np(tr.column("trackId")).astype(np.int64)
-    frame = _np(tr.column("frame")).astype(np.int64)
+    # int32 views of the Arrow buffers: no copies of the two largest int columns.
+    tid = _np(tr.column("trackId"))
+    frame = _np(tr.column("frame"))
     perm = None
     if len(tid) > 1 and np.any(np.diff(tid) < 0):
         perm = np.lexsort((frame, tid))
@@ -662,7 +663,7 @@ def build_recording(
                     count=len(bad),
                 )
 
-        life = _np(tr.column("trackLifetime")).astype(np.int64)
+        life = _np(tr.column("trackLifetime"))
         exp_life = frame - np.repeat(first, count)
         n_bad = int(np.count_nonzero(life != exp_life))
         if n_bad:

@@ -37,8 +37,8 @@ def random_recording(
     frame_rate : float
         [Hz].
     n_frames_total : int, optional
-        Recording length [frames]; default twice ``mean_frames``... at least the longest
-        track.
+        Recording length [frames]; default ``2 * mean_frames`` (at least the longest
+        track plus one).
     parked_fraction : float
         Share of cars that never move (present for the whole recording).
     background : bool
