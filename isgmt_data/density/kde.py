@@ -493,18 +493,21 @@ class GaussianKDE:
         out = np.empty(x.size)
         step = max(1, _CHUNK_ELEMENTS // self._centers.size)
         comp_w = np.exp(self._comp_logw)
+        scale = -0.5 / (h * h)
         for s in range(0, x.size, step):
-            z = (x[s : s + step, None] - self._centers[None, :]) / h
+            xs = x[s : s + step]
+            # In-place passes over one (rows, K) buffer: d, d², −d²/2h², exp.
+            a = np.subtract.outer(xs, self._centers)
+            np.multiply(a, a, out=a)
+            np.multiply(a, scale, out=a)
             # Sum of exponentials first (what scipy computes, and a fast mat-vec); only
             # rows whose sum underflows are redone in log space, so far-tail log
             # densities stay finite (importance ratios need them).
-            with np.errstate(divide="ignore"):
-                chunk = np.log(_exp_clamped(-0.5 * z * z) @ comp_w)
+            chunk = np.log(_exp_clamped(a) @ comp_w)
             tiny = chunk < -600.0
             if tiny.any():
-                chunk[tiny] = special.logsumexp(
-                    self._comp_logw[None, :] - 0.5 * z[tiny] ** 2, axis=1
-                )
+                d2 = np.subtract.outer(xs[tiny], self._centers) ** 2
+                chunk[tiny] = special.logsumexp(self._comp_logw[None, :] + scale * d2, axis=1)
             out[s : s + step] = chunk
         out -= math.log(h) + _LOG_SQRT_2PI
         lo, hi = self.support_
