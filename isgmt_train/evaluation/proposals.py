@@ -244,6 +244,11 @@ class TrainingDistribution:
         """``p_train(β)``, shape (m,)."""
         return np.exp(self.logpdf(beta))
 
+    # Like the closed-form densities: calling the object gives its density. This also lets
+    # ``SimConfig(beta=...)`` accept it (it takes callables; the simulator then samples
+    # through :meth:`ppf` from each world's own random stream).
+    __call__ = pdf
+
     def component_logpdf(self, beta: Any) -> np.ndarray:
         """Log density of each component (without its weight), shape (m, K)."""
         return np.stack([np.asarray(c.logpdf(beta), float) for c in self.components], axis=1)

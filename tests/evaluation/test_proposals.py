@@ -161,3 +161,20 @@ def test_ceis_accepts_ce_results_and_densities():
     assert d.components[0] is ce.proposal and isinstance(d.components[1], Uniform)
     b = d.sample(500, random_state=4)
     assert np.isfinite(d.log_weight(b)).all()
+
+
+def test_simulator_config_accepts_a_training_distribution():
+    from isgmt_train.sim.config import SimConfig
+
+    d = _ceis(defensive=0.1)
+    cfg = SimConfig(beta=d)
+    assert cfg.beta is d
+    assert d(np.array([0.5]))[0] == pytest.approx(d.pdf([0.5])[0])
+
+
+def test_simulator_draws_world_betas_from_the_mixture():
+    from isgmt_train.sim import SimConfig, reset
+
+    d = TrainingDistribution.ceis(P_NAT, [-0.5, 2.5], defensive=0.1)
+    st = reset(SimConfig(beta=d), seed=0, n_worlds=400)
+    assert stats.kstest(np.asarray(st.world_beta), d.cdf).pvalue > 1e-3
