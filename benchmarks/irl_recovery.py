@@ -1,0 +1,185 @@
+"""Recovery of β and λ by ``extract`` on synthetic recordings with known ground truth.
+
+Generates synthetic Heckstraße (inD) and Neuweiler (rounD) datasets with
+:func:`isgmt_data.synth.generate_dataset`, runs :func:`isgmt_data.irl.extract_betas`
+on each (λ estimated), joins the result with the ground truth in ``ROOT/groundtruth/``
+(which ``extract`` never reads) and reports, over the identifiable and converged
+vehicles: Spearman(β̂, β), RMSE, the share of 90% intervals β̂ ± 1.645·SE that cover the
+truth, and λ̂ against the generator's λ. Writes a scatter plot per location
+(``docs/img/irl_recovery_<location>.png``) and all metrics as JSON
+(``docs/img/irl_recovery.json``).
+
+Usage: ``python benchmarks/irl_recovery.py [--recordings N] [--duration SEC] [--seed S] [--out DIR]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+SITES = (("inD", "heckstrasse"), ("rounD", "neuweiler"))
+#: Targets of issue 3, over identifiable vehicles.
+TARGETS = {"spearman_min": 0.85, "rmse_max": 0.3, "coverage90": (0.85, 0.95), "n_identifiable_min": 300}
+
+
+def load_truth(root: Path) -> tuple[pd.DataFrame, dict]:
+    """Ground truth of a synthetic dataset: per-vehicle β and the generator's facts.
+
+    Reads ``root/groundtruth/XX_groundtruth.csv`` (trackId, beta, …; the recording id
+    from the file name) and ``root/groundtruth/density.json`` (λ under ``lambda``).
+    """
+    import re
+
+    gt = Path(root) / "groundtruth"
+    if not gt.is_dir():
+        raise SystemExit(f"{root}: no groundtruth/ folder; is this a synthetic dataset?")
+    frames = []
+    for p in sorted(gt.glob("*_groundtruth.csv")):
+        m = re.match(r"^(\d+)_groundtruth\.csv$", p.name)
+        if not m:
+            continue
+        df = pd.read_csv(p)
+        df["recordingId"] = int(m.group(1))
+        frames.append(df[["recordingId", "trackId", "beta"]])
+    if not frames:
+        raise SystemExit(f"{gt}: no XX_groundtruth.csv with trackId, beta")
+    facts = {}
+    dens = gt / "density.json"
+    if dens.is_file():
+        doc = json.loads(dens.read_text(encoding="utf-8"))
+        facts = {k: v for k, v in doc.items() if not isinstance(v, list | dict)}
+    truth = pd.concat(frames, ignore_index=True)
+    truth = truth.astype({"recordingId": "int64", "trackId": "int64"})
+    return truth.rename(columns={"beta": "beta_true"}), facts
+
+
+def recovery_metrics(joined: pd.DataFrame) -> dict:
+    """Spearman, RMSE, bias and 90% coverage of β̂ against the truth (rows as given)."""
+    from scipy.stats import spearmanr
+
+    b, t, se = (joined[c].to_numpy(float) for c in ("beta", "beta_true", "beta_se"))
+    err = b - t
+    return {
+        "n": int(len(b)),
+        "spearman": float(spearmanr(b, t)[0]) if len(b) > 2 else None,
+        "rmse": float(np.sqrt(np.mean(err**2))) if len(b) else None,
+        "bias": float(np.mean(err)) if len(b) else None,
+        "coverage90": float(np.mean(np.abs(err) <= 1.645 * se)) if len(b) else None,
+        "median_se": float(np.median(se)) if len(b) else None,
+    }
+
+
+def scatter(joined: pd.DataFrame, title: str, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.6, 5.4), dpi=110)
+    ok = joined["identifiable"] & joined["converged"]
+    rest = joined[~ok]
+    ax.scatter(rest["beta_true"], rest["beta"], s=6, c="0.75", label=f"not identifiable ({len(rest)})")
+    sel = joined[ok]
+    ax.errorbar(
+        sel["beta_true"], sel["beta"], yerr=1.645 * sel["beta_se"], fmt="o", ms=2.5, lw=0.4,
+        alpha=0.6, color="tab:blue", ecolor="tab:blue", label=f"identifiable ({len(sel)}), 90% interval",
+    )
+    ax.plot([-1, 3], [-1, 3], "k--", lw=1, label="β̂ = β")
+    ax.set_xlim(-1.1, 3.1)
+    ax.set_ylim(-1.1, 3.1)
+    ax.set_xlabel("true β (generator)")
+    ax.set_ylabel("β̂ (extract)")
+    ax.set_title(title, fontsize=8)
+    ax.legend(loc="upper left", fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def run_site(dataset: str, location: str, n_recordings: int, duration_s: float, seed: int, workdir: Path, out: Path) -> dict:
+    from isgmt_data.irl.pipeline import extract_betas
+    from isgmt_data.synth import generate_dataset
+
+    t0 = time.perf_counter()
+    root = Path(
+        generate_dataset(
+            workdir / f"{dataset}-dataset-v1.1-{location}", dataset=dataset, location=location,
+            n_recordings=n_recordings, duration_s=duration_s, seed=seed,
+        )
+    )
+    t_gen = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    table, prov = extract_betas(root, dataset, location)
+    t_ext = time.perf_counter() - t0
+    truth, facts = load_truth(root)
+    joined = table.merge(truth, on=["recordingId", "trackId"], how="left", validate="one_to_one")
+    missing = int(joined["beta_true"].isna().sum())
+    joined = joined[joined["beta_true"].notna()]
+    ok = joined["identifiable"] & joined["converged"]
+    lam_true = facts.get("lambda")
+    res = {
+        "dataset": dataset,
+        "location": location,
+        "recordings": prov["recordings"],
+        "duration_s": duration_s,
+        "seed": seed,
+        "n_vehicles": int(len(table)),
+        "n_without_truth": missing,
+        "n_identifiable": int(joined["identifiable"].sum()),
+        "n_converged": int(joined["converged"].sum()),
+        "lambda_true": lam_true,
+        "lambda_hat": prov["lambda"],
+        "lambda_se": prov["lambda_se"],
+        "identifiable": recovery_metrics(joined[ok]),
+        "all": recovery_metrics(joined),
+        "seconds": {"generate": round(t_gen, 2), "extract": round(t_ext, 2), **prov["seconds"]},
+    }
+    m = res["identifiable"]
+    title = (
+        f"synthetic {dataset} {location}: {m['n']} identifiable of {len(joined)} vehicles\n"
+        f"Spearman {m['spearman']:.3f}, RMSE {m['rmse']:.3f}, 90% coverage {m['coverage90']:.3f}; "
+        f"λ̂ = {prov['lambda']:.3g} ± {prov['lambda_se'] or float('nan'):.2g} (true {lam_true})"
+    )
+    scatter(joined, title, out / f"irl_recovery_{location}.png")
+    return res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--recordings", type=int, default=2, help="synthetic recordings per location")
+    ap.add_argument("--duration", type=float, default=1800.0, help="seconds per recording")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "docs" / "img")
+    ap.add_argument("--sites", default=",".join(loc for _, loc in SITES), help="comma-separated locations")
+    args = ap.parse_args()
+    wanted = set(args.sites.split(","))
+    results = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for ds, loc in SITES:
+            if loc not in wanted:
+                continue
+            r = run_site(ds, loc, args.recordings, args.duration, args.seed, Path(tmp), args.out)
+            results.append(r)
+            m = r["identifiable"]
+            print(
+                f"{ds}/{loc}: {r['n_vehicles']} vehicles, {m['n']} identifiable+converged | "
+                f"Spearman {m['spearman']:.3f} (≥ {TARGETS['spearman_min']}) | RMSE {m['rmse']:.3f} "
+                f"(≤ {TARGETS['rmse_max']}) | 90% coverage {m['coverage90']:.3f} (0.85–0.95) | "
+                f"λ̂ {r['lambda_hat']:.4g} ± {r['lambda_se'] or float('nan'):.2g} vs true {r['lambda_true']} | "
+                f"extract {r['seconds']['extract']:.1f} s (generation {r['seconds']['generate']:.1f} s)"
+            )
+    args.out.mkdir(parents=True, exist_ok=True)
+    doc = {"targets": TARGETS, "results": results}
+    (args.out / "irl_recovery.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    print(f"wrote {args.out / 'irl_recovery.json'} and the scatter plots")
+
+
+if __name__ == "__main__":
+    main()
