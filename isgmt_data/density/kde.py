@@ -550,7 +550,12 @@ class GaussianKDE:
         return out
 
     def ppf(self, q: Any) -> np.ndarray:
-        """Quantile function (inverse CDF) by vectorised bisection, to ~1e-10 β.
+        """Quantile function (inverse CDF), to ~1e-10 in probability.
+
+        The CDF and density are tabulated once (cached, 4097 points over the mass
+        range); a quantile is the root of the cubic Hermite interpolant in its cell
+        (Newton on the cubic, no KDE evaluations), polished by one Newton step on the
+        exact CDF. So a call costs one CDF and one density evaluation.
 
         Parameters
         ----------
@@ -563,18 +568,40 @@ class GaussianKDE:
         """
         self._check_fitted()
         q = _as_1d(q, "q")
-        if np.any((q < 0) | (q > 1)):
+        if np.any((q < 0) | (q > 1)) or np.isnan(q).any():
             raise InputError("quantile probabilities must lie in [0, 1]")
-        lo, hi = self._mass_range()
-        a = np.full(q.size, lo)
-        b = np.full(q.size, hi)
-        iters = int(math.ceil(math.log2(max(hi - lo, 1e-12) / 1e-11)))
-        for _ in range(iters):
-            mid = 0.5 * (a + b)
-            below = self.cdf(mid) < q
-            a = np.where(below, mid, a)
-            b = np.where(below, b, mid)
-        return 0.5 * (a + b)
+        table = getattr(self, "_cdf_table", None)
+        if table is None or table[0] != self.bandwidth_:
+            lo, hi = self._mass_range()
+            xg = np.linspace(lo, hi, 4097)
+            table = (self.bandwidth_, xg, np.maximum.accumulate(self.cdf(xg)), self.pdf(xg))
+            self._cdf_table = table
+        _, xg, cg, pg = table
+        j = np.clip(np.searchsorted(cg, q, side="left") - 1, 0, xg.size - 2)
+        x0, x1 = xg[j], xg[j + 1]
+        c0, c1, p0, p1 = cg[j], cg[j + 1], pg[j], pg[j + 1]
+        dx = x1 - x0
+        span = c1 - c0
+        t = np.clip(np.where(span > 0, (q - c0) / np.where(span > 0, span, 1.0), 0.5), 0, 1)
+        for _ in range(5):
+            t2, t3 = t * t, t * t * t
+            f = (
+                (2 * t3 - 3 * t2 + 1) * c0
+                + (t3 - 2 * t2 + t) * dx * p0
+                + (-2 * t3 + 3 * t2) * c1
+                + (t3 - t2) * dx * p1
+                - q
+            )
+            df = (6 * t2 - 6 * t) * c0 + (3 * t2 - 4 * t + 1) * dx * p0
+            df += (-6 * t2 + 6 * t) * c1 + (3 * t2 - 2 * t) * dx * p1
+            t = np.clip(t - np.where(df > 0, f / np.where(df > 0, df, 1.0), 0.0), 0.0, 1.0)
+        x = x0 + t * dx
+        dens = self.pdf(x)
+        step = np.where(dens > 0, (self.cdf(x) - q) / np.where(dens > 0, dens, 1.0), 0.0)
+        x = np.clip(x - step, x0, x1)
+        lo_s, hi_s = self.support_
+        x = np.where(q <= 0, max(lo_s, float(xg[0])), x)
+        return np.where(q >= 1, min(hi_s, float(xg[-1])), x)
 
     def quantiles(self, probs: Any = (0.05, 0.25, 0.5, 0.75, 0.95)) -> np.ndarray:
         """Quantiles at ``probs`` (see :meth:`ppf`)."""

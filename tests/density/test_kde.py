@@ -267,3 +267,19 @@ def test_cv_warns_when_ties_drive_it_to_the_lower_edge():
     with pytest.warns(UserWarning, match="repeat"):
         kde = GaussianKDE(bandwidth="cv", support=(-1, 3)).fit(x)
     assert kde.bandwidth_ > 0
+
+
+@pytest.mark.parametrize("h", [0.01, "scott", 2.0])
+@pytest.mark.parametrize("support", [(-1.0, 3.0), None])
+def test_ppf_inverts_cdf_everywhere(h, support):
+    rng = np.random.default_rng(12)
+    x = rng.normal(-0.5, 0.6, 300)
+    if support is not None:
+        x = x[(x >= -1) & (x <= 3)]
+    kde = GaussianKDE(bandwidth=h, support=support).fit(x)
+    q = np.concatenate([[0.0, 1e-12, 1e-6, 0.5, 1 - 1e-9, 1.0], rng.random(500)])
+    v = kde.ppf(q)
+    np.testing.assert_allclose(kde.cdf(v[1:-1]), q[1:-1], rtol=0, atol=1e-12)
+    assert np.all(np.diff(v[np.argsort(q)]) >= 0)
+    if support is not None:
+        assert v[0] == -1.0 and v[-1] == 3.0
