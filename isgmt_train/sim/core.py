@@ -261,6 +261,7 @@ def reset_worlds(state: WorldState, mask: np.ndarray) -> WorldState:
 
 
 def _spawn(state: WorldState) -> WorldState:
+    """Poisson arrivals at every entry; an arrival spawns if the entry is clear and a slot free."""
     cfg, lay = state.config, state.layout
     n_w, n_v = state.valid.shape
     E = len(lay.entry_count)
@@ -269,26 +270,31 @@ def _spawn(state: WorldState) -> WorldState:
     u = _random.uniform(state.key, state.counter, 3 * E)
     counter = state.counter + np.uint64(1)
     p = 1.0 - np.exp(-cfg.spawn_rate * DT)
-    arrive = u[:, :E] < p
-    dx = state.x[:, :, None] - lay.entry_xy[None, None, :, 0]
-    dy = state.y[:, :, None] - lay.entry_xy[None, None, :, 1]
-    dist = np.where(state.valid[:, :, None], np.sqrt(dx * dx + dy * dy), np.inf).min(axis=1)
-    want = arrive & (dist > cfg.spawn_clearance)
-    free = ~state.valid[:, 1:]
-    if not (want.any() and free.any()):
+    w, e = np.nonzero(u[:, :E] < p)  # arrivals are rare: work on the compact list only
+    if len(w):
+        dx = state.x[w] - lay.entry_xy[e, 0][:, None]
+        dy = state.y[w] - lay.entry_xy[e, 1][:, None]
+        dist = np.where(state.valid[w], np.sqrt(dx * dx + dy * dy), np.inf).min(axis=1)
+        keep = dist > cfg.spawn_clearance
+        w, e, dist = w[keep], e[keep], dist[keep]
+    if len(w) == 0:
         return state.replace(counter=counter)
+    # the k-th arrival of a world this step takes that world's k-th free slot
+    k = np.arange(len(w)) - np.searchsorted(w, w)
+    free = ~state.valid[w, 1:]
     rank = np.cumsum(free, axis=1) - 1
-    order = np.cumsum(want, axis=1) - 1  # the k-th arrival of a world takes its k-th free slot
-    target = free[:, None, :] & (rank[:, None, :] == order[:, :, None])  # (n_w, E, n_soc)
-    has = want & target.any(axis=2)
-    w, e = np.nonzero(has)
-    slot = 1 + np.argmax(target[w, e], axis=1)
+    target = free & (rank == k[:, None])
+    ok = target.any(axis=1)
+    w, e, dist, k, target = w[ok], e[ok], dist[ok], k[ok], target[ok]
+    if len(w) == 0:
+        return state.replace(counter=counter)
+    slot = 1 + np.argmax(target, axis=1)
     pick = np.minimum((u[w, E + e] * lay.entry_count[e]).astype(np.int64), lay.entry_count[e] - 1)
     r = lay.entry_routes[e, pick]
     vd = lay.v_desired[r] * (1.0 + cfg.speed_jitter * (2.0 * u[w, 2 * E + e] - 1.0))
-    room = np.maximum(dist[w, e] - cfg.vehicle_length - cfg.idm_s0, 0.0)
+    room = np.maximum(dist - cfg.vehicle_length - cfg.idm_s0, 0.0)
     v0 = np.minimum(vd, np.sqrt(2.0 * cfg.idm_decel * room))
-    ids = state.n_spawned[w] + 1 + (np.cumsum(has, axis=1) - 1)[w, e]
+    ids = state.n_spawned[w] + 1 + k
     new = {n: getattr(state, n).copy() for n in ("valid", "route", "s", "v", "v_des", "vehicle_id",
                                                   "x", "y", "yaw", "beta")}
     new["valid"][w, slot] = True
@@ -305,7 +311,9 @@ def _spawn(state: WorldState) -> WorldState:
     else:
         P = state.beta_pool.shape[1]
         new["beta"][w, slot] = state.beta_pool[w, (ids - 1) % P]
-    return state.replace(counter=counter, n_spawned=state.n_spawned + has.sum(axis=1), **new)
+    n_spawned = state.n_spawned.copy()
+    np.add.at(n_spawned, w, 1)
+    return state.replace(counter=counter, n_spawned=n_spawned, **new)
 
 
 def _in_zone(layout: Layout, route: np.ndarray, s: np.ndarray, half: float) -> np.ndarray:

@@ -7,12 +7,15 @@ vehicle ``j``.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
-from isgmt_train.sim.scenarios import MAX_SHARED, Layout
+from isgmt_train.sim.scenarios import Layout
 
 #: Gap reported when there is no leader [m].
 FREE_GAP = 1e6
+_BIG = 1e7
 
 
 def idm_acceleration(v, v_des, gap, v_lead, s0, T, a, b, delta: float = 4.0):
@@ -62,13 +65,13 @@ def route_pairs(state) -> np.ndarray:
     """
     cached = state.__dict__.get("_route_pairs")
     if cached is None:
-        r = state.route.astype(np.int32)
+        r = state.route.astype(np.intp)
         cached = (r * state.layout.n_routes)[:, :, None] + r[:, None, :]
         object.__setattr__(state, "_route_pairs", cached)
     return cached
 
 
-def related_pairs(rows, cols, pair, relation, bit: int):
+def related_pairs(rows, cols, pair, relation):
     """Compact list of vehicle pairs ``(w, i, j)``, ``i != j``, whose routes are related.
 
     Parameters
@@ -77,10 +80,8 @@ def related_pairs(rows, cols, pair, relation, bit: int):
         Which vehicles may be ``i`` (the one deciding) and ``j`` (the one looked at).
     pair : ndarray of shape (n_worlds, n_vehicles, n_vehicles), int
         Route-pair index (:func:`route_pairs`).
-    relation : ndarray of shape (R * R,), uint8
-        Relation bits of each ordered route pair (``Layout.relation``).
-    bit : int
-        Relation bit to select (1: shared lane, 2: conflict zone).
+    relation : ndarray of shape (R * R,), bool
+        Which ordered route pairs are related.
 
     Returns
     -------
@@ -90,17 +91,44 @@ def related_pairs(rows, cols, pair, relation, bit: int):
         Route-pair index of each pair.
     """
     n_w, n_v = rows.shape
-    m = (relation & np.uint8(bit)).astype(bool).take(pair)
+    m = relation.take(pair)
     m &= rows[:, :, None]
     m &= cols[:, None, :]
     m &= ~np.eye(n_v, dtype=bool)[None]
     idx = np.flatnonzero(m)
-    w = idx // (n_v * n_v)
-    rem = idx - w * (n_v * n_v)
-    i = rem // n_v
-    fi = w * n_v + i
-    fj = w * n_v + (rem - i * n_v)
-    return fi, fj, pair.reshape(-1).take(idx)
+    gi, gj = _flat_grids(n_w, n_v)
+    return gi.take(idx), gj.take(idx), pair.reshape(-1).take(idx)
+
+
+@functools.lru_cache(maxsize=8)
+def _flat_grids(n_w: int, n_v: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flat vehicle indices ``w·n_v + i`` and ``w·n_v + j`` of the (w, i, j) pair grid."""
+    base = (np.arange(n_w) * n_v)[:, None, None]
+    gi = (base + np.arange(n_v)[None, :, None] + np.zeros((1, 1, n_v), np.int64)).reshape(-1)
+    gj = (base + np.arange(n_v)[None, None, :] + np.zeros((1, n_v, 1), np.int64)).reshape(-1)
+    return gi, gj
+
+
+def pair_list(state):
+    """All pairs of present vehicles whose routes share a lane or a conflict zone.
+
+    Memoised on the state (states are immutable) so that car following and the social
+    model share one pass over the ``(n_worlds, n_vehicles, n_vehicles)`` pair grid.
+
+    Returns
+    -------
+    fi, fj, p : ndarray of shape (n_pairs,)
+        As :func:`related_pairs`.
+    bits : ndarray of shape (n_pairs,), uint8
+        ``Layout.relation`` of each pair (1: shared lane, 2: conflict zone).
+    """
+    cached = state.__dict__.get("_pair_list")
+    if cached is None:
+        lay = state.layout
+        fi, fj, p = related_pairs(state.valid, state.valid, route_pairs(state), lay.relation > 0)
+        cached = (fi, fj, p, lay.relation.take(p))
+        object.__setattr__(state, "_pair_list", cached)
+    return cached
 
 
 def leaders(state, length: float):
@@ -127,26 +155,37 @@ def leaders(state, length: float):
         Leader speed [m/s] (own speed if none).
     """
     layout = state.layout
+    tab = layout.flat
     n_w, n_v = state.s.shape
-    fi, fj, p = related_pairs(state.valid, state.valid, route_pairs(state), layout.relation, 1)
+    fi, fj, p, bits = pair_list(state)
+    sel = np.flatnonzero(bits & 1)
+    fi, fj, p = fi[sel], fj[sel], p[sel]
     best = np.full(n_w * n_v, FREE_GAP)
     v_flat = state.v.reshape(-1)
     v_lead = v_flat.copy()
     if len(fi):
-        s_flat = state.s.reshape(-1)
+        s_flat = state.s.reshape(-1).astype(np.float32)
         s_i = s_flat.take(fi)
         s_j = s_flat.take(fj)
-        rows = layout.share_rows.take(p, axis=0)  # (n_pairs, MAX_SHARED, 5)
-        g = np.full(len(fi), FREE_GAP)
-        for k in range(MAX_SHARED):
-            a0, a1, b0, b1, ok = (rows[:, k, c] for c in range(5))
-            proj = s_j - b0 + a0  # j's position in i's arc length
-            cond = (ok > 0) & (s_j >= b0) & (s_j <= b1) & (s_i <= a1) & (proj > s_i)
-            g = np.where(cond, np.minimum(g, proj - s_i - length), g)
+        g = _shared_gap(tab, 0, p, s_i, s_j, np.float32(length))
+        # a second shared segment exists for few route pairs: evaluate only those
+        q = np.flatnonzero(tab["n_share"].take(p) > 1)
+        if len(q):
+            g[q] = np.minimum(g[q], _shared_gap(tab, 1, p[q], s_i[q], s_j[q], np.float32(length)))
+        g = g.astype(np.float64)
         np.minimum.at(best, fi, g)
         lead = (g < FREE_GAP) & (g == best.take(fi))
         v_lead[fi[lead]] = v_flat.take(fj[lead])
     return best.reshape(n_w, n_v), v_lead.reshape(n_w, n_v)
+
+
+def _shared_gap(tab, k, p, s_i, s_j, length):
+    b0 = tab[f"share_b0_{k}"].take(p)
+    proj = s_j - b0 + tab[f"share_a0_{k}"].take(p)  # j's position in i's arc length
+    cond = (s_j >= b0) & (s_j <= tab[f"share_b1_{k}"].take(p)) & (s_i <= tab[f"share_a1_{k}"].take(p))
+    cond &= proj > s_i
+    # branch-free select (np.where is slow on scattered masks): push non-leaders past FREE_GAP
+    return np.minimum(proj - s_i - length + (~cond) * np.float32(_BIG), np.float32(FREE_GAP))
 
 
 def integrate(s, v, acc, dt: float, max_brake: float):
@@ -175,9 +214,19 @@ def integrate(s, v, acc, dt: float, max_brake: float):
 def poses(layout: Layout, route, s):
     """Position [m] and heading [rad] of vehicles at arc lengths ``s`` on ``route``.
 
+    Same lookup as ``PathTable.position`` / ``heading`` (linear interpolation on the
+    grid, heading of the grid point below), through flat 1-d tables.
+
     Returns
     -------
     x, y, yaw : ndarray of the shape of ``s``
     """
-    xy = layout.table.position(route, s)
-    return xy[..., 0], xy[..., 1], layout.table.heading(route, s)
+    tx, ty, tyaw, n_grid, ds = layout.flat_path
+    u = np.clip(s * (1.0 / ds), 0.0, n_grid - 1.000001)
+    i = u.astype(np.int64)
+    f = u - i
+    idx = route * n_grid + i
+    x0, y0 = tx.take(idx), ty.take(idx)
+    x = x0 + f * (tx.take(idx + 1) - x0)
+    y = y0 + f * (ty.take(idx + 1) - y0)
+    return x, y, tyaw.take(idx)

@@ -105,22 +105,42 @@ class Layout:
         return len(self.names)
 
     @functools.cached_property
-    def share_rows(self) -> np.ndarray:
-        """Shared segments as rows ``[a0, a1, b0, b1, ok]``, shape (R·R, MAX_SHARED, 5).
+    def flat(self) -> dict[str, np.ndarray]:
+        """1-d lookup tables by ordered route pair ``a·R + b`` (fast ``take`` gathers).
 
-        Row ``a·R + b`` (one gather per vehicle pair fetches all its segments).
+        Keys ``share_{a0,a1,b0,b1}_{k}`` and ``conf_{alo,ahi,blo,bhi,yields}_{k}`` per
+        segment / zone ``k``; ``n_share`` and ``n_conf`` (counts per pair).
         """
         R = self.n_routes
-        cols = (self.share_a0, self.share_a1, self.share_b0, self.share_b1, self.share_ok)
-        return np.stack([c.astype(np.float64) for c in cols], axis=-1).reshape(R * R, MAX_SHARED, 5)
+        out: dict[str, np.ndarray] = {}
+        for k in range(MAX_SHARED):
+            for c in ("a0", "a1", "b0", "b1"):
+                out[f"share_{c}_{k}"] = np.ascontiguousarray(getattr(self, f"share_{c}")[:, :, k].reshape(R * R))
+        for k in range(MAX_CONFLICTS):
+            for c in ("alo", "ahi", "blo", "bhi"):
+                out[f"conf_{c}_{k}"] = np.ascontiguousarray(getattr(self, f"conf_{c}")[:, :, k].reshape(R * R))
+            out[f"conf_yields_{k}"] = self.conf_a_yields[:, :, k].reshape(R * R).copy()
+        # pair arithmetic runs in float32 (half the memory traffic; mm resolution at 150 m)
+        out = {k: (v.astype(np.float32) if v.dtype == np.float64 else v) for k, v in out.items()}
+        out["n_share"] = self.share_ok.sum(axis=2).reshape(R * R)
+        out["n_conf"] = self.conf_ok.sum(axis=2).reshape(R * R)
+        with np.errstate(invalid="ignore"):
+            has = ~np.all(np.isnan(self.zone_lo), axis=1)
+            out["last_zone_lo"] = np.where(has, np.nanmax(np.where(has[:, None], self.zone_lo, 0.0), axis=1), -np.inf)
+            out["last_zone_hi"] = np.where(has, np.nanmax(np.where(has[:, None], self.zone_hi, 0.0), axis=1), -np.inf)
+        return out
 
     @functools.cached_property
-    def conf_rows(self) -> np.ndarray:
-        """Conflict zones as rows ``[alo, ahi, blo, bhi, a_yields, ok]``, shape (R·R, MAX_CONFLICTS, 6)."""
-        R = self.n_routes
-        cols = (self.conf_alo, self.conf_ahi, self.conf_blo, self.conf_bhi, self.conf_a_yields,
-                self.conf_ok)
-        return np.stack([c.astype(np.float64) for c in cols], axis=-1).reshape(R * R, MAX_CONFLICTS, 6)
+    def flat_path(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, float]:
+        """The path table as flat 1-d arrays ``(x, y, yaw, n_grid, ds)``, index ``r·n_grid + i``."""
+        t = self.table
+        return (np.ascontiguousarray(t.xy[..., 0].ravel()), np.ascontiguousarray(t.xy[..., 1].ravel()),
+                np.ascontiguousarray(t.yaw.ravel()), t.xy.shape[1], t.ds)
+
+    @functools.cached_property
+    def relation_bits(self) -> dict[int, np.ndarray]:
+        """``{1: shares a lane, 2: has a conflict zone}`` as bool arrays of shape (R·R,)."""
+        return {1: (self.relation & 1).astype(bool), 2: (self.relation & 2).astype(bool)}
 
     @functools.cached_property
     def relation(self) -> np.ndarray:

@@ -24,8 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from isgmt_train.sim.dynamics import related_pairs, route_pairs
-from isgmt_train.sim.scenarios import MAX_CONFLICTS
+from isgmt_train.sim.dynamics import pair_list
 from isgmt_train.sim.state import EGO, WorldState
 
 #: Distance a yielding vehicle keeps to the zone entry [m].
@@ -113,53 +112,70 @@ class ScriptedSocial:
         ndarray of shape (n_worlds, n_vehicles)
         """
         cfg, lay = state.config, state.layout
+        tab = lay.flat
         n_w, n_v = state.valid.shape
         half = 0.5 * cfg.vehicle_length
         out = np.full(n_w * n_v, np.inf)
-        social = state.valid.copy()
-        social[:, EGO] = False
-        fi, fj, p = related_pairs(social, state.valid, route_pairs(state), lay.relation, 2)
+        # cheap per-vehicle filters first: i must still be able to wait before some zone,
+        # j must not have cleared all of its zones
+        rows = state.valid & (state.s + half < tab["last_zone_lo"].take(state.route))
+        rows[:, EGO] = False
+        cols = state.valid & (state.s - half < tab["last_zone_hi"].take(state.route))
+        fi, fj, p, bits = pair_list(state)
+        sel = np.flatnonzero((bits & 2).astype(bool) & rows.reshape(-1).take(fi) & cols.reshape(-1).take(fj))
+        fi, fj, p = fi[sel], fj[sel], p[sel]
         if len(fi) == 0:
             return out.reshape(n_w, n_v)
-        # one row gather per pair for the vehicle data and one for the zone data
-        veh = np.stack([state.s, state.v, state.v_des, state.idm_a, np.nan_to_num(state.beta)],
-                       axis=-1).reshape(n_w * n_v, 5)
-        vi = veh.take(fi, axis=0)
-        vj = veh.take(fj, axis=0)
-        s_i, v_i, vdes_i, a_i = vi[:, 0], vi[:, 1], vi[:, 2], vi[:, 3]
-        s_j, v_j = vj[:, 0], vj[:, 1]
-        tau = cfg.gap_base + cfg.gap_slope * (vi[:, 4] + 1.0)
-        vj_pos = np.maximum(v_j, 0.1)
-        stop_j = v_j * v_j / (2.0 * COMMIT_DECEL)
+        # per-vehicle quantities once, then gathered per pair
+        beta = np.nan_to_num(state.beta.reshape(-1))
+        v = state.v.reshape(-1)
+        brake = np.clip(COMMIT_DECEL_MIN + COMMIT_DECEL_SLOPE * (beta + 1.0), COMMIT_DECEL_MIN, cfg.max_brake)
         # how hard a driver is willing to brake to give way grows with β: aggressive
         # drivers treat a zone as committed long before they could no longer stop
-        brake_i = np.clip(COMMIT_DECEL_MIN + COMMIT_DECEL_SLOPE * (vi[:, 4] + 1.0),
-                          COMMIT_DECEL_MIN, cfg.max_brake)
-        stop_i = v_i * v_i / (2.0 * brake_i)
-        rows = lay.conf_rows.take(p, axis=0)  # (n_pairs, MAX_CONFLICTS, 6)
-        gap = np.full(len(fi), np.inf)
-        for k in range(MAX_CONFLICTS):
-            alo, ahi, blo, bhi, yields, ok = (rows[:, k, c] for c in range(6))
-            d_in_i = alo - half - s_i
-            d_out_i = ahi + half - s_i
-            d_in_j = blo - half - s_j
-            d_out_j = bhi + half - s_j
-            live = (ok > 0) & (d_out_i > 0) & (d_out_j > 0) & (d_in_i > 0) & (stop_i <= d_in_i)
-            if not live.any():
-                continue
-            # only the pairs still undecided go through the timing test
-            q = np.flatnonzero(live)
-            di, do = d_in_i[q], d_out_i[q]
-            dj_in, dj_out, vq = d_in_j[q], d_out_j[q], vj_pos[q]
-            commit_j = (dj_in <= 0) | (stop_j[q] > dj_in)
-            A_i = _time_to_cover(di, v_i[q], vdes_i[q], a_i[q])
-            C_i = _time_to_cover(do, v_i[q], vdes_i[q], a_i[q])
-            A_j = np.maximum(dj_in, 0.0) / vq
-            C_j = dj_out / vq
-            yq = yields[q] > 0
-            margin = np.where(yq, tau[q], tau[q] - cfg.priority_relief)
-            # right of way: give way only to a vehicle already committed or arriving first
-            must = (A_j < C_i + margin) & (A_i < C_j + margin) & (yq | commit_j | (A_j <= A_i))
-            gap[q] = np.where(must, np.minimum(gap[q], di - STOP_MARGIN), gap[q])
+        s_flat = state.s.reshape(-1)
+        per_i = {
+            "s": s_flat, "v": v, "vdes": state.v_des.reshape(-1), "a": state.idm_a.reshape(-1),
+            "tau": cfg.gap_base + cfg.gap_slope * (beta + 1.0), "stop": v * v / (2.0 * brake),
+        }
+        per_j = {"s": s_flat, "v": np.maximum(v, 0.1), "stop": v * v / (2.0 * COMMIT_DECEL)}
+        pi_ = {n: a.take(fi) for n, a in per_i.items()}
+        pj_ = {n: a.take(fj) for n, a in per_j.items()}
+        gap = self_gap = _zone_gap(tab, 0, p, pi_, pj_, half, cfg.priority_relief)
+        q = np.flatnonzero(tab["n_conf"].take(p) > 1)
+        if len(q):
+            sub = _zone_gap(tab, 1, p[q], {n: a[q] for n, a in pi_.items()},
+                            {n: a[q] for n, a in pj_.items()}, half, cfg.priority_relief)
+            gap[q] = np.minimum(self_gap[q], sub)
         np.minimum.at(out, fi, gap)
         return np.maximum(out, 0.0).reshape(n_w, n_v)
+
+
+def _zone_gap(tab, k, p, pi_, pj_, half, relief):
+    """Stop-line distance per pair for conflict zone ``k`` (inf where i may go)."""
+    alo = tab[f"conf_alo_{k}"].take(p)
+    d_in_i = alo - half - pi_["s"]
+    d_out_j = tab[f"conf_bhi_{k}"].take(p) + half - pj_["s"]
+    live = (d_in_i > 0) & (d_out_j > 0) & (pi_["stop"] <= d_in_i)
+    gap = np.full(len(p), np.inf)
+    q = np.flatnonzero(live)
+    if len(q) == 0:
+        return gap
+    # only the pairs still undecided go through the timing test
+    pq = p[q]
+    di = d_in_i[q]
+    do = tab[f"conf_ahi_{k}"].take(pq) + half - pi_["s"][q]
+    dj_in = tab[f"conf_blo_{k}"].take(pq) - half - pj_["s"][q]
+    dj_out = d_out_j[q]
+    vq = pj_["v"][q]
+    vi, vd, ai, tau = pi_["v"][q], pi_["vdes"][q], pi_["a"][q], pi_["tau"][q]
+    commit_j = (dj_in <= 0) | (pj_["stop"][q] > dj_in)
+    A_i = _time_to_cover(di, vi, vd, ai)
+    C_i = _time_to_cover(do, vi, vd, ai)
+    A_j = np.maximum(dj_in, 0.0) / vq
+    C_j = dj_out / vq
+    yq = tab[f"conf_yields_{k}"].take(pq)
+    margin = np.where(yq, tau, tau - relief)
+    # right of way: give way only to a vehicle already committed or arriving first
+    must = (A_j < C_i + margin) & (A_i < C_j + margin) & (yq | commit_j | (A_j <= A_i))
+    gap[q] = np.where(must, di - STOP_MARGIN, np.inf)
+    return gap

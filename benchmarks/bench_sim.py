@@ -1,0 +1,158 @@
+"""Simulator throughput: isgmt's batched worlds against highway-env, in one run.
+
+Measures, on this machine and in this process:
+
+- highway-env ``intersection-v0`` and ``roundabout-v0`` with random actions (one policy
+  step = 1 s simulated: 15 Hz physics, 1 Hz policy);
+- isgmt ``t-intersection`` and ``roundabout`` with the scripted social model at
+  ``num_envs`` = 1, 256, 1024, 4096 and random ego actions, through the gymnasium
+  vector env with autoreset (one step = 0.1 s simulated in every world);
+- stable-baselines3 PPO on the isgmt ego task (``Sb3VecEnv``), end to end.
+
+Prints env steps/s, simulated seconds per wall second, and the ratio to the highway-env
+scenario of the same kind. Usage::
+
+    python benchmarks/bench_sim.py            # full run (~2-3 min)
+    python benchmarks/bench_sim.py --quick    # smaller counts
+    python benchmarks/bench_sim.py --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import warnings
+
+import numpy as np
+
+TARGET_RATIO = 1000.0
+TARGET_PPO = 10_000.0
+
+
+def bench_highway(env_id: str, steps: int, seed: int = 0) -> dict:
+    """Random-action steps of a highway-env environment (1 policy step = 1 s simulated)."""
+    import gymnasium as gym
+    import highway_env  # noqa: F401  (registers the envs)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = gym.make(env_id)
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+        sim_per_step = 1.0 / env.unwrapped.config["policy_frequency"]
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            _, _, te, tr, _ = env.step(env.action_space.sample())
+            if te or tr:
+                env.reset()
+        wall = time.perf_counter() - t0
+    env.close()
+    sps = steps / wall
+    return {"env": env_id, "num_envs": 1, "steps_per_s": sps, "sim_s_per_s": sps * sim_per_step,
+            "steps": steps, "wall_s": wall}
+
+
+def bench_isgmt(scenario: str, num_envs: int, steps: int, seed: int = 0) -> dict:
+    """Random ego actions over ``num_envs`` batched worlds (vector env with autoreset)."""
+    from isgmt_train.sim import make_vector_env
+
+    env = make_vector_env(scenario, num_envs, seed=seed, beta="uniform:-1,3")
+    env.reset()
+    rng = np.random.default_rng(seed)
+    acts = rng.integers(0, 3, size=(steps + 5, num_envs))
+    for k in range(5):  # warm-up (layout cache, first allocations)
+        env.step(acts[k])
+    ends = 0
+    t0 = time.perf_counter()
+    for k in range(steps):
+        _, _, te, tr, _ = env.step(acts[k + 5])
+        ends += int((te | tr).sum())
+    wall = time.perf_counter() - t0
+    sps = steps * num_envs / wall
+    dt = env.config.dt * env.config.action_repeat
+    return {"env": f"isgmt {scenario}", "num_envs": num_envs, "steps_per_s": sps,
+            "sim_s_per_s": sps * dt, "steps": steps * num_envs, "wall_s": wall, "episodes": ends}
+
+
+def bench_ppo(scenario: str, num_envs: int, total: int, seed: int = 0, torch_threads: int = 1) -> dict:
+    """End-to-end SB3 PPO env steps per second on the batched ego task.
+
+    torch runs with ``torch_threads`` intra-op threads (default 1): on a small shared
+    box the simulator already keeps one core busy, and torch's spinning worker threads
+    then slow every small matmul down by 10-30x (measured here: 5.9k vs 30k steps/s).
+    """
+    import torch
+    from stable_baselines3 import PPO
+
+    from isgmt_train.sim.sb3 import make_sb3_env
+
+    torch.set_num_threads(torch_threads)
+    env = make_sb3_env(scenario, num_envs=num_envs, seed=seed, beta="uniform:-1,3")
+    n_steps, batch, epochs = 32, 8192, 2
+    model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=batch, n_epochs=epochs,
+                learning_rate=3e-4, seed=seed, device="cpu", verbose=0,
+                policy_kwargs={"net_arch": [64, 64]})
+    model.learn(total_timesteps=num_envs * n_steps)  # warm-up: one rollout + update
+    start = model.num_timesteps
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=total, reset_num_timesteps=False)
+    wall = time.perf_counter() - t0
+    done = model.num_timesteps - start
+    return {"env": f"SB3 PPO on isgmt {scenario}", "num_envs": num_envs, "steps_per_s": done / wall,
+            "sim_s_per_s": done / wall * env.config.dt, "steps": done, "wall_s": wall,
+            "ppo": {"n_steps": n_steps, "batch_size": batch, "n_epochs": epochs,
+                    "net_arch": [64, 64], "torch_threads": torch_threads}}
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="smaller step counts")
+    p.add_argument("--json", default=None, help="also write the results to this JSON file")
+    p.add_argument("--no-ppo", action="store_true", help="skip the SB3 PPO measurement")
+    args = p.parse_args(argv)
+    q = args.quick
+    hw_steps = 60 if q else 200
+    world_steps = {1: 300 if q else 1000, 256: 60 if q else 200, 1024: 30 if q else 100, 4096: 10 if q else 40}
+
+    rows = []
+    base = {}
+    for env_id, scen in (("intersection-v0", "t-intersection"), ("roundabout-v0", "roundabout")):
+        r = bench_highway(env_id, hw_steps)
+        base[scen] = r["sim_s_per_s"]
+        rows.append(r | {"ratio": 1.0, "baseline": env_id})
+        for n, steps in world_steps.items():
+            r = bench_isgmt(scen, n, steps)
+            rows.append(r | {"ratio": r["sim_s_per_s"] / base[scen], "baseline": env_id})
+    if not args.no_ppo:
+        n_ppo = 1024 if not q else 256
+        r = bench_ppo("t-intersection", n_ppo, n_ppo * 32 * (6 if not q else 3))
+        rows.append(r | {"ratio": None, "baseline": None})
+
+    print(f"{'environment':<36}{'worlds':>7}{'env steps/s':>14}{'sim s / wall s':>16}{'ratio':>10}")
+    for r in rows:
+        ratio = "" if r["ratio"] is None else f"{r['ratio']:.0f}x"
+        print(f"{r['env']:<36}{r['num_envs']:>7}{r['steps_per_s']:>14,.0f}{r['sim_s_per_s']:>16,.1f}{ratio:>10}")
+    print()
+    for scen in base:
+        r = next(x for x in rows if x["env"] == f"isgmt {scen}" and x["num_envs"] == 1024)
+        ok = "meets" if r["ratio"] >= TARGET_RATIO else "MISSES"
+        print(f"{scen} at 1024 worlds: {r['ratio']:.0f}x highway-env "
+              f"({r['sim_s_per_s']:,.0f} vs {base[scen]:.1f} simulated s per wall s) "
+              f"-> {ok} the {TARGET_RATIO:.0f}x target")
+    ppo = [x for x in rows if x["env"].startswith("SB3")]
+    if ppo:
+        r = ppo[0]
+        ok = "meets" if r["steps_per_s"] >= TARGET_PPO else "MISSES"
+        print(f"SB3 PPO end to end at {r['num_envs']} worlds: {r['steps_per_s']:,.0f} env steps/s "
+              f"-> {ok} the {TARGET_PPO:,.0f} target")
+    out = {"rows": rows, "baseline_sim_s_per_s": base}
+    if args.json:
+        from isgmt_data._atomic import write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(out, indent=2))
+    return out
+
+
+if __name__ == "__main__":
+    main()
