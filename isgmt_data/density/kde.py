@@ -600,8 +600,9 @@ class GaussianKDE:
         step = np.where(dens > 0, (self.cdf(x) - q) / np.where(dens > 0, dens, 1.0), 0.0)
         x = np.clip(x - step, x0, x1)
         lo_s, hi_s = self.support_
-        x = np.where(q <= 0, max(lo_s, float(xg[0])), x)
-        return np.where(q >= 1, min(hi_s, float(xg[-1])), x)
+        # The ends: the support's where finite, else where the tabulated mass ends.
+        x = np.where(q <= 0, lo_s if math.isfinite(lo_s) else float(xg[0]), x)
+        return np.where(q >= 1, hi_s if math.isfinite(hi_s) else float(xg[-1]), x)
 
     def quantiles(self, probs: Any = (0.05, 0.25, 0.5, 0.75, 0.95)) -> np.ndarray:
         """Quantiles at ``probs`` (see :meth:`ppf`)."""
