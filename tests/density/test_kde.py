@@ -279,7 +279,7 @@ def test_ppf_inverts_cdf_everywhere(h, support):
     kde = GaussianKDE(bandwidth=h, support=support).fit(x)
     q = np.concatenate([[0.0, 1e-12, 1e-6, 0.5, 1 - 1e-9, 1.0], rng.random(500)])
     v = kde.ppf(q)
-    np.testing.assert_allclose(kde.cdf(v[1:-1]), q[1:-1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(kde.cdf(v), q, rtol=0, atol=1e-12)
     assert np.all(np.diff(v[np.argsort(q)]) >= 0)
     if support is not None:
-        assert v[0] == -1.0 and v[-1] == 3.0
+        assert v[0] == -1.0 and v[5] == 3.0
