@@ -398,7 +398,12 @@ def cross_entropy_search(
         elite_ess=tuple(elite_ess),
         converged=converged,
         n_adaptation=n_adapt,
-        estimate=estimate(codes, lw, n_adaptation=n_adapt),
+        estimate=estimate(
+            codes,
+            lw,
+            n_adaptation=n_adapt,
+            covered_mass=1.0 - outside if 0.0 <= outside < 1.0 else 1.0,
+        ),
         bounds=bounds,
         p_nat_mass_outside=outside,
         betas=betas,

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -406,6 +406,10 @@ class RateEstimate:
         Wilson 95 % interval of ``raw``.
     n_events : int
         Episodes with this outcome.
+    pareto_k : float
+        Pareto-k̂ of the tail of ``w · 1[outcome]`` (the weights that actually enter this
+        rate; nan with no events or too few). A proposal aimed at failures can give a
+        good k̂ here and a bad one for the weights as a whole.
     """
 
     p: float
@@ -416,11 +420,12 @@ class RateEstimate:
     raw: float
     raw_ci95: tuple[float, float]
     n_events: int
+    pareto_k: float
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able dict; non-finite numbers become ``None``."""
         d = asdict(self)
-        for key in ("p", "se", "rel_half_width90", "raw"):
+        for key in ("p", "se", "rel_half_width90", "raw", "pareto_k"):
             d[key] = _json_float(d[key])
         for key in ("ci90", "ci95", "raw_ci95"):
             d[key] = [_json_float(v) for v in d[key]]
@@ -435,7 +440,13 @@ class ISEstimate:
     Attributes
     ----------
     success, collision, timeout : RateEstimate
-        One per outcome (see :class:`RateEstimate`).
+        One per outcome (see :class:`RateEstimate`), each the direct ``mean(w · 1[A])``.
+    success_complement : RateEstimate
+        ``covered_mass − p̂_collision − p̂_timeout`` with ``se = std(w · 1[not success]) /
+        √n``: also unbiased (``E_q[w] = covered_mass``), and far more precise when the
+        proposal sits on the failures (CE), because the heavy weights of the success
+        region never enter it. Its raw fields are those of ``success``. Prefer it for
+        reports of CE evaluations; compare both (they agree within their errors).
     ess : float
         Effective sample size ``(Σw)² / Σw²`` of the final episodes.
     max_weight_share : float
@@ -456,6 +467,7 @@ class ISEstimate:
     success: RateEstimate
     collision: RateEstimate
     timeout: RateEstimate
+    success_complement: RateEstimate
     ess: float
     max_weight_share: float
     pareto_k: float
@@ -482,6 +494,7 @@ class ISEstimate:
         """
         return {
             **{name: getattr(self, name).to_dict() for name in OUTCOMES},
+            "success_complement": self.success_complement.to_dict(),
             "ess": _json_float(self.ess),
             "max_weight_share": _json_float(self.max_weight_share),
             "pareto_k": _json_float(self.pareto_k),
@@ -491,13 +504,17 @@ class ISEstimate:
             "notes": (
                 "p: unbiased importance-sampling mean of w*1[outcome], w = p_nat/q (not "
                 "self-normalised); se = std(w*1, ddof=1)/sqrt(n); ci90/ci95 = p -+ z*se "
-                "clipped to [0, 1]; raw = unweighted rate under the proposal with a Wilson "
+                "clipped to [0, 1]; success_complement = covered_mass - p_collision - "
+                "p_timeout (unbiased too, precise under failure-seeking proposals); raw = "
+                "unweighted rate under the proposal with a Wilson "
                 "95% interval; n_episodes_total includes cross-entropy adaptation episodes"
             ),
         }
 
 
-def estimate(outcomes: Any, log_w: Any, n_adaptation: int = 0) -> ISEstimate:
+def estimate(
+    outcomes: Any, log_w: Any, n_adaptation: int = 0, covered_mass: float = 1.0
+) -> ISEstimate:
     """IS estimates of the success, collision and timeout rates under ``p_nat``.
 
     Parameters
@@ -511,6 +528,9 @@ def estimate(outcomes: Any, log_w: Any, n_adaptation: int = 0) -> ISEstimate:
     n_adaptation : int, default 0
         Episodes spent before these ones to find the proposal (CE iterations); only added
         to ``n_episodes_total``.
+    covered_mass : float, default 1
+        ``P_nat(β in the support of q)``; only used by ``success_complement``
+        (``covered_mass − p̂_collision − p̂_timeout``). 1 when ``q`` covers ``p_nat``.
 
     Returns
     -------
@@ -520,7 +540,7 @@ def estimate(outcomes: Any, log_w: Any, n_adaptation: int = 0) -> ISEstimate:
     ------
     InputError
         Empty, mismatched or fewer than 2 episodes, NaN / +inf log weights, all weights
-        zero, unknown outcomes, negative ``n_adaptation``.
+        zero, unknown outcomes, negative ``n_adaptation``, ``covered_mass`` ∉ (0, 1].
     """
     codes = outcome_codes(outcomes)
     lw = _log_w_1d(log_w)
@@ -533,35 +553,55 @@ def estimate(outcomes: Any, log_w: Any, n_adaptation: int = 0) -> ISEstimate:
         raise InputError(f"n_adaptation must be an integer >= 0, got {n_adaptation!r}")
     if n_adaptation < 0:
         raise InputError(f"n_adaptation must be >= 0, got {n_adaptation}")
+    try:
+        covered = float(covered_mass)
+    except (TypeError, ValueError):
+        raise InputError(f"covered_mass must be a number in (0, 1], got {covered_mass!r}") from None
+    if not 0.0 < covered <= 1.0:
+        raise InputError(f"covered_mass must lie in (0, 1], got {covered_mass!r}")
 
     # Work with w / e^c (c = max log w) and scale back at the end: no overflow on the way.
     c = float(lw.max())
     ws = np.exp(lw - c)
     scale = math.exp(c) if c < 709 else math.inf
-    ind = codes[None, :] == np.array([1, 2, 3], np.int8)[:, None]  # (3, n)
+    # Rows: success, collision, timeout, and "not success" (for the complement estimate).
+    ind = codes[None, :] == np.array([1, 2, 3], np.int8)[:, None]
+    ind = np.vstack([ind, ~ind[0]])
     terms = ws[None, :] * ind
     p = terms.mean(axis=1) * scale
     se = terms.std(axis=1, ddof=1) / math.sqrt(n) * scale
     counts = ind.sum(axis=1)
-    raw = counts / n
     w_lo, w_hi = wilson_interval(counts, n)
-    rates = {}
-    for j, name in enumerate(OUTCOMES):
-        pj, sj = float(p[j]), float(se[j])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            rel = _Z90 * sj / pj if pj > 0 else math.inf
-        rates[name] = RateEstimate(
+    with np.errstate(divide="ignore"):
+        log_ind = np.log(ind)
+
+    def rate(pj: float, sj: float, j: int) -> RateEstimate:
+        rel = _Z90 * sj / pj if pj > 0 else math.inf
+        lwj = lw + log_ind[j]
+        return RateEstimate(
             p=pj,
             se=sj,
             ci90=_clip01(pj - _Z90 * sj, pj + _Z90 * sj),
             ci95=_clip01(pj - _Z95 * sj, pj + _Z95 * sj),
             rel_half_width90=float(rel),
-            raw=float(raw[j]),
+            raw=float(counts[j] / n),
             raw_ci95=(float(w_lo[j]), float(w_hi[j])),
             n_events=int(counts[j]),
+            pareto_k=pareto_khat(lwj) if (lwj > -np.inf).any() else math.nan,
         )
+
+    rates = {name: rate(float(p[j]), float(se[j]), j) for j, name in enumerate(OUTCOMES)}
+    comp = rate(covered - float(p[3]), float(se[3]), 3)
+    # The complement's raw fields describe the success episodes themselves.
+    comp = replace(
+        comp,
+        raw=rates["success"].raw,
+        raw_ci95=rates["success"].raw_ci95,
+        n_events=rates["success"].n_events,
+    )
     return ISEstimate(
         **rates,
+        success_complement=comp,
         ess=effective_sample_size(lw),
         max_weight_share=max_weight_share(lw),
         pareto_k=pareto_khat(lw),
@@ -590,7 +630,8 @@ def summarize_over_seeds(estimates: Sequence[ISEstimate]) -> dict[str, Any]:
     Returns
     -------
     dict
-        Per outcome ``{"mean", "std", "sem", "values", "mean_se_within"}``: the mean and
+        Per outcome (and ``success_complement``) ``{"mean", "std", "sem", "values",
+        "mean_se_within", "raw_mean"}``: the mean and
         sample std (ddof=1; 0 for one seed) across seeds of the IS estimates ``p``, the
         standard error of that mean (``std/√n_seeds``), the per-seed values, and the
         average within-run standard error. Also ``n_seeds``, the mean ESS, the summed
@@ -609,10 +650,10 @@ def summarize_over_seeds(estimates: Sequence[ISEstimate]) -> dict[str, Any]:
             raise InputError(f"element {i} is a {type(e).__name__}, not an ISEstimate")
     k = len(ests)
     out: dict[str, Any] = {"n_seeds": k}
-    for name in OUTCOMES:
-        vals = np.array([e.rate(name).p for e in ests])
-        ses = np.array([e.rate(name).se for e in ests])
-        raws = np.array([e.rate(name).raw for e in ests])
+    for name in (*OUTCOMES, "success_complement"):
+        vals = np.array([getattr(e, name).p for e in ests])
+        ses = np.array([getattr(e, name).se for e in ests])
+        raws = np.array([getattr(e, name).raw for e in ests])
         std = float(vals.std(ddof=1)) if k > 1 else 0.0
         out[name] = {
             "mean": float(vals.mean()),

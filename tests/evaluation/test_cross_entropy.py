@@ -52,6 +52,15 @@ def test_ce_moves_to_the_failure_region_and_stops():
     c = res.estimate.collision
     assert abs(c.p - truth) < 4 * c.se
     assert res.estimate.n_episodes == 5000
+    # Success: the direct estimate carries the huge weights of the success region (β up
+    # to 3 under a proposal centred near 0.3); the complement does not, and both are
+    # unbiased for P(success, β in [-1, 3]).
+    direct, comp = res.estimate.success, res.estimate.success_complement
+    s_truth = stats.norm.cdf(3.0) - stats.norm.cdf(-2.0)  # P(B0 <= β <= 3)
+    assert abs(comp.p - s_truth) < 4 * comp.se
+    assert abs(direct.p - s_truth) < 4 * direct.se
+    assert comp.se < direct.se / 5
+    assert c.pareto_k < 0.7 < res.estimate.pareto_k
     assert res.n_adaptation == 1000 * res.n_iter
     assert res.estimate.n_episodes_total == 5000 + res.n_adaptation
     assert res.p_nat_mass_outside == pytest.approx(stats.norm.cdf(-5) + stats.norm.sf(3))
@@ -121,7 +130,7 @@ def test_same_seed_same_result_and_other_seed_differs():
     b = cross_entropy_search(crash_below, P_NAT, seed=11, **kw)
     c = cross_entropy_search(crash_below, P_NAT, seed=12, **kw)
     assert a.mu_path == b.mu_path
-    assert a.estimate == b.estimate
+    assert a.estimate.to_dict() == b.estimate.to_dict()
     np.testing.assert_array_equal(a.betas, b.betas)
     assert a.mu_path != c.mu_path
 

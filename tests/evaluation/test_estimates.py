@@ -177,6 +177,12 @@ def test_estimate_fields_counts_and_json():
         assert r.ci95[0] == pytest.approx(r.p - 1.959964 * r.se, abs=1e-6)
         assert r.rel_half_width90 == pytest.approx(1.644854 * r.se / r.p, rel=1e-5)
         assert r.raw_ci95 == tuple(float(v) for v in wilson_interval(r.n_events, codes.size))
+    comp = e.success_complement
+    assert comp.p == pytest.approx(e.success.p) and comp.se == pytest.approx(e.success.se)
+    assert comp.n_events == e.success.n_events and comp.raw == e.success.raw
+    assert estimate(codes, np.zeros(300), covered_mass=0.9).success_complement.p == (
+        pytest.approx(e.success.p - 0.1)
+    )
     assert e.ess == pytest.approx(300.0) and e.max_weight_share == pytest.approx(1 / 300)
     assert e.mean_weight == pytest.approx(1.0)
     assert (e.n_episodes, e.n_episodes_total) == (300, 1000)
@@ -232,6 +238,8 @@ def test_estimate_bad_input(outcomes, log_w, match):
 def test_estimate_rejects_negative_adaptation_and_bad_betas():
     with pytest.raises(InputError, match="n_adaptation"):
         estimate([1, 2], [0.0, 0.0], n_adaptation=-1)
+    with pytest.raises(InputError, match="covered_mass"):
+        estimate([1, 2], [0.0, 0.0], covered_mass=0.0)
     with pytest.raises(InputError, match="empty"):
         log_weights([], P_NAT, P_NAT)
     with pytest.raises(InputError, match="non-finite"):
