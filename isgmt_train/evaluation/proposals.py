@@ -271,6 +271,7 @@ class TrainingDistribution:
 
     @property
     def spec(self) -> str:
+        """Text form of ``p_train`` (the spec string of its density or mixture)."""
         return _spec(self._density)
 
     def sample(
