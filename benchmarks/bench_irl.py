@@ -92,7 +92,6 @@ def bench_solve(n_vehicles: int, loop_subset: int, seed: int = 0) -> None:
 def bench_extract(seed: int = 0) -> None:
     try:
         from isgmt_data.irl.pipeline import extract_betas
-
         from isgmt_data.synth import generate_dataset
     except ImportError as exc:
         print(f"extract: skipped ({exc})")
@@ -104,13 +103,20 @@ def bench_extract(seed: int = 0) -> None:
             n_recordings=1, duration_s=3600.0, seed=seed,
         )
         t_gen = time.perf_counter() - t0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         table, prov = extract_betas(root, "inD", "heckstrasse")
-        t_ext = time.perf_counter() - t0
+        t_ext, c_ext = time.perf_counter() - t0, time.process_time() - c0
     n_id = int(table["identifiable"].sum())
+    sec = prov["seconds"]
     print(f"extract: one hour of synthetic inD/heckstrasse (generation {t_gen:.1f} s, excluded)")
-    print(f"  extract_betas           : {t_ext:9.2f} s  (target < 60 s on 2 cores)")
-    print(f"  vehicles {len(table)}, identifiable {n_id}, λ̂ = {prov['lambda']:.3f}")
+    print(
+        f"  extract_betas           : {t_ext:9.2f} s wall, {c_ext:.2f} s CPU  (target < 60 s on 2 cores); "
+        f"read {sec['read']:.2f} s, features {sec['features']:.2f} s, estimate {sec['estimate']:.2f} s"
+    )
+    print(
+        f"  vehicles {len(table)}, decisions {prov['n_decisions']}, identifiable {n_id}, "
+        f"λ̂ = {prov['lambda']:.3f} ± {prov['lambda_se'] or float('nan'):.3f}"
+    )
 
 
 def main() -> None:
