@@ -1,0 +1,588 @@
+"""IRL features: R1 and R2 of every candidate at every decision point of recorded tracks.
+
+The model (SPEC §3) is shared with the synthetic generator (:mod:`isgmt_data.synth`):
+both turn the *state at a decision time* — the subject's arc length and speed along its
+path, its leader on the lane, its conflicting partners (distance to the conflict point,
+speed) — into candidate profiles (:func:`~isgmt_data.irl.candidates.candidate_profiles`)
+and their summed rewards (:func:`score_profiles`). The generator samples a choice from
+``exp(λ·(R1 + β·R2))``; the IRL reads the same state back from the recorded tracks, puts
+the observed profile in slot 0 and hands the rewards to the β estimator.
+
+From recordings (:func:`build_features`), without any map:
+
+1. Vehicles: :func:`select_vehicles` (vehicle classes, moving).
+2. Each vehicle's path is its own recorded trajectory; the arc length at each 25 Hz frame
+   is the cumulative distance between positions.
+3. Decision points every horizon from the first frame, kept only where the whole horizon
+   is recorded and no candidate could leave the scene within it (a condition on the
+   state, not on the choice, so it does not bias the estimate). Tracks cut by the end of
+   the recording only show part of their path: their decisions are kept only where the
+   known path reaches past anything the candidates could claim, and the last seconds of
+   a recording (where partners' paths are cut) are dropped.
+4. The observed profile is the track resampled from the frame rate to the behaviour
+   model's :data:`~isgmt_data.behaviour.DT`.
+5. Partners and leaders from the other vehicles present at the decision frame
+   (:mod:`isgmt_data.irl.partners`).
+
+Rewards come only from :mod:`isgmt_data.behaviour` with ``v_ref`` = the recording's
+speed limit (both generator and IRL use it; it only rescales λ).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from isgmt_data.behaviour import DT, RewardParams, r1, r2
+from isgmt_data.errors import InputError
+from isgmt_data.irl.candidates import CandidateConfig, Profiles, candidate_profiles, replace_nearest
+from isgmt_data.irl.partners import (
+    PartnerConfig,
+    PartnerState,
+    PathBank,
+    find_leaders,
+    partner_reaction,
+    path_conflicts,
+    select_partners,
+)
+from isgmt_data.irl.types import DecisionFeatures
+
+#: Classes whose drivers get a β (motorised, not VRUs; rounD trailers move with their
+#: tractor and are not drivers).
+DRIVER_CLASSES: frozenset[str] = frozenset({"car", "truck_bus", "van", "truck", "bus"})
+#: Fallback speed limit when a recording has none [m/s] (50 km/h, urban).
+DEFAULT_SPEED_LIMIT: float = 50.0 / 3.6
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """Everything that defines the decision model (shared by generator and IRL).
+
+    Attributes
+    ----------
+    candidates : CandidateConfig
+    partners : PartnerConfig
+    path_ds : float
+        Resampling step of paths for geometry [m].
+    a_lat_max : float
+        Candidates' target speeds are capped by ``sqrt(a_lat_max · R)`` with ``R`` the
+        tightest radius of the path within reach of the horizon [m/s²].
+    curvature_smoothing : float
+        Curvature is averaged over this arc length before taking the radius [m].
+    min_path_length : float
+        Vehicles that move less than this are not drivers (parked) [m].
+    """
+
+    candidates: CandidateConfig = field(default_factory=CandidateConfig)
+    partners: PartnerConfig = field(default_factory=PartnerConfig)
+    path_ds: float = 2.0
+    a_lat_max: float = 3.0
+    curvature_smoothing: float = 5.0
+    min_path_length: float = 10.0
+
+    def settings(self) -> dict[str, Any]:
+        """Plain-data description for provenance (``DecisionFeatures.settings``)."""
+        out = {
+            "horizon_s": self.candidates.horizon_s,
+            "dt_s": DT,
+            "n_candidates": self.candidates.n_candidates,
+            "candidates": asdict(self.candidates),
+            "partners": asdict(self.partners),
+            "path_ds_m": self.path_ds,
+            "a_lat_max_mps2": self.a_lat_max,
+            "curvature_smoothing_m": self.curvature_smoothing,
+            "partner_model": "IDM braking toward the conflict point while the subject occupies it",
+            "v_ref": "recording speedLimit",
+        }
+        return out
+
+    def with_horizon(self, horizon_s: float | None, n_candidates: int | None) -> FeatureConfig:
+        """A copy with another horizon [s] and/or number of candidates."""
+        cand = self.candidates
+        kw: dict[str, Any] = {}
+        if horizon_s is not None:
+            steps = int(round(horizon_s / DT))
+            if steps < 2 or abs(steps * DT - horizon_s) > 1e-9:
+                raise InputError(f"horizon_s must be a multiple of {DT} s and >= {2 * DT} s, got {horizon_s}")
+            kw["horizon_steps"] = steps
+        if n_candidates is not None:
+            if n_candidates < 2:
+                raise InputError(f"n_candidates must be >= 2, got {n_candidates}")
+            kw["n_candidates"] = int(n_candidates)
+        if not kw:
+            return self
+        from dataclasses import replace
+
+        return replace(self, candidates=replace(cand, **kw))
+
+
+# ------------------------------------------------------------------- the shared model
+
+
+@dataclass(frozen=True)
+class DecisionInputs:
+    """The state at ``n`` decision points: all the model needs (generator and IRL).
+
+    Attributes
+    ----------
+    v0 : ndarray of shape (n,)
+        Subject speed [m/s].
+    remaining : ndarray of shape (n,)
+        Arc length left on the subject's path [m] (exit when a candidate covers it).
+    v_max : ndarray of shape (n,)
+        Highest target speed [m/s] (speed limit, capped in curves).
+    leader_gap, leader_speed : ndarray of shape (n,)
+        Bumper gap [m] (``inf`` without leader) and speed [m/s] of the leader.
+    partners : PartnerState
+    """
+
+    v0: np.ndarray
+    remaining: np.ndarray
+    v_max: np.ndarray
+    leader_gap: np.ndarray
+    leader_speed: np.ndarray
+    partners: PartnerState
+
+
+def path_curvature(bank: PathBank, smoothing: float) -> np.ndarray:
+    """Unsigned curvature [1/m] at every resampled point, shape ``(n_paths, n_max)``.
+
+    Heading change between consecutive resampled chords divided by the spacing, averaged
+    over ``smoothing`` metres (a centred moving mean), zero past the end of a path.
+    """
+    d = np.diff(bank.xy, axis=1)
+    h = np.unwrap(np.arctan2(d[..., 1], d[..., 0]), axis=1)
+    seg = np.linalg.norm(d, axis=-1)
+    dh = np.abs(np.diff(h, axis=1))
+    dh[(seg[:, 1:] < 1e-9) | (seg[:, :-1] < 1e-9)] = 0.0
+    kappa = np.zeros(bank.xy.shape[:2])
+    kappa[:, 1:-1] = dh / bank.ds
+    w = max(int(round(smoothing / bank.ds)), 1)
+    if w > 1:
+        c = np.cumsum(np.pad(kappa, ((0, 0), (w // 2 + 1, w - w // 2 - 1))), axis=1)
+        kappa = (c[:, w:] - c[:, :-w]) / w
+    return kappa
+
+
+def speed_cap(
+    bank: PathBank,
+    curvature: np.ndarray,
+    path: np.ndarray,
+    s0: np.ndarray,
+    reach: np.ndarray,
+    v_limit: np.ndarray | float,
+    a_lat_max: float,
+) -> np.ndarray:
+    """Highest target speed [m/s]: ``min(v_limit, sqrt(a_lat_max / κ_max))`` over the path
+    between ``s0`` and ``s0 + reach`` (the stretch a candidate can reach), shape (n,)."""
+    path = np.asarray(path, dtype=np.int64)
+    n_max = curvature.shape[1]
+    k0 = np.clip(np.floor(s0 / bank.ds).astype(np.int64), 0, n_max - 1)
+    k1 = np.clip(np.ceil((s0 + reach) / bank.ds).astype(np.int64), 0, n_max - 1)
+    width = int((k1 - k0).max(initial=0)) + 1
+    k = k0[:, None] + np.arange(width)[None, :]
+    inside = k <= k1[:, None]
+    kap = np.where(inside, curvature[path[:, None], np.minimum(k, n_max - 1)], 0.0).max(axis=1)
+    with np.errstate(divide="ignore"):
+        v_curve = np.sqrt(a_lat_max / np.maximum(kap, 1e-9))
+    return np.minimum(np.broadcast_to(np.asarray(v_limit, dtype=np.float64), path.shape), v_curve)
+
+
+def decision_inputs(
+    bank: PathBank,
+    curvature: np.ndarray,
+    subj_path: np.ndarray,
+    subj_s: np.ndarray,
+    subj_v: np.ndarray,
+    subj_length: np.ndarray,
+    v_limit: np.ndarray | float,
+    pair_subject: np.ndarray,
+    other_xy: np.ndarray,
+    other_heading: np.ndarray,
+    other_speed: np.ndarray,
+    other_length: np.ndarray,
+    has_conflict: np.ndarray,
+    conflict_subject: np.ndarray,
+    conflict_other: np.ndarray,
+    other_s: np.ndarray,
+    config: FeatureConfig,
+) -> DecisionInputs:
+    """Assemble the state of ``n`` decisions from subjects and (subject, other) pairs.
+
+    Parameters
+    ----------
+    bank, curvature : PathBank and its :func:`path_curvature`
+        Paths of the subjects.
+    subj_path, subj_s, subj_v, subj_length : ndarray of shape (n,)
+        Subject path index, arc length [m], speed [m/s], vehicle length [m].
+    v_limit : float or ndarray of shape (n,)
+        Speed limit [m/s].
+    pair_subject : ndarray of shape (p,), int
+        Decision of each (subject, other road user present) pair.
+    other_xy, other_heading, other_speed, other_length : ndarray of shape (p, 2) / (p,)
+        State of the other road user [m, rad, m/s, m].
+    has_conflict, conflict_subject, conflict_other : ndarray of shape (p,)
+        Whether the two paths conflict and where (arc on the subject's and the other's
+        path [m], from :func:`~isgmt_data.irl.partners.path_conflicts`).
+    other_s : ndarray of shape (p,)
+        Arc length of the other along its own path [m].
+    config : FeatureConfig
+
+    Returns
+    -------
+    DecisionInputs
+    """
+    cc, pc = config.candidates, config.partners
+    n = len(subj_path)
+    reach = cc.max_reach(subj_v)
+    v_max = speed_cap(bank, curvature, subj_path, subj_s, reach, v_limit, config.a_lat_max)
+    d_sub = conflict_subject - subj_s[pair_subject]
+    d_oth = conflict_other - other_s
+    with np.errstate(invalid="ignore"):
+        merging = np.asarray(has_conflict, dtype=bool) & (d_oth > 0.0)
+    gap, lead_v, _ = find_leaders(
+        bank, subj_path, subj_s, subj_length, pair_subject, other_xy, other_heading,
+        other_speed, other_length, pc, exclude=merging,
+    )
+    partners = select_partners(
+        n, pair_subject, has_conflict, d_sub, d_oth, other_speed, subj_v, cc.horizon_steps, reach, pc
+    )
+    remaining = bank.lengths[subj_path] - subj_s
+    return DecisionInputs(
+        v0=np.asarray(subj_v, dtype=np.float64),
+        remaining=remaining,
+        v_max=v_max,
+        leader_gap=gap,
+        leader_speed=lead_v,
+        partners=partners,
+    )
+
+
+def model_profiles(inputs: DecisionInputs, config: FeatureConfig) -> Profiles:
+    """The generated candidate profiles of each decision, shape ``(n, K, H + 1)``."""
+    return candidate_profiles(
+        inputs.v0, inputs.v_max, inputs.leader_gap, inputs.leader_speed, config.candidates
+    )
+
+
+def score_profiles(
+    profiles: Profiles, inputs: DecisionInputs, params: RewardParams, config: FeatureConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """R1 and R2 of each candidate: the behaviour model's rewards summed over the horizon.
+
+    Parameters
+    ----------
+    profiles : Profiles
+        Shape ``(n, K, H + 1)``; step 0 is the decision time (not rewarded).
+    inputs : DecisionInputs
+    params : RewardParams
+    config : FeatureConfig
+
+    Returns
+    -------
+    R1, R2 : ndarray of shape (n, K)
+        ``Σ_{i=1..H} r1(v_i, exited_i, collided_i)`` and ``Σ r2(ū_i, collided_i)`` with
+        ``ū`` the mean reactive speed of the decision's partners whose speed depends on the
+        choice (of all partners when none does; 0 without partner, so R2 is then the same
+        for every candidate). ``collided`` covers every partner.
+    """
+    speed, collided = partner_reaction(profiles.ds, profiles.v, inputs.partners, config.partners)
+    # mean over the partners the choice affects: a partner whose speed is the same under
+    # every candidate only adds a constant and would dilute the others' differences
+    affected = (np.ptp(speed, axis=2) > 1e-9).any(axis=-1) & inputs.partners.valid  # (n, P)
+    w = np.where(affected.any(axis=1, keepdims=True), affected, inputs.partners.valid) * 1.0
+    u_mean = np.einsum("np,npkh->nkh", w, speed) / np.maximum(w.sum(axis=1), 1.0)[:, None, None]
+    rem = inputs.remaining[:, None, None]
+    past = profiles.ds >= rem
+    exited = past & ~np.concatenate([np.zeros_like(past[..., :1]), past[..., :-1]], axis=-1)
+    step = slice(1, None)
+    R1 = r1(profiles.v[..., step], exited[..., step], collided[..., step], params).sum(axis=-1)
+    R2 = r2(u_mean[..., step], collided[..., step], params).sum(axis=-1)
+    return R1, R2
+
+
+def choice_probabilities(R1: np.ndarray, R2: np.ndarray, beta: np.ndarray, lam: float) -> np.ndarray:
+    """Boltzmann choice ``p_k ∝ exp(λ·(R1_k + β·R2_k))`` of shape (n, K); β of shape (n,)."""
+    u = lam * (R1 + np.asarray(beta, dtype=np.float64)[:, None] * R2)
+    u -= u.max(axis=1, keepdims=True)
+    p = np.exp(u)
+    return p / p.sum(axis=1, keepdims=True)
+
+
+# ------------------------------------------------------------------ from recordings
+
+
+def _recording_columns(recording: Any) -> dict[str, np.ndarray]:
+    """Track columns of a :class:`~isgmt_data.ingest.Recording` as numpy arrays."""
+    return {
+        "x": recording.column("xCenter").astype(np.float64),
+        "y": recording.column("yCenter").astype(np.float64),
+        "heading_deg": recording.column("heading").astype(np.float64),
+        "vx": recording.column("xVelocity").astype(np.float64),
+        "vy": recording.column("yVelocity").astype(np.float64),
+    }
+
+
+def _track_arc(x: np.ndarray, y: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Cumulative distance along each track [m], restarting at 0 at each track's first row."""
+    step = np.r_[0.0, np.hypot(np.diff(x), np.diff(y))]
+    step[offsets[:-1][offsets[:-1] < len(x)]] = 0.0
+    c = np.cumsum(step)
+    starts = offsets[:-1]
+    sizes = np.diff(offsets)
+    return c - np.repeat(c[np.minimum(starts, max(len(c) - 1, 0))], sizes)
+
+
+def select_vehicles(recording: Any, *, min_path_length: float = 10.0) -> np.ndarray:
+    """Tracks whose drivers get a β: vehicle classes that actually drive.
+
+    Parameters
+    ----------
+    recording : Recording
+    min_path_length : float
+        Tracks that travel less than this in total are parked / standing [m] (filtering by
+        motion, not by first/last frame: a parked car spans the whole recording).
+
+    Returns
+    -------
+    ndarray of shape (n_tracks,), bool
+    """
+    cls = np.asarray(recording.meta_column("class")).astype(str)
+    is_driver = np.isin(np.char.lower(cls), sorted(DRIVER_CLASSES))
+    off = np.asarray(recording.track_offsets)
+    if recording.n_rows == 0:
+        return np.zeros(recording.n_tracks, dtype=bool)
+    x = recording.column("xCenter").astype(np.float64)
+    y = recording.column("yCenter").astype(np.float64)
+    step = np.r_[0.0, np.hypot(np.diff(x), np.diff(y))]
+    step[off[:-1][off[:-1] < len(x)]] = 0.0
+    sizes = np.diff(off)
+    length = np.zeros(len(sizes))
+    nz = sizes > 0
+    length[nz] = np.add.reduceat(step, off[:-1][nz])
+    return is_driver & (length >= min_path_length) & (sizes >= 2)
+
+
+@dataclass
+class _Acc:
+    r1: list = field(default_factory=list)
+    r2: list = field(default_factory=list)
+    vehicle: list = field(default_factory=list)
+    rec: list = field(default_factory=list)
+    tid: list = field(default_factory=list)
+    cls: list = field(default_factory=list)
+    n_veh: int = 0
+
+
+def recording_decisions(
+    recording: Any, config: FeatureConfig, chunk: int = 256
+) -> dict[str, np.ndarray]:
+    """Decision points of one recording and their candidates' R1/R2.
+
+    Parameters
+    ----------
+    recording : Recording
+    config : FeatureConfig
+
+    Returns
+    -------
+    dict
+        ``r1``, ``r2`` (n_decisions, K) with the observed profile in column 0,
+        ``track`` (n_decisions,) position of the vehicle in ``selected``, ``selected``
+        (n_selected,) track positions of the selected vehicles, ``n_partners``
+        (n_decisions,), ``nearest`` (n_decisions,) the candidate the observation replaced,
+        ``frame`` (n_decisions,) the decision frame.
+    """
+    cc, pc = config.candidates, config.partners
+    H = cc.horizon_steps
+    fr = recording.frame_rate
+    per_step = fr * DT
+    fph = H * per_step
+    if abs(fph - round(fph)) > 1e-9:
+        raise InputError(
+            f"recording {recording.recording_id:02d}: a horizon of {cc.horizon_s} s is not a whole "
+            f"number of frames at {fr} Hz; choose a horizon that is"
+        )
+    fph = int(round(fph))
+    v_limit = float(recording.recording_meta.get("speedLimit") or np.nan)
+    if not np.isfinite(v_limit) or v_limit <= 0:
+        v_limit = DEFAULT_SPEED_LIMIT
+    params = RewardParams(v_ref=v_limit)
+
+    sel = np.nonzero(select_vehicles(recording, min_path_length=config.min_path_length))[0]
+    empty = {
+        "r1": np.zeros((0, cc.n_candidates)), "r2": np.zeros((0, cc.n_candidates)),
+        "track": np.zeros(0, np.int64), "selected": sel, "n_partners": np.zeros(0, np.int64),
+        "nearest": np.zeros(0, np.int64), "frame": np.zeros(0, np.int64),
+    }
+    if len(sel) == 0:
+        return empty
+    cols = _recording_columns(recording)
+    off_all = np.asarray(recording.track_offsets)
+    start = off_all[sel]
+    size = off_all[sel + 1] - start
+    rows = np.arange(size.sum()) + np.repeat(start - np.r_[0, np.cumsum(size)[:-1]], size)
+    x = cols["x"][rows]
+    y = cols["y"][rows]
+    spd = np.hypot(cols["vx"][rows], cols["vy"][rows])
+    hd = np.deg2rad(cols["heading_deg"][rows])
+    off = np.r_[0, np.cumsum(size)]
+    arc = _track_arc(x, y, off)
+    init = recording.meta_column("initialFrame").astype(np.int64)[sel]
+    final = init + size - 1
+    length = recording.meta_column("length").astype(np.float64)[sel]
+    length = np.where(length > 0, length, 4.5)
+
+    last_frame = int(recording.meta_column("finalFrame").max())
+    cut = final >= last_frame
+    end_margin_s = 15.0
+    bank = PathBank.from_flat(np.stack([x, y], axis=1), size, config.path_ds)
+    curv = path_curvature(bank, config.curvature_smoothing)
+
+    # decision points: every horizon from the first frame, whole horizon recorded
+    n_dec = np.maximum((size - 1) // fph, 0)
+    d_track = np.repeat(np.arange(len(sel)), n_dec)
+    if len(d_track) == 0:
+        return empty
+    j = np.arange(len(d_track)) - np.repeat(np.r_[0, np.cumsum(n_dec)[:-1]], n_dec)
+    d_local = j * fph
+    d_row = off[d_track] + d_local
+    d_frame = init[d_track] + d_local
+
+    # observed profile at the behaviour model's steps (fractional frames → interpolate)
+    frac_idx = d_row[:, None] + np.arange(H + 1)[None, :] * per_step
+    lo = np.floor(frac_idx).astype(np.int64)
+    hi = np.minimum(lo + 1, off[d_track + 1][:, None] - 1)
+    w = frac_idx - lo
+    obs_s = (1 - w) * arc[lo] + w * arc[hi]
+    obs_v = (1 - w) * spd[lo] + w * spd[hi]
+    s0 = obs_s[:, 0]
+    v0 = spd[d_row]
+
+    out_r1, out_r2, out_tr, out_np, out_near, out_fr = [], [], [], [], [], []
+    for c0 in range(0, len(d_track), chunk):
+        c = slice(c0, c0 + chunk)
+        dt_, df_ = d_track[c], d_frame[c]
+        alive = (init[None, :] <= df_[:, None]) & (final[None, :] >= df_[:, None])
+        alive[np.arange(len(dt_)), dt_] = False
+        ps, po = np.nonzero(alive)
+        orow = off[po] + (df_[ps] - init[po])
+        # conflicts of the unique (subject, other) path pairs
+        key = dt_[ps] * len(sel) + po
+        ukey, inv = np.unique(key, return_inverse=True)
+        has_u, cs_u, co_u = path_conflicts(bank, ukey // len(sel), bank, ukey % len(sel), pc)
+        inputs = decision_inputs(
+            bank, curv, dt_, s0[c], v0[c], length[dt_], v_limit,
+            ps, np.stack([x[orow], y[orow]], axis=1), hd[orow], spd[orow], length[po],
+            has_u[inv], cs_u[inv], co_u[inv], arc[orow], config,
+        )
+        prof = model_profiles(inputs, config)
+        obs = (obs_v[c], obs_s[c] - s0[c][:, None])
+        # keep only decisions where no candidate could leave the scene (state-based)
+        reach = np.maximum(prof.ds[:, :, -1].max(axis=1), obs[1][:, -1])
+        keep = reach < inputs.remaining - 1e-6
+        # a track cut by the end of the recording stops before its real path does: keep
+        # a decision only if the path is known beyond any conflict it could claim, and
+        # drop the last seconds, where the partners' paths are cut too
+        lookahead = v0[c] * pc.claim_time + pc.clear_dist + pc.collision_dist
+        keep &= ~cut[dt_] | (reach + lookahead < inputs.remaining)
+        keep &= df_ <= last_frame - fph - int(round(end_margin_s * fr))
+        if not keep.any():
+            continue
+        inputs = _subset(inputs, keep)
+        prof = Profiles(prof.v[keep], prof.ds[keep])
+        prof, nearest = replace_nearest(prof, obs[0][keep], obs[1][keep])
+        R1, R2 = score_profiles(prof, inputs, params, config)
+        out_r1.append(R1)
+        out_r2.append(R2)
+        out_tr.append(dt_[keep])
+        out_np.append(inputs.partners.n_partners)
+        out_near.append(nearest)
+        out_fr.append(df_[keep])
+    if not out_r1:
+        return empty
+    return {
+        "r1": np.concatenate(out_r1), "r2": np.concatenate(out_r2),
+        "track": np.concatenate(out_tr), "selected": sel,
+        "n_partners": np.concatenate(out_np), "nearest": np.concatenate(out_near),
+        "frame": np.concatenate(out_fr),
+    }
+
+
+def _subset(inputs: DecisionInputs, keep: np.ndarray) -> DecisionInputs:
+    p = inputs.partners
+    return DecisionInputs(
+        v0=inputs.v0[keep], remaining=inputs.remaining[keep], v_max=inputs.v_max[keep],
+        leader_gap=inputs.leader_gap[keep], leader_speed=inputs.leader_speed[keep],
+        partners=PartnerState(p.valid[keep], p.d_subject[keep], p.d_partner[keep], p.speed[keep], p.pair[keep]),
+    )
+
+
+def build_features(
+    recordings: Iterable[Any] | Any,
+    *,
+    horizon_s: float | None = None,
+    n_candidates: int | None = None,
+    config: FeatureConfig | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> DecisionFeatures:
+    """Decision features of every selected vehicle of the recordings.
+
+    Parameters
+    ----------
+    recordings : Recording or iterable of Recording
+    horizon_s : float, optional
+        Decision horizon [s] (default 2.0: 20 steps of DT; must be a whole number of
+        frames).
+    n_candidates : int, optional
+        Candidates per decision (default 9).
+    config : FeatureConfig, optional
+        The full model configuration (``horizon_s`` / ``n_candidates`` override it).
+    progress : callable, optional
+        Called with 1 after each recording (e.g. a progress bar's advance).
+
+    Returns
+    -------
+    DecisionFeatures
+        One entry per selected vehicle (``vehicle_class``, ``track_id``,
+        ``recording_id``), also vehicles without any decision (they have 0 decisions
+        and are not identifiable); candidate 0 of every decision is the observed profile.
+    """
+    cfg = (config or FeatureConfig()).with_horizon(horizon_s, n_candidates)
+    if hasattr(recordings, "tracks_meta"):
+        recordings = [recordings]
+    acc = _Acc()
+    n_rec = 0
+    for rec in recordings:
+        n_rec += 1
+        res = recording_decisions(rec, cfg)
+        sel = res["selected"]
+        acc.r1.append(res["r1"])
+        acc.r2.append(res["r2"])
+        acc.vehicle.append(res["track"] + acc.n_veh)
+        acc.rec.append(np.full(len(sel), rec.recording_id, dtype=np.int64))
+        acc.tid.append(rec.meta_column("trackId").astype(np.int64)[sel])
+        acc.cls.append(np.asarray(rec.meta_column("class")).astype(str)[sel].astype(object))
+        acc.n_veh += len(sel)
+        if progress is not None:
+            progress(1)
+    if n_rec == 0:
+        raise InputError("build_features needs at least one recording")
+    K = cfg.candidates.n_candidates
+    r1a = np.concatenate(acc.r1) if acc.r1 else np.zeros((0, K))
+    r2a = np.concatenate(acc.r2) if acc.r2 else np.zeros((0, K))
+    veh = np.concatenate(acc.vehicle).astype(np.int64)
+    order = np.argsort(veh, kind="stable")
+    return DecisionFeatures(
+        r1=r1a[order],
+        r2=r2a[order],
+        valid=np.ones(r1a.shape, dtype=bool),
+        vehicle=veh[order],
+        recording_id=np.concatenate(acc.rec),
+        track_id=np.concatenate(acc.tid),
+        vehicle_class=np.concatenate(acc.cls) if acc.cls else np.zeros(0, object),
+        settings=cfg.settings(),
+    )

@@ -1,0 +1,593 @@
+"""Interaction partners from paths alone, and their reaction to a candidate profile.
+
+Everything here works on *paths* (polylines in the local frame [m]) and *states on
+paths* (arc length [m], speed [m/s]); it never needs a map. The IRL uses each recorded
+track as its own path, the synthetic generator uses the scene's route centre lines; both
+call the same functions, so the partners, conflict points and reactions the IRL sees are
+those the synthetic drivers acted on.
+
+- :class:`PathBank`: many paths resampled every ``ds`` metres into one padded array.
+- :func:`path_conflicts`: where two paths first come within ``conflict_dist`` of each
+  other (a crossing or a merge), skipping a shared start (same lane: car following).
+- :func:`find_leaders`: the nearest road user ahead on the subject's lane.
+- :func:`select_partners`: conflicting road users that can meet the subject within the
+  horizon (at most ``max_partners``, most urgent first).
+- :func:`partner_reaction`: each partner propagated at constant speed but braking
+  IDM-like toward the conflict point while the subject's candidate occupies it, and the
+  collision flag (both near the conflict point at the same step).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from isgmt_data.behaviour import DT
+
+
+@dataclass(frozen=True)
+class PartnerConfig:
+    """Partner selection and reaction model (shared by generator and IRL).
+
+    Attributes
+    ----------
+    conflict_dist : float
+        Two paths conflict where they come closer than this [m] (< a lane width, so
+        parallel lanes never conflict).
+    lane_dist : float
+        A road user is on the subject's lane when its centre is within this of the
+        subject's path [m] and its heading within ``lane_heading_deg``.
+    lane_heading_deg : float
+        Heading tolerance for the same lane [deg].
+    leader_range : float
+        Leaders farther ahead than this are ignored [m].
+    max_partners : int
+        At most this many partners per decision (most urgent first).
+    react_margin : float
+        A partner is selected when it can reach the conflict point within the horizon at
+        its current speed plus this distance [m].
+    idm_a, idm_b, idm_s0, idm_t, b_max : float
+        Partner's IDM braking toward the conflict point: max acceleration [m/s²],
+        comfortable deceleration [m/s²], jam gap [m], headway [s], braking limit [m/s²].
+    u_floor : float
+        Partners slower than this [m/s] (e.g. waiting at a give-way line) are predicted to
+        move off toward this speed when nobody claims the conflict point.
+    free_accel : float
+        Acceleration of a partner driving freely toward its desired speed [m/s²]: the
+        candidates' ``a_acc``, so that two drivers waiting at one conflict point agree
+        on who gets there first (otherwise both may wait for the other forever).
+    claim_time : float
+        A candidate claims the conflict point when the subject gets there before the
+        partner (partner at constant speed) and within the horizon plus this [s]; the
+        partner then brakes for it until the subject is ``clear_dist`` past it.
+    clear_dist : float
+        Distance past the conflict point at which the subject has cleared it [m].
+    collision_dist : float
+        Collision when subject and partner are both within this of the conflict point at
+        the same step [m].
+    """
+
+    conflict_dist: float = 1.5
+    lane_dist: float = 1.5
+    lane_heading_deg: float = 45.0
+    leader_range: float = 80.0
+    max_partners: int = 3
+    react_margin: float = 15.0
+    idm_a: float = 3.0
+    idm_b: float = 2.0
+    idm_s0: float = 3.0
+    idm_t: float = 1.5
+    b_max: float = 8.0
+    u_floor: float = 5.0
+    free_accel: float = 2.0
+    claim_time: float = 1.0
+    clear_dist: float = 6.0
+    collision_dist: float = 2.5
+
+
+# ----------------------------------------------------------------------------- paths
+
+
+@dataclass(frozen=True)
+class PathBank:
+    """Paths resampled every ``ds`` metres into one padded array for batched geometry.
+
+    Attributes
+    ----------
+    ds : float
+        Spacing of the resampled points [m].
+    xy : ndarray of shape (n_paths, n_max, 2)
+        Points [m]; rows of shorter paths repeat their last point.
+    n_points : ndarray of shape (n_paths,), int64
+        Number of real points of each path.
+    lengths : ndarray of shape (n_paths,)
+        Arc length of each path [m] (that of the original polyline).
+    """
+
+    ds: float
+    xy: np.ndarray
+    n_points: np.ndarray
+    lengths: np.ndarray
+
+    @classmethod
+    def from_polylines(cls, polylines: Sequence[np.ndarray], ds: float = 1.0) -> PathBank:
+        """Resample polylines (each an ``(m_i, 2)`` array of points [m]) every ``ds`` metres."""
+        if len(polylines) == 0:
+            raise ValueError("PathBank needs at least one path")
+        sizes = np.array([len(p) for p in polylines], dtype=np.int64)
+        pts = np.concatenate([np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in polylines])
+        return cls.from_flat(pts, sizes, ds)
+
+    @classmethod
+    def from_flat(cls, pts: np.ndarray, sizes: np.ndarray, ds: float = 1.0) -> PathBank:
+        """Resample paths given as consecutive points every ``ds`` metres.
+
+        Parameters
+        ----------
+        pts : ndarray of shape (n_points, 2)
+            Points of all paths, path after path [m].
+        sizes : ndarray of shape (n_paths,), int
+            Number of points of each path (each >= 1).
+        ds : float
+            Spacing [m].
+
+        Notes
+        -----
+        One vectorised interpolation over all paths (no loop over paths): the arc lengths
+        of path ``i`` are shifted by ``i · (max length + 1)`` so that one ``np.interp``
+        over the concatenation serves every path.
+        """
+        pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+        sizes = np.asarray(sizes, dtype=np.int64)
+        if len(sizes) == 0 or np.any(sizes < 1) or sizes.sum() != len(pts):
+            raise ValueError("sizes must be >= 1 and sum to the number of points")
+        owner = np.repeat(np.arange(len(sizes)), sizes)
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        seg[owner[1:] != owner[:-1]] = 0.0  # no segment across two paths
+        arc = np.r_[0.0, np.cumsum(seg)]
+        start = np.r_[0, np.cumsum(sizes)[:-1]]
+        arc -= np.repeat(arc[start], sizes)
+        lengths = arc[np.cumsum(sizes) - 1]
+        n_pts = np.floor(lengths / ds).astype(np.int64) + 2
+        n_max = int(n_pts.max())
+        # point k of a path sits at arc min(k·ds, length): the last real point is the end
+        q = np.minimum(np.arange(n_max)[None, :] * ds, lengths[:, None])  # (n_paths, n_max)
+        # a tiny increasing shift keeps np.interp well defined where a path repeats a
+        # point (a standing vehicle)
+        eps = 1e-9 * np.arange(len(pts))
+        big = float(lengths.max()) + 1.0
+        gx = arc + owner * big + eps
+        gq = (q + np.arange(len(sizes))[:, None] * big).reshape(-1)
+        x = np.interp(gq, gx, pts[:, 0]).reshape(q.shape)
+        y = np.interp(gq, gx, pts[:, 1]).reshape(q.shape)
+        return cls(ds=float(ds), xy=np.stack([x, y], axis=-1), n_points=n_pts, lengths=lengths)
+
+    @property
+    def n_paths(self) -> int:
+        """Number of paths."""
+        return len(self.lengths)
+
+    def arcs(self) -> np.ndarray:
+        """Arc length [m] of every resampled point, shape ``(n_paths, n_max)``."""
+        n_max = self.xy.shape[1]
+        a = np.arange(n_max)[None, :] * self.ds
+        return np.minimum(a, self.lengths[:, None])
+
+    def position(self, path: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Points [m] of shape ``s.shape + (2,)`` at arc lengths ``s`` on paths ``path``."""
+        path = np.asarray(path, dtype=np.int64)
+        s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.lengths[path])
+        u = s / self.ds
+        i = np.minimum(u.astype(np.int64), self.xy.shape[1] - 2)
+        p0 = self.xy[path, i]
+        p1 = self.xy[path, i + 1]
+        # the last real segment is shorter than ds
+        seg_arc = np.minimum(self.ds, self.lengths[path] - i * self.ds)
+        f = np.clip((s - i * self.ds) / np.maximum(seg_arc, 1e-12), 0.0, 1.0)
+        return p0 + f[..., None] * (p1 - p0)
+
+    def project(
+        self, path: np.ndarray, xy: np.ndarray, chunk: int = 2048
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Nearest point on path ``path[q]`` of each query point ``xy[q]``.
+
+        Parameters
+        ----------
+        path : ndarray of shape (q,), int
+        xy : ndarray of shape (q, 2)
+            Points [m].
+
+        Returns
+        -------
+        s : ndarray of shape (q,)
+            Arc length of the nearest point [m].
+        offset : ndarray of shape (q,)
+            Signed distance [m], positive to the left of the direction of travel.
+        heading : ndarray of shape (q,)
+            Path heading at the nearest point [rad].
+        """
+        path = np.asarray(path, dtype=np.int64).reshape(-1)
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        out_s = np.empty(len(path))
+        out_o = np.empty(len(path))
+        out_h = np.empty(len(path))
+        for lo in range(0, len(path), chunk):
+            sl = slice(lo, lo + chunk)
+            s, d2, cross, hd = _point_to_polyline(self.xy[path[sl]], xy[sl][:, None, :], self.ds)
+            s = s[:, 0]
+            out_s[sl] = np.minimum(s, self.lengths[path[sl]])
+            out_o[sl] = np.sign(cross[:, 0]) * np.sqrt(d2[:, 0])
+            out_h[sl] = hd[:, 0]
+        return out_s, out_o, out_h
+
+
+def _point_to_polyline(line: np.ndarray, pts: np.ndarray, ds: float):
+    """Distance of points to polylines, batched.
+
+    ``line`` (b, m, 2) resampled polylines, ``pts`` (b, p, 2) points; returns the arc of
+    the nearest point (b, p), squared distance (b, p), the cross product sign source
+    (b, p) and the heading of the nearest segment (b, p).
+    """
+    a = line[:, :-1, :]  # (b, m-1, 2)
+    d = line[:, 1:, :] - a
+    len2 = np.einsum("bmk,bmk->bm", d, d)
+    rel = pts[:, :, None, :] - a[:, None, :, :]  # (b, p, m-1, 2)
+    t = np.einsum("bpmk,bmk->bpm", rel, d) / np.maximum(len2, 1e-12)[:, None, :]
+    t = np.clip(t, 0.0, 1.0)
+    foot = a[:, None] + t[..., None] * d[:, None]
+    dist2 = np.sum((pts[:, :, None, :] - foot) ** 2, axis=-1)
+    # zero-length padding segments sit on the last point: distance to it is harmless
+    best = np.argmin(dist2, axis=2)  # (b, p)
+    bi = np.arange(line.shape[0])[:, None]
+    pi = np.arange(pts.shape[1])[None, :]
+    seg_len = np.sqrt(len2[bi, best])
+    s = best * ds + t[bi, pi, best] * seg_len
+    db = d[bi, best]
+    rb = rel[bi, pi, best]
+    cross = db[..., 0] * rb[..., 1] - db[..., 1] * rb[..., 0]
+    heading = np.arctan2(db[..., 1], db[..., 0])
+    return s, dist2[bi, pi, best], cross, heading
+
+
+def path_conflicts(
+    bank_a: PathBank,
+    ia: np.ndarray,
+    bank_b: PathBank,
+    ib: np.ndarray,
+    config: PartnerConfig | None = None,
+    chunk: int = 32,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """First crossing or merge of path ``a`` with path ``b``, for many pairs at once.
+
+    The conflict point on ``a`` is where ``a`` first comes within ``conflict_dist`` of
+    ``b`` (linear interpolation of the distance between resampled points), after any stretch
+    where the two start together (same lane from the start: car following, not a
+    conflict). The point on ``b`` is the projection of that point onto ``b``.
+
+    Parameters
+    ----------
+    bank_a, bank_b : PathBank
+    ia, ib : ndarray of shape (n_pairs,), int
+        Path indices into ``bank_a`` and ``bank_b``.
+    config : PartnerConfig, optional
+
+    Returns
+    -------
+    has : ndarray of shape (n_pairs,), bool
+        The paths conflict.
+    s_a, s_b : ndarray of shape (n_pairs,)
+        Arc length of the conflict point on ``a`` and on ``b`` [m] (NaN without conflict).
+    """
+    cfg = config or PartnerConfig()
+    ia = np.asarray(ia, dtype=np.int64).reshape(-1)
+    ib = np.asarray(ib, dtype=np.int64).reshape(-1)
+    n = len(ia)
+    has = np.zeros(n, dtype=bool)
+    s_a = np.full(n, np.nan)
+    s_b = np.full(n, np.nan)
+    if n == 0:
+        return has, s_a, s_b
+    thr = cfg.conflict_dist
+    arcs_a = bank_a.arcs()
+    m_a = bank_a.xy.shape[1]
+    for lo in range(0, n, chunk):
+        sl = slice(lo, lo + chunk)
+        pa = bank_a.xy[ia[sl]]  # (c, m_a, 2)
+        pb = bank_b.xy[ib[sl]]
+        _, d2, _, _ = _point_to_polyline(pb, pa, bank_b.ds)
+        dist = np.sqrt(d2)  # (c, m_a)
+        real = np.arange(m_a)[None, :] < bank_a.n_points[ia[sl]][:, None]
+        close = (dist < thr) & real
+        # skip the run that starts at the first point (shared start = same lane)
+        initial_run = ~np.logical_or.accumulate(~close, axis=1)
+        cand = close & ~initial_run
+        prev_far = np.concatenate([np.ones((close.shape[0], 1), bool), ~close[:, :-1]], axis=1)
+        onset = cand & prev_far
+        found = onset.any(axis=1)
+        k = np.argmax(onset, axis=1)
+        rows = np.nonzero(found)[0]
+        if len(rows) == 0:
+            continue
+        kk = k[rows]
+        d1 = dist[rows, kk]
+        d0 = dist[rows, kk - 1]
+        frac = np.clip((d0 - thr) / np.maximum(d0 - d1, 1e-12), 0.0, 1.0)
+        arc = arcs_a[ia[sl]][rows, kk - 1] + frac * (arcs_a[ia[sl]][rows, kk] - arcs_a[ia[sl]][rows, kk - 1])
+        glob = np.arange(n)[sl][rows]
+        has[glob] = True
+        s_a[glob] = arc
+    if has.any():
+        idx = np.nonzero(has)[0]
+        pts = bank_a.position(ia[idx], s_a[idx])
+        sb, _, _ = bank_b.project(ib[idx], pts)
+        s_b[idx] = sb
+    return has, s_a, s_b
+
+
+# ----------------------------------------------------------------------------- states
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return (angle + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def find_leaders(
+    bank: PathBank,
+    subj_path: np.ndarray,
+    subj_s: np.ndarray,
+    subj_length: np.ndarray,
+    pair_subject: np.ndarray,
+    other_xy: np.ndarray,
+    other_heading: np.ndarray,
+    other_speed: np.ndarray,
+    other_length: np.ndarray,
+    config: PartnerConfig | None = None,
+    exclude: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest road user ahead on each subject's lane.
+
+    Parameters
+    ----------
+    bank : PathBank
+        Paths of the subjects.
+    subj_path, subj_s, subj_length : ndarray of shape (n,)
+        Path index, arc length [m] and length [m] of each subject.
+    pair_subject : ndarray of shape (p,), int
+        Subject of each (subject, other) pair.
+    other_xy : ndarray of shape (p, 2)
+        Position of the other road user [m].
+    other_heading : ndarray of shape (p,)
+        Its heading [rad].
+    other_speed, other_length : ndarray of shape (p,)
+        Its speed [m/s] and length [m].
+    exclude : ndarray of shape (p,), bool, optional
+        Pairs that cannot be leaders (a merging road user that has not reached the
+        merge point yet is a partner, not a leader: otherwise two vehicles side by side
+        before a merge would each wait behind the other).
+
+    Returns
+    -------
+    gap : ndarray of shape (n,)
+        Bumper-to-bumper gap to the leader [m], ``inf`` without leader.
+    speed : ndarray of shape (n,)
+        Leader speed [m/s] (0 without leader).
+    is_leader : ndarray of shape (p,), bool
+        Which pair is the leader of its subject.
+    """
+    cfg = config or PartnerConfig()
+    n = len(subj_path)
+    p = len(pair_subject)
+    gap = np.full(n, np.inf)
+    speed = np.zeros(n)
+    is_leader = np.zeros(p, dtype=bool)
+    if p == 0:
+        return gap, speed, is_leader
+    s, off, hd = bank.project(subj_path[pair_subject], other_xy)
+    ahead = s - subj_s[pair_subject]
+    ok = (
+        (np.abs(off) < cfg.lane_dist)
+        & (np.abs(_wrap(other_heading - hd)) < np.deg2rad(cfg.lane_heading_deg))
+        & (ahead > 0.0)
+        & (ahead < cfg.leader_range)
+    )
+    if exclude is not None:
+        ok &= ~np.asarray(exclude, dtype=bool)
+    g = ahead - 0.5 * (subj_length[pair_subject] + other_length)
+    cand = np.nonzero(ok)[0]
+    if len(cand):
+        order = cand[np.lexsort((g[cand], pair_subject[cand]))]
+        first = np.r_[True, pair_subject[order][1:] != pair_subject[order][:-1]]
+        lead = order[first]
+        gap[pair_subject[lead]] = np.maximum(g[lead], 0.0)
+        speed[pair_subject[lead]] = other_speed[lead]
+        is_leader[lead] = True
+    return gap, speed, is_leader
+
+
+@dataclass(frozen=True)
+class PartnerState:
+    """Partners of ``n`` decisions, padded to ``P`` per decision.
+
+    Attributes
+    ----------
+    valid : ndarray of shape (n, P), bool
+    d_subject : ndarray of shape (n, P)
+        Distance of the subject to the conflict point along its path at the decision [m].
+    d_partner : ndarray of shape (n, P)
+        Distance of the partner to the conflict point along its path [m].
+    speed : ndarray of shape (n, P)
+        Partner speed at the decision [m/s].
+    pair : ndarray of shape (n, P), int64
+        Index of the (subject, other) pair each partner came from (−1 where invalid).
+    """
+
+    valid: np.ndarray
+    d_subject: np.ndarray
+    d_partner: np.ndarray
+    speed: np.ndarray
+    pair: np.ndarray
+
+    @property
+    def n_partners(self) -> np.ndarray:
+        """Number of partners of each decision, shape (n,)."""
+        return self.valid.sum(axis=1)
+
+
+def select_partners(
+    n: int,
+    pair_subject: np.ndarray,
+    has_conflict: np.ndarray,
+    d_subject: np.ndarray,
+    d_partner: np.ndarray,
+    partner_speed: np.ndarray,
+    subj_speed: np.ndarray,
+    horizon_steps: int,
+    max_reach: np.ndarray,
+    config: PartnerConfig | None = None,
+) -> PartnerState:
+    """Conflicting road users that can meet the subject within the horizon.
+
+    A pair is a partner when the paths conflict, neither has cleared the conflict point
+    by more than ``clear_dist``, the subject can reach it within the horizon
+    (``d_subject < max_reach + v·claim_time + collision_dist``) and so can the partner at
+    its current speed (``d_partner < max(u, u_floor)·horizon + react_margin``). At most
+    ``max_partners`` per decision, smallest partner time to the conflict first.
+
+    Parameters
+    ----------
+    n : int
+        Number of decisions.
+    pair_subject : ndarray of shape (p,), int
+        Decision of each (subject, other) pair.
+    has_conflict, d_subject, d_partner, partner_speed : ndarray of shape (p,)
+        Conflict flag and distances to the conflict point [m] of subject and other,
+        other's speed [m/s].
+    subj_speed, max_reach : ndarray of shape (n,)
+        Subject speed [m/s] and the farthest distance any of its candidates covers [m].
+    horizon_steps : int
+
+    Returns
+    -------
+    PartnerState
+    """
+    cfg = config or PartnerConfig()
+    P = cfg.max_partners
+    t_h = horizon_steps * DT
+    ps = np.asarray(pair_subject, dtype=np.int64)
+    ok = np.asarray(has_conflict, dtype=bool).copy()
+    with np.errstate(invalid="ignore"):
+        ok &= d_subject > -cfg.clear_dist
+        ok &= d_partner > -cfg.clear_dist
+        ok &= d_subject < max_reach[ps] + subj_speed[ps] * cfg.claim_time + cfg.collision_dist
+        ok &= d_partner < np.maximum(partner_speed, cfg.u_floor) * t_h + cfg.react_margin
+    idx = np.nonzero(ok)[0]
+    valid = np.zeros((n, P), dtype=bool)
+    dsub = np.zeros((n, P))
+    dpar = np.zeros((n, P))
+    spd = np.zeros((n, P))
+    pair = np.full((n, P), -1, dtype=np.int64)
+    if len(idx):
+        ttc = d_partner[idx] / np.maximum(partner_speed[idx], 0.5)
+        order = idx[np.lexsort((ttc, ps[idx]))]
+        subj = ps[order]
+        first = np.r_[0, np.nonzero(subj[1:] != subj[:-1])[0] + 1]
+        rank = np.arange(len(order)) - np.repeat(first, np.diff(np.r_[first, len(order)]))
+        keep = rank < P
+        order, subj, rank = order[keep], subj[keep], rank[keep]
+        valid[subj, rank] = True
+        dsub[subj, rank] = d_subject[order]
+        dpar[subj, rank] = d_partner[order]
+        spd[subj, rank] = partner_speed[order]
+        pair[subj, rank] = order
+    return PartnerState(valid=valid, d_subject=dsub, d_partner=dpar, speed=spd, pair=pair)
+
+
+def partner_reaction(
+    ds: np.ndarray, v: np.ndarray, partners: PartnerState, config: PartnerConfig | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Reactive partner speeds under each candidate and the collision flags.
+
+    Each partner drives IDM with desired speed ``max(u0, u_floor)`` (so a moving partner
+    keeps its speed: the free term vanishes at ``u0``), plus a standing obstacle at the
+    conflict point when the subject's candidate claims it (gets there first: its arrival
+    time, extrapolated at the final speed beyond the horizon, is before the partner's when
+    driving freely, and within the horizon plus ``claim_time``), until the subject is
+    ``clear_dist`` past it or the partner has reached it. A collision is both being within ``collision_dist`` of the conflict point
+    at the same step.
+
+    Parameters
+    ----------
+    ds, v : ndarray of shape (n, K, H + 1)
+        Subject's candidate profiles (distance since the decision [m], speed [m/s]).
+    partners : PartnerState
+        ``P`` partners per decision.
+
+    Returns
+    -------
+    speed : ndarray of shape (n, P, K, H + 1)
+        Partner speed [m/s] at each step under each candidate (0 for invalid partners).
+    collided : ndarray of shape (n, K, H + 1), bool
+        True at the first step where the candidate collides with any partner.
+    """
+    cfg = config or PartnerConfig()
+    n, K, H1 = ds.shape
+    P = partners.valid.shape[1]
+    valid = partners.valid[:, :, None]  # (n, P, 1)
+    u0 = np.broadcast_to(partners.speed[:, :, None], (n, P, K)).copy()
+    u_des = np.maximum(np.maximum(u0, cfg.u_floor), 1e-3)
+    pos = np.zeros((n, P, K))  # partner distance travelled
+    speed = np.zeros((n, P, K, H1))
+    speed[..., 0] = u0
+    coll_any = np.zeros((n, K, H1), dtype=bool)
+    hit = np.zeros((n, K), dtype=bool)
+    sqrt_ab = 2.0 * np.sqrt(cfg.idm_a * cfg.idm_b)
+    d_s0 = partners.d_subject[:, :, None]
+    d_p0 = partners.d_partner[:, :, None]
+    u = u0
+    # Who goes first under each candidate: the subject's arrival time at the conflict
+    # point (within the horizon, else extrapolated at its final speed) against the
+    # partner's at constant speed. A candidate that gets there first claims the point.
+    t_h = (H1 - 1) * DT
+    reach_step = ds[:, None, :, :] >= d_s0[..., None]  # (n, P, K, H+1)
+    reached = reach_step.any(axis=-1)
+    t_reach = np.argmax(reach_step, axis=-1) * DT
+    t_extra = t_h + (d_s0 - ds[:, None, :, -1]) / np.maximum(v[:, None, :, -1], 0.5)
+    t_sub = np.where(reached, t_reach, t_extra)
+    # the partner's own arrival: free IDM toward max(u0, u_floor), no obstacle
+    uf = partners.speed.copy()
+    uf_des = np.maximum(np.maximum(uf, cfg.u_floor), 1e-3)
+    pf = np.zeros_like(uf)
+    t_par = np.full(uf.shape, np.inf)
+    for i in range(1, H1):
+        a = cfg.free_accel * np.where(uf_des > 1e-3, 1.0 - (uf / uf_des) ** 4, 0.0)
+        un = np.maximum(uf + a * DT, 0.0)
+        pf = pf + 0.5 * (uf + un) * DT
+        uf = un
+        t_par = np.where(np.isinf(t_par) & (pf >= partners.d_partner), i * DT, t_par)
+    t_par = np.where(
+        np.isinf(t_par), t_h + (partners.d_partner - pf) / np.maximum(uf, 0.1), t_par
+    )[..., None]
+    claim = (t_sub <= t_par) & (t_sub < t_h + cfg.claim_time) & (d_s0 > -cfg.clear_dist) & (d_p0 > 0.0)
+    for i in range(H1):
+        d_s = d_s0 - ds[:, None, :, i]  # (n, P, K)
+        d_p = d_p0 - pos
+        if i > 0:  # a contact at the decision time is not the candidate's doing
+            near = (np.abs(d_s) < cfg.collision_dist) & (np.abs(d_p) < cfg.collision_dist) & valid
+            c = near.any(axis=1) & ~hit
+            coll_any[:, :, i] = c
+            hit |= c
+        if i == H1 - 1:
+            break
+        occupied = claim & (d_s > -cfg.clear_dist) & (d_p > 0.0)
+        s_star = cfg.idm_s0 + np.maximum(u * cfg.idm_t + u * u / sqrt_ab, 0.0)
+        free = np.where(u_des > 1e-3, 1.0 - (u / u_des) ** 4, -u / 1e-3)
+        inter = np.where(occupied, (s_star / np.maximum(d_p, 0.1)) ** 2, 0.0)
+        a = np.maximum(cfg.free_accel * free - cfg.idm_a * inter, -cfg.b_max)
+        u_new = np.maximum(u + a * DT, 0.0)
+        pos = pos + 0.5 * (u + u_new) * DT
+        u = u_new
+        speed[..., i + 1] = u
+    speed *= valid[..., None]
+    return speed, coll_any

@@ -1,0 +1,363 @@
+"""The synthetic traffic model: Boltzmann-rational drivers with known β on a scene's routes.
+
+Vehicles arrive on each entry arm as a Poisson process and drive a route of the scene.
+Every ``H`` steps from its arrival a driver picks one candidate speed profile with
+probability ``∝ exp(λ·(R1_k + β·R2_k))`` and executes it for the whole horizon; the
+candidates, partners, reactions and rewards are those of the IRL
+(:mod:`isgmt_data.irl.features`), computed from the same state at the decision time.
+Car following is part of the candidates (IDM toward the leader), so drivers do not run
+into each other on a lane.
+
+Time runs in steps of :data:`~isgmt_data.behaviour.DT`; each step is vectorised over the
+vehicles present (the loop is over time steps, never over vehicles). Arrivals happen on a
+grid of ``spawn_grid_s`` (1 s: a whole number of model steps and of 25 Hz frames), so
+every decision time falls on a recorded frame, and decisions of all vehicles fall on few
+steps, where they are evaluated in one batch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from isgmt_data.behaviour import DT, RewardParams
+from isgmt_data.irl.features import (
+    FeatureConfig,
+    choice_probabilities,
+    decision_inputs,
+    model_profiles,
+    path_curvature,
+    score_profiles,
+    speed_cap,
+)
+from isgmt_data.irl.partners import PathBank, path_conflicts
+
+#: Default rationality scale λ of the synthetic drivers (ground truth; tuned so that the
+#: R2 differences between candidates × λ are of order 1 at interacting decisions).
+DEFAULT_LAMBDA: float = 20.0
+
+
+@dataclass(frozen=True)
+class TrafficConfig:
+    """Traffic of a synthetic recording.
+
+    Attributes
+    ----------
+    arrival_rate : float
+        Mean arrivals per second on each entry arm [1/s].
+    truck_share : float
+        Share of ``truck_bus`` among arriving vehicles.
+    min_spawn_gap : float
+        An arrival waits until the previous vehicle of its entry is this far ahead
+        (bumper to bumper) [m].
+    spawn_speed : tuple of float
+        Arrival speed as a fraction of the route's speed cap, uniform in this range.
+    spawn_grid_s : float
+        Arrivals are rounded up to multiples of this [s]; a multiple of 0.2 s.
+    features : FeatureConfig
+        The decision model shared with the IRL.
+    """
+
+    arrival_rate: float = 0.25
+    truck_share: float = 0.08
+    min_spawn_gap: float = 6.0
+    spawn_speed: tuple[float, float] = (0.6, 1.0)
+    spawn_grid_s: float = 1.0
+    features: FeatureConfig = field(default_factory=FeatureConfig)
+
+
+@dataclass
+class TrafficResult:
+    """Trajectories of the simulated drivers at the model's step ``DT``.
+
+    Attributes
+    ----------
+    route : ndarray of shape (n_vehicles,), int
+        Route index (into ``route_names``).
+    route_names : list of str
+    spawn_step : ndarray of shape (n_vehicles,), int
+        Step of the first sample (even: on a frame).
+    beta : ndarray of shape (n_vehicles,)
+        Ground-truth β.
+    vehicle_class : ndarray of shape (n_vehicles,), str
+    length, width : ndarray of shape (n_vehicles,)
+        Vehicle size [m].
+    offsets : ndarray of shape (n_vehicles + 1,)
+        Vehicle ``i`` owns samples ``offsets[i]:offsets[i+1]`` of ``s`` and ``v``.
+    s, v : ndarray of shape (n_samples,)
+        Arc length along the route [m] and speed [m/s] at consecutive steps.
+    decisions : dict of str to ndarray
+        Per decision: ``vehicle``, ``step``, ``choice`` and the model's ``r1``, ``r2``
+        (n, K) — for checking that the IRL recomputes them.
+    lam : float
+        Rationality scale used.
+    """
+
+    route: np.ndarray
+    route_names: list[str]
+    spawn_step: np.ndarray
+    beta: np.ndarray
+    vehicle_class: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
+    offsets: np.ndarray
+    s: np.ndarray
+    v: np.ndarray
+    decisions: dict[str, np.ndarray]
+    lam: float
+
+
+def _arrivals(rng: np.random.Generator, n_entries: int, rate: float, duration: float, grid: float):
+    """Arrival times [s] per entry on a grid [s], concatenated and sorted by time."""
+    times, entries = [], []
+    for e in range(n_entries):  # a handful of entry arms, not vehicles
+        n = rng.poisson(rate * duration * 1.2) + 5
+        t = np.cumsum(rng.exponential(1.0 / rate, size=n))
+        t = t[t < duration - 5.0]
+        times.append(np.ceil(t / grid) * grid)
+        entries.append(np.full(len(t), e))
+    t = np.concatenate(times)
+    e = np.concatenate(entries)
+    order = np.lexsort((e, t))
+    return t[order], e[order]
+
+
+def simulate_traffic(
+    scene,
+    *,
+    duration_s: float,
+    seed: int,
+    lam: float = DEFAULT_LAMBDA,
+    standin=None,
+    config: TrafficConfig | None = None,
+    speed_limit: float | None = None,
+) -> TrafficResult:
+    """Simulate the drivers of one recording.
+
+    Parameters
+    ----------
+    scene : Scene
+        From :func:`isgmt_data.scenes.get_scene`.
+    duration_s : float
+        Recording length [s].
+    seed : int
+        Seed of every random draw (arrivals, routes, classes, β, choices).
+    lam : float
+        Rationality scale λ (ground truth).
+    standin : StandinDensity, optional
+        Ground-truth β density (default: the scene's stand-in).
+    config : TrafficConfig, optional
+    speed_limit : float, optional
+        [m/s]; default the scene's. Also ``v_ref`` of the rewards (as in the IRL).
+
+    Returns
+    -------
+    TrafficResult
+    """
+    from isgmt_data.synth.standins import standin_density
+
+    cfg = config or TrafficConfig()
+    fc = cfg.features
+    H = fc.candidates.horizon_steps
+    if H % 2:
+        raise ValueError("horizon_steps must be even so that decisions fall on 25 Hz frames")
+    rng = np.random.default_rng(seed)
+    dens = standin or standin_density(scene.name)
+    v_limit = float(speed_limit or scene.speed_limit)
+    params = RewardParams(v_ref=v_limit)
+
+    names = scene.route_names()
+    routes = [scene.routes[n] for n in names]
+    R = len(routes)
+    bank = PathBank.from_polylines([r.path.points for r in routes], ds=fc.path_ds)
+    curv = path_curvature(bank, fc.curvature_smoothing)
+    ia, ib = np.meshgrid(np.arange(R), np.arange(R), indexing="ij")
+    has, ca, cb = path_conflicts(bank, ia.ravel(), bank, ib.ravel(), fc.partners)
+    has, ca, cb = has.reshape(R, R), ca.reshape(R, R), cb.reshape(R, R)
+    has[np.arange(R), np.arange(R)] = False
+    lengths_r = bank.lengths
+    entries = sorted({r.entry for r in routes})
+    entry_of = np.array([entries.index(r.entry) for r in routes])
+    # route choice per entry: uniform over the entry's routes
+    spawn_every = int(round(cfg.spawn_grid_s / DT))
+    if spawn_every < 2 or spawn_every % 2 or abs(spawn_every * DT - cfg.spawn_grid_s) > 1e-9:
+        raise ValueError(f"spawn_grid_s must be a multiple of 0.2 s, got {cfg.spawn_grid_s}")
+    t_arr, e_arr = _arrivals(rng, len(entries), cfg.arrival_rate, duration_s, spawn_every * DT)
+    N = len(t_arr)
+    u_route = rng.uniform(size=N)
+    route = np.empty(N, dtype=np.int64)
+    for e in range(len(entries)):  # entries, not vehicles
+        opts = np.nonzero(entry_of == e)[0]
+        m = e_arr == e
+        route[m] = opts[np.minimum((u_route[m] * len(opts)).astype(np.int64), len(opts) - 1)]
+    is_truck = rng.uniform(size=N) < cfg.truck_share
+    length = np.where(is_truck, rng.uniform(8.0, 12.0, N), rng.uniform(4.0, 5.0, N))
+    width = np.where(is_truck, rng.uniform(2.4, 2.6, N), rng.uniform(1.7, 2.0, N))
+    beta = dens.sample(rng, N)
+    u_speed = rng.uniform(cfg.spawn_speed[0], cfg.spawn_speed[1], N)
+    arr_step = np.round(t_arr / DT).astype(np.int64)
+
+    n_steps = int(round(duration_s / DT))
+    alive = np.zeros(N, dtype=bool)
+    done = np.zeros(N, dtype=bool)
+    spawned = np.zeros(N, dtype=bool)
+    s = np.zeros(N)
+    v = np.zeros(N)
+    spawn_step = np.full(N, -1, dtype=np.int64)
+    plan_v = np.zeros((N, H + 1))
+    plan_ds = np.zeros((N, H + 1))
+    plan_s0 = np.zeros(N)
+    plan_t0 = np.zeros(N, dtype=np.int64)
+    hist_id, hist_step, hist_s, hist_v = [], [], [], []
+    dec_veh, dec_step, dec_k, dec_r1, dec_r2, dec_info = [], [], [], [], [], []
+    last_of_entry = np.full(len(entries), -1, dtype=np.int64)
+    pending = 0  # arrivals are sorted by time; those not yet spawned wait in order per entry
+    waiting = np.zeros(N, dtype=bool)
+
+    for n in range(n_steps):
+        # --- arrivals (on the spawn grid, which is also a frame)
+        if n % spawn_every == 0:
+            while pending < N and arr_step[pending] <= n:
+                waiting[pending] = True
+                pending += 1
+            cand = np.nonzero(waiting)[0]
+            if len(cand):
+                # first waiting vehicle of each entry
+                ent = e_arr[cand]
+                first = cand[np.unique(ent, return_index=True)[1]]
+                for i in first:  # at most one per entry arm per step
+                    e = e_arr[i]
+                    j = last_of_entry[e]
+                    gap = np.inf
+                    lead_v = 0.0
+                    if j >= 0 and alive[j]:
+                        gap = s[j] - 0.5 * (length[j] + length[i])
+                        lead_v = v[j]
+                    if gap < cfg.min_spawn_gap:
+                        continue
+                    r = route[i]
+                    cap = speed_cap(bank, curv, np.array([r]), np.zeros(1), np.array([20.0]),
+                                    v_limit, fc.a_lat_max)[0]
+                    v_i = u_speed[i] * cap
+                    if np.isfinite(gap):
+                        v_i = min(v_i, lead_v + 0.4 * max(gap - cfg.min_spawn_gap, 0.0))
+                    waiting[i] = False
+                    spawned[i] = True
+                    alive[i] = True
+                    s[i] = 0.0
+                    v[i] = v_i
+                    spawn_step[i] = n
+                    plan_t0[i] = n  # decide now
+                    last_of_entry[e] = i
+        ids = np.nonzero(alive)[0]
+        if len(ids) == 0:
+            continue
+        # --- decisions
+        deciding = ids[(n - plan_t0[ids]) % H == 0]
+        deciding = deciding[(n - plan_t0[deciding]) >= 0]
+        if len(deciding):
+            nd = len(deciding)
+            pos_d = np.arange(nd)
+            others = ids
+            ps = np.repeat(pos_d, len(others))
+            po = np.tile(others, nd)
+            keep = po != deciding[ps]
+            ps, po = ps[keep], po[keep]
+            ro = route[po]
+            xy_o = bank_position_exact(routes, ro, s[po])
+            hd_o = bank_heading_exact(routes, ro, s[po])
+            rs = route[deciding]
+            inputs = decision_inputs(
+                bank, curv, rs, s[deciding], v[deciding], length[deciding], v_limit,
+                ps, xy_o, hd_o, v[po], length[po],
+                has[rs[ps], ro], ca[rs[ps], ro], cb[rs[ps], ro], s[po], fc,
+            )
+            prof = model_profiles(inputs, fc)
+            R1, R2 = score_profiles(prof, inputs, params, fc)
+            p = choice_probabilities(R1, R2, beta[deciding], lam)
+            u = rng.uniform(size=nd)
+            k = np.minimum((np.cumsum(p, axis=1) < u[:, None]).sum(axis=1), p.shape[1] - 1)
+            plan_v[deciding] = prof.v[pos_d, k]
+            plan_ds[deciding] = prof.ds[pos_d, k]
+            plan_s0[deciding] = s[deciding]
+            plan_t0[deciding] = n
+            dec_veh.append(deciding)
+            dec_step.append(np.full(nd, n))
+            dec_k.append(k)
+            dec_r1.append(R1)
+            dec_r2.append(R2)
+            pt = inputs.partners
+            dec_info.append(np.stack([inputs.v0, inputs.v_max, inputs.leader_gap,
+                                      pt.n_partners.astype(float), beta[deciding],
+                                      pt.d_subject[:, 0], pt.d_partner[:, 0], pt.speed[:, 0]], axis=1))
+        # --- record this step, then advance along the plans
+        hist_id.append(ids)
+        hist_step.append(np.full(len(ids), n))
+        hist_s.append(s[ids].copy())
+        hist_v.append(v[ids].copy())
+        i_plan = n + 1 - plan_t0[ids]
+        s[ids] = plan_s0[ids] + plan_ds[ids, i_plan]
+        v[ids] = plan_v[ids, i_plan]
+        gone = ids[s[ids] > lengths_r[route[ids]]]
+        alive[gone] = False
+        done[gone] = True
+
+    hid = np.concatenate(hist_id) if hist_id else np.zeros(0, np.int64)
+    hstep = np.concatenate(hist_step) if hist_step else np.zeros(0, np.int64)
+    order = np.lexsort((hstep, hid))
+    hid, hstep = hid[order], hstep[order]
+    hs = np.concatenate(hist_s)[order] if hist_s else np.zeros(0)
+    hv = np.concatenate(hist_v)[order] if hist_v else np.zeros(0)
+    # vehicles with at least two samples become tracks, renumbered by arrival
+    counts = np.bincount(hid, minlength=N)
+    keep_v = counts >= 2
+    new_id = np.cumsum(keep_v) - 1
+    m = keep_v[hid]
+    hid, hstep, hs, hv = new_id[hid[m]], hstep[m], hs[m], hv[m]
+    counts = counts[keep_v]
+    offsets = np.r_[0, np.cumsum(counts)]
+    K = fc.candidates.n_candidates
+    dv = np.concatenate(dec_veh) if dec_veh else np.zeros(0, np.int64)
+    dm = keep_v[dv]
+    decisions = {
+        "vehicle": new_id[dv[dm]],
+        "step": (np.concatenate(dec_step) if dec_step else np.zeros(0, np.int64))[dm],
+        "choice": (np.concatenate(dec_k) if dec_k else np.zeros(0, np.int64))[dm],
+        "r1": (np.concatenate(dec_r1) if dec_r1 else np.zeros((0, K)))[dm],
+        "r2": (np.concatenate(dec_r2) if dec_r2 else np.zeros((0, K)))[dm],
+        # v0, v_max, leader gap, number of partners, β, first partner's d_s, d_p, u
+        "info": (np.concatenate(dec_info) if dec_info else np.zeros((0, 8)))[dm],
+    }
+    return TrafficResult(
+        route=route[keep_v],
+        route_names=names,
+        spawn_step=spawn_step[keep_v],
+        beta=beta[keep_v],
+        vehicle_class=np.where(is_truck, "truck_bus", "car")[keep_v],
+        length=length[keep_v],
+        width=width[keep_v],
+        offsets=offsets,
+        s=hs,
+        v=hv,
+        decisions=decisions,
+        lam=float(lam),
+    )
+
+
+def bank_position_exact(routes, route_idx: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Positions [m] on the routes' own polylines (what the recording shows), shape (n, 2)."""
+    out = np.empty((len(s), 2))
+    for r in np.unique(route_idx):  # routes, not vehicles
+        m = route_idx == r
+        out[m] = routes[r].path.position(s[m])
+    return out
+
+
+def bank_heading_exact(routes, route_idx: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Headings [rad] of the routes' polylines at arc lengths ``s``, shape (n,)."""
+    out = np.empty(len(s))
+    for r in np.unique(route_idx):
+        m = route_idx == r
+        out[m] = routes[r].path.heading(np.minimum(s[m], routes[r].path.length - 1e-9))
+    return out
