@@ -171,3 +171,39 @@ def test_inspect_delegates_to_summarize(workdir, capsys):
     assert doc["n"] == summarize("kde.pkl")["n"]
     assert run(["inspect", "kde.pkl"]) == 0
     assert "heckstrasse" in capsys.readouterr().out
+
+
+def test_cv_tie_warning_is_one_note_line(workdir, capsys):
+    df = make_betas_table(200, seed=9)
+    df.loc[df.index[:40], "beta"] = -1.0  # β̂ clipped at the bound
+    write_betas(workdir / "betas.parquet", df)
+    assert run(["fit-kde", "--bandwidth", "cv"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("note (all): bandwidth='cv'")
+
+
+def test_real_chain_synth_extract_fit_kde(workdir, capsys, monkeypatch):
+    """The actual chain on a tiny synthetic recording: metadata → ground truth → TV."""
+    monkeypatch.setenv("ISGMT_CACHE_DIR", str(workdir / "cache"))
+    from isgmt_data.synth import generate_dataset
+
+    root = generate_dataset(
+        workdir / "ds",
+        dataset="inD",
+        location="heckstrasse",
+        n_recordings=1,
+        duration_s=120,
+        seed=0,
+    )
+    assert (
+        run(["extract", "--dataset", "inD", "--location", "heckstrasse", "--root", str(root)]) == 0
+    )
+    capsys.readouterr()
+    assert run(["fit-kde", "--keep-all", "--plot", "kde.png"]) == 0
+    out = capsys.readouterr().out
+    assert "total-variation distance to the ground truth" in out
+    assert str(root / "groundtruth" / "density.json") in out
+    kde = load_kde("kde.pkl")
+    assert kde.provenance_["location"] == "heckstrasse" and kde.provenance_["recordings"] == [30]
+    meta = kde.provenance_["inputs"][0]["metadata"]
+    assert meta["isgmt.root"] == str(root) and meta["isgmt.lambda"] > 0

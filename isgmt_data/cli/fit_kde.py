@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Annotated
 
@@ -141,7 +142,14 @@ def fit_kde(
 
     fitted = {}
     for part, target, rows in parts:
-        kde = fitlib.fit_betas(rows, bandwidth=bw, support=sup, boundary=boundary, weights=weights)
+        # Estimator warnings (e.g. ties biasing CV) become one "note:" line each.
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", UserWarning)
+            kde = fitlib.fit_betas(
+                rows, bandwidth=bw, support=sup, boundary=boundary, weights=weights
+            )
+        for w in {str(c.message) for c in caught}:
+            typer.echo(f"note ({part}): {w}", err=True)
         prov = fitlib.build_provenance(rows, inputs, selection, settings, split, part)
         artifact.save_kde(kde, target, prov)
         fitted[part] = (kde, target, rows, prov)
