@@ -3,26 +3,34 @@
 from __future__ import annotations
 
 import os
+import shutil
 
 import pyarrow.parquet as pq
 import pytest
 
 import isgmt_data.synth
 from isgmt_data.cli import run
-from isgmt_data.ingest import write_recording
-from isgmt_data.ingest.sample import random_recording
-
-
-def _write_tiny(root, seed=0):
-    for rid in (30, 31):
-        rec = random_recording(n_tracks=10, mean_frames=150, recording_id=rid, location_id=3, seed=seed + rid)
-        write_recording(root / "data", rec)
-    return root
 
 
 @pytest.fixture(scope="module")
 def root(tmp_path_factory):
-    return _write_tiny(tmp_path_factory.mktemp("cli") / "inD-dataset-v1.1")
+    """Synthetic heckstrasse recordings 30, 31 of 60 s each."""
+    return isgmt_data.synth.generate_dataset(
+        tmp_path_factory.mktemp("cli") / "inD-dataset-v1.1",
+        dataset="inD", location="heckstrasse", n_recordings=2, duration_s=60.0, seed=2,
+    )
+
+
+def _copy_of(root):
+    """A stand-in for the generator: writes a copy of the fixture dataset."""
+
+    def fake_generate(out_root, *, dataset, location, n_recordings, duration_s, seed, lam=None):
+        shutil.copytree(root, out_root)
+        calls.append((dataset, location, seed))
+        return out_root
+
+    calls: list = []
+    return fake_generate, calls
 
 
 @pytest.fixture(autouse=True)
@@ -85,19 +93,15 @@ def test_missing_root_is_exit_2(tmp_path, capsys):
     assert "nope" in capsys.readouterr().err
 
 
-def test_sample_dataset_generated_once_into_the_cache(tmp_path, monkeypatch, capsys):
-    calls = []
-
-    def fake_generate(out_root, *, dataset, location, n_recordings, duration_s, seed, lam=None):
-        calls.append((dataset, location, seed))
-        return _write_tiny(out_root, seed=seed)
-
+def test_sample_dataset_generated_once_into_the_cache(root, tmp_path, monkeypatch, capsys):
+    # The real generator is exercised by the root fixture; here the copy makes the test fast.
+    fake_generate, calls = _copy_of(root)
     monkeypatch.setattr(isgmt_data.synth, "generate_dataset", fake_generate, raising=False)
     assert run(["extract", "--lambda", "1"]) == 0
     err = capsys.readouterr().err
     sample = tmp_path / "cache" / "sample" / "inD-dataset-v1.1-heckstrasse"
     lines = [ln for ln in err.splitlines() if "synthetic sample" in ln]
-    assert len(lines) == 1 and "generated" in lines[0] and str(sample) in lines[0]
+    assert len(lines) == 1 and "generating" in lines[0] and str(sample) in lines[0]
     assert (sample / "data" / "30_tracks.csv").is_file()
     assert calls == [("inD", "heckstrasse", 0)]
     assert run(["extract", "--lambda", "1", "--out", "b2.parquet"]) == 0
@@ -106,9 +110,9 @@ def test_sample_dataset_generated_once_into_the_cache(tmp_path, monkeypatch, cap
     assert [p.name for p in sample.parent.iterdir()] == [sample.name]  # no temp folders left
 
 
-def test_crash_during_sample_generation_leaves_nothing(tmp_path, monkeypatch, capsys):
+def test_crash_during_sample_generation_leaves_nothing(root, tmp_path, monkeypatch, capsys):
     def crashing(out_root, **kw):
-        _write_tiny(out_root)
+        shutil.copytree(root, out_root)
         os.remove(out_root / "data" / "31_tracks.csv")
         raise RuntimeError("killed")
 

@@ -87,12 +87,21 @@ def extract(
     if root is None and os.environ.get("ISGMT_DATA_ROOT"):
         root = Path(os.environ["ISGMT_DATA_ROOT"])
     if root is None:
-        root, made = sample_root(dataset, location)
-        verb = "generated" if made else "using"
-        print(
-            f"isgmt-data: no --root and no $ISGMT_DATA_ROOT: {verb} the synthetic sample dataset in {root}",
-            file=sys.stderr,
-        )
+
+        def _announce(target: Path) -> None:
+            print(
+                "isgmt-data: no --root and no $ISGMT_DATA_ROOT: generating the synthetic sample "
+                f"dataset once into {target} (stand-in β's, not real data)",
+                file=sys.stderr,
+                flush=True,
+            )
+
+        root, made = sample_root(dataset, location, announce=_announce)
+        if not made:
+            print(
+                f"isgmt-data: no --root and no $ISGMT_DATA_ROOT: using the synthetic sample dataset in {root}",
+                file=sys.stderr,
+            )
 
     feature_params = {}
     if horizon is not None:

@@ -316,7 +316,13 @@ def read_betas_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     }
 
 
-def sample_root(dataset: str, location: str | int, *, cache_dir: str | os.PathLike[str] | None = None) -> tuple[Path, bool]:
+def sample_root(
+    dataset: str,
+    location: str | int,
+    *,
+    cache_dir: str | os.PathLike[str] | None = None,
+    announce: Callable[[Path], None] | None = None,
+) -> tuple[Path, bool]:
     """The embedded synthetic sample dataset of a location, generated on first use.
 
     It lives in ``<cache>/sample/<dataset>-dataset-v1.1-<location>/`` (``<cache>`` =
@@ -332,6 +338,8 @@ def sample_root(dataset: str, location: str | int, *, cache_dir: str | os.PathLi
     location : str or int
     cache_dir : path-like, optional
         Cache root instead of the default.
+    announce : callable, optional
+        Called with the target folder just before a generation starts (it takes a while).
 
     Returns
     -------
@@ -359,6 +367,8 @@ def sample_root(dataset: str, location: str | int, *, cache_dir: str | os.PathLi
     except (OSError, ValueError):
         pass
     target.parent.mkdir(parents=True, exist_ok=True)
+    if announce is not None:
+        announce(target)
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{target.name}-", dir=target.parent))
     try:
         # The generator writes the dataset folder itself; give it the final name inside tmp

@@ -25,11 +25,14 @@ def _only_pedestrians(rec: Recording) -> Recording:
 
 @pytest.fixture(scope="module")
 def root(tmp_path_factory):
-    """A small inD root: heckstrasse (locationId 3) recordings 30, 31; frankenburg 00."""
-    root = tmp_path_factory.mktemp("ds") / "inD-dataset-v1.1"
-    for rid in (30, 31):
-        rec = random_recording(n_tracks=12, mean_frames=150, recording_id=rid, location_id=3, seed=rid)
-        write_recording(root / "data", rec)
+    """A small inD root: synthetic heckstrasse (locationId 3) recordings 30, 31 of 60 s,
+    and a random bendplatz (locationId 1) recording 00."""
+    from isgmt_data.synth import generate_dataset
+
+    root = generate_dataset(
+        tmp_path_factory.mktemp("ds") / "inD-dataset-v1.1",
+        dataset="inD", location="heckstrasse", n_recordings=2, duration_s=60.0, seed=1,
+    )
     write_recording(root / "data", random_recording(n_tracks=4, recording_id=0, location_id=1, seed=5))
     return root
 
@@ -147,3 +150,31 @@ def test_recording_without_vehicles(tmp_path):
     write_recording(root / "data", _only_pedestrians(rec))
     with pytest.raises(InputError, match="no vehicles to estimate in heckstrasse recording"):
         extract_betas(root, "inD", "heckstrasse")
+
+
+def test_groundtruth_is_never_read(root, tmp_path):
+    import shutil
+
+    copy = tmp_path / "inD-dataset-v1.1"
+    shutil.copytree(root / "data", copy / "data")
+    assert (root / "groundtruth").is_dir() and not (copy / "groundtruth").exists()
+    a, _ = extract_betas(root, "inD", "heckstrasse", lam=5.0)
+    b, _ = extract_betas(copy, "inD", "heckstrasse", lam=5.0)
+    assert a.equals(b)
+
+
+def test_sample_root_generates_once_and_regenerates_when_stale(tmp_path, monkeypatch):
+    from isgmt_data.irl import pipeline
+
+    monkeypatch.setitem(pipeline.SAMPLE_PARAMS, "duration_s", 40.0)  # small, real generator
+    announced = []
+    target, made = pipeline.sample_root("ind", "Heckstraße", cache_dir=tmp_path, announce=announced.append)
+    assert made and announced == [target]
+    assert target == tmp_path / "sample" / "inD-dataset-v1.1-heckstrasse"
+    assert (target / "data" / "30_tracks.csv").is_file() and (target / "groundtruth").is_dir()
+    first = (target / "data" / "30_tracks.csv").read_bytes()
+    assert pipeline.sample_root("inD", "heckstrasse", cache_dir=tmp_path) == (target, False)
+    monkeypatch.setitem(pipeline.SAMPLE_PARAMS, "seed", 1)
+    assert pipeline.sample_root("inD", "heckstrasse", cache_dir=tmp_path) == (target, True)
+    assert (target / "data" / "30_tracks.csv").read_bytes() != first
+    assert [p.name for p in (tmp_path / "sample").iterdir()] == [target.name]
