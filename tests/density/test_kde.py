@@ -283,3 +283,20 @@ def test_ppf_inverts_cdf_everywhere(h, support):
     assert np.all(np.diff(v[np.argsort(q)]) >= 0)
     if support is not None:
         assert v[0] == -1.0 and v[5] == 3.0
+
+
+@pytest.mark.parametrize("support", [(-1.0, 3.0), None])
+@pytest.mark.parametrize("boundary", ["reflect", "truncate"])
+def test_loo_criterion_equals_brute_force_refits(support, boundary):
+    rng = np.random.default_rng(13)
+    x = np.clip(rng.normal(-0.3, 0.8, 15), -1, 3)
+    w = rng.uniform(0.2, 1.0, x.size)
+    w /= w.sum()
+    kde = GaussianKDE(bandwidth=0.3, support=support, boundary=boundary).fit(x, sample_weight=w)
+    for h in (0.1, 0.3, 1.0):
+        brute = 0.0
+        for i in range(x.size):
+            rest = np.arange(x.size) != i
+            sub = GaussianKDE(bandwidth=h, support=support, boundary=boundary)
+            brute += w[i] * sub.fit(x[rest], sample_weight=w[rest]).logpdf([x[i]])[0]
+        assert kde._loo_log_likelihood(h) == pytest.approx(brute, rel=1e-10)
