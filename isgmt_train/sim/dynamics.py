@@ -42,9 +42,15 @@ def idm_acceleration(v, v_des, gap, v_lead, s0, T, a, b, delta: float = 4.0):
     """
     dv = v - v_lead
     s_star = s0 + np.maximum(0.0, v * T + v * dv / (2.0 * np.sqrt(a * b)))
-    free = np.where(v_des > 0.0, 1.0 - (v / np.maximum(v_des, 1e-3)) ** delta, -v / 0.5)
-    interaction = (s_star / np.maximum(gap, 0.1)) ** 2
-    return a * (np.minimum(free, 1.0) - interaction)
+    ratio = v / np.maximum(v_des, 1e-3)
+    if delta == 4.0:  # np.power with a float exponent is ~20x slower than two squares
+        ratio = ratio * ratio
+        ratio = ratio * ratio
+    else:
+        ratio = ratio**delta
+    free = np.where(v_des > 0.0, 1.0 - ratio, -v / 0.5)
+    q = s_star / np.maximum(gap, 0.1)
+    return a * (np.minimum(free, 1.0) - q * q)
 
 
 def idm_inverse_desired_speed(v, acc, a, delta: float = 4.0):

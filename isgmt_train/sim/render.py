@@ -24,7 +24,8 @@ def _box(x, y, yaw, length, width):
                      y + corners[:, 0] * s + corners[:, 1] * c], axis=1)
 
 
-def render_frame(state, world: int = 0, size: tuple[int, int] = (480, 400), title: str | None = None) -> np.ndarray:
+def render_frame(state, world: int = 0, size: tuple[int, int] = (480, 400), title: str | None = None,
+                 background: bool = False) -> np.ndarray:
     """Draw one world of a state.
 
     Parameters
@@ -35,6 +36,8 @@ def render_frame(state, world: int = 0, size: tuple[int, int] = (480, 400), titl
     size : (int, int)
         Frame width and height [px].
     title : str, optional
+    background : bool
+        Draw the scene's background picture under the lanes (slower).
 
     Returns
     -------
@@ -55,7 +58,7 @@ def render_frame(state, world: int = 0, size: tuple[int, int] = (480, 400), titl
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_axes((0, 0, 1, 1))
     scene = lay.scene
-    draw_scene(ax, scene, background=False, routes=[lay.names[r] for r in sorted({lay.ego_route, *lay.social_routes.tolist()})],
+    draw_scene(ax, scene, background=background, routes=[lay.names[r] for r in sorted({lay.ego_route, *lay.social_routes.tolist()})],
                conflicts=False, labels=False, highlight=lay.names[lay.ego_route])
     cmap = matplotlib.colormaps["coolwarm"]
     for k in np.flatnonzero(state.valid[world]):
@@ -73,7 +76,8 @@ def render_frame(state, world: int = 0, size: tuple[int, int] = (480, 400), titl
     ax.set_aspect("equal")
     ax.set_axis_off()
     t = float(state.t[world]) * cfg.dt
-    label = title if title is not None else f"{cfg.scenario}  t = {t:4.1f} s  β = {state.world_beta[world]:+.2f}"
+    beta_txt = "β per vehicle" if cfg.beta_mode == "vehicle" else f"β = {state.world_beta[world]:+.2f}"
+    label = title if title is not None else f"{cfg.scenario}  t = {t:4.1f} s  {beta_txt}"
     ax.text(0.02, 0.97, label, transform=ax.transAxes, va="top", fontsize=9,
             bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
     canvas.draw()
@@ -93,7 +97,7 @@ def save_gif(frames: Sequence[np.ndarray], path: str | Path, fps: int = 10) -> P
 
 
 def rollout_gif(scenario: str, path: str | Path, seed: int = 0, steps: int = 200, every: int = 2,
-                ego_action: int | None = None, **config) -> Path:
+                ego_action: int | None = None, background: bool = True, **config) -> Path:
     """Simulate one world and save a GIF (frame every ``every`` steps of 0.1 s).
 
     ``ego_action`` None: a simple scripted ego (slow before the conflict zone while a
@@ -105,7 +109,7 @@ def rollout_gif(scenario: str, path: str | Path, seed: int = 0, steps: int = 200
 
     cfg = SimConfig.from_kwargs(scenario=normalise_scenario(scenario), **config)
     st = core.reset(cfg, seed, 1)
-    frames = [render_frame(st)]
+    frames = [render_frame(st, background=background)]
     for k in range(steps):
         if ego_action is None:
             obs = core.ego_observation(st)[0]
@@ -115,7 +119,7 @@ def rollout_gif(scenario: str, path: str | Path, seed: int = 0, steps: int = 200
             a = ego_action
         st, _, te, tr, _ = core.step(st, np.array([a]))
         if k % every == 0 or te[0] or tr[0]:
-            frames.append(render_frame(st))
+            frames.append(render_frame(st, background=background))
         if te[0] or tr[0]:
             break
     return save_gif(frames, path)
