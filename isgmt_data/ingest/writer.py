@@ -33,7 +33,7 @@ from isgmt_data.ingest.schema import TRACKS_COLUMNS, TRACKS_META_COLUMNS, record
 def format_float(value: float) -> str:
     """Shortest exact text of a metadata float; integral values without ``.0`` (``25``)."""
     if math.isfinite(value) and value.is_integer() and abs(value) < 1e16:
-        return str(int(value))
+        return f"{value:.0f}"  # keeps the sign of -0.0 ("-0"), which reads back exactly
     return repr(float(value))
 
 

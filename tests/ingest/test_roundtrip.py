@@ -46,3 +46,18 @@ def test_track_slices_are_views(data_dir):
     assert np.array_equal(tr["xCenter"], x[a:b])
     assert np.all(tr["trackId"] == rec.track_ids[i])
     assert len(rec.track_offsets) == rec.n_tracks + 1
+
+
+def test_metadata_floats_exact(tmp_path, small_recording):
+    import dataclasses
+    import math
+
+    from isgmt_data.ingest.writer import format_float
+
+    assert format_float(25.0) == "25" and format_float(-0.0) == "-0"
+    assert format_float(0.00814636091724916) == "0.00814636091724916"
+    meta = {**small_recording.recording_meta, "lonLocation": -0.0, "orthoPxToMeter": 1 / 3}
+    rec = dataclasses.replace(small_recording, recording_meta=meta)
+    write_recording(tmp_path, rec)
+    back = read_recording(tmp_path, 7, cache=False).recording_meta
+    assert math.copysign(1, back["lonLocation"]) < 0 and back["orthoPxToMeter"] == 1 / 3
