@@ -94,6 +94,18 @@ def test_holdout_recordings_write_train_and_test(workdir, capsys):
     assert Path("g.json").exists() and Path("g-test.json").exists()
     out = capsys.readouterr().out
     assert "training density" in out and "test density" in out
+    # No ground truth known for this input: no TV line.
+    assert "total-variation" not in out
+
+
+def test_holdout_with_truth_reports_both_distances(workdir, capsys):
+    root = workdir / "root"
+    write_truth(root)
+    write_betas(workdir / "betas.parquet", make_betas_table(400, seed=10), root=root)
+    assert run(["fit-kde", "--holdout-recordings", "32"]) == 0
+    out = capsys.readouterr().out
+    tvs = [float(ln.rsplit(":", 1)[1]) for ln in out.splitlines() if "total-variation" in ln]
+    assert len(tvs) == 2 and all(0 < t < 0.2 for t in tvs)
 
 
 def test_holdout_fraction_is_seeded(workdir):

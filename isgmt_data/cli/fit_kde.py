@@ -181,6 +181,11 @@ def fit_kde(
     if truth_doc is not None and main_kde is not None:
         tv = tv_distance(main_kde, truth_doc["x"], truth_doc["density"])
         typer.echo(f"total-variation distance to the ground truth ({truth_doc['path']}): {tv:.4f}")
+        if "test" in fitted:
+            tv_test = tv_distance(fitted["test"][0], truth_doc["x"], truth_doc["density"])
+            typer.echo(
+                f"total-variation distance of the test density to the ground truth: {tv_test:.4f}"
+            )
     if grid_json is not None:
         for part, (kde, _target, _rows, prov) in fitted.items():
             gpath = grid_json if part in ("all", "train") else _derived(grid_json, "-test")
