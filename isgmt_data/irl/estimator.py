@@ -61,7 +61,14 @@ class _Decisions:
 
     __slots__ = ("r1", "c", "c2", "vehicle", "n_vehicles")
 
-    def __init__(self, r1: np.ndarray, r2: np.ndarray, valid: np.ndarray, vehicle: np.ndarray, n_vehicles: int):
+    def __init__(
+        self,
+        r1: np.ndarray,
+        r2: np.ndarray,
+        valid: np.ndarray,
+        vehicle: np.ndarray,
+        n_vehicles: int,
+    ):
         # Stored candidate-major, shape (n_candidates, n_decisions): reductions over the
         # few candidates become elementwise operations on long contiguous rows, which is
         # several times faster than numpy's reduce along a short last axis.
@@ -280,13 +287,26 @@ def _check_params(est: MaxEntBetaEstimator) -> None:
         return isinstance(x, tuple | list) and len(x) == 2 and all(np.isfinite(x))
 
     table: list[tuple[str, Callable[[Any], bool], str]] = [
-        ("lam", lambda x: x is None or (np.isscalar(x) and np.isfinite(x) and x > 0), "None or a number > 0"),
+        (
+            "lam",
+            lambda x: x is None or (np.isscalar(x) and np.isfinite(x) and x > 0),
+            "None or a number > 0",
+        ),
         ("beta_bounds", lambda x: _pair(x) and x[0] < x[1], "a pair (low, high) with low < high"),
-        ("prior", lambda x: x is None or (_pair(x) and x[1] > 0), "None or a pair (mean, sd) with sd > 0"),
+        (
+            "prior",
+            lambda x: x is None or (_pair(x) and x[1] > 0),
+            "None or a pair (mean, sd) with sd > 0",
+        ),
         ("max_iter", lambda x: isinstance(x, int | np.integer) and x >= 1, "an integer >= 1"),
         ("tol", lambda x: np.isscalar(x) and x > 0, "a number > 0"),
-        ("lambda_bounds", lambda x: _pair(x) and 0 < x[0] < x[1], "a pair (low, high) with 0 < low < high"),
+        (
+            "lambda_bounds",
+            lambda x: _pair(x) and 0 < x[0] < x[1],
+            "a pair (low, high) with 0 < low < high",
+        ),
         ("min_information", lambda x: np.isscalar(x) and x >= 0, "a number >= 0"),
+        ("lambda_method", lambda x: x in ("jackknife", "profile"), "'jackknife' or 'profile'"),
     ]
     for name, ok, expected in table:
         value = getattr(est, name)
@@ -327,6 +347,14 @@ class MaxEntBetaEstimator:
         to count as identifiable. 1.0 means the data alone pin β down to a standard error
         of at most 1 (a quarter of the support's width); below it β̂ is mostly the prior.
         0 keeps every vehicle whose R2 varies.
+    lambda_method : {"jackknife", "profile"}, default "jackknife"
+        How λ is estimated when ``lam`` is None. ``"profile"``: maximiser of the profile
+        log-likelihood ``Σ_v max_β ℓ_v(β; λ)`` over log λ. It is biased upwards by
+        O(1/T) (T decisions per vehicle; fitting one β per vehicle makes the drivers look
+        more rational than they are: +5–15% at 5–20 decisions). ``"jackknife"``: the
+        split-panel jackknife ``2·λ̂ − (λ̂_first + λ̂_second)/2`` over the first and
+        second half of each vehicle's decisions, which removes that leading bias (three
+        profile fits instead of one).
 
     Attributes
     ----------
@@ -334,7 +362,8 @@ class MaxEntBetaEstimator:
         λ used (given or estimated).
     lambda_se_ : float
         Standard error of λ̂ from the curvature of the profile log-likelihood in log λ
-        (delta method); ``nan`` when λ was given.
+        at λ̂ (delta method; for the jackknife estimate it is the profile's, slightly
+        optimistic); ``nan`` when λ was given.
     beta_ : ndarray of shape (n_vehicles,)
         β̂ of each vehicle (dimensionless).
     beta_se_ : ndarray of shape (n_vehicles,)
@@ -382,6 +411,7 @@ class MaxEntBetaEstimator:
         tol: float = 1e-8,
         lambda_bounds: tuple[float, float] = (1e-2, 1e4),
         min_information: float = 1.0,
+        lambda_method: str = "jackknife",
     ) -> None:
         self.lam = lam
         self.beta_bounds = beta_bounds
@@ -390,6 +420,7 @@ class MaxEntBetaEstimator:
         self.tol = tol
         self.lambda_bounds = lambda_bounds
         self.min_information = min_information
+        self.lambda_method = lambda_method
 
     # ------------------------------------------------------------------ fitting
     def fit(self, features: DecisionFeatures) -> MaxEntBetaEstimator:
@@ -469,7 +500,9 @@ class MaxEntBetaEstimator:
                 "build them with isgmt_data.irl.build_features"
             )
         if features.n_vehicles == 0:
-            raise InputError("no vehicles to fit: the features hold 0 vehicles; check the vehicle selection")
+            raise InputError(
+                "no vehicles to fit: the features hold 0 vehicles; check the vehicle selection"
+            )
         if features.n_decisions == 0:
             raise InputError(
                 f"no decision points for any of the {features.n_vehicles} vehicles; "
@@ -491,31 +524,56 @@ class MaxEntBetaEstimator:
         return _Decisions(r1, r2, valid, vehicle, features.n_vehicles)
 
     def _fit_lambda(self, dec: _Decisions, kw: dict) -> tuple[float, float, int, np.ndarray]:
-        """λ̂ maximising the profile objective Σ_v max_β ℓ_v(β; λ) over log λ."""
+        """λ̂: profile maximum likelihood over log λ, optionally split-panel jackknifed."""
         from scipy.optimize import minimize_scalar
 
-        state = {"beta": None, "evals": 0}
-
-        def neg_profile(log_lam: float) -> float:
-            sol = solve_betas(dec, math.exp(log_lam), beta0=state["beta"], **kw)
-            # Warm start: neighbouring λ's have nearby β̂'s, saving Newton iterations.
-            state["beta"] = sol.beta
-            state["evals"] += 1
-            return -float(sol.objective.sum())
-
         lo, hi = (math.log(x) for x in self.lambda_bounds)
-        res = minimize_scalar(neg_profile, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6})
-        log_lam = float(res.x)
-        # Curvature of the profile in log λ by central differences → se(log λ).
+        evals = [0]
+
+        def profile_argmax(d: _Decisions) -> tuple[float, Callable[[float], float]]:
+            state: dict[str, Any] = {"beta": None}
+
+            def neg_profile(log_lam: float) -> float:
+                sol = solve_betas(d, math.exp(log_lam), beta0=state["beta"], **kw)
+                # Warm start: neighbouring λ's have nearby β̂'s, saving Newton iterations.
+                state["beta"] = sol.beta
+                evals[0] += 1
+                return -float(sol.objective.sum())
+
+            res = minimize_scalar(
+                neg_profile, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6}
+            )
+            return float(res.x), neg_profile
+
+        log_lam, neg_profile = profile_argmax(dec)
+        lam = math.exp(log_lam)
+        if self.lambda_method == "jackknife":
+            # Split-panel jackknife (Dhaene & Jochmans 2015): the incidental-parameter
+            # bias of the profile MLE is O(1/T) in the decisions per vehicle T, so
+            # 2·λ̂(all) − mean(λ̂(first halves), λ̂(second halves)) cancels it.
+            n_dec = np.bincount(dec.vehicle, minlength=dec.n_vehicles)
+            first = np.r_[0, np.cumsum(n_dec)[:-1]]
+            order = np.argsort(dec.vehicle, kind="stable")
+            rank = np.empty(len(order), np.int64)
+            rank[order] = np.arange(len(order)) - np.repeat(first, n_dec)
+            early = rank < n_dec[dec.vehicle] / 2.0
+            halves = [
+                math.exp(profile_argmax(dec.subset(np.flatnonzero(m)))[0]) for m in (early, ~early)
+            ]
+            lam_j = 2.0 * lam - 0.5 * (halves[0] + halves[1])
+            # Keep the plain profile estimate when the correction is not sensible (tiny data).
+            if np.isfinite(lam_j) and 0.5 * lam <= lam_j <= 2.0 * lam:
+                lam = float(min(max(lam_j, self.lambda_bounds[0]), self.lambda_bounds[1]))
+                log_lam = math.log(lam)
+        # Curvature of the (full-data) profile in log λ by central differences → se(log λ).
         h = 1e-2
         f0 = neg_profile(log_lam)
         fp = neg_profile(log_lam + h)
         fm = neg_profile(log_lam - h)
         curv = (fp - 2 * f0 + fm) / h**2
-        lam = math.exp(log_lam)
         lam_se = lam / math.sqrt(curv) if curv > 0 else math.inf
-        neg_profile(log_lam)  # leave the warm start at λ̂
-        return lam, lam_se, state["evals"], state["beta"]
+        beta0 = solve_betas(dec, lam, **kw).beta  # warm start for the caller's final solve
+        return lam, lam_se, evals[0], beta0
 
     # ------------------------------------------------------------------ output
     def to_frame(self):
@@ -537,7 +595,9 @@ class MaxEntBetaEstimator:
             {
                 "recordingId": np.asarray(f.recording_id, dtype=np.int64),
                 "trackId": np.asarray(f.track_id, dtype=np.int64),
-                "class": pd.array(np.asarray(f.vehicle_class, dtype=object).astype(str), dtype="string"),
+                "class": pd.array(
+                    np.asarray(f.vehicle_class, dtype=object).astype(str), dtype="string"
+                ),
                 "beta": self.beta_.astype(np.float64),
                 "beta_se": self.beta_se_.astype(np.float64),
                 "n_decisions": self.n_decisions_.astype(np.int64),
@@ -559,6 +619,7 @@ class MaxEntBetaEstimator:
             "tol": float(self.tol),
             "lambda_bounds": list(self.lambda_bounds),
             "min_information": float(self.min_information),
+            "lambda_method": self.lambda_method,
         }
 
 

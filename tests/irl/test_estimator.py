@@ -97,13 +97,19 @@ def test_brute_force_grid_with_ragged_candidate_sets():
     r2 = np.array([[0.6, 0.1, 0.4, 9.9], [0.2, 0.5, 0.0, 0.0], [0.9, 0.6, 0.3, -0.4]])
     valid = np.array([[1, 1, 1, 0], [1, 1, 0, 0], [1, 1, 1, 1]], bool)
     lam = 4.0
-    grid = np.linspace(-1, 3, 400_001)
-    z = lam * (r1[None] + grid[:, None, None] * r2[None])
-    z = np.where(valid[None], z, -np.inf)
-    ll = (z[:, :, 0] - logsumexp(z, axis=2)).sum(axis=1)
-    best = grid[np.argmax(ll)]
+
+    def loglik(grid):
+        z = lam * (r1[None] + grid[:, None, None] * r2[None])
+        z = np.where(valid[None], z, -np.inf)
+        return (z[:, :, 0] - logsumexp(z, axis=2)).sum(axis=1)
+
+    grid = np.linspace(-1, 3, 4001)  # coarse brute force, then a fine one around its best
+    best = grid[np.argmax(loglik(grid))]
+    fine = np.linspace(best - 2e-3, best + 2e-3, 4001)
+    best = fine[np.argmax(loglik(fine))]
     est = MaxEntBetaEstimator(lam=lam, prior=None).fit(_features(r1, r2, valid))
-    assert est.beta_[0] == pytest.approx(best, abs=2e-5)  # grid spacing 1e-5
+    assert -1 < best < 3
+    assert est.beta_[0] == pytest.approx(best, abs=2e-6)  # fine grid spacing 1e-6
     # The invalid candidate's absurd R2 (9.9) must not matter.
     r2b = r2.copy()
     r2b[0, 3] = -1e6
@@ -169,10 +175,14 @@ def test_lambda_and_beta_recovery_with_interval_coverage():
     beta = np.clip(rng.normal(1.0, 0.8, n), -0.9, 2.9)
     lam = 8.0
     feats = sample_decision_features(beta, lam=lam, n_decisions=rng.integers(15, 45, n), seed=3)
-    est = MaxEntBetaEstimator().fit(feats)
-    # Profile ML has a small upward incidental-parameter bias (≈ 3% here, see docs/irl.md).
-    assert abs(est.lambda_ / lam - 1) < 0.08
-    assert 0 < est.lambda_se_ < 0.1 * lam
+    est = MaxEntBetaEstimator().fit(feats)  # split-panel jackknife λ̂
+    profile = MaxEntBetaEstimator(lambda_method="profile").fit(feats)
+    # The plain profile MLE is biased upwards (one β per vehicle fitted: incidental
+    # parameters); the jackknife removes most of it.
+    assert profile.lambda_ > lam + 3 * profile.lambda_se_
+    assert abs(est.lambda_ / lam - 1) < 0.03
+    assert abs(est.lambda_ - lam) < 0.5 * (profile.lambda_ - lam)
+    assert 0 < est.lambda_se_ < 0.02 * lam
     cover = np.mean(np.abs(est.beta_ - beta) <= 1.645 * est.beta_se_)
     assert 0.85 <= cover <= 0.95
     assert np.sqrt(np.mean((est.beta_ - beta) ** 2)) < 0.35
@@ -232,6 +242,10 @@ def test_bad_input():
     with pytest.raises(InputError, match="expects DecisionFeatures"):
         MaxEntBetaEstimator().fit(np.zeros((3, 3)))
     f = _two_choice(1, 1)
-    for kw in ({"lam": -1.0}, {"beta_bounds": (3, -1)}, {"prior": (0.0, 0.0)}, {"max_iter": 0}, {"tol": 0}):
+    bad = (
+        {"lam": -1.0}, {"beta_bounds": (3, -1)}, {"prior": (0.0, 0.0)}, {"max_iter": 0}, {"tol": 0},
+        {"lambda_method": "bayes"}, {"min_information": -1}, {"lambda_bounds": (0, 10)},
+    )
+    for kw in bad:
         with pytest.raises(InputError, match=next(iter(kw))):
             MaxEntBetaEstimator(**kw).fit(f)
