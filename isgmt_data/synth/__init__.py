@@ -21,7 +21,7 @@ import numpy as np
 from isgmt_data._atomic import write_text_atomic
 from isgmt_data.errors import InputError
 
-__all__ = ["generate_dataset", "DEFAULT_LAMBDA", "dataset_root"]
+__all__ = ["generate_dataset", "check_request", "DEFAULT_LAMBDA", "dataset_root"]
 
 from isgmt_data.synth.traffic import DEFAULT_LAMBDA  # noqa: E402
 
@@ -85,27 +85,14 @@ def generate_dataset(
     Path
         The dataset folder (``…/data`` and ``…/groundtruth`` inside).
     """
-    from isgmt_data.ingest import Recording, get_location, normalize_dataset, write_recording
+    from isgmt_data.ingest import Recording, write_recording
     from isgmt_data.scenes import get_scene, render_background
     from isgmt_data.synth.recording import FRAME_RATE, WEEKDAYS, build_columns
     from isgmt_data.synth.standins import standin_density
     from isgmt_data.synth.traffic import simulate_traffic
 
-    ds = normalize_dataset(dataset)
-    loc = get_location(ds, location)
-    if not isinstance(n_recordings, int | np.integer) or n_recordings < 1:
-        raise InputError(f"--recordings must be a whole number >= 1, got {n_recordings!r}")
-    if not (np.isfinite(duration_s) and duration_s >= 30.0):
-        raise InputError(f"--duration must be at least 30 s, got {duration_s!r}")
-    lam = DEFAULT_LAMBDA if lam is None else float(lam)
-    if not (np.isfinite(lam) and lam > 0):
-        raise InputError(f"lambda must be > 0, got {lam!r}")
+    ds, loc, lam = check_request(dataset, location, n_recordings, duration_s, lam)
     ids = list(loc.recording_ids or ())
-    if n_recordings > len(ids):
-        raise InputError(
-            f"{loc.name} has {len(ids)} recording ids ({_id_range(ids)}); asked for "
-            f"{n_recordings} recordings: use --recordings <= {len(ids)} or a longer --duration"
-        )
     try:
         scene = get_scene(loc.slug)
     except InputError as exc:
@@ -148,6 +135,40 @@ def generate_dataset(
             progress(1)
     _write_density(gt_dir, dens, loc.slug, lam, ds)
     return root
+
+
+def check_request(dataset: str, location: str, n_recordings: int, duration_s: float, lam: float | None):
+    """Validate the arguments of :func:`generate_dataset` before any work.
+
+    Returns
+    -------
+    (str, Location, float)
+        Canonical dataset name, the location and λ.
+
+    Raises
+    ------
+    InputError
+        Unknown dataset/location, too many recordings for the location's id range, a
+        duration under 30 s, λ not > 0.
+    """
+    from isgmt_data.ingest import get_location, normalize_dataset
+
+    ds = normalize_dataset(dataset)
+    loc = get_location(ds, location)
+    if isinstance(n_recordings, bool) or not isinstance(n_recordings, int | np.integer) or n_recordings < 1:
+        raise InputError(f"--recordings must be a whole number >= 1, got {n_recordings!r}")
+    if not (np.isfinite(duration_s) and duration_s >= 30.0):
+        raise InputError(f"--duration must be at least 30 s, got {duration_s!r}")
+    lam = DEFAULT_LAMBDA if lam is None else float(lam)
+    if not (np.isfinite(lam) and lam > 0):
+        raise InputError(f"--lambda must be > 0, got {lam!r}")
+    ids = list(loc.recording_ids or ())
+    if n_recordings > len(ids):
+        raise InputError(
+            f"{loc.name} has {len(ids)} recording ids ({_id_range(ids)}); asked for "
+            f"{n_recordings} recordings: use --recordings <= {len(ids)} or a longer --duration"
+        )
+    return ds, loc, lam
 
 
 def _id_range(ids: list[int]) -> str:

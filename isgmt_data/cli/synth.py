@@ -1,0 +1,70 @@
+"""``isgmt-data synth``: synthetic recordings with known β in the published levelX layout."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from isgmt_data.cli._app import app
+
+
+@app.command("synth")
+def synth(
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out",
+            "-o",
+            help="Dataset folder to write (or a parent folder: then <dataset>-dataset-v1.1 is created in it).",
+        ),
+    ],
+    dataset: Annotated[str, typer.Option(help="Dataset: inD or rounD (case-insensitive).")] = "inD",
+    location: Annotated[
+        str,
+        typer.Option(
+            help="Location name or id, e.g. heckstrasse, Heckstraße, 3, aseag, neuweiler."
+        ),
+    ] = "heckstrasse",
+    recordings: Annotated[
+        int, typer.Option(help="Number of recordings (ids from the location's real range).")
+    ] = 1,
+    duration: Annotated[float, typer.Option(help="Length of each recording, in seconds.")] = 900.0,
+    seed: Annotated[
+        int, typer.Option(help="Random seed; the same seed writes the same bytes.")
+    ] = 0,
+    lam: Annotated[
+        float | None,
+        typer.Option(
+            "--lambda", help="Rationality scale λ of the drivers (1 / reward units). Default: 20."
+        ),
+    ] = None,
+) -> None:
+    """Write synthetic drone recordings whose drivers have known aggressiveness β.
+
+    Drivers pick speed profiles with probability ∝ exp(λ·(R1 + β·R2)) under the IRL's own decision model; their β's come from a stand-in density (NOT the real data). Writes ROOT/data/XX_tracks.csv, XX_tracksMeta.csv, XX_recordingMeta.csv, XX_background.png and the ground truth in ROOT/groundtruth/ (never read by extract).
+    """
+    import sys
+
+    from isgmt_data.cli._common import progress
+    from isgmt_data.synth import check_request, generate_dataset
+
+    check_request(dataset, location, recordings, duration, lam)
+    with progress() as bar:
+        task = bar.add_task("simulating recordings", total=recordings)
+        root = generate_dataset(
+            out,
+            dataset=dataset,
+            location=location,
+            n_recordings=recordings,
+            duration_s=duration,
+            seed=seed,
+            lam=lam,
+            progress=lambda k: bar.advance(task, k),
+        )
+    print(
+        f"wrote {recordings} synthetic recording(s) to {root / 'data'} "
+        f"(ground truth: {root / 'groundtruth'}; β from a stand-in density, not real data)"
+    )
+    sys.stdout.flush()

@@ -1,0 +1,216 @@
+"""Partners from paths, their reaction, the rewards, and the IRL features of recordings.
+
+The central check: from the *written and re-read* CSV files of a synthetic recording, the
+IRL recomputes the very R1/R2 the synthetic drivers chose from (same model, same state
+at the decision time), so recovering β on synthetic data is a fair test.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from isgmt_data.behaviour import DT, RewardParams, r1
+from isgmt_data.irl.candidates import candidate_profiles
+from isgmt_data.irl.features import (
+    DecisionInputs,
+    FeatureConfig,
+    build_features,
+    recording_decisions,
+    score_profiles,
+    select_vehicles,
+)
+from isgmt_data.irl.partners import (
+    PartnerState,
+    PathBank,
+    find_leaders,
+    partner_reaction,
+    path_conflicts,
+)
+
+EAST = np.array([[0.0, 0.0], [100.0, 0.0]])
+NORTH = np.array([[50.0, -50.0], [50.0, 50.0]])
+WEST_LANE = np.array([[100.0, 3.5], [0.0, 3.5]])  # opposite direction, one lane over
+MERGE = np.array([[0.0, -30.0], [40.0, -30.0], [60.0, 0.0], [100.0, 0.0]])
+SPLIT = np.array([[0.0, 0.0], [40.0, 0.0], [60.0, 30.0]])
+
+
+def test_pathbank_resamples_every_path_at_once():
+    bank = PathBank.from_polylines([EAST, MERGE, np.array([[5.0, 5.0], [5.0, 5.0], [5.0, 8.0]])], ds=1.0)
+    np.testing.assert_allclose(bank.lengths, [100.0, 40.0 + np.hypot(20, 30) + 40.0, 3.0])
+    np.testing.assert_allclose(bank.position(np.array([0, 1]), np.array([42.5, 40.0])), [[42.5, 0.0], [40.0, -30.0]])
+    s, off, hd = bank.project(np.array([0, 0]), np.array([[30.0, 2.0], [70.0, -1.0]]))
+    np.testing.assert_allclose(s, [30.0, 70.0])
+    np.testing.assert_allclose(off, [2.0, -1.0])  # left of travel is positive
+    np.testing.assert_allclose(hd, 0.0)
+
+
+@pytest.mark.parametrize("ds", [1.0, 2.0])
+def test_conflicts_found_where_the_geometry_says(ds):
+    bank = PathBank.from_polylines([EAST, NORTH, WEST_LANE, MERGE, SPLIT, EAST], ds=ds)
+    a = np.array([0, 1, 0, 3, 0, 0, 4])
+    b = np.array([1, 0, 2, 0, 3, 5, 0])
+    has, sa, sb = path_conflicts(bank, a, bank, b)
+    # crossing at right angles: first within 1.5 m of the other path, 1.5 m before
+    assert has[0] and has[1]
+    np.testing.assert_allclose([sa[0], sb[0]], [48.5, 50.0], atol=1e-6)
+    np.testing.assert_allclose([sa[1], sb[1]], [48.5, 50.0], atol=1e-6)
+    # parallel opposite lane, identical path (same lane), diverging paths: no conflict
+    assert not has[2] and not has[5] and not has[6]
+    # the merging path meets the straight one just before it joins (joins at arc ≈ 76.06)
+    assert has[3] and 70.0 < sa[3] < 76.1 and 55.0 < sb[3] < 60.0
+    assert has[4] and 55.0 < sa[4] < 60.1
+
+
+def test_leaders_are_ahead_on_the_lane_and_not_merging_partners():
+    bank = PathBank.from_polylines([EAST], ds=1.0)
+    subj_path = np.array([0, 0])
+    subj_s = np.array([20.0, 20.0])
+    # subject 0 sees: a car 15 m ahead, one behind, one oncoming; subject 1 the excluded one
+    pair_subject = np.array([0, 0, 0, 1])
+    xy = np.array([[35.0, 0.2], [10.0, 0.0], [30.0, 0.0], [35.0, 0.2]])
+    heading = np.array([0.0, 0.0, np.pi, 0.0])
+    gap, speed, is_leader = find_leaders(
+        bank, subj_path, subj_s, np.array([4.0, 4.0]), pair_subject, xy, heading,
+        np.array([7.0, 9.0, 9.0, 7.0]), np.array([5.0, 5.0, 5.0, 5.0]),
+        exclude=np.array([False, False, False, True]),
+    )
+    np.testing.assert_allclose(gap, [15.0 - 4.5, np.inf])
+    np.testing.assert_allclose(speed, [7.0, 0.0])
+    np.testing.assert_array_equal(is_leader, [True, False, False, False])
+
+
+def _one_partner(d_s, d_p, u):
+    return PartnerState(
+        valid=np.array([[True]]), d_subject=np.array([[d_s]]), d_partner=np.array([[d_p]]),
+        speed=np.array([[u]]), pair=np.array([[0]]),
+    )
+
+
+def test_partner_brakes_only_for_candidates_that_get_there_first():
+    prof = candidate_profiles(np.array([8.0]), 13.9)
+    speed, collided = partner_reaction(prof.ds, prof.v, _one_partner(15.0, 18.0, 8.0))
+    mean_u = speed[0, 0, :, 1:].mean(axis=1)
+    # the slowest candidates let the partner pass at its speed, the fastest make it brake
+    np.testing.assert_allclose(mean_u[0], 8.0)
+    assert mean_u[-1] < 6.0
+    assert np.all(np.diff(mean_u) <= 1e-9)
+    # a candidate arriving right after the partner collides with it
+    assert collided[0].any()
+
+
+def test_rewards_come_from_the_behaviour_model():
+    cfg = FeatureConfig()
+    prof = candidate_profiles(np.array([8.0]), 13.9)
+    params = RewardParams(v_ref=13.9)
+    none = PartnerState(np.zeros((1, 1), bool), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)), -np.ones((1, 1), np.int64))
+    inp = DecisionInputs(
+        v0=np.array([8.0]), remaining=np.array([500.0]), v_max=np.array([13.9]),
+        leader_gap=np.array([np.inf]), leader_speed=np.array([0.0]), partners=none,
+    )
+    R1, R2 = score_profiles(prof, inp, params, cfg)
+    np.testing.assert_allclose(R1[0], r1(prof.v[0, :, 1:], False, False, params).sum(axis=1))
+    np.testing.assert_array_equal(R2, 0.0)  # no partner: R2 the same for every candidate
+    inp2 = DecisionInputs(
+        v0=np.array([8.0]), remaining=np.array([500.0]), v_max=np.array([13.9]),
+        leader_gap=np.array([np.inf]), leader_speed=np.array([0.0]),
+        partners=_one_partner(15.0, 18.0, 8.0),
+    )
+    _, R2b = score_profiles(prof, inp2, params, cfg)
+    assert np.ptp(R2b[0]) > 0.1  # with a reacting partner, R2 depends on the choice
+    # an exit within the horizon earns the bonus once
+    inp3 = DecisionInputs(
+        v0=np.array([8.0]), remaining=np.array([10.0]), v_max=np.array([13.9]),
+        leader_gap=np.array([np.inf]), leader_speed=np.array([0.0]), partners=none,
+    )
+    R1c, _ = score_profiles(prof, inp3, params, cfg)
+    np.testing.assert_allclose(R1c[0] - R1[0], params.c_exit)
+
+
+# ------------------------------------------------------------------ recordings
+
+
+@pytest.fixture(scope="module")
+def synthetic_recording(tmp_path_factory):
+    """A short synthetic Heckstraße recording written and read back, with its traffic."""
+    from isgmt_data.ingest import Recording, read_recording, write_recording
+    from isgmt_data.scenes import get_scene
+    from isgmt_data.synth.recording import build_columns
+    from isgmt_data.synth.traffic import simulate_traffic
+
+    scene = get_scene("heckstrasse")
+    dur = 150.0
+    traffic = simulate_traffic(scene, duration_s=dur, seed=11)
+    tm, tr, tid = build_columns(traffic, scene, np.random.default_rng(2), int(dur * 25), 30)
+    meta = {
+        "recordingId": 30, "locationId": 3, "frameRate": 25.0, "speedLimit": scene.speed_limit,
+        "weekday": "monday", "startTime": 8.0, "latLocation": 50.0, "lonLocation": 6.0,
+        "xUtmOrigin": 0.0, "yUtmOrigin": 0.0, "orthoPxToMeter": 0.0081464,
+    }
+    out = tmp_path_factory.mktemp("rec")
+    write_recording(out, Recording.from_columns(meta, tm, tr))
+    return read_recording(out, 30, cache=False), traffic, tid
+
+
+def test_select_vehicles_drops_vrus_and_parked_cars(synthetic_recording):
+    rec, traffic, tid = synthetic_recording
+    mask = select_vehicles(rec)
+    cls = rec.meta_column("class").astype(str)
+    assert not mask[np.isin(cls, ["pedestrian", "bicycle"])].any()
+    parked = (cls == "car") & (rec.meta_column("numFrames") == rec.meta_column("numFrames").max())
+    parked &= rec.meta_column("initialFrame") == 0
+    assert parked.sum() >= 1 and not mask[parked].any()
+    # every simulated driver that moved is selected
+    moved = np.array([traffic.s[b - 1] - traffic.s[a] for a, b in zip(traffic.offsets[:-1], traffic.offsets[1:], strict=True)])
+    sel_ids = set(rec.meta_column("trackId")[mask].tolist())
+    assert all(int(t) in sel_ids for t in tid[moved >= 10.0])
+
+
+def test_irl_recomputes_the_generators_rewards(synthetic_recording):
+    rec, traffic, tid = synthetic_recording
+    res = recording_decisions(rec, FeatureConfig())
+    d = traffic.decisions
+    sel_tid = rec.meta_column("trackId")[res["selected"]]
+    irl_key = sel_tid[res["track"]].astype(np.int64) * 10**7 + res["frame"]
+    gen_key = tid[d["vehicle"]].astype(np.int64) * 10**7 + np.round(d["step"] * 25 * DT).astype(np.int64)
+    _, ia, ib = np.intersect1d(irl_key, gen_key, return_indices=True)
+    # every IRL decision is one the generator made, and most of the generator's are kept
+    assert len(ia) == len(irl_key)
+    assert len(ia) >= 0.6 * len(gen_key)
+    n = len(ia)
+    rows = np.arange(n)
+    ch = d["choice"][ib]
+    r1g, r2g = d["r1"][ib], d["r2"][ib]
+    r1i, r2i = res["r1"][ia], res["r2"][ia]
+    # candidate 0 (observed, read back from 4-decimal CSV at 25 Hz) = the chosen candidate
+    err0 = np.maximum(np.abs(r1i[:, 0] - r1g[rows, ch]), np.abs(r2i[:, 0] - r2g[rows, ch]))
+    keep = np.ones(r1g.shape, bool)
+    keep[rows, ch] = False
+    err = np.maximum(
+        np.abs(r1i[:, 1:] - r1g[keep].reshape(n, -1)).max(axis=1),
+        np.abs(r2i[:, 1:] - r2g[keep].reshape(n, -1)).max(axis=1),
+    )
+    assert np.mean(np.maximum(err0, err) < 1e-3) >= 0.99
+    # and the interactions are there: R2 varies at a good share of decisions
+    assert np.mean(np.ptp(r2i, axis=1) > 1e-6) > 0.05
+
+
+def test_build_features_makes_decision_features(synthetic_recording):
+    rec, _, _ = synthetic_recording
+    f = build_features([rec])
+    assert f.n_vehicles == select_vehicles(rec).sum()
+    assert f.n_decisions > 100
+    assert np.all(np.diff(f.vehicle) >= 0)
+    assert np.all(np.isfinite(f.r1)) and np.all(np.isfinite(f.r2))
+    assert set(f.vehicle_class.tolist()) <= {"car", "truck_bus"}
+    assert f.settings["horizon_s"] == pytest.approx(2.0)
+    assert np.all(f.recording_id == 30)
+    # options: another horizon changes the decisions; a bad one is refused
+    f3 = build_features(rec, horizon_s=3.0, n_candidates=7)
+    assert f3.r1.shape[1] == 7 and f3.n_decisions < f.n_decisions
+    from isgmt_data.errors import InputError
+
+    with pytest.raises(InputError):
+        build_features(rec, horizon_s=0.15)
+    with pytest.raises(InputError):
+        build_features([])
