@@ -141,6 +141,15 @@ def run_site(dataset: str, location: str, n_recordings: int, duration_s: float, 
         "all": recovery_metrics(joined),
         "seconds": {"generate": round(t_gen, 2), "extract": round(t_ext, 2), **prov["seconds"]},
     }
+    # How recovery depends on the per-vehicle information: data Fisher information
+    # I = 1/se² − 1/σ0² (se includes the prior's precision), thresholds ⇔ data-alone SE.
+    prior = prov["irl"]["estimator"]["prior"]
+    prec0 = 0.0 if prior is None else 1.0 / prior[1] ** 2
+    info = 1.0 / joined["beta_se"].to_numpy(float) ** 2 - prec0
+    res["by_information"] = {
+        f"I>={thr:g} (SE<={thr ** -0.5:.2g})": recovery_metrics(joined[joined["converged"] & (info >= thr)])
+        for thr in (1.0, 4.0, 16.0)
+    }
     m = res["identifiable"]
     title = (
         f"synthetic {dataset} {location}: {m['n']} identifiable of {len(joined)} vehicles\n"
@@ -168,6 +177,12 @@ def main() -> None:
             r = run_site(ds, loc, args.recordings, args.duration, args.seed, Path(tmp), args.out)
             results.append(r)
             m = r["identifiable"]
+            for k, v in r["by_information"].items():
+                if v["n"] > 2:
+                    print(
+                        f"    {k:18s}: n {v['n']:5d}  Spearman {v['spearman']:.3f}  RMSE {v['rmse']:.3f}  "
+                        f"90% coverage {v['coverage90']:.3f}"
+                    )
             print(
                 f"{ds}/{loc}: {r['n_vehicles']} vehicles, {m['n']} identifiable+converged | "
                 f"Spearman {m['spearman']:.3f} (≥ {TARGETS['spearman_min']}) | RMSE {m['rmse']:.3f} "
