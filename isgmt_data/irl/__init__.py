@@ -10,19 +10,18 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 from isgmt_data.irl.estimator import MaxEntBetaEstimator, sample_decision_features
+from isgmt_data.irl.features import build_features, select_vehicles
+from isgmt_data.irl.pipeline import extract_betas, read_betas_metadata, write_betas
 from isgmt_data.irl.types import DecisionFeatures
 
-__all__ = ["DecisionFeatures", "MaxEntBetaEstimator", "sample_decision_features"]
-
-# The features and the pipeline modules are written in parallel; export them once present.
-if importlib.util.find_spec("isgmt_data.irl.features") is not None:
-    from isgmt_data.irl.features import build_features, select_vehicles  # noqa: F401
-
-    __all__ += ["build_features", "select_vehicles"]
-if importlib.util.find_spec("isgmt_data.irl.pipeline") is not None:
-    from isgmt_data.irl.pipeline import extract_betas, write_betas  # noqa: F401
-
-    __all__ += ["extract_betas", "write_betas"]
+__all__ = [
+    "DecisionFeatures",
+    "MaxEntBetaEstimator",
+    "build_features",
+    "extract_betas",
+    "read_betas_metadata",
+    "sample_decision_features",
+    "select_vehicles",
+    "write_betas",
+]
