@@ -41,9 +41,12 @@ Progress = Callable[[int, int], None]
 
 
 def subseed(seed: int, *keys: int) -> int:
-    """A 63-bit seed derived from the run seed and integer keys (iteration, purpose)."""
-    state = np.random.SeedSequence([int(seed), *map(int, keys)]).generate_state(2, np.uint64)
-    return int(state[0] >> np.uint64(1))
+    """A 31-bit seed derived from the run seed and integer keys (iteration, purpose).
+
+    31 bits because SB3 seeds numpy's legacy global generator, which takes < 2**32.
+    """
+    state = np.random.SeedSequence([int(seed), *map(int, keys)]).generate_state(1, np.uint32)
+    return int(state[0] >> np.uint32(1))
 
 
 def resolve_social(social: str | os.PathLike[str] | None) -> Any:
