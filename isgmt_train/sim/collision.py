@@ -67,23 +67,37 @@ def collisions(valid, x, y, yaw, length: float, width: float):
         True for the social vehicles (slots >= 1) overlapping the ego (slot 0).
     """
     n_w, n_v = x.shape
-    hit = np.zeros((n_w, n_v), bool)
-    hit_ego = np.zeros((n_w, n_v), bool)
+    hit = np.zeros(n_w * n_v, bool)
+    hit_ego = np.zeros(n_w * n_v, bool)
     if n_v < 2:
-        return hit, hit_ego
+        return hit.reshape(n_w, n_v), hit_ego.reshape(n_w, n_v)
+    fi, fj = _flat_pairs(n_w, n_v)
+    xf, yf = x.reshape(-1), y.reshape(-1)
+    # broad phase on present vehicles only, then SAT on the few candidates
+    live = np.flatnonzero(valid.reshape(-1))
+    fi_pos = np.zeros(n_w * n_v, bool)
+    fi_pos[live] = True
+    both = fi_pos.take(fi) & fi_pos.take(fj)
+    ci, cj = fi[both], fj[both]
+    dx = xf.take(cj) - xf.take(ci)
+    dy = yf.take(cj) - yf.take(ci)
+    near = np.flatnonzero(dx * dx + dy * dy < length * length + width * width)
+    if len(near) == 0:
+        return hit.reshape(n_w, n_v), hit_ego.reshape(n_w, n_v)
+    i, j = ci[near], cj[near]
+    yf_ = yaw.reshape(-1)
+    over = obb_overlap(xf[i], yf[i], yf_[i], xf[j], yf[j], yf_[j], length, width)
+    i, j = i[over], j[over]
+    hit[i] = True
+    hit[j] = True
+    ego = (i % n_v) == 0
+    hit_ego[j[ego]] = True
+    return hit.reshape(n_w, n_v), hit_ego.reshape(n_w, n_v)
+
+
+@functools.lru_cache(maxsize=8)
+def _flat_pairs(n_w: int, n_v: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flat indices ``w·n_v + i`` and ``w·n_v + j`` of every unordered pair i < j of every world."""
     pi, pj = pair_index(n_v)
-    r2 = length * length + width * width  # (2 · half-diagonal)²
-    dx = x[:, pj] - x[:, pi]
-    dy = y[:, pj] - y[:, pi]
-    near = (dx * dx + dy * dy < r2) & valid[:, pi] & valid[:, pj]
-    w, p = np.nonzero(near)
-    if len(w) == 0:
-        return hit, hit_ego
-    i, j = pi[p], pj[p]
-    over = obb_overlap(x[w, i], y[w, i], yaw[w, i], x[w, j], y[w, j], yaw[w, j], length, width)
-    w, i, j = w[over], i[over], j[over]
-    hit[w, i] = True
-    hit[w, j] = True
-    ego = i == 0
-    hit_ego[w[ego], j[ego]] = True
-    return hit, hit_ego
+    base = (np.arange(n_w) * n_v)[:, None]
+    return (base + pi[None]).reshape(-1), (base + pj[None]).reshape(-1)
