@@ -393,8 +393,10 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
 
 
 def _social_command(state: WorldState, social_action) -> SocialCommand:
-    if social_action is None or social_action == "scripted":
+    if social_action is None or (isinstance(social_action, str) and social_action == "scripted"):
         return _SCRIPTED(state)
+    if isinstance(social_action, str):
+        raise InputError(f"unknown social policy {social_action!r}; use 'scripted' or a callable")
     if isinstance(social_action, SocialCommand):
         return social_action
     if callable(social_action):

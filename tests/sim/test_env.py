@@ -240,3 +240,16 @@ def test_render_frame_and_gif(tmp_path):
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8 and frame.std() > 0
     path = save_gif([frame, frame], tmp_path / "a.gif")
     assert path.stat().st_size > 100
+
+
+def test_learned_social_actions_drive_the_social_slots():
+    cfg = SimConfig(scenario="t-intersection")
+    st = core.reset(cfg, 2, 8)
+    stop = np.zeros((8, cfg.n_social), int)  # every social slot asks for 0 m/s
+    for _ in range(80):
+        st, *_ = core.step(st, np.zeros(8, int), stop)
+    # vehicles present from the start have braked to a standstill (spawns enter moving)
+    old = st.valid[:, 1:] & (st.vehicle_id[:, 1:] <= 3)
+    assert old.any() and np.all(st.v[:, 1:][old] < 0.5)
+    with pytest.raises(InputError):
+        core.step(st, np.zeros(8, int), "nonsense")
