@@ -59,7 +59,7 @@ class _Decisions:
     probability) and ``c = 0`` (so that products with zero probabilities stay finite).
     """
 
-    __slots__ = ("r1", "c", "c2", "vehicle", "n_vehicles")
+    __slots__ = ("r1", "c", "c2", "r1_gap", "c_abs", "vehicle", "n_vehicles")
 
     def __init__(
         self,
@@ -72,15 +72,22 @@ class _Decisions:
         # Stored candidate-major, shape (n_candidates, n_decisions): reductions over the
         # few candidates become elementwise operations on long contiguous rows, which is
         # several times faster than numpy's reduce along a short last axis.
-        self.r1 = _transpose(np.where(valid, r1, -np.inf))
+        # R1 is also stored relative to the observed candidate: then the observed logit is
+        # exactly 0, the normaliser is ≥ 1 (never underflows) and, while no logit can
+        # exceed ~600 (checked per block from the two bounds below), the softmax needs
+        # no max-shift, saving two of its passes.
+        self.r1 = _transpose(np.where(valid, r1 - r1[:, :1], -np.inf))
         self.c = _transpose(np.where(valid, r2 - r2[:, :1], 0.0))
         self.c2 = self.c * self.c
+        self.r1_gap = self.r1.max(axis=0)  # ≥ 0: the largest R1 advantage over candidate 0
+        self.c_abs = np.abs(self.c).max(axis=0)
         self.vehicle = vehicle
         self.n_vehicles = n_vehicles
 
     def subset(self, rows: np.ndarray) -> _Decisions:
         out = object.__new__(_Decisions)
         out.r1, out.c, out.c2 = self.r1[:, rows], self.c[:, rows], self.c2[:, rows]
+        out.r1_gap, out.c_abs = self.r1_gap[rows], self.c_abs[rows]
         out.vehicle = self.vehicle[rows]
         out.n_vehicles = self.n_vehicles
         return out
@@ -106,6 +113,11 @@ def _evaluate(
     lam_r1 : ndarray of shape (n_candidates, n_decisions), optional
         ``λ · dec.r1`` when the caller has it (saves one pass per Newton iteration).
 
+    Notes
+    -----
+    The logits are ``z_dk = λ(R1_dk − R1_d0) + λβ(R2_dk − R2_d0)``, so ``z_d0 = 0`` and
+    ``log p(0 | d) = −log Σ_k exp(z_dk)``.
+
     Returns
     -------
     loglik, grad, info : ndarray of shape (n_vehicles,)
@@ -123,15 +135,20 @@ def _evaluate(
         c = dec.c[:, s]
         z = c * coef[s]
         z += lam_r1[:, s]
-        zmax = z.max(axis=0)
-        z -= zmax
-        zobs = z[0].copy()
-        np.exp(z, out=z)  # z now holds the unnormalised probabilities
-        norm = z.sum(axis=0)
+        safe = float(np.max(lam * dec.r1_gap[s] + np.abs(coef[s]) * dec.c_abs[s])) < 600.0
+        if safe:  # exp cannot overflow: no shift needed (z_d0 = 0)
+            np.exp(z, out=z)  # z now holds the unnormalised probabilities
+            norm = z.sum(axis=0)
+            ll_d[s] = -np.log(norm)
+        else:
+            zmax = z.max(axis=0)
+            z -= zmax
+            np.exp(z, out=z)
+            norm = z.sum(axis=0)
+            ll_d[s] = -zmax - np.log(norm)
         m1 = np.einsum("kd,kd->d", z, c) / norm
         mean_c[s] = m1
         var_c[s] = np.einsum("kd,kd->d", z, dec.c2[:, s]) / norm - m1 * m1
-        ll_d[s] = zobs - np.log(norm)
     n = dec.n_vehicles
     ll = np.bincount(dec.vehicle, weights=ll_d, minlength=n)
     grad = -lam * np.bincount(dec.vehicle, weights=mean_c, minlength=n)

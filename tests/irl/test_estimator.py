@@ -76,16 +76,17 @@ def _scipy_objective(r1, r2, valid, lam, prior):
     return neg
 
 
-@pytest.mark.parametrize("prior", [(1.0, 2.0), None])
-def test_agrees_with_per_vehicle_scipy(prior):
+@pytest.mark.parametrize("prior,lam", [((1.0, 2.0), 6.0), (None, 6.0), ((1.0, 2.0), 300.0)])
+def test_agrees_with_per_vehicle_scipy(prior, lam):
+    # λ = 300 makes logits exceed the no-shift limit: the max-shifted softmax path runs.
     rng = np.random.default_rng(5)
     beta = rng.uniform(-1.5, 3.5, 150)  # some true values outside the bounds → bound solutions
-    feats = sample_decision_features(beta, lam=6.0, n_decisions=rng.integers(2, 25, 150), seed=11)
-    est = MaxEntBetaEstimator(lam=6.0, prior=prior).fit(feats)
+    feats = sample_decision_features(beta, lam=lam, n_decisions=rng.integers(2, 25, 150), seed=11)
+    est = MaxEntBetaEstimator(lam=lam, prior=prior).fit(feats)
     ref = np.empty(len(beta))
     for v in range(len(beta)):
         rows = feats.vehicle == v
-        neg = _scipy_objective(feats.r1[rows], feats.r2[rows], feats.valid[rows], 6.0, prior)
+        neg = _scipy_objective(feats.r1[rows], feats.r2[rows], feats.valid[rows], lam, prior)
         ref[v] = minimize_scalar(neg, bounds=(-1, 3), method="bounded", options={"xatol": 1e-11}).x
     assert np.max(np.abs(est.beta_ - ref)) < 1e-6
     assert est.converged_.all()
