@@ -1,0 +1,96 @@
+"""``isgmt-train gep|gis|nep|ceis`` and ``evaluate``: error paths and a tiny end-to-end run."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from isgmt_train.cli import run
+
+NAT = "normal:1.5,0.5"
+RATE_FIELDS = {"p", "se", "ci90", "ci95", "rel_half_width90", "raw", "raw_ci95", "n_events"}
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _one_error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    errors = [ln for ln in err if ln.startswith("isgmt-train: error:")]
+    assert len(errors) == 1, err
+    assert "Traceback" not in "\n".join(err)
+    return errors[0]
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["gep"], "--natural"),
+    (["gis", "--natural", "gauss:1,2"], "not a density spec"),
+    (["nep", "--natural", "missing/kde.pkl"], "not found"),
+    (["ceis", "--natural", NAT, "--scenario", "highway"], "unknown scenario"),
+    (["gep", "--natural", NAT, "--social", "no/such/social.zip"], "no such file"),
+    (["evaluate", "--natural", NAT], "--ego"),
+    (["evaluate", "--ego", "no/such/ego.zip", "--natural", NAT], "not found"),
+    (["evaluate", "--ego", "x.zip", "--natural", NAT, "--episodes", "1"], "--episodes"),
+])
+def test_bad_input_exits_2_with_one_line(argv, match, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert run(argv) == 2
+    assert match in _one_error_line(capsys)
+    assert not (tmp_path / "runs").exists()
+
+
+def test_trained_social_policy_is_refused_clearly(tmp_path, capsys):
+    f = tmp_path / "social.zip"
+    f.write_bytes(b"")
+    assert run(["gep", "--natural", NAT, "--social", str(f)]) == 2
+    assert "not built yet" in _one_error_line(capsys)
+
+
+def test_gep_train_then_evaluate(tmp_path, capsys):
+    pol = tmp_path / "gep"
+    assert run(["gep", "--natural", NAT, "--timesteps", "512", "--n-envs", "8",
+                "--seed", "1", "--out", str(pol)]) == 0
+    assert "env steps/s" in capsys.readouterr().out
+    side = json.loads((pol / "ego.json").read_text())
+    assert side["scheme"] == "gep" and side["training_distribution"]["weighted"] is False
+    assert {"scenario", "training_distribution", "seed", "steps", "package_version"} <= set(side)
+
+    def evaluate(out):
+        code = run(["evaluate", "--ego", str(pol / "ego.zip"), "--natural", NAT, "--episodes", "60",
+                    "--ce-episodes", "30", "--max-iter", "2", "--seed", "5", "--out", str(out)])
+        assert code == 0
+        return json.loads((out / "report.json").read_text())
+
+    rep = evaluate(tmp_path / "ev")
+    printed = capsys.readouterr().out
+    assert "SR" in printed and "CR" in printed and "TR" in printed and "ESS" in printed
+    est = rep["estimate"]
+    # SPEC §4: rates with se, 90/95 % CIs, relative half-width, raw rates; ESS, max share, counts
+    for name in ("success", "collision", "timeout", "success_complement"):
+        assert RATE_FIELDS <= set(est[name])
+    assert {"ess", "max_weight_share", "n_episodes", "n_episodes_total"} <= set(est)
+    n_ce = rep["ce"]["n_adaptation"]
+    assert est["n_episodes"] == 60 and est["n_episodes_total"] == 60 + n_ce and n_ce in (30, 60)
+    assert len(rep["ce"]["mu_path"]) == rep["ce"]["n_iter"] + 1
+    assert rep["scenario"] == "t-intersection" and rep["policy"]["scheme"] == "gep"
+    total = sum(est[k]["n_events"] for k in ("success", "collision", "timeout"))
+    assert total == 60
+    for f in ("metrics.csv", "ce_mu.png", "weights.png", "estimates.png"):
+        assert (tmp_path / "ev" / f).stat().st_size > 0
+    rows = list(csv.DictReader((tmp_path / "ev" / "metrics.csv").open()))
+    assert [r["outcome"] for r in rows] == ["success", "collision", "timeout", "success_complement"]
+    assert float(rows[1]["p"]) == pytest.approx(est["collision"]["p"])
+    assert (tmp_path / "ev" / "ce_mu.png").read_bytes()[:4] == b"\x89PNG"
+
+    # same seed → same β draws and the same estimates
+    rep2 = evaluate(tmp_path / "ev2")
+    assert rep2["estimate"] == rep["estimate"] and rep2["ce"]["mu_path"] == rep["ce"]["mu_path"]
