@@ -62,6 +62,9 @@ class PartnerConfig:
         A candidate claims the conflict point when the subject gets there before the
         partner (partner at constant speed) and within the horizon plus this [s]; the
         partner then brakes for it until the subject is ``clear_dist`` past it.
+    claim_margin : float
+        The subject must get there at least this much earlier than the partner to claim
+        the point [s] (a driver does not cut in a hair's breadth ahead).
     clear_dist : float
         Distance past the conflict point at which the subject has cleared it [m].
     collision_dist : float
@@ -83,6 +86,7 @@ class PartnerConfig:
     u_floor: float = 5.0
     free_accel: float = 2.0
     claim_time: float = 1.0
+    claim_margin: float = 0.0
     clear_dist: float = 6.0
     collision_dist: float = 2.5
 
@@ -227,28 +231,38 @@ def _point_to_polyline(line: np.ndarray, pts: np.ndarray, ds: float):
     """Distance of points to polylines, batched.
 
     ``line`` (b, m, 2) resampled polylines, ``pts`` (b, p, 2) points; returns the arc of
-    the nearest point (b, p), squared distance (b, p), the cross product sign source
-    (b, p) and the heading of the nearest segment (b, p).
+    the nearest point (b, p), the squared distance (b, p), the cross product whose sign
+    says left/right (b, p) and the heading of the nearest segment (b, p).
+
+    The nearest vertex is found first (one broadcast over all vertices); the exact foot
+    point is then taken on its two adjacent segments. On paths resampled at a uniform
+    spacing that are smooth on the scale of the spacing, that is the nearest segment.
     """
-    a = line[:, :-1, :]  # (b, m-1, 2)
-    d = line[:, 1:, :] - a
-    len2 = np.einsum("bmk,bmk->bm", d, d)
-    rel = pts[:, :, None, :] - a[:, None, :, :]  # (b, p, m-1, 2)
-    t = np.einsum("bpmk,bmk->bpm", rel, d) / np.maximum(len2, 1e-12)[:, None, :]
-    t = np.clip(t, 0.0, 1.0)
-    foot = a[:, None] + t[..., None] * d[:, None]
-    dist2 = np.sum((pts[:, :, None, :] - foot) ** 2, axis=-1)
-    # zero-length padding segments sit on the last point: distance to it is harmless
-    best = np.argmin(dist2, axis=2)  # (b, p)
-    bi = np.arange(line.shape[0])[:, None]
-    pi = np.arange(pts.shape[1])[None, :]
-    seg_len = np.sqrt(len2[bi, best])
-    s = best * ds + t[bi, pi, best] * seg_len
-    db = d[bi, best]
-    rb = rel[bi, pi, best]
-    cross = db[..., 0] * rb[..., 1] - db[..., 1] * rb[..., 0]
-    heading = np.arctan2(db[..., 1], db[..., 0])
-    return s, dist2[bi, pi, best], cross, heading
+    b, m = line.shape[0], line.shape[1]
+    diff = pts[:, :, None, :] - line[:, None, :, :]  # (b, p, m, 2)
+    d2v = np.einsum("bpmk,bpmk->bpm", diff, diff)
+    j = np.argmin(d2v, axis=2)  # nearest vertex (b, p)
+    bi = np.arange(b)[:, None]
+    best = None
+    for seg in (np.clip(j - 1, 0, m - 2), np.clip(j, 0, m - 2)):
+        a = line[bi, seg]
+        d = line[bi, seg + 1] - a
+        len2 = np.einsum("bpk,bpk->bp", d, d)
+        rel = pts - a
+        t = np.clip(np.einsum("bpk,bpk->bp", rel, d) / np.maximum(len2, 1e-12), 0.0, 1.0)
+        foot = a + t[..., None] * d
+        dist2 = np.sum((pts - foot) ** 2, axis=-1)
+        cand = (dist2, seg, t, len2, d, rel)
+        if best is None:
+            best = cand
+        else:
+            take = dist2 < best[0]
+            best = tuple(np.where(take[..., None] if x.ndim == 3 else take, y, x) for x, y in zip(best, cand, strict=True))
+    dist2, seg, t, len2, d, rel = best
+    s = seg * ds + t * np.sqrt(len2)
+    cross = d[..., 0] * rel[..., 1] - d[..., 1] * rel[..., 0]
+    heading = np.arctan2(d[..., 1], d[..., 0])
+    return s, dist2, cross, heading
 
 
 def path_conflicts(
@@ -569,13 +583,17 @@ def partner_reaction(
     t_par = np.where(
         np.isinf(t_par), t_h + (partners.d_partner - pf) / np.maximum(uf, 0.1), t_par
     )[..., None]
-    claim = (t_sub <= t_par) & (t_sub < t_h + cfg.claim_time) & (d_s0 > -cfg.clear_dist) & (d_p0 > 0.0)
+    claim = (t_sub + cfg.claim_margin <= t_par) & (t_sub < t_h + cfg.claim_time) & (d_s0 > -cfg.clear_dist) & (d_p0 > 0.0)
     for i in range(H1):
         d_s = d_s0 - ds[:, None, :, i]  # (n, P, K)
         d_p = d_p0 - pos
-        if i > 0:  # a contact at the decision time is not the candidate's doing
-            near = (np.abs(d_s) < cfg.collision_dist) & (np.abs(d_p) < cfg.collision_dist) & valid
-            c = near.any(axis=1) & ~hit
+        near = (np.abs(d_s) < cfg.collision_dist) & (np.abs(d_p) < cfg.collision_dist) & valid
+        if i == 0:
+            # already too close at the decision time: not the candidate's doing (and
+            # penalising every way out would keep the two stuck on each other)
+            near0 = near
+        else:
+            c = (near & ~near0).any(axis=1) & ~hit
             coll_any[:, :, i] = c
             hit |= c
         if i == H1 - 1:

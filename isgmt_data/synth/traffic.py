@@ -35,7 +35,7 @@ from isgmt_data.irl.partners import PathBank, path_conflicts
 
 #: Default rationality scale λ of the synthetic drivers (ground truth; tuned so that the
 #: R2 differences between candidates × λ are of order 1 at interacting decisions).
-DEFAULT_LAMBDA: float = 20.0
+DEFAULT_LAMBDA: float = 40.0
 
 
 @dataclass(frozen=True)
@@ -44,8 +44,9 @@ class TrafficConfig:
 
     Attributes
     ----------
-    arrival_rate : float
-        Mean arrivals per second on each entry arm [1/s].
+    arrival_rate : float or None
+        Mean arrivals per second on each entry arm [1/s]; None: 0.2 at intersections,
+        0.1 at roundabouts (denser traffic jams a ring in which everyone may cut in).
     truck_share : float
         Share of ``truck_bus`` among arriving vehicles.
     min_spawn_gap : float
@@ -59,7 +60,7 @@ class TrafficConfig:
         The decision model shared with the IRL.
     """
 
-    arrival_rate: float = 0.25
+    arrival_rate: float | None = None
     truck_share: float = 0.08
     min_spawn_gap: float = 6.0
     spawn_speed: tuple[float, float] = (0.6, 1.0)
@@ -183,7 +184,10 @@ def simulate_traffic(
     spawn_every = int(round(cfg.spawn_grid_s / DT))
     if spawn_every < 2 or spawn_every % 2 or abs(spawn_every * DT - cfg.spawn_grid_s) > 1e-9:
         raise ValueError(f"spawn_grid_s must be a multiple of 0.2 s, got {cfg.spawn_grid_s}")
-    t_arr, e_arr = _arrivals(rng, len(entries), cfg.arrival_rate, duration_s, spawn_every * DT)
+    rate = cfg.arrival_rate
+    if rate is None:
+        rate = 0.1 if scene.kind == "roundabout" else 0.2
+    t_arr, e_arr = _arrivals(rng, len(entries), rate, duration_s, spawn_every * DT)
     N = len(t_arr)
     u_route = rng.uniform(size=N)
     route = np.empty(N, dtype=np.int64)
