@@ -115,11 +115,49 @@ def _flat_grids(n_w: int, n_v: int) -> tuple[np.ndarray, np.ndarray]:
     return gi, gj
 
 
+def valid_pairs(valid, route, relation, n_routes: int):
+    """Ordered pairs of present vehicles of the same world whose routes are related.
+
+    Built from the compact list of present vehicles (``Σ_w n_w²`` candidates instead of
+    the full ``n_worlds · n_slots²`` grid): each present vehicle is repeated once per
+    present vehicle of its world.
+
+    Parameters
+    ----------
+    valid : ndarray of shape (n_worlds, n_vehicles), bool
+    route : ndarray of shape (n_worlds, n_vehicles), int
+    relation : ndarray of shape (R * R,), bool
+        Which ordered route pairs are related.
+    n_routes : int
+        R.
+
+    Returns
+    -------
+    fi, fj, p : ndarray of shape (n_pairs,)
+        As :func:`related_pairs`, sorted by (w, i, j).
+    """
+    n_w, n_v = valid.shape
+    live = np.flatnonzero(valid.reshape(-1))
+    w_of = live // n_v
+    counts = np.bincount(w_of, minlength=n_w)
+    first = np.cumsum(counts) - counts  # position of each world's first vehicle in ``live``
+    c = counts.take(w_of)
+    rep = np.repeat(np.arange(len(live)), c)
+    block = np.repeat(np.cumsum(c) - c, c)
+    jpos = np.repeat(first.take(w_of), c) + (np.arange(len(rep)) - block)
+    fi = live.take(rep)
+    fj = live.take(jpos)
+    r = route.reshape(-1)
+    p = r.take(fi) * n_routes + r.take(fj)
+    keep = np.flatnonzero(relation.take(p) & (rep != jpos))
+    return fi.take(keep), fj.take(keep), p.take(keep)
+
+
 def pair_list(state):
     """All pairs of present vehicles whose routes share a lane or a conflict zone.
 
     Memoised on the state (states are immutable) so that car following and the social
-    model share one pass over the ``(n_worlds, n_vehicles, n_vehicles)`` pair grid.
+    model share one pass.
 
     Returns
     -------
@@ -131,7 +169,7 @@ def pair_list(state):
     cached = state.__dict__.get("_pair_list")
     if cached is None:
         lay = state.layout
-        fi, fj, p = related_pairs(state.valid, state.valid, route_pairs(state), lay.relation > 0)
+        fi, fj, p = valid_pairs(state.valid, state.route.astype(np.intp), lay.relation > 0, lay.n_routes)
         cached = (fi, fj, p, lay.relation.take(p))
         object.__setattr__(state, "_pair_list", cached)
     return cached

@@ -138,15 +138,16 @@ class ScriptedSocial:
             "tau": cfg.gap_base + cfg.gap_slope * (beta + 1.0), "stop": v * v / (2.0 * brake),
         }
         per_j = {"s": s_flat, "v": np.maximum(v, 0.1), "stop": v * v / (2.0 * COMMIT_DECEL)}
-        pi_ = {n: a.take(fi) for n, a in per_i.items()}
-        pj_ = {n: a.take(fj) for n, a in per_j.items()}
+        # pair arithmetic in float32 like the zone tables (half the memory traffic)
+        pi_ = {n: a.astype(np.float32).take(fi) for n, a in per_i.items()}
+        pj_ = {n: a.astype(np.float32).take(fj) for n, a in per_j.items()}
         gap = self_gap = _zone_gap(tab, 0, p, pi_, pj_, half, cfg.priority_relief)
         q = np.flatnonzero(tab["n_conf"].take(p) > 1)
         if len(q):
             sub = _zone_gap(tab, 1, p[q], {n: a[q] for n, a in pi_.items()},
                             {n: a[q] for n, a in pj_.items()}, half, cfg.priority_relief)
             gap[q] = np.minimum(self_gap[q], sub)
-        np.minimum.at(out, fi, gap)
+        np.minimum.at(out, fi, gap.astype(np.float64))
         return np.maximum(out, 0.0).reshape(n_w, n_v)
 
 
@@ -156,7 +157,7 @@ def _zone_gap(tab, k, p, pi_, pj_, half, relief):
     d_in_i = alo - half - pi_["s"]
     d_out_j = tab[f"conf_bhi_{k}"].take(p) + half - pj_["s"]
     live = (d_in_i > 0) & (d_out_j > 0) & (pi_["stop"] <= d_in_i)
-    gap = np.full(len(p), np.inf)
+    gap = np.full(len(p), np.inf, dtype=np.float32)
     q = np.flatnonzero(live)
     if len(q) == 0:
         return gap
@@ -174,8 +175,8 @@ def _zone_gap(tab, k, p, pi_, pj_, half, relief):
     A_j = np.maximum(dj_in, 0.0) / vq
     C_j = dj_out / vq
     yq = tab[f"conf_yields_{k}"].take(pq)
-    margin = np.where(yq, tau, tau - relief)
+    margin = np.where(yq, tau, tau - np.float32(relief))
     # right of way: give way only to a vehicle already committed or arriving first
     must = (A_j < C_i + margin) & (A_i < C_j + margin) & (yq | commit_j | (A_j <= A_i))
-    gap[q] = np.where(must, di - STOP_MARGIN, np.inf)
+    gap[q] = np.where(must, di - np.float32(STOP_MARGIN), np.float32(np.inf))
     return gap

@@ -131,3 +131,24 @@ def test_staged_crossing_collision_and_near_miss(cross_layout, quiet_config):
         hit_any |= ev["ego_collision"]
     assert hit_any[0]
     assert not hit_any[1]
+
+
+def test_compact_pairs_match_dense_grid():
+    from isgmt_train.sim.dynamics import related_pairs, route_pairs, valid_pairs
+
+    rng = np.random.default_rng(0)
+    R = 5
+    relation = rng.random(R * R) < 0.5
+    valid = rng.random((7, 6)) < 0.6
+    route = rng.integers(0, R, size=(7, 6))
+
+    class _S:  # the two functions only need these attributes
+        pass
+
+    st = _S()
+    st.route = route
+    st.layout = type("L", (), {"n_routes": R})()
+    dense = related_pairs(valid, valid, route_pairs(st), relation)
+    compact = valid_pairs(valid, route, relation, R)
+    for a, b in zip(dense, compact, strict=True):
+        np.testing.assert_array_equal(a, b)
