@@ -50,9 +50,6 @@ from isgmt_data.irl.partners import (
 )
 from isgmt_data.irl.types import DecisionFeatures
 
-#: Classes whose drivers get a β (motorised, not VRUs; rounD trailers move with their
-#: tractor and are not drivers).
-DRIVER_CLASSES: frozenset[str] = frozenset({"car", "truck_bus", "van", "truck", "bus"})
 #: Fallback speed limit when a recording has none [m/s] (50 km/h, urban).
 DEFAULT_SPEED_LIMIT: float = 50.0 / 3.6
 
@@ -337,33 +334,29 @@ def _track_arc(x: np.ndarray, y: np.ndarray, offsets: np.ndarray) -> np.ndarray:
 
 
 def select_vehicles(recording: Any, *, min_path_length: float = 10.0) -> np.ndarray:
-    """Tracks whose drivers get a β: vehicle classes that actually drive.
+    """Tracks whose drivers get a β: motor vehicles that take part in traffic.
+
+    The ingest filters decide class and parking (:func:`isgmt_data.ingest.tracks.select_tracks`:
+    cars, vans, trucks, buses; no trailers; not parked, judged by motion rather than by
+    first/last frame, since a parked car spans the whole recording); on top, a driver
+    must travel at least ``min_path_length`` in total.
 
     Parameters
     ----------
     recording : Recording
     min_path_length : float
-        Tracks that travel less than this in total are parked / standing [m] (filtering by
-        motion, not by first/last frame: a parked car spans the whole recording).
+        Minimum distance travelled [m].
 
     Returns
     -------
     ndarray of shape (n_tracks,), bool
     """
-    cls = np.asarray(recording.meta_column("class")).astype(str)
-    is_driver = np.isin(np.char.lower(cls), sorted(DRIVER_CLASSES))
-    off = np.asarray(recording.track_offsets)
-    if recording.n_rows == 0:
+    if recording.n_rows == 0 or recording.n_tracks == 0:
         return np.zeros(recording.n_tracks, dtype=bool)
-    x = recording.column("xCenter").astype(np.float64)
-    y = recording.column("yCenter").astype(np.float64)
-    step = np.r_[0.0, np.hypot(np.diff(x), np.diff(y))]
-    step[off[:-1][off[:-1] < len(x)]] = 0.0
-    sizes = np.diff(off)
-    length = np.zeros(len(sizes))
-    nz = sizes > 0
-    length[nz] = np.add.reduceat(step, off[:-1][nz])
-    return is_driver & (length >= min_path_length) & (sizes >= 2)
+    from isgmt_data.ingest.tracks import path_length, select_tracks
+
+    sizes = np.diff(np.asarray(recording.track_offsets))
+    return select_tracks(recording) & (path_length(recording) >= min_path_length) & (sizes >= 2)
 
 
 @dataclass
