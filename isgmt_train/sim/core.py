@@ -522,25 +522,28 @@ def ego_observation(state: WorldState) -> np.ndarray:
     dy = state.y[:, 1:] - state.y[:, :1]
     d2 = dx * dx + dy * dy
     present = state.valid[:, 1:] & (d2 < R * R)
-    d2 = np.where(present, d2, np.inf)
+    d2[~present] = np.inf
     k = min(K, n_v - 1)
     nearest = np.argsort(d2, axis=1)[:, :k]
-    take = lambda a: np.take_along_axis(a, nearest, axis=1)  # noqa: E731
-    p = take(present)
-    ddx, ddy = take(dx), take(dy)
-    vx = state.v[:, 1:] * np.cos(state.yaw[:, 1:]) - (e_v * c)[:, None]
-    vy = state.v[:, 1:] * np.sin(state.yaw[:, 1:]) - (e_v * s_)[:, None]
-    dvx, dvy = take(vx), take(vy)
-    dyaw = take(state.yaw[:, 1:]) - e_yaw[:, None]
+    # flat indices of the K nearest social vehicles in the (n_worlds, n_vehicles) arrays
+    idx = (np.arange(n_w) * n_v)[:, None] + 1 + nearest
+    p = present.reshape(-1).take(((np.arange(n_w) * (n_v - 1))[:, None] + nearest)).astype(np.float64)
+    ddx = state.x.reshape(-1).take(idx) - state.x[:, :1]
+    ddy = state.y.reshape(-1).take(idx) - state.y[:, :1]
+    yaw_n = state.yaw.reshape(-1).take(idx)
+    v_n = state.v.reshape(-1).take(idx)
     cc, ss = c[:, None], s_[:, None]
-    blocks = np.stack([
-        np.ones_like(ddx),
-        (ddx * cc + ddy * ss) / R, (-ddx * ss + ddy * cc) / R,
-        (dvx * cc + dvy * ss) / vmax, (-dvx * ss + dvy * cc) / vmax,
-        np.cos(dyaw), np.sin(dyaw),
-    ], axis=-1)
-    blocks = np.where(p[..., None], blocks, 0.0)
-    out[:, 8 : 8 + 7 * k] = blocks.reshape(n_w, 7 * k)
+    dvx = v_n * np.cos(yaw_n) - (e_v * c)[:, None]
+    dvy = v_n * np.sin(yaw_n) - (e_v * s_)[:, None]
+    dyaw = yaw_n - e_yaw[:, None]
+    blk = out[:, 8 : 8 + 7 * k].reshape(n_w, k, 7)  # a view: absent neighbours stay zero
+    blk[..., 0] = p
+    blk[..., 1] = (ddx * cc + ddy * ss) * (p / R)
+    blk[..., 2] = (-ddx * ss + ddy * cc) * (p / R)
+    blk[..., 3] = (dvx * cc + dvy * ss) * (p / vmax)
+    blk[..., 4] = (-dvx * ss + dvy * cc) * (p / vmax)
+    blk[..., 5] = np.cos(dyaw) * p
+    blk[..., 6] = np.sin(dyaw) * p
     return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
 
 

@@ -90,7 +90,9 @@ class BatchedEpisodes:
         ended: dict[str, Any] = {}
         final_obs = None
         if done.any():
-            final_obs = core.ego_observation(st)
+            idx = np.flatnonzero(done)
+            final_obs = np.zeros((self.num_envs, core.ego_observation_size(self.config)), np.float32)
+            final_obs[idx] = core.ego_observation(st.take(idx))  # only the finished worlds
             ended = {
                 "outcome": core.outcome_names(info["outcome"]),
                 "beta": st.world_beta.copy(),
