@@ -50,9 +50,9 @@ class CandidateConfig:
 
     horizon_steps: int = 20
     n_candidates: int = 9
-    speed_band: float = 4.0
+    speed_band: float = 6.0
     a_acc: float = 2.0
-    a_dec: float = 3.0
+    a_dec: float = 5.0
     idm_a: float = 3.0
     idm_b: float = 2.0
     idm_s0: float = 3.0

@@ -124,7 +124,9 @@ def test_rewards_come_from_the_behaviour_model():
         leader_gap=np.array([np.inf]), leader_speed=np.array([0.0]), partners=none,
     )
     R1c, _ = score_profiles(prof, inp3, params, cfg)
-    np.testing.assert_allclose(R1c[0] - R1[0], params.c_exit)
+    reaches = prof.ds[0, :, -1] >= 10.0
+    assert reaches.any() and not reaches.all()
+    np.testing.assert_allclose(R1c[0] - R1[0], np.where(reaches, params.c_exit, 0.0))
 
 
 # ------------------------------------------------------------------ recordings
