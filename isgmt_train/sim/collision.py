@@ -49,7 +49,7 @@ def obb_overlap(xa, ya, yawa, xb, yb, yawb, length: float, width: float):
     return ~sep
 
 
-def collisions(valid, x, y, yaw, length: float, width: float):
+def collisions(valid, x, y, yaw, length: float, width: float, pairs=None):
     """Vehicles in contact with another vehicle of the same world.
 
     Parameters
@@ -58,6 +58,9 @@ def collisions(valid, x, y, yaw, length: float, width: float):
         Occupied slots, centres [m], headings [rad].
     length, width : float
         Box size of every vehicle [m].
+    pairs : tuple of two int arrays, optional
+        Candidate unordered pairs as flat indices ``(w·n + i, w·n + j)``, ``i < j`` (e.g.
+        from the step's pair list); default every pair of every world.
 
     Returns
     -------
@@ -71,7 +74,7 @@ def collisions(valid, x, y, yaw, length: float, width: float):
     hit_ego = np.zeros(n_w * n_v, bool)
     if n_v < 2:
         return hit.reshape(n_w, n_v), hit_ego.reshape(n_w, n_v)
-    fi, fj = _flat_pairs(n_w, n_v)
+    fi, fj = _flat_pairs(n_w, n_v) if pairs is None else pairs
     xf, yf = x.reshape(-1), y.reshape(-1)
     # broad phase on present vehicles only, then SAT on the few candidates
     live = np.flatnonzero(valid.reshape(-1))

@@ -22,7 +22,7 @@ from isgmt_data.errors import InputError
 from isgmt_train.sim import _random
 from isgmt_train.sim.collision import collisions
 from isgmt_train.sim.config import SimConfig
-from isgmt_train.sim.dynamics import FREE_GAP, idm_acceleration, integrate, leaders, poses
+from isgmt_train.sim.dynamics import FREE_GAP, idm_acceleration, integrate, leaders, pair_list, poses
 from isgmt_train.sim.scenarios import Layout, layout_for
 from isgmt_train.sim.social import ScriptedSocial, SocialCommand, command_from_actions
 from isgmt_train.sim.state import EGO, WorldState
@@ -362,7 +362,9 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     x, y, yaw = poses(lay, state.route, s)
     present = state.valid & ~exited
     present[:, EGO] = True
-    hit, _ = collisions(present, x, y, yaw, L, cfg.vehicle_width)
+    fi, fj, _, _ = pair_list(state)  # every present pair of the step, ordered: keep i < j
+    once = np.flatnonzero(fi < fj)
+    hit, _ = collisions(present, x, y, yaw, L, cfg.vehicle_width, pairs=(fi[once], fj[once]))
     ego_col = hit[:, EGO]
     goal = exited[:, EGO] & ~ego_col
     in_zone = _in_zone(lay, state.route[:, EGO], s[:, EGO], half)
@@ -454,10 +456,15 @@ def step(state: WorldState, ego_action, social_action=None):
         r = r + cfg.goal_reward * goal + cfg.collision_reward * col
         reward += np.where(live, r, 0.0)
         outcome = np.where(col, COLLISION, np.where(goal, SUCCESS, outcome)).astype(np.int8)
-        for k in ("social_reward", "social_exited", "social_collided", "social_present"):
-            val = np.where(live[:, None], ev[k], 0 if k == "social_reward" else False)
-            acc[k] = val if k not in acc else (acc[k] + val if k == "social_reward" else acc[k] | val)
-        acc["deadlock"] = acc.get("deadlock", np.zeros(n_w, bool)) | (ev["deadlock"] & live)
+        if not acc:  # first physics step of the policy step: nothing finished yet
+            acc = {k: ev[k] for k in ("social_reward", "social_exited", "social_collided",
+                                      "social_present", "deadlock")}
+        else:
+            lv = live[:, None]
+            acc["social_reward"] = acc["social_reward"] + np.where(lv, ev["social_reward"], 0.0)
+            for k in ("social_exited", "social_collided", "social_present"):
+                acc[k] = acc[k] | (ev[k] & lv)
+            acc["deadlock"] = acc["deadlock"] | (ev["deadlock"] & live)
         done |= col | goal
         if done.all():
             break

@@ -118,9 +118,9 @@ def _flat_grids(n_w: int, n_v: int) -> tuple[np.ndarray, np.ndarray]:
 def valid_pairs(valid, route, relation, n_routes: int):
     """Ordered pairs of present vehicles of the same world whose routes are related.
 
-    Built from the compact list of present vehicles (``Σ_w n_w²`` candidates instead of
-    the full ``n_worlds · n_slots²`` grid): each present vehicle is repeated once per
-    present vehicle of its world.
+    The candidate pairs come from a boolean grid ``valid[w, i] & valid[w, j] & (i != j)``
+    (byte-wide operations, cheap even for ``n_worlds · n_slots²`` cells); the route pair
+    and its relation are looked up on the compact list only.
 
     Parameters
     ----------
@@ -137,39 +137,38 @@ def valid_pairs(valid, route, relation, n_routes: int):
         As :func:`related_pairs`, sorted by (w, i, j).
     """
     n_w, n_v = valid.shape
-    live = np.flatnonzero(valid.reshape(-1))
-    w_of = live // n_v
-    counts = np.bincount(w_of, minlength=n_w)
-    first = np.cumsum(counts) - counts  # position of each world's first vehicle in ``live``
-    c = counts.take(w_of)
-    rep = np.repeat(np.arange(len(live)), c)
-    block = np.repeat(np.cumsum(c) - c, c)
-    jpos = np.repeat(first.take(w_of), c) + (np.arange(len(rep)) - block)
-    fi = live.take(rep)
-    fj = live.take(jpos)
+    m = valid[:, :, None] & valid[:, None, :]
+    m &= ~np.eye(n_v, dtype=bool)[None]
+    idx = np.flatnonzero(m)
+    gi, gj = _flat_grids(n_w, n_v)
+    fi, fj = gi.take(idx), gj.take(idx)
     r = route.reshape(-1)
     p = r.take(fi) * n_routes + r.take(fj)
-    keep = np.flatnonzero(relation.take(p) & (rep != jpos))
+    keep = relation.take(p)
+    if keep.all():
+        return fi, fj, p
+    keep = np.flatnonzero(keep)
     return fi.take(keep), fj.take(keep), p.take(keep)
 
 
 def pair_list(state):
-    """All pairs of present vehicles whose routes share a lane or a conflict zone.
+    """All ordered pairs of present vehicles of the same world, with their route relation.
 
-    Memoised on the state (states are immutable) so that car following and the social
-    model share one pass.
+    Memoised on the state (states are immutable) so that car following, the social
+    model and the collision check share one pass.
 
     Returns
     -------
     fi, fj, p : ndarray of shape (n_pairs,)
         As :func:`related_pairs`.
     bits : ndarray of shape (n_pairs,), uint8
-        ``Layout.relation`` of each pair (1: shared lane, 2: conflict zone).
+        ``Layout.relation`` of each pair (1: shared lane, 2: conflict zone, 0: unrelated).
     """
     cached = state.__dict__.get("_pair_list")
     if cached is None:
         lay = state.layout
-        fi, fj, p = valid_pairs(state.valid, state.route.astype(np.intp), lay.relation > 0, lay.n_routes)
+        everything = np.ones(lay.n_routes * lay.n_routes, bool)
+        fi, fj, p = valid_pairs(state.valid, state.route.astype(np.intp), everything, lay.n_routes)
         cached = (fi, fj, p, lay.relation.take(p))
         object.__setattr__(state, "_pair_list", cached)
     return cached
@@ -202,8 +201,10 @@ def leaders(state, length: float):
     tab = layout.flat
     n_w, n_v = state.s.shape
     fi, fj, p, bits = pair_list(state)
-    sel = np.flatnonzero(bits & 1)
-    fi, fj, p = fi[sel], fj[sel], p[sel]
+    shares = (bits & 1).astype(bool)
+    if not shares.all():  # at the roundabout every pair shares the ring: skip the copy
+        sel = np.flatnonzero(shares)
+        fi, fj, p = fi.take(sel), fj.take(sel), p.take(sel)
     best = np.full(n_w * n_v, FREE_GAP)
     v_flat = state.v.reshape(-1)
     v_lead = v_flat.copy()
@@ -218,8 +219,9 @@ def leaders(state, length: float):
             g[q] = np.minimum(g[q], _shared_gap(tab, 1, p[q], s_i[q], s_j[q], np.float32(length)))
         g = g.astype(np.float64)
         np.minimum.at(best, fi, g)
-        lead = (g < FREE_GAP) & (g == best.take(fi))
-        v_lead[fi[lead]] = v_flat.take(fj[lead])
+        lead = np.flatnonzero(g == best.take(fi))
+        v_lead[fi.take(lead)] = v_flat.take(fj.take(lead))
+        v_lead = np.where(best < FREE_GAP, v_lead, v_flat)  # ties at FREE_GAP: no leader
     return best.reshape(n_w, n_v), v_lead.reshape(n_w, n_v)
 
 

@@ -253,3 +253,18 @@ def test_learned_social_actions_drive_the_social_slots():
     assert old.any() and np.all(st.v[:, 1:][old] < 0.5)
     with pytest.raises(InputError):
         core.step(st, np.zeros(8, int), "nonsense")
+
+
+def test_action_repeat_equals_repeated_steps():
+    one = SimConfig(action_repeat=1)
+    two = SimConfig(action_repeat=2)
+    a, b = core.reset(one, 7, 16), core.reset(two, 7, 16)
+    ra = np.zeros(16)
+    for _ in range(2):
+        a, r, te, tr, _ = core.step(a, np.full(16, 2))
+        ra += r
+    b, rb, te2, tr2, _ = core.step(b, np.full(16, 2))
+    live = ~(te | te2)
+    np.testing.assert_allclose(a.s[live], b.s[live])
+    np.testing.assert_allclose(ra[live], rb[live], rtol=1e-6)
+    assert two.max_steps == one.max_steps  # the time limit is in seconds, not policy steps
