@@ -22,7 +22,14 @@ from isgmt_data.errors import InputError
 from isgmt_train.sim import _random
 from isgmt_train.sim.collision import collisions
 from isgmt_train.sim.config import SimConfig
-from isgmt_train.sim.dynamics import FREE_GAP, idm_acceleration, integrate, leaders, pair_list, poses
+from isgmt_train.sim.dynamics import (
+    FREE_GAP,
+    idm_acceleration,
+    integrate,
+    leaders,
+    pair_list,
+    poses,
+)
 from isgmt_train.sim.scenarios import Layout, layout_for
 from isgmt_train.sim.social import ScriptedSocial, SocialCommand, command_from_actions
 from isgmt_train.sim.state import EGO, WorldState
@@ -534,7 +541,7 @@ def ego_observation(state: WorldState) -> np.ndarray:
     nearest = np.argsort(d2, axis=1)[:, :k]
     # flat indices of the K nearest social vehicles in the (n_worlds, n_vehicles) arrays
     idx = (np.arange(n_w) * n_v)[:, None] + 1 + nearest
-    p = present.reshape(-1).take(((np.arange(n_w) * (n_v - 1))[:, None] + nearest)).astype(np.float64)
+    p = present.reshape(-1).take((np.arange(n_w) * (n_v - 1))[:, None] + nearest).astype(np.float64)
     ddx = state.x.reshape(-1).take(idx) - state.x[:, :1]
     ddy = state.y.reshape(-1).take(idx) - state.y[:, :1]
     yaw_n = state.yaw.reshape(-1).take(idx)
