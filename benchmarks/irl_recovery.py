@@ -103,6 +103,65 @@ def scatter(joined: pd.DataFrame, title: str, path: Path) -> None:
     plt.close(fig)
 
 
+def oracle_site(dataset: str, location: str, n_recordings: int, duration_s: float, seed: int, lam: float) -> dict:
+    """The estimator alone, on the generator's own candidate sets and choices.
+
+    Simulates the same kind of traffic as :func:`generate_dataset` (same scene, stand-in
+    density, speed limit, λ; not the same seeds, so other drivers) and fits
+    :class:`MaxEntBetaEstimator` to the R1/R2 the drivers actually chose from. This
+    separates the estimator from the feature reconstruction: if recovery is good here
+    and poor on the recordings, the features rebuilt from trajectories differ from the
+    generator's.
+    """
+    from isgmt_data.ingest import get_location
+    from isgmt_data.irl.estimator import MaxEntBetaEstimator
+    from isgmt_data.irl.types import DecisionFeatures
+    from isgmt_data.scenes import get_scene
+    from isgmt_data.synth.standins import standin_density
+    from isgmt_data.synth.traffic import simulate_traffic
+
+    loc = get_location(dataset, location)
+    scene = get_scene(loc.slug)
+    dens = standin_density(loc.slug)
+    speed = float(loc.speed_limit or scene.speed_limit)
+    r1s, r2s, vehs, betas = [], [], [], []
+    n_veh = 0
+    for i in range(n_recordings):
+        tr = simulate_traffic(scene, duration_s=duration_s, seed=10_000 + seed * 100 + i, lam=lam, standin=dens, speed_limit=speed)
+        d = tr.decisions
+        rows = np.arange(len(d["choice"]))
+        r1, r2 = d["r1"].copy(), d["r2"].copy()
+        for a in (r1, r2):  # the chosen candidate goes to column 0
+            first = a[:, 0].copy()
+            a[:, 0] = a[rows, d["choice"]]
+            a[rows, d["choice"]] = first
+        uv, idx = np.unique(d["vehicle"], return_inverse=True)
+        r1s.append(r1)
+        r2s.append(r2)
+        vehs.append(idx + n_veh)
+        betas.append(tr.beta[uv])
+        n_veh += len(uv)
+    veh = np.concatenate(vehs)
+    order = np.argsort(veh, kind="stable")
+    r1, r2 = np.concatenate(r1s)[order], np.concatenate(r2s)[order]
+    feats = DecisionFeatures(
+        r1=r1, r2=r2, valid=np.ones(r1.shape, bool), vehicle=veh[order].astype(np.int64),
+        recording_id=np.zeros(n_veh, np.int64), track_id=np.arange(n_veh, dtype=np.int64),
+        vehicle_class=np.array(["car"] * n_veh, dtype=object),
+    )
+    est = MaxEntBetaEstimator().fit(feats)
+    joined = est.to_frame()
+    joined["beta_true"] = np.concatenate(betas)
+    ok = joined["identifiable"] & joined["converged"]
+    return {
+        "n_vehicles": int(n_veh),
+        "lambda_true": lam,
+        "lambda_hat": float(est.lambda_),
+        "lambda_se": float(est.lambda_se_),
+        "identifiable": recovery_metrics(joined[ok]),
+    }
+
+
 def run_site(dataset: str, location: str, n_recordings: int, duration_s: float, seed: int, workdir: Path, out: Path) -> dict:
     from isgmt_data.irl.pipeline import extract_betas
     from isgmt_data.synth import generate_dataset
@@ -150,6 +209,8 @@ def run_site(dataset: str, location: str, n_recordings: int, duration_s: float, 
         f"I>={thr:g} (SE<={thr ** -0.5:.2g})": recovery_metrics(joined[joined["converged"] & (info >= thr)])
         for thr in (1.0, 4.0, 16.0)
     }
+    if lam_true is not None:
+        res["oracle"] = oracle_site(dataset, location, n_recordings, duration_s, seed, float(lam_true))
     m = res["identifiable"]
     title = (
         f"synthetic {dataset} {location}: {m['n']} identifiable of {len(joined)} vehicles\n"
@@ -162,19 +223,26 @@ def run_site(dataset: str, location: str, n_recordings: int, duration_s: float, 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--recordings", type=int, default=2, help="synthetic recordings per location")
+    ap.add_argument(
+        "--recordings", default="heckstrasse=3,neuweiler=8",
+        help="synthetic recordings per location: N for all, or LOC=N,LOC=N (Heckstraße has 3 ids)",
+    )
     ap.add_argument("--duration", type=float, default=1800.0, help="seconds per recording")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "docs" / "img")
     ap.add_argument("--sites", default=",".join(loc for _, loc in SITES), help="comma-separated locations")
     args = ap.parse_args()
     wanted = set(args.sites.split(","))
+    if "=" in args.recordings:
+        per_site = {k: int(v) for k, v in (kv.split("=") for kv in args.recordings.split(","))}
+    else:
+        per_site = {loc: int(args.recordings) for _, loc in SITES}
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         for ds, loc in SITES:
             if loc not in wanted:
                 continue
-            r = run_site(ds, loc, args.recordings, args.duration, args.seed, Path(tmp), args.out)
+            r = run_site(ds, loc, per_site.get(loc, 3), args.duration, args.seed, Path(tmp), args.out)
             results.append(r)
             m = r["identifiable"]
             for k, v in r["by_information"].items():
@@ -183,6 +251,13 @@ def main() -> None:
                         f"    {k:18s}: n {v['n']:5d}  Spearman {v['spearman']:.3f}  RMSE {v['rmse']:.3f}  "
                         f"90% coverage {v['coverage90']:.3f}"
                     )
+            if "oracle" in r:
+                o, om = r["oracle"], r["oracle"]["identifiable"]
+                print(
+                    f"    oracle (generator's own candidate sets): {o['n_vehicles']} vehicles, "
+                    f"{om['n']} identifiable, Spearman {om['spearman']:.3f}, RMSE {om['rmse']:.3f}, "
+                    f"90% coverage {om['coverage90']:.3f}, λ̂ {o['lambda_hat']:.4g} ± {o['lambda_se']:.2g}"
+                )
             print(
                 f"{ds}/{loc}: {r['n_vehicles']} vehicles, {m['n']} identifiable+converged | "
                 f"Spearman {m['spearman']:.3f} (≥ {TARGETS['spearman_min']}) | RMSE {m['rmse']:.3f} "
