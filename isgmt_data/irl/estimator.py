@@ -547,7 +547,7 @@ class MaxEntBetaEstimator:
         lo, hi = (math.log(x) for x in self.lambda_bounds)
         evals = [0]
 
-        def profile_argmax(d: _Decisions) -> tuple[float, Callable[[float], float]]:
+        def profile_argmax(d: _Decisions, a: float, b: float) -> tuple[float, Callable[[float], float]]:
             state: dict[str, Any] = {"beta": None}
 
             def neg_profile(log_lam: float) -> float:
@@ -558,11 +558,11 @@ class MaxEntBetaEstimator:
                 return -float(sol.objective.sum())
 
             res = minimize_scalar(
-                neg_profile, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6}
+                neg_profile, bounds=(a, b), method="bounded", options={"xatol": 1e-6}
             )
             return float(res.x), neg_profile
 
-        log_lam, neg_profile = profile_argmax(dec)
+        log_lam, neg_profile = profile_argmax(dec, lo, hi)
         lam = math.exp(log_lam)
         if self.lambda_method == "jackknife":
             # Split-panel jackknife (Dhaene & Jochmans 2015): the incidental-parameter
@@ -574,8 +574,10 @@ class MaxEntBetaEstimator:
             rank = np.empty(len(order), np.int64)
             rank[order] = np.arange(len(order)) - np.repeat(first, n_dec)
             early = rank < n_dec[dec.vehicle] / 2.0
+            # The half-data maxima lie near the full one: search λ̂/4 … 4λ̂ (fewer evaluations).
+            near = (max(lo, log_lam - math.log(4.0)), min(hi, log_lam + math.log(4.0)))
             halves = [
-                math.exp(profile_argmax(dec.subset(np.flatnonzero(m)))[0]) for m in (early, ~early)
+                math.exp(profile_argmax(dec.subset(np.flatnonzero(m)), *near)[0]) for m in (early, ~early)
             ]
             lam_j = 2.0 * lam - 0.5 * (halves[0] + halves[1])
             # Keep the plain profile estimate when the correction is not sensible (tiny data).
