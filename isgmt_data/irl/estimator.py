@@ -59,7 +59,7 @@ class _Decisions:
     probability) and ``c = 0`` (so that products with zero probabilities stay finite).
     """
 
-    __slots__ = ("r1", "c", "c2", "r1_gap", "c_abs", "vehicle", "n_vehicles")
+    __slots__ = ("r1", "c", "r1_gap", "c_abs", "vehicle", "n_vehicles")
 
     def __init__(
         self,
@@ -78,15 +78,17 @@ class _Decisions:
         # no max-shift, saving two of its passes.
         self.r1 = _transpose(np.where(valid, r1 - r1[:, :1], -np.inf))
         self.c = _transpose(np.where(valid, r2 - r2[:, :1], 0.0))
-        self.c2 = self.c * self.c
         self.r1_gap = self.r1.max(axis=0)  # ≥ 0: the largest R1 advantage over candidate 0
-        self.c_abs = np.abs(self.c).max(axis=0)
+        self.c_abs = np.maximum(self.c.max(axis=0), -self.c.min(axis=0))
         self.vehicle = vehicle
         self.n_vehicles = n_vehicles
 
-    def subset(self, rows: np.ndarray) -> _Decisions:
+    def subset(self, rows: np.ndarray, *, with_r1: bool = True) -> _Decisions:
+        """The decisions ``rows`` (``with_r1=False``: without R1, for callers that hold
+        ``λ·R1`` themselves)."""
         out = object.__new__(_Decisions)
-        out.r1, out.c, out.c2 = self.r1[:, rows], self.c[:, rows], self.c2[:, rows]
+        out.r1 = self.r1[:, rows] if with_r1 else None
+        out.c = self.c[:, rows]
         out.r1_gap, out.c_abs = self.r1_gap[rows], self.c_abs[rows]
         out.vehicle = self.vehicle[rows]
         out.n_vehicles = self.n_vehicles
@@ -146,9 +148,12 @@ def _evaluate(
             np.exp(z, out=z)
             norm = z.sum(axis=0)
             ll_d[s] = -zmax - np.log(norm)
-        m1 = np.einsum("kd,kd->d", z, c) / norm
+        # Moments of c in place (as fast as a stored c² and without its memory).
+        z *= c
+        m1 = z.sum(axis=0) / norm
+        z *= c
         mean_c[s] = m1
-        var_c[s] = np.einsum("kd,kd->d", z, dec.c2[:, s]) / norm - m1 * m1
+        var_c[s] = z.sum(axis=0) / norm - m1 * m1
     n = dec.n_vehicles
     ll = np.bincount(dec.vehicle, weights=ll_d, minlength=n)
     grad = -lam * np.bincount(dec.vehicle, weights=mean_c, minlength=n)
@@ -281,7 +286,7 @@ def solve_betas(
         n_active = int(active.sum())
         if n_active < 0.6 * n_in_sub:
             rows = np.flatnonzero(active[sub.vehicle])
-            sub, lam_r1, n_in_sub = sub.subset(rows), lam_r1[:, rows], n_active
+            sub, lam_r1, n_in_sub = sub.subset(rows, with_r1=False), lam_r1[:, rows], n_active
     if active.any():  # not converged within max_iter: report the statistics at β
         ll_at, g_at, h_at = _evaluate(dec, beta, lam, lam_r1 if sub is dec else None)
     prior_term = -0.5 * prec0 * (beta - mu0) ** 2
