@@ -250,3 +250,29 @@ def test_bad_input():
     for kw in bad:
         with pytest.raises(InputError, match=next(iter(kw))):
             MaxEntBetaEstimator(**kw).fit(f)
+
+
+def test_invariant_to_candidate_order_and_to_the_other_vehicles():
+    rng = np.random.default_rng(12)
+    beta = rng.uniform(-1, 3, 60)
+    f = sample_decision_features(beta, lam=5.0, n_decisions=rng.integers(3, 20, 60), seed=13)
+    base = MaxEntBetaEstimator(lam=5.0).fit(f)
+    # Shuffle candidates 1..K-1 of every decision independently (candidate 0 stays observed).
+    k = f.r1.shape[1]
+    perm = np.zeros((f.n_decisions, k), np.int64)
+    perm[:, 1:] = np.argsort(rng.uniform(size=(f.n_decisions, k - 1)), axis=1) + 1
+    shuffled = DecisionFeatures(
+        r1=np.take_along_axis(f.r1, perm, 1), r2=np.take_along_axis(f.r2, perm, 1),
+        valid=np.take_along_axis(f.valid, perm, 1), vehicle=f.vehicle,
+        recording_id=f.recording_id, track_id=f.track_id, vehicle_class=f.vehicle_class,
+    )
+    np.testing.assert_allclose(MaxEntBetaEstimator(lam=5.0).fit(shuffled).beta_, base.beta_, atol=1e-9)
+    # Given λ, a vehicle's β̂ depends on its own decisions only.
+    keep = np.arange(0, 60, 3)
+    rows = np.isin(f.vehicle, keep)
+    sub = DecisionFeatures(
+        r1=f.r1[rows], r2=f.r2[rows], valid=f.valid[rows],
+        vehicle=np.searchsorted(keep, f.vehicle[rows]).astype(np.int64),
+        recording_id=f.recording_id[keep], track_id=f.track_id[keep], vehicle_class=f.vehicle_class[keep],
+    )
+    np.testing.assert_allclose(MaxEntBetaEstimator(lam=5.0).fit(sub).beta_, base.beta_[keep], atol=1e-9)
