@@ -178,3 +178,13 @@ def test_sample_root_generates_once_and_regenerates_when_stale(tmp_path, monkeyp
     assert pipeline.sample_root("inD", "heckstrasse", cache_dir=tmp_path) == (target, True)
     assert (target / "data" / "30_tracks.csv").read_bytes() != first
     assert [p.name for p in (tmp_path / "sample").iterdir()] == [target.name]
+
+
+def test_empty_recording(tmp_path):
+    rec = random_recording(n_tracks=3, recording_id=30, location_id=3, seed=1)
+    meta = {c: rec.tracks_meta.column(c).to_numpy(zero_copy_only=False)[:0] for c in rec.tracks_meta.column_names}
+    tracks = {c: rec.tracks.column(c).to_numpy()[:0] for c in rec.tracks.column_names}
+    root = tmp_path / "inD-dataset-v1.1"
+    write_recording(root / "data", Recording.from_columns(rec.recording_meta, meta, tracks))
+    with pytest.raises(InputError, match=r"no vehicles to estimate in heckstrasse recording\(s\) 30 \(0 tracks"):
+        extract_betas(root, "inD", "heckstrasse")
