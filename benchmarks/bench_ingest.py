@@ -5,8 +5,10 @@ In one run it writes a recording with the isgmt writer into a temporary folder, 
 measures, each in a fresh forked process (so one method's memory does not count for the
 next):
 
-(a) the official importer's way: pandas ``read_csv`` of the three files, then ``groupby``
-    trackId into per-track dicts of numpy arrays (``drone-dataset-tools``),
+(a) the official importer's way, operation for operation (``drone-dataset-tools``
+    ``read_from_csv``): pandas ``read_csv``, ``groupby`` trackId, each group through
+    ``to_dict(orient="list")`` back to numpy arrays, centre and rotated box corners;
+    (a2) a lighter pandas variant (group views, no list round trip), for reference,
 (b) raw ``pyarrow.csv.read_csv`` of the three files (the ceiling: no validation),
 (c) isgmt cold: ``read_recording(cache=False)`` (parse + full validation + offsets),
 (d) isgmt warm: ``read_recording()`` from the Parquet cache.
@@ -50,8 +52,53 @@ def _reset_peak() -> bool:
         return False
 
 
+def _rotated_corners(x, y, length, width, heading_rad):
+    """Corners (n, 4, 2) [m] of boxes centred at (x, y): the official importer's bbox."""
+    import numpy as np
+
+    c, s = np.cos(heading_rad), np.sin(heading_rad)
+    hl, hw = length / 2, width / 2
+    local = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float)  # (±l, ±w) signs
+    dx = local[None, :, 0] * (hl * c)[:, None] - local[None, :, 1] * (hw * s)[:, None]
+    dy = local[None, :, 0] * (hl * s)[:, None] + local[None, :, 1] * (hw * c)[:, None]
+    return np.stack([x[:, None] + dx, y[:, None] + dy], axis=-1)
+
+
 def method_a(data_dir: Path, rid: int):
-    """The official importer: pandas, then one dict of arrays per track."""
+    """The official importer (drone-dataset-tools ``read_from_csv``), operation for operation.
+
+    pandas ``read_csv``; ``groupby(["trackId"], sort=True)``; each group converted with
+    ``to_dict(orient="list")`` and every column back to a numpy array; ``center`` stacked
+    and, for objects with a size, the rotated bounding-box corners; tracksMeta as a sorted
+    list of record dicts, recordingMeta as one dict.
+    """
+    import numpy as np
+    import pandas as pd
+
+    rec_meta = pd.read_csv(data_dir / f"{rid:02d}_recordingMeta.csv").to_dict(orient="records")[0]
+    meta = sorted(
+        pd.read_csv(data_dir / f"{rid:02d}_tracksMeta.csv").to_dict(orient="records"),
+        key=lambda entry: entry["trackId"],
+    )
+    out = []
+    for _, rows in pd.read_csv(data_dir / f"{rid:02d}_tracks.csv").groupby(["trackId"], sort=True):
+        track = rows.to_dict(orient="list")
+        for key, value in track.items():
+            track[key] = value[0] if key in ("trackId", "recordingId") else np.array(value)
+        track["center"] = np.stack([track["xCenter"], track["yCenter"]], axis=-1)
+        if np.count_nonzero(track["length"]) and np.count_nonzero(track["width"]):
+            track["bbox"] = _rotated_corners(
+                track["xCenter"], track["yCenter"], track["length"], track["width"],
+                np.deg2rad(track["heading"]),
+            )
+        else:
+            track["bbox"] = None
+        out.append(track)
+    return out, meta, rec_meta
+
+
+def method_a_lite(data_dir: Path, rid: int):
+    """A lighter pandas variant (no list round trip): groupby, one dict of array views per track."""
     import numpy as np
     import pandas as pd
 
@@ -64,16 +111,6 @@ def method_a(data_dir: Path, rid: int):
         for col in tracks.columns:
             if col not in ("trackId", "recordingId"):
                 t[col] = rows[col].values
-        t["bbox"] = np.transpose(
-            np.array(
-                [
-                    rows["xCenter"].values,
-                    rows["yCenter"].values,
-                    rows["length"].values,
-                    rows["width"].values,
-                ]
-            )
-        )
         out.append(t)
     return out, meta.to_dict(orient="records"), rec_meta
 
@@ -100,9 +137,10 @@ def method_d(data_dir: Path, rid: int):
     return read_recording(data_dir, rid, background=False)
 
 
-METHODS = {"a": method_a, "b": method_b, "c": method_c, "d": method_d}
+METHODS = {"a": method_a, "a2": method_a_lite, "b": method_b, "c": method_c, "d": method_d}
 LABELS = {
-    "a": "pandas + groupby dicts (official)",
+    "a": "official importer (pandas, to_dict)",
+    "a2": "pandas groupby, array views (lite)",
     "b": "raw pyarrow.csv (ceiling)",
     "c": "isgmt cold (CSV, validated)",
     "d": "isgmt warm (Parquet cache)",
@@ -211,6 +249,7 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print("ratio                          wall     CPU   target")
     print(f"a/c  official / isgmt cold  {t['a'] / t['c']:7.2f}x {cpu['a'] / cpu['c']:6.2f}x   >= 5")
+    print(f"a2/c pandas lite / cold     {t['a2'] / t['c']:7.2f}x {cpu['a2'] / cpu['c']:6.2f}x   (for reference)")
     print(
         f"c/b  isgmt cold / raw arrow {t['c'] / t['b']:7.2f}x {cpu['c'] / cpu['b']:6.2f}x   <= 1.5"
     )

@@ -84,7 +84,9 @@ def _read_contiguous(path: Path) -> pa.Table:
     cols = []
     for name in schema.names:
         col = pf.read(columns=[name], use_threads=False).column(0)
-        cols.append(pa.chunked_array([col.combine_chunks()], type=col.type))
+        if col.num_chunks != 1:  # combine_chunks copies even a single chunk: only when needed
+            col = pa.chunked_array([col.combine_chunks()], type=col.type)
+        cols.append(col)
         del col
     return pa.Table.from_arrays(cols, schema=schema)
 
