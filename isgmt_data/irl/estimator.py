@@ -40,12 +40,14 @@ __all__ = ["MaxEntBetaEstimator", "sample_decision_features", "BetaSolution", "s
 R2_SPREAD_TOL = 1e-9
 
 
-def _transpose(x: np.ndarray, block: int = 4096) -> np.ndarray:
-    """C-contiguous transpose of a tall ``(n, k)`` array, copied in cache-sized blocks
-    (≈ 3× faster than one strided copy of the whole array)."""
-    out = np.empty(x.shape[::-1], dtype=x.dtype)
+def _relative_transposed(x: np.ndarray, valid: np.ndarray, fill: float, block: int = 4096) -> np.ndarray:
+    """``where(valid, x − x[:, :1], fill)`` of a tall ``(n, k)`` array, transposed to a
+    C-contiguous ``(k, n)`` one, computed in cache-sized blocks (≈ 3× faster than whole-
+    array temporaries followed by one strided copy)."""
+    out = np.empty(x.shape[::-1], dtype=np.float64)
     for a in range(0, x.shape[0], block):
-        out[:, a : a + block] = x[a : a + block].T
+        xb = x[a : a + block]
+        out[:, a : a + block] = np.where(valid[a : a + block], xb - xb[:, :1], fill).T
     return out
 
 
@@ -76,8 +78,8 @@ class _Decisions:
         # exactly 0, the normaliser is ≥ 1 (never underflows) and, while no logit can
         # exceed ~600 (checked per block from the two bounds below), the softmax needs
         # no max-shift, saving two of its passes.
-        self.r1 = _transpose(np.where(valid, r1 - r1[:, :1], -np.inf))
-        self.c = _transpose(np.where(valid, r2 - r2[:, :1], 0.0))
+        self.r1 = _relative_transposed(r1, valid, -np.inf)
+        self.c = _relative_transposed(r2, valid, 0.0)
         self.r1_gap = self.r1.max(axis=0)  # ≥ 0: the largest R1 advantage over candidate 0
         self.c_abs = np.maximum(self.c.max(axis=0), -self.c.min(axis=0))
         self.vehicle = vehicle
@@ -533,8 +535,9 @@ class MaxEntBetaEstimator:
         r1 = np.asarray(features.r1, dtype=float)
         r2 = np.asarray(features.r2, dtype=float)
         valid = np.asarray(features.valid, dtype=bool)
-        bad = valid & ~(np.isfinite(r1) & np.isfinite(r2))
-        if bad.any():
+        finite = bool(np.isfinite(r1).all() and np.isfinite(r2).all())  # the common case: no mask
+        bad = None if finite else valid & ~(np.isfinite(r1) & np.isfinite(r2))
+        if bad is not None and bad.any():
             d, k = np.argwhere(bad)[0]
             v = int(features.vehicle[d])
             raise InputError(
