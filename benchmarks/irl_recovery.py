@@ -221,6 +221,41 @@ def run_site(dataset: str, location: str, n_recordings: int, duration_s: float, 
     return res
 
 
+def markdown_table(results: list[dict]) -> str:
+    """The recovery table of ``docs/irl.md`` (one column per location)."""
+
+    def f(x, fmt):
+        return "–" if x is None else format(x, fmt)
+
+    rows = [
+        ("vehicles / identifiable", lambda r: f"{r['n_vehicles']:,} / {r['identifiable']['n']:,}", "≥ 300 identifiable"),
+        ("Spearman(β̂, β)", lambda r: f(r["identifiable"]["spearman"], ".3f"), "≥ 0.85"),
+        ("RMSE", lambda r: f(r["identifiable"]["rmse"], ".3f"), "≤ 0.3"),
+        ("90 % interval coverage", lambda r: f(r["identifiable"]["coverage90"], ".3f"), "0.85–0.95"),
+        ("median SE of β̂", lambda r: f(r["identifiable"]["median_se"], ".2f"), ""),
+        (
+            "λ̂ (true)",
+            lambda r: f"{r['lambda_hat']:.4g} ± {f(r['lambda_se'], '.2g')} ({r['lambda_true']:g})",
+            "",
+        ),
+        (
+            "oracle: identifiable, Spearman, RMSE, coverage",
+            lambda r: ", ".join(
+                [str(r["oracle"]["identifiable"]["n"])]
+                + [f(r["oracle"]["identifiable"][k], ".3f") for k in ("spearman", "rmse", "coverage90")]
+            )
+            if "oracle" in r
+            else "–",
+            "",
+        ),
+        ("extract time (generation)", lambda r: f"{r['seconds']['extract']:.1f} s ({r['seconds']['generate']:.1f} s)", ""),
+    ]
+    head = "| | " + " | ".join(r["location"] for r in results) + " | target |"
+    sep = "|---" * (len(results) + 2) + "|"
+    body = [f"| {name} | " + " | ".join(fn(r) for r in results) + f" | {tgt} |" for name, fn, tgt in rows]
+    return "\n".join([head, sep, *body])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
@@ -265,6 +300,7 @@ def main() -> None:
                 f"λ̂ {r['lambda_hat']:.4g} ± {r['lambda_se'] or float('nan'):.2g} vs true {r['lambda_true']} | "
                 f"extract {r['seconds']['extract']:.1f} s (generation {r['seconds']['generate']:.1f} s)"
             )
+    print(markdown_table(results))
     args.out.mkdir(parents=True, exist_ok=True)
     doc = {"targets": TARGETS, "results": results}
     (args.out / "irl_recovery.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
