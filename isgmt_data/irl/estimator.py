@@ -18,7 +18,9 @@ flat decision array and reduces per vehicle with :func:`numpy.bincount`; the loo
 over iterations only, never over vehicles.
 
 The shared rationality scale λ is, unless given, the maximiser of the profile
-(penalised) log-likelihood ``Σ_v max_β ℓ_v(β; λ)`` over ``log λ``.
+(penalised) log-likelihood ``Σ_v max_β ℓ_v(β; λ)`` over ``log λ``, bias-corrected by a
+split-panel jackknife over the two halves of each vehicle's decisions (see
+:class:`MaxEntBetaEstimator` and ``docs/irl.md``).
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from isgmt_data.behaviour import BETA_MAX, BETA_MIN
 from isgmt_data.errors import InputError
 from isgmt_data.irl.types import DecisionFeatures
 
-__all__ = ["MaxEntBetaEstimator", "sample_decision_features", "BetaSolution", "solve_betas"]
+__all__ = ["MaxEntBetaEstimator", "sample_decision_features", "R2_SPREAD_TOL"]
 
 #: Two candidates whose R2 differ by less than this (absolute, reward units) count as
 #: equal: below it R2 carries no information about β (rounding noise of the features).
@@ -54,11 +56,13 @@ def _relative_transposed(x: np.ndarray, valid: np.ndarray, fill: float, block: i
 class _Decisions:
     """Flat decision arrays prepared once for repeated likelihood evaluations.
 
-    R2 is stored relative to the observed candidate, ``c_dk = R2_dk − R2_d0``: a
-    per-decision constant does not change the softmax, and then the observed term of
-    the gradient vanishes (``c_d0 = 0``) and ``Var_p[R2] = E_p[c²] − E_p[c]²`` is computed
-    from small, already-centred numbers. Invalid candidates get ``R1 = -inf`` (zero
-    probability) and ``c = 0`` (so that products with zero probabilities stay finite).
+    R1 and R2 are stored relative to the observed candidate (``R1_dk − R1_d0`` and
+    ``c_dk = R2_dk − R2_d0``): a per-decision constant does not change the softmax, and
+    then the observed logit is 0, the observed term of the gradient vanishes and
+    ``Var_p[R2] = E_p[c²] − E_p[c]²`` is computed from small, already-centred numbers.
+    Invalid candidates get ``R1 = -inf`` (zero probability) and ``c = 0`` (so that
+    products with zero probabilities stay finite). Shapes are candidate-major,
+    ``(n_candidates, n_decisions)``.
     """
 
     __slots__ = ("r1", "c", "r1_gap", "c_abs", "vehicle", "n_vehicles")
