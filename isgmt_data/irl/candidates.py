@@ -49,7 +49,7 @@ class CandidateConfig:
     """
 
     horizon_steps: int = 20
-    n_candidates: int = 9
+    n_candidates: int = 13
     speed_band: float = 6.0
     a_acc: float = 2.0
     a_dec: float = 5.0

@@ -89,6 +89,7 @@ class PartnerConfig:
     claim_margin: float = 0.0
     clear_dist: float = 6.0
     collision_dist: float = 2.5
+    caution_time: float = 1.0
 
 
 # ----------------------------------------------------------------------------- paths
@@ -584,6 +585,16 @@ def partner_reaction(
         np.isinf(t_par), t_h + (partners.d_partner - pf) / np.maximum(uf, 0.1), t_par
     )[..., None]
     claim = (t_sub + cfg.claim_margin <= t_par) & (t_sub < t_h + cfg.claim_time) & (d_s0 > -cfg.clear_dist) & (d_p0 > 0.0)
+    # A yielding candidate still makes the partner cautious: the shorter the time by
+    # which the subject would arrive after it, the harder the partner brakes
+    # (weight exp(−gap / caution_time)), so the partner's loss grows smoothly as the
+    # subject presses on and the optimal candidate moves continuously with β.
+    if cfg.caution_time > 0:
+        lag = np.maximum(t_sub - t_par, 0.0)
+        weight = np.where(claim, 1.0, np.exp(-lag / cfg.caution_time) * ((d_s0 > -cfg.clear_dist) & (d_p0 > 0.0)))
+    else:
+        weight = claim * 1.0
+    claim = weight > 0.0
     for i in range(H1):
         d_s = d_s0 - ds[:, None, :, i]  # (n, P, K)
         d_p = d_p0 - pos
@@ -601,7 +612,7 @@ def partner_reaction(
         occupied = claim & (d_s > -cfg.clear_dist) & (d_p > 0.0)
         s_star = cfg.idm_s0 + np.maximum(u * cfg.idm_t + u * u / sqrt_ab, 0.0)
         free = np.where(u_des > 1e-3, 1.0 - (u / u_des) ** 4, -u / 1e-3)
-        inter = np.where(occupied, (s_star / np.maximum(d_p, 0.1)) ** 2, 0.0)
+        inter = np.where(occupied, weight * (s_star / np.maximum(d_p, 0.1)) ** 2, 0.0)
         a = np.maximum(cfg.free_accel * free - cfg.idm_a * inter, -cfg.b_max)
         u_new = np.maximum(u + a * DT, 0.0)
         pos = pos + 0.5 * (u + u_new) * DT

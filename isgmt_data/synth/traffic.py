@@ -35,7 +35,7 @@ from isgmt_data.irl.partners import PathBank, path_conflicts
 
 #: Default rationality scale λ of the synthetic drivers (ground truth; tuned so that the
 #: R2 differences between candidates × λ are of order 1 at interacting decisions).
-DEFAULT_LAMBDA: float = 60.0
+DEFAULT_LAMBDA: float = 100.0
 
 
 @dataclass(frozen=True)

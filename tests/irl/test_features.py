@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from isgmt_data.behaviour import DT, RewardParams, r1
-from isgmt_data.irl.candidates import candidate_profiles
+from isgmt_data.irl.candidates import CandidateConfig, candidate_profiles
 from isgmt_data.irl.features import (
     DecisionInputs,
     FeatureConfig,
@@ -21,6 +21,7 @@ from isgmt_data.irl.features import (
     select_vehicles,
 )
 from isgmt_data.irl.partners import (
+    PartnerConfig,
     PartnerState,
     PathBank,
     find_leaders,
@@ -88,8 +89,9 @@ def _one_partner(d_s, d_p, u):
 
 
 def test_partner_brakes_only_for_candidates_that_get_there_first():
-    prof = candidate_profiles(np.array([8.0]), 13.9)
-    speed, collided = partner_reaction(prof.ds, prof.v, _one_partner(15.0, 18.0, 8.0))
+    prof = candidate_profiles(np.array([8.0]), 13.9, config=CandidateConfig(n_candidates=9))
+    no_caution = PartnerConfig(caution_time=0.0)
+    speed, collided = partner_reaction(prof.ds, prof.v, _one_partner(15.0, 18.0, 8.0), no_caution)
     mean_u = speed[0, 0, :, 1:].mean(axis=1)
     # the slowest candidates let the partner pass at its speed, the fastest make it brake
     np.testing.assert_allclose(mean_u[0], 8.0)
@@ -97,6 +99,22 @@ def test_partner_brakes_only_for_candidates_that_get_there_first():
     assert np.all(np.diff(mean_u) <= 1e-9)
     # a candidate arriving right after the partner collides with it
     assert collided[0].any()
+
+
+def test_cautious_partner_loses_more_the_closer_the_subject_follows_it():
+    prof = candidate_profiles(np.array([8.0]), 13.9)
+    part = _one_partner(15.0, 18.0, 8.0)
+    speed, _ = partner_reaction(prof.ds, prof.v, part)
+    loss = 8.0 - speed[0, 0, :, 1:].mean(axis=1)
+    hard, _ = partner_reaction(prof.ds, prof.v, part, PartnerConfig(caution_time=0.0))
+    claims = 8.0 - hard[0, 0, :, 1:].mean(axis=1) > 1e-9
+    # yielding candidates: a small loss that grows the harder the subject presses on, so
+    # the trade-off between own and partner progress is graded, not a single switch
+    yield_loss = loss[~claims]
+    assert len(yield_loss) >= 3 and yield_loss[0] > 0.0
+    assert np.all(np.diff(yield_loss) > 0.0)
+    # a claiming candidate costs the partner what it did without caution
+    np.testing.assert_allclose(speed[0, 0, claims], hard[0, 0, claims])
 
 
 def test_rewards_come_from_the_behaviour_model():
