@@ -1,8 +1,9 @@
 """Collisions of oriented boxes by the separating axis theorem, vectorised over pairs.
 
-Every unordered pair ``i < j`` of every world is tested. A cheap bounding-circle test
-first keeps only pairs whose centres are closer than a box diagonal; SAT then runs on
-those candidates only (a compact index list), so the cost stays low with many worlds.
+Every unordered pair ``i < j`` of present vehicles of every world is tested. A cheap
+bounding-circle test first keeps only pairs whose centres are closer than a box
+diagonal; SAT then runs on those candidates only (a compact index list), so the cost
+stays low with many worlds.
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+
+from isgmt_train.sim.dynamics import _flat_grids
 
 
 @functools.lru_cache(maxsize=8)
@@ -60,7 +63,7 @@ def collisions(valid, x, y, yaw, length: float, width: float, pairs=None):
         Box size of every vehicle [m].
     pairs : tuple of two int arrays, optional
         Candidate unordered pairs as flat indices ``(w·n + i, w·n + j)``, ``i < j`` (e.g.
-        from the step's pair list); default every pair of every world.
+        from the step's pair list); default every pair of present vehicles.
 
     Returns
     -------
@@ -74,14 +77,21 @@ def collisions(valid, x, y, yaw, length: float, width: float, pairs=None):
     hit_ego = np.zeros(n_w * n_v, bool)
     if n_v < 2:
         return hit.reshape(n_w, n_v), hit_ego.reshape(n_w, n_v)
-    fi, fj = _flat_pairs(n_w, n_v) if pairs is None else pairs
     xf, yf = x.reshape(-1), y.reshape(-1)
-    # broad phase on present vehicles only, then SAT on the few candidates
-    live = np.flatnonzero(valid.reshape(-1))
-    fi_pos = np.zeros(n_w * n_v, bool)
-    fi_pos[live] = True
-    both = fi_pos.take(fi) & fi_pos.take(fj)
-    ci, cj = fi[both], fj[both]
+    if pairs is None:
+        # present pairs i < j straight from the boolean (w, i, j) grid: byte-wide work on
+        # n_worlds·n² cells, then gathers on the compact list only
+        m = valid[:, :, None] & valid[:, None, :]
+        m &= _upper(n_v)
+        idx = np.flatnonzero(m)
+        gi, gj = _flat_grids(n_w, n_v)
+        ci, cj = gi.take(idx), gj.take(idx)
+    else:
+        fi, fj = pairs
+        # broad phase on present vehicles only, then SAT on the few candidates
+        live = valid.reshape(-1)
+        both = live.take(fi) & live.take(fj)
+        ci, cj = fi[both], fj[both]
     dx = xf.take(cj) - xf.take(ci)
     dy = yf.take(cj) - yf.take(ci)
     near = np.flatnonzero(dx * dx + dy * dy < length * length + width * width)
@@ -96,6 +106,11 @@ def collisions(valid, x, y, yaw, length: float, width: float, pairs=None):
     ego = (i % n_v) == 0
     hit_ego[j[ego]] = True
     return hit.reshape(n_w, n_v), hit_ego.reshape(n_w, n_v)
+
+
+@functools.lru_cache(maxsize=8)
+def _upper(n_v: int) -> np.ndarray:
+    return np.triu(np.ones((n_v, n_v), bool), k=1)[None]
 
 
 @functools.lru_cache(maxsize=8)

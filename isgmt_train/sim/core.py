@@ -27,7 +27,6 @@ from isgmt_train.sim.dynamics import (
     idm_acceleration,
     integrate,
     leaders,
-    pair_list,
     poses,
 )
 from isgmt_train.sim.scenarios import Layout, layout_for
@@ -369,9 +368,7 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     x, y, yaw = poses(lay, state.route, s)
     present = state.valid & ~exited
     present[:, EGO] = True
-    fi, fj, _, _ = pair_list(state)  # every present pair of the step, ordered: keep i < j
-    once = np.flatnonzero(fi < fj)
-    hit, _ = collisions(present, x, y, yaw, L, cfg.vehicle_width, pairs=(fi[once], fj[once]))
+    hit, _ = collisions(present, x, y, yaw, L, cfg.vehicle_width)
     ego_col = hit[:, EGO]
     goal = exited[:, EGO] & ~ego_col
     in_zone = _in_zone(lay, state.route[:, EGO], s[:, EGO], half)

@@ -108,28 +108,36 @@ def related_pairs(rows, cols, pair, relation):
 
 @functools.lru_cache(maxsize=8)
 def _flat_grids(n_w: int, n_v: int) -> tuple[np.ndarray, np.ndarray]:
-    """Flat vehicle indices ``w·n_v + i`` and ``w·n_v + j`` of the (w, i, j) pair grid."""
-    base = (np.arange(n_w) * n_v)[:, None, None]
-    gi = (base + np.arange(n_v)[None, :, None] + np.zeros((1, 1, n_v), np.int64)).reshape(-1)
-    gj = (base + np.arange(n_v)[None, None, :] + np.zeros((1, n_v, 1), np.int64)).reshape(-1)
+    """Flat vehicle indices ``w·n_v + i`` and ``w·n_v + j`` of the (w, i, j) pair grid.
+
+    int32 where it fits: gathering from these tables is the pair list's main cost, and
+    half-width entries halve its memory traffic.
+    """
+    dt = np.int32 if n_w * n_v < 2**31 else np.int64
+    base = (np.arange(n_w, dtype=dt) * dt(n_v))[:, None, None]
+    gi = (base + np.arange(n_v, dtype=dt)[None, :, None] + np.zeros((1, 1, n_v), dt)).reshape(-1)
+    gj = (base + np.arange(n_v, dtype=dt)[None, None, :] + np.zeros((1, n_v, 1), dt)).reshape(-1)
     return gi, gj
 
 
-def valid_pairs(valid, route, relation, n_routes: int):
+def valid_pairs(valid, route, relation, n_routes: int, cols=None):
     """Ordered pairs of present vehicles of the same world whose routes are related.
 
-    The candidate pairs come from a boolean grid ``valid[w, i] & valid[w, j] & (i != j)``
+    The candidate pairs come from a boolean grid ``valid[w, i] & cols[w, j] & (i != j)``
     (byte-wide operations, cheap even for ``n_worlds · n_slots²`` cells); the route pair
     and its relation are looked up on the compact list only.
 
     Parameters
     ----------
     valid : ndarray of shape (n_worlds, n_vehicles), bool
+        Which vehicles may be ``i``.
     route : ndarray of shape (n_worlds, n_vehicles), int
     relation : ndarray of shape (R * R,), bool
         Which ordered route pairs are related.
     n_routes : int
         R.
+    cols : ndarray of shape (n_worlds, n_vehicles), bool, optional
+        Which vehicles may be ``j`` (default ``valid``).
 
     Returns
     -------
@@ -137,8 +145,8 @@ def valid_pairs(valid, route, relation, n_routes: int):
         As :func:`related_pairs`, sorted by (w, i, j).
     """
     n_w, n_v = valid.shape
-    m = valid[:, :, None] & valid[:, None, :]
-    m &= ~np.eye(n_v, dtype=bool)[None]
+    m = valid[:, :, None] & (valid if cols is None else cols)[:, None, :]
+    m &= _off_diagonal(n_v)
     idx = np.flatnonzero(m)
     gi, gj = _flat_grids(n_w, n_v)
     fi, fj = gi.take(idx), gj.take(idx)
@@ -149,6 +157,11 @@ def valid_pairs(valid, route, relation, n_routes: int):
         return fi, fj, p
     keep = np.flatnonzero(keep)
     return fi.take(keep), fj.take(keep), p.take(keep)
+
+
+@functools.lru_cache(maxsize=8)
+def _off_diagonal(n_v: int) -> np.ndarray:
+    return ~np.eye(n_v, dtype=bool)[None]
 
 
 def pair_list(state):
@@ -200,11 +213,7 @@ def leaders(state, length: float):
     layout = state.layout
     tab = layout.flat
     n_w, n_v = state.s.shape
-    fi, fj, p, bits = pair_list(state)
-    shares = (bits & 1).astype(bool)
-    if not shares.all():  # at the roundabout every pair shares the ring: skip the copy
-        sel = np.flatnonzero(shares)
-        fi, fj, p = fi.take(sel), fj.take(sel), p.take(sel)
+    fi, fj, p = share_pairs(state)
     best = np.full(n_w * n_v, FREE_GAP)
     v_flat = state.v.reshape(-1)
     v_lead = v_flat.copy()
@@ -212,26 +221,48 @@ def leaders(state, length: float):
         s_flat = state.s.reshape(-1).astype(np.float32)
         s_i = s_flat.take(fi)
         s_j = s_flat.take(fj)
-        g = _shared_gap(tab, 0, p, s_i, s_j, np.float32(length))
-        # a second shared segment exists for few route pairs: evaluate only those
+        L = np.float32(length)
+        # a second shared segment exists for few route pairs: evaluate only those; each
+        # segment yields the (i, j, gap) entries where j leads i on it
+        li, lj, g = _shared_gap(tab, 0, p, fi, fj, s_i, s_j, L)
         q = np.flatnonzero(tab["n_share"].take(p) > 1)
         if len(q):
-            g[q] = np.minimum(g[q], _shared_gap(tab, 1, p[q], s_i[q], s_j[q], np.float32(length)))
-        g = g.astype(np.float64)
-        np.minimum.at(best, fi, g)
-        lead = np.flatnonzero(g == best.take(fi))
-        v_lead[fi.take(lead)] = v_flat.take(fj.take(lead))
-        v_lead = np.where(best < FREE_GAP, v_lead, v_flat)  # ties at FREE_GAP: no leader
+            li1, lj1, g1 = _shared_gap(tab, 1, p.take(q), fi.take(q), fj.take(q), s_i.take(q), s_j.take(q), L)
+            li, lj, g = np.concatenate((li, li1)), np.concatenate((lj, lj1)), np.concatenate((g, g1))
+        if len(li):
+            g = g.astype(np.float64)
+            np.minimum.at(best, li, g)
+            lead = np.flatnonzero(g == best.take(li))
+            v_lead[li.take(lead)] = v_flat.take(lj.take(lead))
+            v_lead = np.where(best < FREE_GAP, v_lead, v_flat)  # ties at FREE_GAP: no leader
     return best.reshape(n_w, n_v), v_lead.reshape(n_w, n_v)
 
 
-def _shared_gap(tab, k, p, s_i, s_j, length):
+def share_pairs(state):
+    """Ordered pairs of present vehicles whose routes share a lane segment (memoised).
+
+    Returns
+    -------
+    fi, fj, p : ndarray of shape (n_pairs,)
+        As :func:`related_pairs`.
+    """
+    cached = state.__dict__.get("_share_pairs")
+    if cached is None:
+        lay = state.layout
+        cached = valid_pairs(state.valid, state.route, lay.relation_bits[1], lay.n_routes)
+        object.__setattr__(state, "_share_pairs", cached)
+    return cached
+
+
+def _shared_gap(tab, k, p, fi, fj, s_i, s_j, length):
+    """Leader entries of shared segment ``k``: ``(fi, fj, gap)`` where ``j`` is ahead of ``i``."""
     b0 = tab[f"share_b0_{k}"].take(p)
     proj = s_j - b0 + tab[f"share_a0_{k}"].take(p)  # j's position in i's arc length
     cond = (s_j >= b0) & (s_j <= tab[f"share_b1_{k}"].take(p)) & (s_i <= tab[f"share_a1_{k}"].take(p))
     cond &= proj > s_i
-    # branch-free select (np.where is slow on scattered masks): push non-leaders past FREE_GAP
-    return np.minimum(proj - s_i - length + (~cond) * np.float32(_BIG), np.float32(FREE_GAP))
+    sel = np.flatnonzero(cond)
+    gap = np.minimum(proj.take(sel) - s_i.take(sel) - length, np.float32(FREE_GAP))
+    return fi.take(sel), fj.take(sel), gap
 
 
 def integrate(s, v, acc, dt: float, max_brake: float):

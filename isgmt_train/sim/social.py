@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from isgmt_train.sim.dynamics import pair_list
+from isgmt_train.sim.dynamics import valid_pairs
 from isgmt_train.sim.state import EGO, WorldState
 
 #: Distance a yielding vehicle keeps to the zone entry [m].
@@ -121,55 +121,68 @@ class ScriptedSocial:
         rows = state.valid & (state.s + half < tab["last_zone_lo"].take(state.route))
         rows[:, EGO] = False
         cols = state.valid & (state.s - half < tab["last_zone_hi"].take(state.route))
-        fi, fj, p, bits = pair_list(state)
-        sel = np.flatnonzero((bits & 2).astype(bool) & rows.reshape(-1).take(fi) & cols.reshape(-1).take(fj))
-        fi, fj, p = fi[sel], fj[sel], p[sel]
+        # candidate pairs straight from the boolean (w, i, j) grid of the two filters (far
+        # fewer than all present pairs), then the conflict relation on the compact list
+        fi, fj, p = valid_pairs(rows, state.route, lay.relation_bits[2], lay.n_routes, cols=cols)
         if len(fi) == 0:
             return out.reshape(n_w, n_v)
-        # per-vehicle quantities once, then gathered per pair
-        beta = np.nan_to_num(state.beta.reshape(-1))
+        # per-vehicle quantities once, in float32 like the zone tables (half the memory
+        # traffic), then gathered per pair only as far as each test needs them
+        beta = state.beta.reshape(-1)
+        beta = np.where(beta == beta, beta, 0.0)  # NaN (empty slots, the ego) -> 0
         v = state.v.reshape(-1)
         brake = np.clip(COMMIT_DECEL_MIN + COMMIT_DECEL_SLOPE * (beta + 1.0), COMMIT_DECEL_MIN, cfg.max_brake)
         # how hard a driver is willing to brake to give way grows with β: aggressive
         # drivers treat a zone as committed long before they could no longer stop
-        s_flat = state.s.reshape(-1)
+        f32 = np.float32
         per_i = {
-            "s": s_flat, "v": v, "vdes": state.v_des.reshape(-1), "a": state.idm_a.reshape(-1),
-            "tau": cfg.gap_base + cfg.gap_slope * (beta + 1.0), "stop": v * v / (2.0 * brake),
+            "s": state.s.reshape(-1).astype(f32), "v": v.astype(f32),
+            "vdes": state.v_des.reshape(-1).astype(f32), "a": state.idm_a.reshape(-1).astype(f32),
+            "tau": (cfg.gap_base + cfg.gap_slope * (beta + 1.0)).astype(f32),
+            "stop": (v * v / (2.0 * brake)).astype(f32),
         }
-        per_j = {"s": s_flat, "v": np.maximum(v, 0.1), "stop": v * v / (2.0 * COMMIT_DECEL)}
-        # pair arithmetic in float32 like the zone tables (half the memory traffic)
-        pi_ = {n: a.astype(np.float32).take(fi) for n, a in per_i.items()}
-        pj_ = {n: a.astype(np.float32).take(fj) for n, a in per_j.items()}
-        gap = self_gap = _zone_gap(tab, 0, p, pi_, pj_, half, cfg.priority_relief)
-        q = np.flatnonzero(tab["n_conf"].take(p) > 1)
-        if len(q):
-            sub = _zone_gap(tab, 1, p[q], {n: a[q] for n, a in pi_.items()},
-                            {n: a[q] for n, a in pj_.items()}, half, cfg.priority_relief)
-            gap[q] = np.minimum(self_gap[q], sub)
-        np.minimum.at(out, fi, gap.astype(np.float64))
+        per_j = {"s": per_i["s"], "v": np.maximum(v, 0.1).astype(f32),
+                 "stop": (v * v / (2.0 * COMMIT_DECEL)).astype(f32)}
+        s_i, s_j, stop_i = per_i["s"].take(fi), per_i["s"].take(fj), per_i["stop"].take(fi)
+        for k, sub in ((0, None), (1, np.flatnonzero(tab["n_conf"].take(p) > 1))):
+            if sub is None:
+                args = (p, fi, fj, s_i, s_j, stop_i)
+            elif len(sub):
+                args = (p[sub], fi[sub], fj[sub], s_i[sub], s_j[sub], stop_i[sub])
+            else:
+                continue
+            wi, g = _zone_gap(tab, k, *args, per_i, per_j, half, cfg.priority_relief)
+            if len(wi):  # pairs where i must wait; the rest leave ``out`` at inf
+                np.minimum.at(out, wi, g.astype(np.float64))
         return np.maximum(out, 0.0).reshape(n_w, n_v)
 
 
-def _zone_gap(tab, k, p, pi_, pj_, half, relief):
-    """Stop-line distance per pair for conflict zone ``k`` (inf where i may go)."""
+def _zone_gap(tab, k, p, fi, fj, s_i, s_j, stop_i, per_i, per_j, half, relief):
+    """Stop lines for conflict zone ``k`` of pairs ``(fi, fj)`` with route pairs ``p``.
+
+    Returns
+    -------
+    wi : ndarray of int
+        Flat index of the waiting vehicle of every pair where it must wait.
+    gap : ndarray of float32, same length
+        Its distance to the stop line [m].
+    """
     alo = tab[f"conf_alo_{k}"].take(p)
-    d_in_i = alo - half - pi_["s"]
-    d_out_j = tab[f"conf_bhi_{k}"].take(p) + half - pj_["s"]
-    live = (d_in_i > 0) & (d_out_j > 0) & (pi_["stop"] <= d_in_i)
-    gap = np.full(len(p), np.inf, dtype=np.float32)
+    d_in_i = alo - half - s_i
+    d_out_j = tab[f"conf_bhi_{k}"].take(p) + half - s_j
+    live = (d_in_i > 0) & (d_out_j > 0) & (stop_i <= d_in_i)
     q = np.flatnonzero(live)
     if len(q) == 0:
-        return gap
-    # only the pairs still undecided go through the timing test
-    pq = p[q]
-    di = d_in_i[q]
-    do = tab[f"conf_ahi_{k}"].take(pq) + half - pi_["s"][q]
-    dj_in = tab[f"conf_blo_{k}"].take(pq) - half - pj_["s"][q]
-    dj_out = d_out_j[q]
-    vq = pj_["v"][q]
-    vi, vd, ai, tau = pi_["v"][q], pi_["vdes"][q], pi_["a"][q], pi_["tau"][q]
-    commit_j = (dj_in <= 0) | (pj_["stop"][q] > dj_in)
+        return q, np.zeros(0, np.float32)
+    # only the pairs still undecided go through the timing test, gathering what it needs
+    pq, iq, jq = p.take(q), fi.take(q), fj.take(q)
+    di = d_in_i.take(q)
+    do = tab[f"conf_ahi_{k}"].take(pq) + half - s_i.take(q)
+    dj_in = tab[f"conf_blo_{k}"].take(pq) - half - s_j.take(q)
+    dj_out = d_out_j.take(q)
+    vq = per_j["v"].take(jq)
+    vi, vd, ai, tau = (per_i[n].take(iq) for n in ("v", "vdes", "a", "tau"))
+    commit_j = (dj_in <= 0) | (per_j["stop"].take(jq) > dj_in)
     A_i = _time_to_cover(di, vi, vd, ai)
     C_i = _time_to_cover(do, vi, vd, ai)
     A_j = np.maximum(dj_in, 0.0) / vq
@@ -177,6 +190,5 @@ def _zone_gap(tab, k, p, pi_, pj_, half, relief):
     yq = tab[f"conf_yields_{k}"].take(pq)
     margin = np.where(yq, tau, tau - np.float32(relief))
     # right of way: give way only to a vehicle already committed or arriving first
-    must = (A_j < C_i + margin) & (A_i < C_j + margin) & (yq | commit_j | (A_j <= A_i))
-    gap[q] = np.where(must, di - np.float32(STOP_MARGIN), np.float32(np.inf))
-    return gap
+    must = np.flatnonzero((A_j < C_i + margin) & (A_i < C_j + margin) & (yq | commit_j | (A_j <= A_i)))
+    return iq.take(must), di.take(must) - np.float32(STOP_MARGIN)
