@@ -78,23 +78,30 @@ def collisions(valid, x, y, yaw, length: float, width: float, pairs=None):
     if n_v < 2:
         return hit.reshape(n_w, n_v), hit_ego.reshape(n_w, n_v)
     xf, yf = x.reshape(-1), y.reshape(-1)
+    reach = length * length + width * width  # squared box diagonal: farther never touches
     if pairs is None:
-        # present pairs i < j straight from the boolean (w, i, j) grid: byte-wide work on
-        # n_worlds·n² cells, then gathers on the compact list only
-        m = valid[:, :, None] & valid[:, None, :]
+        # coarse broad phase on the dense (w, i, j) grid: |dx| below the box diagonal (one
+        # float32 difference per cell, with a margin for its rounding, no gathers); the
+        # exact test below then runs on the few pairs left
+        x32 = x.astype(np.float32)
+        adx = x32[:, :, None] - x32[:, None, :]
+        np.abs(adx, out=adx)
+        m = adx < np.float32(1.01 * np.sqrt(reach))
+        m &= valid[:, :, None]
+        m &= valid[:, None, :]
         m &= _upper(n_v)
         idx = np.flatnonzero(m)
         gi, gj = _flat_grids(n_w, n_v)
         ci, cj = gi.take(idx), gj.take(idx)
     else:
         fi, fj = pairs
-        # broad phase on present vehicles only, then SAT on the few candidates
         live = valid.reshape(-1)
         both = live.take(fi) & live.take(fj)
         ci, cj = fi[both], fj[both]
+    # broad phase on present vehicles only (exact, float64), then SAT on the few candidates
     dx = xf.take(cj) - xf.take(ci)
     dy = yf.take(cj) - yf.take(ci)
-    near = np.flatnonzero(dx * dx + dy * dy < length * length + width * width)
+    near = np.flatnonzero(dx * dx + dy * dy < reach)
     if len(near) == 0:
         return hit.reshape(n_w, n_v), hit_ego.reshape(n_w, n_v)
     i, j = ci[near], cj[near]

@@ -491,9 +491,10 @@ def ego_observation_size(config: SimConfig) -> int:
 def _next_zone(layout: Layout, route, s, half):
     lo = layout.zone_lo[route]
     hi = layout.zone_hi[route]
+    # padding is NaN in both tables: its comparison is False, so it reads as inf (no zone)
     with np.errstate(invalid="ignore"):
         ahead = np.where(hi + half > s[..., None], lo - half - s[..., None], np.inf)
-    return np.nanmin(np.where(np.isnan(ahead), np.inf, ahead), axis=-1)
+    return ahead.min(axis=-1)
 
 
 def ego_observation(state: WorldState) -> np.ndarray:
@@ -547,12 +548,13 @@ def ego_observation(state: WorldState) -> np.ndarray:
     dvx = v_n * np.cos(yaw_n) - (e_v * c)[:, None]
     dvy = v_n * np.sin(yaw_n) - (e_v * s_)[:, None]
     dyaw = yaw_n - e_yaw[:, None]
+    pr, pv = p / R, p / vmax
     blk = out[:, 8 : 8 + 7 * k].reshape(n_w, k, 7)  # a view: absent neighbours stay zero
     blk[..., 0] = p
-    blk[..., 1] = (ddx * cc + ddy * ss) * (p / R)
-    blk[..., 2] = (-ddx * ss + ddy * cc) * (p / R)
-    blk[..., 3] = (dvx * cc + dvy * ss) * (p / vmax)
-    blk[..., 4] = (-dvx * ss + dvy * cc) * (p / vmax)
+    blk[..., 1] = (ddx * cc + ddy * ss) * pr
+    blk[..., 2] = (-ddx * ss + ddy * cc) * pr
+    blk[..., 3] = (dvx * cc + dvy * ss) * pv
+    blk[..., 4] = (-dvx * ss + dvy * cc) * pv
     blk[..., 5] = np.cos(dyaw) * p
     blk[..., 6] = np.sin(dyaw) * p
     return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
