@@ -379,7 +379,9 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     soc_exit = exited[:, 1:]
     soc_col = hit[:, 1:] & soc_valid
     params = RewardParams(v_ref=lay.v_ref)
-    r_soc = step_reward(v[:, 1:], v[:, EGO : EGO + 1], soc_exit, soc_col, np.nan_to_num(state.beta[:, 1:]), params)
+    b_soc = state.beta[:, 1:]
+    b_soc = np.where(b_soc == b_soc, b_soc, 0.0)  # NaN in empty slots (cheaper than nan_to_num)
+    r_soc = step_reward(v[:, 1:], v[:, EGO : EGO + 1], soc_exit, soc_col, b_soc, params)
     r_soc = np.where(soc_valid, r_soc, 0.0)
 
     valid = state.valid & ~exited & ~hit
