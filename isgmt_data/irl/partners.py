@@ -591,7 +591,12 @@ def partner_reaction(
     # subject presses on and the optimal candidate moves continuously with β.
     if cfg.caution_time > 0:
         lag = np.maximum(t_sub - t_par, 0.0)
-        weight = np.where(claim, 1.0, np.exp(-lag / cfg.caution_time) * ((d_s0 > -cfg.clear_dist) & (d_p0 > 0.0)))
+        # Only a partner already driving (at least u_floor) is made cautious: one that
+        # waits at the conflict point would otherwise wait for a subject that waits for
+        # it (a deadlock of two polite drivers).
+        moving = (partners.speed >= cfg.u_floor)[..., None]
+        cautious = moving & (d_s0 > -cfg.clear_dist) & (d_p0 > 0.0)
+        weight = np.where(claim, 1.0, np.exp(-lag / cfg.caution_time) * cautious)
     else:
         weight = claim * 1.0
     claim = weight > 0.0
