@@ -117,6 +117,15 @@ def test_cautious_partner_loses_more_the_closer_the_subject_follows_it():
     np.testing.assert_allclose(speed[0, 0, claims], hard[0, 0, claims])
 
 
+def test_a_waiting_partner_is_not_made_cautious():
+    # both waiting at one conflict point: caution would make each wait for the other
+    prof = candidate_profiles(np.array([1.0]), 13.9)
+    part = _one_partner(8.0, 6.0, 1.0)
+    speed, _ = partner_reaction(prof.ds, prof.v, part)
+    hard, _ = partner_reaction(prof.ds, prof.v, part, PartnerConfig(caution_time=0.0))
+    np.testing.assert_allclose(speed, hard)
+
+
 def test_rewards_come_from_the_behaviour_model():
     cfg = FeatureConfig()
     prof = candidate_profiles(np.array([8.0]), 13.9)
