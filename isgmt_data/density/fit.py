@@ -20,6 +20,7 @@ import pandas as pd
 
 from isgmt_data.density.kde import GaussianKDE, se_weights
 from isgmt_data.errors import InputError, MissingInputError
+from isgmt_data.irl.types import BETA_TABLE_COLUMNS, BETA_TABLE_ROOT_KEY
 
 __all__ = [
     "BETA_COLUMNS",
@@ -33,22 +34,11 @@ __all__ = [
     "split_by_recording",
 ]
 
-#: Columns every β table must have (SPEC §5).
-BETA_COLUMNS = (
-    "dataset",
-    "location",
-    "recordingId",
-    "trackId",
-    "class",
-    "beta",
-    "beta_se",
-    "n_decisions",
-    "identifiable",
-    "converged",
-)
+#: Columns every β table must have (SPEC §5; defined with the table in ``irl.types``).
+BETA_COLUMNS: tuple[str, ...] = tuple(name for name, _ in BETA_TABLE_COLUMNS)
 
 #: Parquet key-value metadata key holding the dataset root (written by ``extract``).
-ROOT_METADATA_KEY = "isgmt.root"
+ROOT_METADATA_KEY = BETA_TABLE_ROOT_KEY
 
 
 def _sha256_file(path: Path) -> str:

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from isgmt_data.errors import InputError
+from isgmt_data.irl.types import BETA_TABLE_COLUMNS, BETA_TABLE_EXTRA_COLUMNS
 
 __all__ = [
     "BETAS_COLUMNS",
@@ -30,22 +31,9 @@ __all__ = [
 #: How the embedded synthetic sample dataset is generated (deterministic: fixed seed).
 SAMPLE_PARAMS: dict[str, Any] = {"n_recordings": 1, "duration_s": 900.0, "seed": 0}
 
-#: Columns of ``betas.parquet`` in order (SPEC §5 plus the two estimator flags at the end:
-#: ``finite_root`` False = the likelihood alone has no finite maximiser, β̂ comes from the
-#: prior/bounds; ``at_bound`` = β̂ is a bound of the support).
-BETAS_COLUMNS: tuple[str, ...] = (
-    "dataset",
-    "location",
-    "recordingId",
-    "trackId",
-    "class",
-    "beta",
-    "beta_se",
-    "n_decisions",
-    "identifiable",
-    "converged",
-    "finite_root",
-    "at_bound",
+#: Columns of ``betas.parquet`` in order: SPEC §5, then the estimator's two flags.
+BETAS_COLUMNS: tuple[str, ...] = tuple(
+    name for name, _ in BETA_TABLE_COLUMNS + BETA_TABLE_EXTRA_COLUMNS
 )
 
 
@@ -267,21 +255,9 @@ def write_betas(table: Any, path: str | os.PathLike[str], provenance: dict[str, 
 
     from isgmt_data._atomic import atomic_path
 
+    arrow_type = {"string": pa.string(), "int64": pa.int64(), "float64": pa.float64(), "bool": pa.bool_()}
     schema = pa.schema(
-        [
-            ("dataset", pa.string()),
-            ("location", pa.string()),
-            ("recordingId", pa.int64()),
-            ("trackId", pa.int64()),
-            ("class", pa.string()),
-            ("beta", pa.float64()),
-            ("beta_se", pa.float64()),
-            ("n_decisions", pa.int64()),
-            ("identifiable", pa.bool_()),
-            ("converged", pa.bool_()),
-            ("finite_root", pa.bool_()),
-            ("at_bound", pa.bool_()),
-        ]
+        [(name, arrow_type[t]) for name, t in BETA_TABLE_COLUMNS + BETA_TABLE_EXTRA_COLUMNS]
     )
     arrow = pa.Table.from_pandas(table[list(BETAS_COLUMNS)], schema=schema, preserve_index=False)
     meta = {f"isgmt.{k}".encode(): json.dumps(v, default=_json_default).encode() for k, v in provenance.items()}

@@ -74,3 +74,27 @@ class DecisionFeatures:
     def decisions_per_vehicle(self) -> np.ndarray:
         """Number of decisions of each vehicle, shape (n_vehicles,)."""
         return np.bincount(self.vehicle, minlength=self.n_vehicles)
+
+
+#: Columns of ``betas.parquet`` required by SPEC §5, in order, with their Arrow type names.
+BETA_TABLE_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("dataset", "string"),
+    ("location", "string"),
+    ("recordingId", "int64"),
+    ("trackId", "int64"),
+    ("class", "string"),
+    ("beta", "float64"),
+    ("beta_se", "float64"),
+    ("n_decisions", "int64"),
+    ("identifiable", "bool"),
+    ("converged", "bool"),
+)
+#: Estimator flags written after the required columns: ``finite_root`` False = the
+#: likelihood alone has no finite maximiser (β̂ from the prior/bounds); ``at_bound`` = β̂
+#: is a bound of the support.
+BETA_TABLE_EXTRA_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("finite_root", "bool"),
+    ("at_bound", "bool"),
+)
+#: Parquet key-value metadata key holding the dataset root the table was extracted from.
+BETA_TABLE_ROOT_KEY = "isgmt.root"
