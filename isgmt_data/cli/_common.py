@@ -50,13 +50,6 @@ def register_commands(package: str, modules: Sequence[str]) -> None:
             importlib.import_module(full)
 
 
-def fail(message: str) -> None:
-    """Stop the command with a one-line error (exit code 2) for bad input found in the CLI."""
-    from isgmt_data.errors import InputError
-
-    raise InputError(message)
-
-
 def run_app(app: typer.Typer, argv: Sequence[str] | None, prog_name: str) -> int:
     """Run ``app`` on ``argv`` and map errors to exit codes; returns the exit code.
 
