@@ -37,7 +37,7 @@ def synth(
     lam: Annotated[
         float | None,
         typer.Option(
-            "--lambda", help="Rationality scale λ of the drivers (1 / reward units). Default: 60."
+            "--lambda", help="Rationality scale λ of the drivers (1 / reward units). Default: 100."
         ),
     ] = None,
 ) -> None:

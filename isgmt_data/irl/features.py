@@ -531,7 +531,7 @@ def build_features(
         Decision horizon [s] (default 2.0: 20 steps of DT; must be a whole number of
         frames).
     n_candidates : int, optional
-        Candidates per decision (default 9).
+        Candidates per decision (default 13).
     config : FeatureConfig, optional
         The full model configuration (``horizon_s`` / ``n_candidates`` override it).
     progress : callable, optional

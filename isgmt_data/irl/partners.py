@@ -70,6 +70,13 @@ class PartnerConfig:
     collision_dist : float
         Collision when subject and partner are both within this of the conflict point at
         the same step [m].
+    caution_time : float
+        A partner already driving (speed >= ``u_floor``) is cautious toward a yielding
+        candidate too: it brakes for the conflict point with its IDM interaction scaled
+        by ``exp(−lag / caution_time)``, ``lag`` [s] being how much later than the partner
+        the subject would get there. The partner's loss then grows smoothly as the
+        subject presses on, so the best candidate moves continuously with β instead of
+        jumping at a single go/yield switch. 0 disables caution.
     """
 
     conflict_dist: float = 1.5
@@ -529,7 +536,10 @@ def partner_reaction(
     conflict point when the subject's candidate claims it (gets there first: its arrival
     time, extrapolated at the final speed beyond the horizon, is before the partner's when
     driving freely, and within the horizon plus ``claim_time``), until the subject is
-    ``clear_dist`` past it or the partner has reached it. A collision is both being within ``collision_dist`` of the conflict point
+    ``clear_dist`` past it or the partner has reached it. Toward a candidate that yields,
+    a moving partner brakes for the same obstacle with the interaction scaled by
+    ``exp(−lag / caution_time)`` (``lag``: how much later than the partner the subject
+    arrives). A collision is both being within ``collision_dist`` of the conflict point
     at the same step.
 
     Parameters

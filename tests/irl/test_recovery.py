@@ -63,7 +63,8 @@ def test_estimates_move_with_the_truth(heck_small):
 @pytest.mark.xfail(
     strict=True,
     reason="issue 3 target (Spearman >= 0.85, RMSE <= 0.3, coverage 85-95%, >= 300 identifiable) "
-    "not reached yet: too few contested decisions per vehicle (see docs/synthetic-data.md)",
+    "not reached yet: most vehicles owe their information to one or two threshold-like contested "
+    "decisions, so information is spread over decades and Fisher SEs under-cover (see docs/synthetic-data.md)",
 )
 def test_recovery_meets_the_issue_targets(tmp_path):
     root = generate_dataset(tmp_path / "inD-dataset-v1.1", location="heckstrasse", n_recordings=3,
