@@ -24,10 +24,13 @@ from isgmt_train.sim.collision import collisions
 from isgmt_train.sim.config import SimConfig
 from isgmt_train.sim.dynamics import (
     FREE_GAP,
+    attach_trig,
+    heading_trig,
     idm_acceleration,
     integrate,
     leaders,
     poses,
+    poses_trig,
 )
 from isgmt_train.sim.scenarios import Layout, layout_for
 from isgmt_train.sim.social import ScriptedSocial, SocialCommand, command_from_actions
@@ -189,12 +192,13 @@ def _new_episodes(config: SimConfig, layout: Layout, keys, world_index, episode)
     ids = np.cumsum(valid[:, 1:], axis=1)
     vid[:, 1:] = np.where(valid[:, 1:], ids, -1)
     beta = _vehicle_beta(config, valid, vid, world_beta, beta_pool)
-    x, y, yaw = poses(layout, route, s)
-    return st.replace(
+    x, y, yaw, cy, sy = poses_trig(layout, route, s)
+    out = st.replace(
         valid=valid, route=route, s=np.where(valid, s, 0.0), v=v, v_des=np.where(valid, v_des, 0.0),
         x=x, y=y, yaw=yaw, vehicle_id=vid, beta=beta, n_spawned=n_new.astype(np.int64),
         world_beta=world_beta, beta_pool=beta_pool, counter=counter,
     )
+    return attach_trig(out, cy, sy)
 
 
 def _vehicle_beta(config, valid, vid, world_beta, beta_pool):
@@ -259,7 +263,13 @@ def reset_worlds(state: WorldState, mask: np.ndarray) -> WorldState:
         a = getattr(state, name).copy()
         a[idx] = getattr(sub, name)
         out[name] = a
-    return state.replace(**out)
+    trig = state.__dict__.get("_trig")
+    new = state.replace(**out)
+    if trig is not None:  # keep the gathered cos / sin (see dynamics.heading_trig)
+        cy, sy = trig[0].copy(), trig[1].copy()
+        cy[idx], sy[idx] = heading_trig(sub)
+        attach_trig(new, cy, sy)
+    return new
 
 
 # ---------------------------------------------------------------------------------------
@@ -284,7 +294,7 @@ def _spawn(state: WorldState) -> WorldState:
         keep = dist > cfg.spawn_clearance
         w, e, dist = w[keep], e[keep], dist[keep]
     if len(w) == 0:
-        return state.replace(counter=counter)
+        return _keep_trig(state, state.replace(counter=counter))
     # the k-th arrival of a world this step takes that world's k-th free slot
     k = np.arange(len(w)) - np.searchsorted(w, w)
     free = ~state.valid[w, 1:]
@@ -293,7 +303,7 @@ def _spawn(state: WorldState) -> WorldState:
     ok = target.any(axis=1)
     w, e, dist, k, target = w[ok], e[ok], dist[ok], k[ok], target[ok]
     if len(w) == 0:
-        return state.replace(counter=counter)
+        return _keep_trig(state, state.replace(counter=counter))
     slot = 1 + np.argmax(target, axis=1)
     pick = np.minimum((u[w, E + e] * lay.entry_count[e]).astype(np.int64), lay.entry_count[e] - 1)
     r = lay.entry_routes[e, pick]
@@ -312,6 +322,12 @@ def _spawn(state: WorldState) -> WorldState:
     xy = lay.table.xy[r, 0]
     new["x"][w, slot], new["y"][w, slot] = xy[:, 0], xy[:, 1]
     new["yaw"][w, slot] = lay.table.yaw[r, 0]
+    trig = state.__dict__.get("_trig")
+    if trig is not None:
+        tc, ts = lay.flat_trig
+        n_grid = lay.flat_path[3]
+        cy, sy = trig[0].copy(), trig[1].copy()
+        cy[w, slot], sy[w, slot] = tc.take(r * n_grid), ts.take(r * n_grid)
     if cfg.beta_mode == "scenario":
         new["beta"][w, slot] = state.world_beta[w]
     else:
@@ -319,7 +335,14 @@ def _spawn(state: WorldState) -> WorldState:
         new["beta"][w, slot] = state.beta_pool[w, (ids - 1) % P]
     n_spawned = state.n_spawned.copy()
     np.add.at(n_spawned, w, 1)
-    return state.replace(counter=counter, n_spawned=n_spawned, **new)
+    out = state.replace(counter=counter, n_spawned=n_spawned, **new)
+    return attach_trig(out, cy, sy) if trig is not None else out
+
+
+def _keep_trig(old: WorldState, new: WorldState) -> WorldState:
+    """``new`` (same headings as ``old``) with ``old``'s memoised cos / sin of the headings."""
+    trig = old.__dict__.get("_trig")
+    return attach_trig(new, *trig) if trig is not None else new
 
 
 def _in_zone(layout: Layout, route: np.ndarray, s: np.ndarray, half: float) -> np.ndarray:
@@ -362,10 +385,10 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     s, v = integrate(state.s, state.v, acc, DT, cfg.max_brake)
     s = np.where(state.valid, s, state.s)
     v = np.where(state.valid, v, 0.0)
-    length = lay.lengths[state.route]
+    length = lay.lengths.take(state.route)
     exited = state.valid & (s >= length)
     s = np.minimum(s, length)
-    x, y, yaw = poses(lay, state.route, s)
+    x, y, yaw, cy, sy = poses_trig(lay, state.route, s)
     present = state.valid & ~exited
     present[:, EGO] = True
     hit, _ = collisions(present, x, y, yaw, L, cfg.vehicle_width)
@@ -391,7 +414,7 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
         beta=np.where(valid, state.beta, np.nan), vehicle_id=np.where(valid, state.vehicle_id, -1),
         standing=standing, t=state.t + 1,
     )
-    new = _spawn(new)
+    new = _spawn(attach_trig(new, cy, sy))
     events = {
         "goal": goal, "ego_collision": ego_col, "deadlock": deadlock, "social_exited": soc_exit,
         "social_collided": soc_col, "social_reward": r_soc, "social_present": soc_valid,
@@ -455,7 +478,15 @@ def step(state: WorldState, ego_action, social_action=None):
         nxt, ev = physics_step(state, ego_v_des, cmd)
         live = ~done
         # worlds that already finished inside this policy step stay frozen
-        state = nxt if not done.any() else state.where(live, nxt)
+        if done.any():
+            merged = state.where(live, nxt)
+            ta, tb = state.__dict__.get("_trig"), nxt.__dict__.get("_trig")
+            if ta is not None and tb is not None:
+                lv = live[:, None]
+                attach_trig(merged, np.where(lv, tb[0], ta[0]), np.where(lv, tb[1], ta[1]))
+            state = merged
+        else:
+            state = nxt
         col = (ev["ego_collision"] | ev["deadlock"]) & live
         goal = ev["goal"] & live
         r = cfg.speed_reward * ev["ego_speed"] / cfg.v_max
@@ -525,7 +556,8 @@ def ego_observation(state: WorldState) -> np.ndarray:
     out[:, 0] = e_v / vmax
     out[:, 1] = e_s / lay.lengths[e_route]
     out[:, 2] = np.clip(np.maximum(nz, 0.0) / R, -1.0, 1.0)
-    c, s_ = np.cos(e_yaw), np.sin(e_yaw)
+    cos_all, sin_all = heading_trig(state)
+    c, s_ = cos_all[:, EGO], sin_all[:, EGO]
     out[:, 3], out[:, 4] = c, s_
     out[:, 5] = state.t / cfg.max_steps
     out[:, 6] = np.minimum(state.standing / cfg.deadlock_time, 1.0)
@@ -536,7 +568,7 @@ def ego_observation(state: WorldState) -> np.ndarray:
     dy = state.y[:, 1:] - state.y[:, :1]
     d2 = dx * dx + dy * dy
     present = state.valid[:, 1:] & (d2 < R * R)
-    d2[~present] = np.inf
+    d2 = np.where(present, d2, np.inf)
     k = min(K, n_v - 1)
     nearest = np.argsort(d2, axis=1)[:, :k]
     # flat indices of the K nearest social vehicles in the (n_worlds, n_vehicles) arrays
@@ -544,12 +576,11 @@ def ego_observation(state: WorldState) -> np.ndarray:
     p = present.reshape(-1).take((np.arange(n_w) * (n_v - 1))[:, None] + nearest).astype(np.float64)
     ddx = state.x.reshape(-1).take(idx) - state.x[:, :1]
     ddy = state.y.reshape(-1).take(idx) - state.y[:, :1]
-    yaw_n = state.yaw.reshape(-1).take(idx)
+    cn, sn = cos_all.reshape(-1).take(idx), sin_all.reshape(-1).take(idx)
     v_n = state.v.reshape(-1).take(idx)
     cc, ss = c[:, None], s_[:, None]
-    dvx = v_n * np.cos(yaw_n) - (e_v * c)[:, None]
-    dvy = v_n * np.sin(yaw_n) - (e_v * s_)[:, None]
-    dyaw = yaw_n - e_yaw[:, None]
+    dvx = v_n * cn - (e_v * c)[:, None]
+    dvy = v_n * sn - (e_v * s_)[:, None]
     pr, pv = p / R, p / vmax
     blk = out[:, 8 : 8 + 7 * k].reshape(n_w, k, 7)  # a view: absent neighbours stay zero
     blk[..., 0] = p
@@ -557,8 +588,10 @@ def ego_observation(state: WorldState) -> np.ndarray:
     blk[..., 2] = (-ddx * ss + ddy * cc) * pr
     blk[..., 3] = (dvx * cc + dvy * ss) * pv
     blk[..., 4] = (-dvx * ss + dvy * cc) * pv
-    blk[..., 5] = np.cos(dyaw) * p
-    blk[..., 6] = np.sin(dyaw) * p
+    # cos / sin of the relative heading by the angle-difference identities (no trig
+    # calls; equal to cos(yaw_n - e_yaw) within a few 1e-16, far below float32)
+    blk[..., 5] = (cn * cc + sn * ss) * p
+    blk[..., 6] = (sn * cc - cn * ss) * p
     return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
 
 

@@ -298,6 +298,24 @@ def poses(layout: Layout, route, s):
     -------
     x, y, yaw : ndarray of the shape of ``s``
     """
+    x, y, yaw, _ = _poses(layout, route, s)
+    return x, y, yaw
+
+
+def poses_trig(layout: Layout, route, s):
+    """:func:`poses` plus ``cos(yaw)`` and ``sin(yaw)``, gathered from the layout's tables.
+
+    Returns
+    -------
+    x, y, yaw, cos_yaw, sin_yaw : ndarray of the shape of ``s``
+        Position [m], heading [rad] and its cosine / sine.
+    """
+    x, y, yaw, idx = _poses(layout, route, s)
+    tc, ts = layout.flat_trig
+    return x, y, yaw, tc.take(idx), ts.take(idx)
+
+
+def _poses(layout: Layout, route, s):
     tx, ty, tyaw, n_grid, ds = layout.flat_path
     u = np.clip(s * (1.0 / ds), 0.0, n_grid - 1.000001)
     i = u.astype(np.int64)
@@ -306,4 +324,25 @@ def poses(layout: Layout, route, s):
     x0, y0 = tx.take(idx), ty.take(idx)
     x = x0 + f * (tx.take(idx + 1) - x0)
     y = y0 + f * (ty.take(idx + 1) - y0)
-    return x, y, tyaw.take(idx)
+    return x, y, tyaw.take(idx), idx
+
+
+def heading_trig(state) -> tuple[np.ndarray, np.ndarray]:
+    """``cos(yaw)``, ``sin(yaw)`` of every slot, shape (n_worlds, n_vehicles) each.
+
+    Memoised on the state (states are immutable; ``replace`` makes a new object without
+    the memo). The step functions attach the values gathered from the layout's heading
+    tables (:func:`attach_trig`), so the per-step ``cos`` / ``sin`` calls disappear;
+    any other state computes them here once.
+    """
+    cached = state.__dict__.get("_trig")
+    if cached is None:
+        cached = (np.cos(state.yaw), np.sin(state.yaw))
+        object.__setattr__(state, "_trig", cached)
+    return cached
+
+
+def attach_trig(state, cos_yaw: np.ndarray, sin_yaw: np.ndarray):
+    """Memoise ``cos(state.yaw)``, ``sin(state.yaw)`` on ``state`` (see :func:`heading_trig`); returns it."""
+    object.__setattr__(state, "_trig", (cos_yaw, sin_yaw))
+    return state

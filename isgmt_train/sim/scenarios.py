@@ -138,6 +138,17 @@ class Layout:
                 np.ascontiguousarray(t.yaw.ravel()), t.xy.shape[1], t.ds)
 
     @functools.cached_property
+    def flat_trig(self) -> tuple[np.ndarray, np.ndarray]:
+        """cos and sin of the path table's headings, flat like :attr:`flat_path`.
+
+        Headings only change where a vehicle moves on the grid, so their trigonometry is
+        done once here and gathered per step (``dynamics.poses_trig``) instead of calling
+        ``cos`` / ``sin`` on every vehicle of every world each step.
+        """
+        yaw = self.flat_path[2]
+        return np.cos(yaw), np.sin(yaw)
+
+    @functools.cached_property
     def relation_bits(self) -> dict[int, np.ndarray]:
         """``{1: shares a lane, 2: has a conflict zone}`` as bool arrays of shape (R·R,)."""
         return {1: (self.relation & 1).astype(bool), 2: (self.relation & 2).astype(bool)}
