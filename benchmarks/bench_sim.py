@@ -6,7 +6,12 @@ Measures, on this machine and in this process:
   step = 1 s simulated: 15 Hz physics, 1 Hz policy);
 - isgmt ``t-intersection`` and ``roundabout`` with the scripted social model at
   ``num_envs`` = 1, 256, 1024, 4096 and random ego actions, through the gymnasium
-  vector env with autoreset (one step = 0.1 s simulated in every world);
+  vector env with autoreset (one step = 0.1 s simulated in every world: the policy acts
+  at every 0.1 s physics step). These default rows are what the 1000x target refers to;
+- the same with ``action_repeat=10`` (extra rows, labelled ``policy 1 Hz``): the policy
+  acts once per simulated second over ten 0.1 s physics steps, like highway-env's 1 Hz
+  policy over 15 Hz physics, so per-policy-step overhead (observation, autoreset, infos)
+  is amortised over ten physics steps. Never the headline number;
 - stable-baselines3 PPO on the isgmt ego task (``Sb3VecEnv``), end to end.
 
 Prints env steps/s, simulated seconds per wall second, and the ratio to the highway-env
@@ -53,11 +58,14 @@ def bench_highway(env_id: str, steps: int, seed: int = 0) -> dict:
             "steps": steps, "wall_s": wall}
 
 
-def bench_isgmt(scenario: str, num_envs: int, steps: int, seed: int = 0) -> dict:
-    """Random ego actions over ``num_envs`` batched worlds (vector env with autoreset)."""
+def bench_isgmt(scenario: str, num_envs: int, steps: int, seed: int = 0, action_repeat: int = 1) -> dict:
+    """Random ego actions over ``num_envs`` batched worlds (vector env with autoreset).
+
+    ``action_repeat`` physics steps of 0.1 s per policy step (1: the default rows).
+    """
     from isgmt_train.sim import make_vector_env
 
-    env = make_vector_env(scenario, num_envs, seed=seed, beta="uniform:-1,3")
+    env = make_vector_env(scenario, num_envs, seed=seed, beta="uniform:-1,3", action_repeat=action_repeat)
     env.reset()
     rng = np.random.default_rng(seed)
     acts = rng.integers(0, 3, size=(steps + 5, num_envs))
@@ -71,8 +79,10 @@ def bench_isgmt(scenario: str, num_envs: int, steps: int, seed: int = 0) -> dict
     wall = time.perf_counter() - t0
     sps = steps * num_envs / wall
     dt = env.config.dt * env.config.action_repeat
-    return {"env": f"isgmt {scenario}", "num_envs": num_envs, "steps_per_s": sps,
-            "sim_s_per_s": sps * dt, "steps": steps * num_envs, "wall_s": wall, "episodes": ends}
+    label = f"isgmt {scenario}" + ("" if action_repeat == 1 else f" (policy {1 / dt:g} Hz)")
+    return {"env": label, "num_envs": num_envs, "steps_per_s": sps, "sim_s_per_s": sps * dt,
+            "steps": steps * num_envs, "wall_s": wall, "episodes": ends,
+            "action_repeat": action_repeat, "policy_dt_s": dt}
 
 
 def bench_ppo(scenario: str, num_envs: int, total: int, seed: int = 0, torch_threads: int = 1) -> dict:
@@ -114,6 +124,8 @@ def main(argv=None) -> dict:
     q = args.quick
     hw_steps = 60 if q else 200
     world_steps = {1: 300 if q else 1000, 256: 60 if q else 200, 1024: 30 if q else 100, 4096: 10 if q else 40}
+    # action_repeat=10 rows: each policy step is ten physics steps, so a tenth of the steps
+    repeat_steps = {n: max(k // 10, 3) for n, k in world_steps.items() if n > 1}
 
     rows = []
     base = {}
@@ -124,22 +136,30 @@ def main(argv=None) -> dict:
         for n, steps in world_steps.items():
             r = bench_isgmt(scen, n, steps)
             rows.append(r | {"ratio": r["sim_s_per_s"] / base[scen], "baseline": env_id})
+        for n, steps in repeat_steps.items():
+            r = bench_isgmt(scen, n, steps, action_repeat=10)
+            rows.append(r | {"ratio": r["sim_s_per_s"] / base[scen], "baseline": env_id})
     if not args.no_ppo:
         n_ppo = 1024 if not q else 256
         r = bench_ppo("t-intersection", n_ppo, n_ppo * 32 * (6 if not q else 3))
         rows.append(r | {"ratio": None, "baseline": None})
 
-    print(f"{'environment':<36}{'worlds':>7}{'env steps/s':>14}{'sim s / wall s':>16}{'ratio':>10}")
+    print(f"{'environment':<46}{'worlds':>7}{'env steps/s':>14}{'sim s / wall s':>16}{'ratio':>10}")
     for r in rows:
         ratio = "" if r["ratio"] is None else f"{r['ratio']:.0f}x"
-        print(f"{r['env']:<36}{r['num_envs']:>7}{r['steps_per_s']:>14,.0f}{r['sim_s_per_s']:>16,.1f}{ratio:>10}")
+        print(f"{r['env']:<46}{r['num_envs']:>7}{r['steps_per_s']:>14,.0f}{r['sim_s_per_s']:>16,.1f}{ratio:>10}")
+    print("(env steps = policy steps; 'policy 1 Hz' rows: action_repeat=10, ten 0.1 s physics steps each)")
     print()
     for scen in base:
         r = next(x for x in rows if x["env"] == f"isgmt {scen}" and x["num_envs"] == 1024)
         ok = "meets" if r["ratio"] >= TARGET_RATIO else "MISSES"
-        print(f"{scen} at 1024 worlds: {r['ratio']:.0f}x highway-env "
-              f"({r['sim_s_per_s']:,.0f} vs {base[scen]:.1f} simulated s per wall s) "
+        print(f"{scen} at 1024 worlds, policy every 0.1 s step (the target's setting): {r['ratio']:.0f}x "
+              f"highway-env ({r['sim_s_per_s']:,.0f} vs {base[scen]:.1f} simulated s per wall s) "
               f"-> {ok} the {TARGET_RATIO:.0f}x target")
+        ar = [x for x in rows if x["env"].startswith(f"isgmt {scen} (") and x["num_envs"] == 1024]
+        if ar:
+            print(f"  for reference, action_repeat=10 (policy 1 Hz): {ar[0]['ratio']:.0f}x "
+                  f"({ar[0]['sim_s_per_s']:,.0f} simulated s per wall s)")
     ppo = [x for x in rows if x["env"].startswith("SB3")]
     if ppo:
         r = ppo[0]

@@ -435,6 +435,24 @@ def _social_command(state: WorldState, social_action) -> SocialCommand:
     return command_from_actions(state, social_action)
 
 
+def _restore(state: WorldState, snaps) -> WorldState:
+    """``state`` with the rows of each snapshot ``(worlds, sub_state, trig)`` written back."""
+    out = {}
+    for name in state.array_fields():
+        a = getattr(state, name).copy()
+        for idx, sub, _ in snaps:
+            a[idx] = getattr(sub, name)
+        out[name] = a
+    trig = state.__dict__.get("_trig")
+    new = state.replace(**out)
+    if trig is not None and all(tr is not None for _, _, tr in snaps):
+        cy, sy = trig[0].copy(), trig[1].copy()
+        for idx, _, tr in snaps:
+            cy[idx], sy[idx] = tr
+        attach_trig(new, cy, sy)
+    return new
+
+
 def step(state: WorldState, ego_action, social_action=None):
     """Advance every world by one policy step.
 
@@ -473,20 +491,15 @@ def step(state: WorldState, ego_action, social_action=None):
     done = np.zeros(n_w, bool)
     outcome = np.zeros(n_w, np.int8)
     acc: dict[str, np.ndarray] = {}
+    # worlds that finish inside a policy step keep the state of the physics step that
+    # ended them: a snapshot of those few rows, written back once at the end, instead of
+    # merging every array of every world after each later physics step (the worlds go on
+    # being stepped meanwhile, independently of the others, and the result is discarded)
+    snaps: list[tuple[np.ndarray, WorldState, tuple | None]] = []
     for _ in range(cfg.action_repeat):
         cmd = _social_command(state, social_action)
-        nxt, ev = physics_step(state, ego_v_des, cmd)
+        state, ev = physics_step(state, ego_v_des, cmd)
         live = ~done
-        # worlds that already finished inside this policy step stay frozen
-        if done.any():
-            merged = state.where(live, nxt)
-            ta, tb = state.__dict__.get("_trig"), nxt.__dict__.get("_trig")
-            if ta is not None and tb is not None:
-                lv = live[:, None]
-                attach_trig(merged, np.where(lv, tb[0], ta[0]), np.where(lv, tb[1], ta[1]))
-            state = merged
-        else:
-            state = nxt
         col = (ev["ego_collision"] | ev["deadlock"]) & live
         goal = ev["goal"] & live
         r = cfg.speed_reward * ev["ego_speed"] / cfg.v_max
@@ -502,9 +515,16 @@ def step(state: WorldState, ego_action, social_action=None):
             for k in ("social_exited", "social_collided", "social_present"):
                 acc[k] = acc[k] | (ev[k] & lv)
             acc["deadlock"] = acc["deadlock"] | (ev["deadlock"] & live)
-        done |= col | goal
+        ended = col | goal
+        done |= ended
         if done.all():
             break
+        if cfg.action_repeat > 1 and ended.any():
+            idx = np.flatnonzero(ended)
+            trig = state.__dict__.get("_trig")
+            snaps.append((idx, state.take(idx), None if trig is None else (trig[0][idx], trig[1][idx])))
+    if snaps:
+        state = _restore(state, snaps)
     terminated = done
     truncated = ~terminated & (state.t >= cfg.max_steps)
     outcome = np.where(truncated, TIMEOUT, outcome).astype(np.int8)
