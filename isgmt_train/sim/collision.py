@@ -12,7 +12,13 @@ import functools
 
 import numpy as np
 
-from isgmt_train.sim.dynamics import _flat_grids
+from isgmt_train.sim.dynamics import _flat_grids, _upper, candidate_pairs
+
+#: Occupancy above which the dense float32 |dx| prefilter on the (w, i, j) grid beats the
+#: compact list of present pairs i < j (half the cells of an ordered grid, so the
+#: crossover sits higher than ``dynamics.DENSE_ROW_FRACTION``; measured: roundabout ≈ 0.7
+#: occupied is faster dense, T-intersection ≈ 0.4 compact).
+DENSE_FRACTION = 0.5
 
 
 @functools.lru_cache(maxsize=8)
@@ -79,7 +85,11 @@ def collisions(valid, x, y, yaw, length: float, width: float, pairs=None):
         return hit.reshape(n_w, n_v), hit_ego.reshape(n_w, n_v)
     xf, yf = x.reshape(-1), y.reshape(-1)
     reach = length * length + width * width  # squared box diagonal: farther never touches
-    if pairs is None:
+    if pairs is None and np.count_nonzero(valid) < DENSE_FRACTION * valid.size:
+        # few vehicles per world: the present pairs i < j from the compact row list are
+        # fewer than the dense grid's cells, and go straight to the exact test below
+        ci, cj = candidate_pairs(valid, valid, upper=True)
+    elif pairs is None:
         # coarse broad phase on the dense (w, i, j) grid: |dx| below the box diagonal (one
         # float32 difference per cell, with a margin for its rounding, no gathers); the
         # exact test below then runs on the few pairs left
@@ -113,16 +123,3 @@ def collisions(valid, x, y, yaw, length: float, width: float, pairs=None):
     ego = (i % n_v) == 0
     hit_ego[j[ego]] = True
     return hit.reshape(n_w, n_v), hit_ego.reshape(n_w, n_v)
-
-
-@functools.lru_cache(maxsize=8)
-def _upper(n_v: int) -> np.ndarray:
-    return np.triu(np.ones((n_v, n_v), bool), k=1)[None]
-
-
-@functools.lru_cache(maxsize=8)
-def _flat_pairs(n_w: int, n_v: int) -> tuple[np.ndarray, np.ndarray]:
-    """Flat indices ``w·n_v + i`` and ``w·n_v + j`` of every unordered pair i < j of every world."""
-    pi, pj = pair_index(n_v)
-    base = (np.arange(n_w) * n_v)[:, None]
-    return (base + pi[None]).reshape(-1), (base + pj[None]).reshape(-1)

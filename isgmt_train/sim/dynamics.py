@@ -120,12 +120,54 @@ def _flat_grids(n_w: int, n_v: int) -> tuple[np.ndarray, np.ndarray]:
     return gi, gj
 
 
+#: Below this fraction of occupied ``i`` slots, candidate pairs come from the compact
+#: list of ``i`` rows (``n_i × n_vehicles`` cells); above it from the dense
+#: ``(n_worlds, n, n)`` byte grid. Both give the same pairs in the same order; the dense
+#: grid's byte-wide operations win when most slots are occupied (the roundabout's ≈ 9 of
+#: 13), the row list when few are (the T-intersection's ≈ 4-5, or the gap-acceptance
+#: rows: only vehicles still before a zone). Measured crossover ≈ 0.3.
+DENSE_ROW_FRACTION = 0.3
+
+
+def candidate_pairs(rows, cols, *, upper: bool = False):
+    """Flat indices of the pairs ``(w, i, j)`` with ``rows[w, i] & cols[w, j]``, ``i != j``.
+
+    Parameters
+    ----------
+    rows, cols : ndarray of shape (n_worlds, n_vehicles), bool
+    upper : bool
+        Only ``i < j`` (unordered pairs).
+
+    Returns
+    -------
+    fi, fj : ndarray of shape (n_pairs,), int32 (int64 for huge batches)
+        ``w · n_vehicles + i`` and ``w · n_vehicles + j``, sorted by (w, i, j).
+    """
+    n_w, n_v = rows.shape
+    ii = np.flatnonzero(rows)
+    if len(ii) >= DENSE_ROW_FRACTION * rows.size:
+        m = rows[:, :, None] & cols[:, None, :]
+        m &= _upper(n_v) if upper else _off_diagonal(n_v)
+        idx = np.flatnonzero(m)
+        gi, gj = _flat_grids(n_w, n_v)
+        return gi.take(idx), gj.take(idx)
+    dt = np.int32 if rows.size < 2**31 else np.int64
+    ii = ii.astype(dt)
+    own = ii % dt(n_v)
+    cand = (ii - own)[:, None] + np.arange(n_v, dtype=dt)[None, :]
+    m = cols.reshape(-1).take(cand)
+    m &= (np.arange(n_v, dtype=dt)[None, :] > own[:, None]) if upper else (cand != ii[:, None])
+    sel = np.flatnonzero(m)
+    return ii.take(sel // n_v), cand.reshape(-1).take(sel)
+
+
 def valid_pairs(valid, route, relation, n_routes: int, cols=None):
     """Ordered pairs of present vehicles of the same world whose routes are related.
 
-    The candidate pairs come from a boolean grid ``valid[w, i] & cols[w, j] & (i != j)``
-    (byte-wide operations, cheap even for ``n_worlds · n_slots²`` cells); the route pair
-    and its relation are looked up on the compact list only.
+    The candidate pairs ``valid[w, i] & cols[w, j] & (i != j)`` come from
+    :func:`candidate_pairs` (a dense byte grid or the compact row list, whichever is
+    cheaper for the occupancy); the route pair and its relation are looked up on the
+    compact list only.
 
     Parameters
     ----------
@@ -144,12 +186,7 @@ def valid_pairs(valid, route, relation, n_routes: int, cols=None):
     fi, fj, p : ndarray of shape (n_pairs,)
         As :func:`related_pairs`, sorted by (w, i, j).
     """
-    n_w, n_v = valid.shape
-    m = valid[:, :, None] & (valid if cols is None else cols)[:, None, :]
-    m &= _off_diagonal(n_v)
-    idx = np.flatnonzero(m)
-    gi, gj = _flat_grids(n_w, n_v)
-    fi, fj = gi.take(idx), gj.take(idx)
+    fi, fj = candidate_pairs(valid, valid if cols is None else cols)
     r = route.reshape(-1)
     p = r.take(fi) * n_routes + r.take(fj)
     keep = relation.take(p)
@@ -160,31 +197,13 @@ def valid_pairs(valid, route, relation, n_routes: int, cols=None):
 
 
 @functools.lru_cache(maxsize=8)
+def _upper(n_v: int) -> np.ndarray:
+    return np.triu(np.ones((n_v, n_v), bool), k=1)[None]
+
+
+@functools.lru_cache(maxsize=8)
 def _off_diagonal(n_v: int) -> np.ndarray:
     return ~np.eye(n_v, dtype=bool)[None]
-
-
-def pair_list(state):
-    """All ordered pairs of present vehicles of the same world, with their route relation.
-
-    Memoised on the state (states are immutable) so that car following, the social
-    model and the collision check share one pass.
-
-    Returns
-    -------
-    fi, fj, p : ndarray of shape (n_pairs,)
-        As :func:`related_pairs`.
-    bits : ndarray of shape (n_pairs,), uint8
-        ``Layout.relation`` of each pair (1: shared lane, 2: conflict zone, 0: unrelated).
-    """
-    cached = state.__dict__.get("_pair_list")
-    if cached is None:
-        lay = state.layout
-        everything = np.ones(lay.n_routes * lay.n_routes, bool)
-        fi, fj, p = valid_pairs(state.valid, state.route.astype(np.intp), everything, lay.n_routes)
-        cached = (fi, fj, p, lay.relation.take(p))
-        object.__setattr__(state, "_pair_list", cached)
-    return cached
 
 
 def leaders(state, length: float):

@@ -152,3 +152,44 @@ def test_compact_pairs_match_dense_grid():
     compact = valid_pairs(valid, route, relation, R)
     for a, b in zip(dense, compact, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_candidate_pairs_row_list_and_dense_grid_agree(monkeypatch):
+    from isgmt_train.sim import dynamics
+
+    rng = np.random.default_rng(1)
+    rows = rng.random((9, 7)) < 0.4
+    cols = rng.random((9, 7)) < 0.7
+    w, i, j = np.nonzero(rows[:, :, None] & cols[:, None, :] & ~np.eye(7, dtype=bool)[None])
+    brute_i, brute_j = w * 7 + i, w * 7 + j
+    for upper in (False, True):
+        keep = (i < j) if upper else np.ones(len(i), bool)
+        for fraction in (0.0, 1.01):  # 0: always the dense grid, > 1: always the row list
+            monkeypatch.setattr(dynamics, "DENSE_ROW_FRACTION", fraction)
+            fi, fj = dynamics.candidate_pairs(rows, cols, upper=upper)
+            np.testing.assert_array_equal(fi, brute_i[keep])
+            np.testing.assert_array_equal(fj, brute_j[keep])
+
+
+def test_dense_and_compact_pair_paths_give_the_same_rollout(monkeypatch):
+    from isgmt_train.sim import collision, dynamics
+    from isgmt_train.sim.config import SimConfig
+
+    def rollout(scenario):
+        cfg = SimConfig.from_kwargs(scenario=scenario, beta="uniform:-1,3")
+        st = core.reset(cfg, seed=5, n_worlds=16)
+        rng = np.random.default_rng(2)
+        out = []
+        for _ in range(80):
+            st, _, term, trunc, _ = core.step(st, rng.integers(0, 3, 16))
+            out.append(np.stack([st.s, st.v, st.x]))
+            st = core.reset_worlds(st, term | trunc)
+        return np.stack(out)
+
+    for scenario in ("t-intersection", "roundabout"):
+        runs = []
+        for fraction in (0.0, 1.01):
+            monkeypatch.setattr(dynamics, "DENSE_ROW_FRACTION", fraction)
+            monkeypatch.setattr(collision, "DENSE_FRACTION", fraction)
+            runs.append(rollout(scenario))
+        np.testing.assert_array_equal(runs[0], runs[1])
