@@ -26,6 +26,7 @@ from isgmt_train.sim.dynamics import (
     FREE_GAP,
     attach_trig,
     heading_trig,
+    update_route_grids,
     idm_acceleration,
     integrate,
     leaders,
@@ -264,7 +265,7 @@ def reset_worlds(state: WorldState, mask: np.ndarray) -> WorldState:
         a[idx] = getattr(sub, name)
         out[name] = a
     trig = state.__dict__.get("_trig")
-    new = state.replace(**out)
+    new = update_route_grids(state, state.replace(**out), idx)
     if trig is not None:  # keep the gathered cos / sin (see dynamics.heading_trig)
         cy, sy = trig[0].copy(), trig[1].copy()
         cy[idx], sy[idx] = heading_trig(sub)
@@ -335,7 +336,7 @@ def _spawn(state: WorldState) -> WorldState:
         new["beta"][w, slot] = state.beta_pool[w, (ids - 1) % P]
     n_spawned = state.n_spawned.copy()
     np.add.at(n_spawned, w, 1)
-    out = state.replace(counter=counter, n_spawned=n_spawned, **new)
+    out = update_route_grids(state, state.replace(counter=counter, n_spawned=n_spawned, **new), w, slot)
     return attach_trig(out, cy, sy) if trig is not None else out
 
 
@@ -444,7 +445,7 @@ def _restore(state: WorldState, snaps) -> WorldState:
             a[idx] = getattr(sub, name)
         out[name] = a
     trig = state.__dict__.get("_trig")
-    new = state.replace(**out)
+    new = update_route_grids(state, state.replace(**out), np.concatenate([idx for idx, _, _ in snaps]))
     if trig is not None and all(tr is not None for _, _, tr in snaps):
         cy, sy = trig[0].copy(), trig[1].copy()
         for idx, _, tr in snaps:

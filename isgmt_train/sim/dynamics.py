@@ -161,7 +161,73 @@ def candidate_pairs(rows, cols, *, upper: bool = False):
     return ii.take(sel // n_v), cand.reshape(-1).take(sel)
 
 
-def valid_pairs(valid, route, relation, n_routes: int, cols=None):
+def route_grids(state):
+    """Dense route-pair grids of every slot pair, memoised while ``state.route`` is unchanged.
+
+    Routes only change at spawn and at autoreset, which update the grids' rows and
+    columns of the slots they fill (:func:`update_route_grids`) instead of rebuilding
+    them, so the per-step pair lists skip two route gathers and the relation lookup.
+
+    Returns
+    -------
+    pair : ndarray of shape (n_worlds, n_vehicles, n_vehicles), int16
+        Ordered route-pair index ``route[w, i] · R + route[w, j]``.
+    share, conflict : ndarray of the same shape, bool
+        ``layout.relation_bits[1]`` / ``[2]`` of each cell (whatever the occupancy).
+    """
+    memo = state.__dict__.get("_route_grids")
+    if memo is None or memo[0] is not state.route:
+        lay = state.layout
+        r = state.route.astype(np.int16)
+        pair = (r * np.int16(lay.n_routes))[:, :, None] + r[:, None, :]
+        memo = (state.route, pair, lay.relation_bits[1].take(pair), lay.relation_bits[2].take(pair))
+        object.__setattr__(state, "_route_grids", memo)
+    return memo[1:]
+
+
+def update_route_grids(old, new, worlds, slots=None):
+    """Give ``new`` the route grids of ``old`` with the rows / columns of changed slots redone.
+
+    Parameters
+    ----------
+    old, new : WorldState
+        ``new.route`` differs from ``old.route`` only in the listed cells.
+    worlds : ndarray of int
+        Changed worlds (with ``slots``: one entry per changed slot).
+    slots : ndarray of int, optional
+        Changed slot of each entry of ``worlds``; None: every slot of those worlds.
+
+    Returns
+    -------
+    WorldState
+        ``new`` (memo attached when ``old`` had one for its routes).
+    """
+    memo = old.__dict__.get("_route_grids")
+    if memo is None or memo[0] is not old.route or new.route.shape != old.route.shape:
+        return new
+    lay = new.layout
+    R = np.int16(lay.n_routes)
+    r = new.route.astype(np.int16)
+    pair = memo[1].copy()
+    if slots is None:
+        rw = r[worlds]
+        pair[worlds] = (rw * R)[:, :, None] + rw[:, None, :]
+        share, conf = memo[2].copy(), memo[3].copy()
+        share[worlds] = lay.relation_bits[1].take(pair[worlds])
+        conf[worlds] = lay.relation_bits[2].take(pair[worlds])
+    else:
+        rs = r[worlds, slots]
+        pair[worlds, slots, :] = (rs * R)[:, None] + r[worlds]
+        pair[worlds, :, slots] = r[worlds] * R + rs[:, None]
+        share, conf = memo[2].copy(), memo[3].copy()
+        for grid, rel in ((share, lay.relation_bits[1]), (conf, lay.relation_bits[2])):
+            grid[worlds, slots, :] = rel.take(pair[worlds, slots, :])
+            grid[worlds, :, slots] = rel.take(pair[worlds, :, slots])
+    object.__setattr__(new, "_route_grids", (new.route, pair, share, conf))
+    return new
+
+
+def valid_pairs(valid, route, relation, n_routes: int, cols=None, grids=None):
     """Ordered pairs of present vehicles of the same world whose routes are related.
 
     The candidate pairs ``valid[w, i] & cols[w, j] & (i != j)`` come from
@@ -180,13 +246,25 @@ def valid_pairs(valid, route, relation, n_routes: int, cols=None):
         R.
     cols : ndarray of shape (n_worlds, n_vehicles), bool, optional
         Which vehicles may be ``j`` (default ``valid``).
+    grids : tuple of two ndarrays of shape (n_worlds, n_vehicles, n_vehicles), optional
+        ``(relation of each slot pair, route-pair index)`` from :func:`route_grids`;
+        used by the dense path (same result, fewer gathers).
 
     Returns
     -------
     fi, fj, p : ndarray of shape (n_pairs,)
         As :func:`related_pairs`, sorted by (w, i, j).
     """
-    fi, fj = candidate_pairs(valid, valid if cols is None else cols)
+    cols = valid if cols is None else cols
+    if grids is not None and np.count_nonzero(valid) >= DENSE_ROW_FRACTION * valid.size:
+        related, pair = grids
+        m = related & valid[:, :, None]
+        m &= cols[:, None, :]
+        m &= _off_diagonal(valid.shape[1])
+        idx = np.flatnonzero(m)
+        gi, gj = _flat_grids(*valid.shape)
+        return gi.take(idx), gj.take(idx), pair.reshape(-1).take(idx).astype(np.intp)
+    fi, fj = candidate_pairs(valid, cols)
     r = route.reshape(-1)
     p = r.take(fi) * n_routes + r.take(fj)
     keep = relation.take(p)
@@ -268,7 +346,9 @@ def share_pairs(state):
     cached = state.__dict__.get("_share_pairs")
     if cached is None:
         lay = state.layout
-        cached = valid_pairs(state.valid, state.route, lay.relation_bits[1], lay.n_routes)
+        pair, share, _ = route_grids(state)
+        cached = valid_pairs(state.valid, state.route, lay.relation_bits[1], lay.n_routes,
+                             grids=(share, pair))
         object.__setattr__(state, "_share_pairs", cached)
     return cached
 

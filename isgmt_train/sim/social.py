@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from isgmt_train.sim.dynamics import valid_pairs
+from isgmt_train.sim.dynamics import route_grids, valid_pairs
 from isgmt_train.sim.state import EGO, WorldState
 
 #: Distance a yielding vehicle keeps to the zone entry [m].
@@ -123,7 +123,9 @@ class ScriptedSocial:
         cols = state.valid & (state.s - half < tab["last_zone_hi"].take(state.route))
         # candidate pairs straight from the boolean (w, i, j) grid of the two filters (far
         # fewer than all present pairs), then the conflict relation on the compact list
-        fi, fj, p = valid_pairs(rows, state.route, lay.relation_bits[2], lay.n_routes, cols=cols)
+        pair, _, conf = route_grids(state)
+        fi, fj, p = valid_pairs(rows, state.route, lay.relation_bits[2], lay.n_routes, cols=cols,
+                                grids=(conf, pair))
         if len(fi) == 0:
             return out.reshape(n_w, n_v)
         # per-vehicle quantities once, in float32 like the zone tables (half the memory

@@ -17,6 +17,10 @@ from isgmt_train.sim.scenarios import Layout
 
 #: Slot of the ego vehicle.
 EGO = 0
+#: Memoised derived arrays and the one field each depends on (states are immutable, so a
+#: copy that keeps that field can keep the memo): cos / sin of the headings, and the
+#: dense route-pair grids of ``dynamics.route_grids``.
+_MEMO_DEPS = {"_trig": "yaw", "_route_grids": "route"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,8 +108,17 @@ class WorldState:
         return self.valid.shape[1]
 
     def replace(self, **changes) -> WorldState:
-        """A copy with some fields replaced (no array is copied)."""
-        return replace(self, **changes)
+        """A copy with some fields replaced (no array is copied).
+
+        Values memoised on the state that depend only on fields left unchanged (see
+        ``_MEMO_DEPS``) are carried over to the copy.
+        """
+        new = replace(self, **changes)
+        memo = self.__dict__
+        for name, dep in _MEMO_DEPS.items():
+            if name in memo and dep not in changes:
+                object.__setattr__(new, name, memo[name])
+        return new
 
     def array_fields(self) -> list[str]:
         """Names of the array fields (everything but ``config`` and ``layout``)."""

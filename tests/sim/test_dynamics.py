@@ -193,3 +193,28 @@ def test_dense_and_compact_pair_paths_give_the_same_rollout(monkeypatch):
             monkeypatch.setattr(collision, "DENSE_FRACTION", fraction)
             runs.append(rollout(scenario))
         np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_memoised_route_grids_and_headings_stay_exact():
+    """The route grids and cos / sin carried from step to step equal a fresh computation."""
+    from isgmt_train.sim import dynamics
+    from isgmt_train.sim.config import SimConfig
+
+    for scenario, repeat in (("roundabout", 1), ("t-intersection", 3)):
+        cfg = SimConfig.from_kwargs(scenario=scenario, beta="uniform:-1,3", action_repeat=repeat)
+        st = core.reset(cfg, seed=3, n_worlds=32)
+        rng = np.random.default_rng(4)
+        carried = 0
+        for _ in range(60):
+            st, _, term, trunc, _ = core.step(st, rng.integers(0, 3, 32))
+            st = core.reset_worlds(st, term | trunc)
+            memo = st.__dict__.get("_route_grids")
+            if memo is not None and memo[0] is st.route:
+                carried += 1
+                fresh = dynamics.route_grids(st.replace(route=st.route.copy()))
+                for a, b in zip(memo[1:], fresh, strict=True):
+                    np.testing.assert_array_equal(a, b)
+            c, s = dynamics.heading_trig(st)
+            np.testing.assert_allclose(c, np.cos(st.yaw), rtol=0, atol=1e-15)
+            np.testing.assert_allclose(s, np.sin(st.yaw), rtol=0, atol=1e-15)
+        assert carried == 60  # spawning and autoreset update the grids instead of dropping them
