@@ -26,12 +26,12 @@ from isgmt_train.sim.dynamics import (
     FREE_GAP,
     attach_trig,
     heading_trig,
-    update_route_grids,
     idm_acceleration,
     integrate,
     leaders,
     poses,
     poses_trig,
+    update_route_grids,
 )
 from isgmt_train.sim.scenarios import Layout, layout_for
 from isgmt_train.sim.social import ScriptedSocial, SocialCommand, command_from_actions
@@ -571,7 +571,7 @@ def ego_observation(state: WorldState) -> np.ndarray:
     vmax = cfg.v_max
     half = 0.5 * cfg.vehicle_length
     out = np.zeros((n_w, 8 + 7 * K), np.float32)
-    e_s, e_v, e_yaw = state.s[:, EGO], state.v[:, EGO], state.yaw[:, EGO]
+    e_s, e_v = state.s[:, EGO], state.v[:, EGO]
     e_route = state.route[:, EGO]
     nz = _next_zone(lay, e_route, e_s, half)
     out[:, 0] = e_v / vmax
@@ -610,7 +610,7 @@ def ego_observation(state: WorldState) -> np.ndarray:
     blk[..., 3] = (dvx * cc + dvy * ss) * pv
     blk[..., 4] = (-dvx * ss + dvy * cc) * pv
     # cos / sin of the relative heading by the angle-difference identities (no trig
-    # calls; equal to cos(yaw_n - e_yaw) within a few 1e-16, far below float32)
+    # calls; equal to cos(yaw_n - yaw_ego) within a few 1e-16, far below float32)
     blk[..., 5] = (cn * cc + sn * ss) * p
     blk[..., 6] = (sn * cc - cn * ss) * p
     return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
