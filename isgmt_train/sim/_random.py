@@ -52,6 +52,27 @@ def uniform(key: np.ndarray, counter: np.ndarray, n: int) -> np.ndarray:
     return (bits >> _S11).astype(np.float64) * (1.0 / 9007199254740992.0)
 
 
+def uniform_at(key: np.ndarray, counter: np.ndarray, column: np.ndarray) -> np.ndarray:
+    """Single entries of :func:`uniform`: ``uniform(key, counter, n)[:, column]`` per row.
+
+    Parameters
+    ----------
+    key, counter, column : ndarray of shape (m,), uint64 / uint64 / int
+        Rows' streams and draw counters, and the column wanted from each (``< n``).
+
+    Returns
+    -------
+    ndarray of shape (m,), float64
+        Bit-identical to the matching entries of :func:`uniform`, without drawing the
+        other columns (the step's spawn draws need them only for the rare arrivals).
+    """
+    with np.errstate(over="ignore"):
+        base = splitmix64(key ^ splitmix64(counter))
+        j = (np.asarray(column).astype(np.uint64) + np.uint64(1)) * _GOLDEN
+        bits = splitmix64(base + j)
+    return (bits >> _S11).astype(np.float64) * (1.0 / 9007199254740992.0)
+
+
 def normal_from_uniform(u1: np.ndarray, u2: np.ndarray) -> np.ndarray:
     """Standard normals from two uniform arrays (Box–Muller), same shape."""
     return np.sqrt(-2.0 * np.log1p(-u1)) * np.cos(2.0 * np.pi * u2)

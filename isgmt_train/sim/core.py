@@ -284,7 +284,9 @@ def _spawn(state: WorldState) -> WorldState:
     E = len(lay.entry_count)
     if n_v < 2 or E == 0 or cfg.spawn_rate <= 0:
         return state
-    u = _random.uniform(state.key, state.counter, 3 * E)
+    # the draw has 3·E columns (arrival, route pick, speed jitter per entry); only the
+    # arrival column is needed in every world, the others for the arrivals only
+    u = _random.uniform(state.key, state.counter, E)
     counter = state.counter + np.uint64(1)
     p = 1.0 - np.exp(-cfg.spawn_rate * DT)
     w, e = np.nonzero(u[:, :E] < p)  # arrivals are rare: work on the compact list only
@@ -306,9 +308,12 @@ def _spawn(state: WorldState) -> WorldState:
     if len(w) == 0:
         return _keep_trig(state, state.replace(counter=counter))
     slot = 1 + np.argmax(target, axis=1)
-    pick = np.minimum((u[w, E + e] * lay.entry_count[e]).astype(np.int64), lay.entry_count[e] - 1)
+    kw, cw = state.key[w], state.counter[w]
+    u_pick, u_jit = _random.uniform_at(np.concatenate((kw, kw)), np.concatenate((cw, cw)),
+                                       np.concatenate((E + e, 2 * E + e))).reshape(2, -1)
+    pick = np.minimum((u_pick * lay.entry_count[e]).astype(np.int64), lay.entry_count[e] - 1)
     r = lay.entry_routes[e, pick]
-    vd = lay.v_desired[r] * (1.0 + cfg.speed_jitter * (2.0 * u[w, 2 * E + e] - 1.0))
+    vd = lay.v_desired[r] * (1.0 + cfg.speed_jitter * (2.0 * u_jit - 1.0))
     room = np.maximum(dist - cfg.vehicle_length - cfg.idm_s0, 0.0)
     v0 = np.minimum(vd, np.sqrt(2.0 * cfg.idm_decel * room))
     ids = state.n_spawned[w] + 1 + k
