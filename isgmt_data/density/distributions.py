@@ -29,6 +29,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from scipy import special
 
+from isgmt_data._validate import check_finite, check_int, check_positive
 from isgmt_data.density.kde import _as_1d, _log_ndtr_diff
 from isgmt_data.errors import InputError, MissingInputError
 
@@ -72,26 +73,7 @@ def _rng(random_state: Any) -> np.random.Generator:
 
 
 def _check_n(n: Any) -> int:
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-        raise InputError(f"n_samples must be an integer >= 0, got {n!r}")
-    return int(n)
-
-
-def _finite(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise InputError(f"{name} must be finite, got {value!r}")
-    return v
-
-
-def _positive(name: str, value: Any) -> float:
-    v = _finite(name, value)
-    if not v > 0:
-        raise InputError(f"{name} must be > 0, got {value!r}")
-    return v
+    return check_int("n_samples", n, 0)
 
 
 def _fmt(v: float) -> str:
@@ -133,8 +115,8 @@ class Normal(_Base):
     """
 
     def __init__(self, mu: float, sigma: float) -> None:
-        self.mu = _finite("mu", mu)
-        self.sigma = _positive("sigma", sigma)
+        self.mu = check_finite("mu", mu)
+        self.sigma = check_positive("sigma", sigma)
         self.support = (-math.inf, math.inf)
 
     @property
@@ -175,8 +157,8 @@ class Uniform(_Base):
     """
 
     def __init__(self, lo: float, hi: float) -> None:
-        self.lo = _finite("lo", lo)
-        self.hi = _finite("hi", hi)
+        self.lo = check_finite("lo", lo)
+        self.hi = check_finite("hi", hi)
         if not self.lo < self.hi:
             raise InputError(f"uniform needs lo < hi, got lo={lo}, hi={hi}")
         self.support = (self.lo, self.hi)
@@ -220,8 +202,8 @@ class TruncNormal(_Base):
     """
 
     def __init__(self, mu: float, sigma: float, lo: float, hi: float) -> None:
-        self.mu = _finite("mu", mu)
-        self.sigma = _positive("sigma", sigma)
+        self.mu = check_finite("mu", mu)
+        self.sigma = check_positive("sigma", sigma)
         try:
             self.lo, self.hi = float(lo), float(hi)
         except (TypeError, ValueError):

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from isgmt_data._validate import check_finite, check_int
 from isgmt_data.behaviour import BETA_MAX, BETA_MIN
 from isgmt_data.density.distributions import Normal, TruncNormal
 from isgmt_data.errors import InputError
@@ -219,22 +220,6 @@ class CEResult:
         }
 
 
-def _check_int(name: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise InputError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def _check_float(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise InputError(f"{name} must be finite, got {value!r}")
-    return v
-
-
 def _mass_outside(p_nat: Any, bounds: tuple[float, float] | None) -> float:
     """``P_nat(β ∉ bounds)``; nan if ``p_nat`` has no ``cdf``."""
     if bounds is None:
@@ -329,25 +314,25 @@ def cross_entropy_search(
     """
     if not hasattr(p_nat, "logpdf"):
         raise InputError(f"p_nat must be a density with logpdf, got {type(p_nat).__name__}")
-    sigma = _check_float("sigma", sigma)
+    sigma = check_finite("sigma", sigma)
     if sigma <= 0:
         raise InputError(f"sigma must be > 0, got {sigma}")
-    mu = _check_float("mu0", mu0)
-    n_per_iter = _check_int("n_per_iter", n_per_iter, 2)
-    max_iter = _check_int("max_iter", max_iter, 0)
-    n_final = _check_int("n_final", n_final, 2)
-    tol = _check_float("tol", tol)
+    mu = check_finite("mu0", mu0)
+    n_per_iter = check_int("n_per_iter", n_per_iter, 2)
+    max_iter = check_int("max_iter", max_iter, 0)
+    n_final = check_int("n_final", n_final, 2)
+    tol = check_finite("tol", tol)
     if tol < 0:
         raise InputError(f"tol must be >= 0, got {tol}")
-    elite_frac = _check_float("elite_frac", elite_frac)
+    elite_frac = check_finite("elite_frac", elite_frac)
     if not 0 < elite_frac < 1:
         raise InputError(f"elite_frac must lie in (0, 1), got {elite_frac}")
     if failure_level is not None:
-        failure_level = _check_float("failure_level", failure_level)
+        failure_level = check_finite("failure_level", failure_level)
     if bounds is not None:
         if len(bounds) != 2:
             raise InputError(f"bounds must be (lo, hi) or None, got {bounds!r}")
-        lo, hi = _check_float("bounds[0]", bounds[0]), _check_float("bounds[1]", bounds[1])
+        lo, hi = check_finite("bounds[0]", bounds[0]), check_finite("bounds[1]", bounds[1])
         if not lo < hi:
             raise InputError(f"bounds must have lo < hi, got {bounds!r}")
         bounds = (lo, hi)
