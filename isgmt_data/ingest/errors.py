@@ -53,6 +53,19 @@ class MalformedRowError(RecordingFormatError):
 class MissingColumnError(RecordingFormatError):
     """A required column is absent from the header."""
 
+    @classmethod
+    def check(cls, names, required, label: str) -> None:
+        """Raise when any of ``required`` (in order) is not among the column ``names``."""
+        missing = [c for c in required if c not in names]
+        if missing:
+            raise cls(
+                f"{label}: missing column(s) {', '.join(missing)}; expected header "
+                f"{','.join(required)} (extra columns are allowed)",
+                file=label,
+                column=missing[0],
+                count=len(missing),
+            )
+
 
 class NonNumericValueError(RecordingFormatError):
     """A numeric column holds text or an empty value."""

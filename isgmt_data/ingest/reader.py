@@ -184,15 +184,7 @@ def read_csv_table(path: Path, schema: dict[str, pa.DataType]) -> pa.Table:
     if not path.is_file():
         raise MissingInputError(f"{path}: file not found")
     names, _ = _read_header(path)
-    missing = [c for c in schema if c not in names]
-    if missing:
-        raise MissingColumnError(
-            f"{path.name}: missing column(s) {', '.join(missing)}; expected header "
-            f"{','.join(schema)} (extra columns are allowed)",
-            file=path.name,
-            column=missing[0],
-            count=len(missing),
-        )
+    MissingColumnError.check(names, schema, path.name)
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise RecordingFormatError(

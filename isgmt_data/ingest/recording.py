@@ -418,15 +418,7 @@ def coerce_recording_meta(
 def _typed_table(table: pa.Table, schema: dict[str, pa.DataType], source: Source) -> pa.Table:
     """Published columns first with declared types, then extras; refuse missing/null."""
     names = table.column_names
-    missing = [c for c in schema if c not in names]
-    if missing:
-        raise MissingColumnError(
-            f"{source.label}: missing column(s) {', '.join(missing)}; expected header "
-            f"{','.join(schema)} (extra columns are allowed)",
-            file=source.label,
-            column=missing[0],
-            count=len(missing),
-        )
+    MissingColumnError.check(names, schema, source.label)
     cols, fields = [], []
     for name, typ in schema.items():
         col = table.column(name)
