@@ -68,7 +68,9 @@ def run_app(app: typer.Typer, argv: Sequence[str] | None, prog_name: str) -> int
             raise
         fmt = getattr(exc, "format_message", None)
         msg = " ".join((fmt() if fmt else str(exc)).split())
-        print(f"{prog_name}: error: {msg} (see '{prog_name} --help')", file=sys.stderr)
+        ctx = getattr(exc, "ctx", None)
+        where = getattr(ctx, "command_path", None) or prog_name
+        print(f"{prog_name}: error: {msg} (see '{where} --help')", file=sys.stderr)
         return getattr(exc, "exit_code", EXIT_BAD_INPUT) or EXIT_BAD_INPUT
     except typer.Abort:
         print(f"{prog_name}: interrupted; outputs are only written when complete", file=sys.stderr)
