@@ -11,7 +11,8 @@ import functools
 
 import numpy as np
 
-from isgmt_train.sim.scenarios import Layout
+from isgmt_train.sim.scenarios import MAX_SHARED as MAX_SHARED_SEGMENTS
+from isgmt_train.sim.scenarios import PIECE_CELL, Layout
 
 #: Gap reported when there is no leader [m].
 FREE_GAP = 1e6
@@ -284,8 +285,170 @@ def _off_diagonal(n_v: int) -> np.ndarray:
     return ~np.eye(n_v, dtype=bool)[None]
 
 
+#: Below this fraction of occupied slots :func:`leaders` evaluates the pairs
+#: (:func:`leaders_pairwise`): with few vehicles per world the pair list is short and the
+#: sort's fixed passes cost more (measured at 1024 worlds: T-intersection, 35 % of the
+#: slots occupied, 0.65 ms pairwise vs 0.81 ms sorted; roundabout, 71 %, 2.1 vs 1.8 ms).
+LANE_SORT_FRACTION = 0.5
+
+
 def leaders(state, length: float):
     """Nearest vehicle ahead on the same lane or a lane it merges into / diverges from.
+
+    Same result as :func:`leaders_pairwise` (the definition; tested equal on rollouts of
+    both scenarios), found by sorting instead of evaluating every pair of vehicles whose
+    routes share a lane: the present vehicles are sorted once by (world, lane piece,
+    position on the piece) (:attr:`Layout.lanes
+    <isgmt_train.sim.scenarios.Layout.lanes>`), so the candidates for the leader of a
+    vehicle come in order of distance: the next vehicles on its piece, then those on the
+    next occupied pieces of its route. Each candidate is checked with the pairwise
+    shared-segment tables (same float32 arithmetic as :func:`leaders_pairwise`), and the
+    first that passes is the leader, so the sort only chooses *which* vehicle, never the
+    number. A candidate fails only in the few-cm slivers where the pairwise tables of a
+    ring disagree about where a shared lane starts; the search then goes on with the
+    next one. Worlds with few vehicles (below ``LANE_SORT_FRACTION`` of the slots
+    occupied) use :func:`leaders_pairwise` directly, which is cheaper there.
+
+    Parameters
+    ----------
+    state : WorldState
+        Uses ``valid``, ``route``, ``s``, ``v`` (n_worlds, n_vehicles) and the layout.
+    length : float
+        Vehicle length [m].
+
+    Returns
+    -------
+    gap : ndarray of shape (n_worlds, n_vehicles)
+        Bumper-to-bumper gap to the leader [m] (``FREE_GAP`` if none).
+    v_lead : ndarray of shape (n_worlds, n_vehicles)
+        Leader speed [m/s] (own speed if none).
+    """
+    if state.layout.lane_bits is None or np.count_nonzero(state.valid) < LANE_SORT_FRACTION * state.valid.size:
+        return leaders_pairwise(state, length)
+    return leaders_sorted(state, length)
+
+
+def leaders_sorted(state, length: float):
+    """:func:`leaders` by the sort along the lane pieces, whatever the occupancy.
+
+    Parameters and returns as :func:`leaders`; requires ``state.layout.lane_bits``
+    (not None).
+    """
+    lay = state.layout
+    bits = lay.lane_bits
+    tab = lay.flat
+    bounds, piece, n_g = lay.lanes
+    start, bounds_x, n_cells, n_fix, n_bounds = lay.lane_search
+    n_w, n_v = state.s.shape
+    n_p = bounds.shape[1]
+    best = np.full(n_w * n_v, FREE_GAP)
+    v_flat = state.v.reshape(-1)
+    v_lead = v_flat.copy()
+    ii = np.flatnonzero(state.valid)
+    n = len(ii)
+    r = state.route.reshape(-1).take(ii)
+    s = state.s.reshape(-1).take(ii)
+    # each vehicle's piece: the grid cell's, then past the boundaries inside the cell
+    cell = np.minimum((s * (1.0 / PIECE_CELL)).astype(np.intp), n_cells - 1)
+    q = start.take(r * n_cells + cell).astype(np.intp)
+    rb = r * (n_p + 1)
+    for _ in range(n_fix):
+        q += s >= bounds_x.take(rb + q + 1)
+    q = np.clip(q, 0, n_bounds.take(r) - 2)
+    span = float(n_cells) * PIECE_CELL  # longer than every piece: the sort key's stride
+    rq = r * n_p + q
+    w = ii // n_v
+    wn = w * n_g
+    g = piece.reshape(-1).take(rq)
+    wg = wn + g
+    order = np.argsort(wg * span + (s - bounds.reshape(-1).take(rq)), kind="stable")
+    wg_o = np.append(wg.take(order), -1)  # sentinel: past the last vehicle
+    # sorted position of the first vehicle of every occupied (world, piece), and each
+    # world's occupied pieces as one bitmask
+    head = np.flatnonzero(wg_o[:-1] != np.append(-1, wg_o[:-2]))
+    first = np.full(n_w * n_g, -1, dtype=np.intp)
+    wg_h = wg_o.take(head)
+    first[wg_h] = head
+    # every world's occupied pieces as one bitmask per route, in route order (heads come
+    # sorted by world and every world has its ego, so one reduceat per world)
+    w_h = wg_h // n_g
+    occ = np.bitwise_or.reduceat(bits.take(wg_h - w_h * n_g, axis=0), np.flatnonzero(np.diff(w_h, prepend=-1)))
+    occ = occ.reshape(-1)
+    rank = np.empty(n, dtype=np.intp)
+    rank[order] = np.arange(n)
+    s32 = s.astype(np.float32)
+    L = np.float32(length)
+    flat_piece = piece.reshape(-1)
+    upto = np.array([(1 << (k + 1)) - 1 for k in range(n_p)], bits.dtype)  # bits 0..q
+    n_routes = lay.n_routes
+    # per open follower: the sorted position of its current candidate and the route
+    # piece that candidate is on (follower index into the compact arrays)
+    fol, cpos, cq, cwg = np.arange(n), rank + 1, q.copy(), wg.copy()
+    found_i, found_j, found_g = [], [], []
+    while len(fol):
+        off = np.flatnonzero(wg_o.take(cpos) != cwg)
+        if len(off):  # candidate past its piece: the first vehicle of the next occupied piece
+            fo = fol.take(off)
+            ro = r.take(fo)
+            m = occ.take(w.take(fo) * n_routes + ro) & ~upto.take(cq.take(off))
+            low = m & (~m + bits.dtype.type(1))
+            nq = np.log2(np.maximum(low, 1).astype(np.float64)).astype(np.intp)
+            go = m != 0
+            ng = flat_piece.take(ro * n_p + nq)
+            cwg[off] = wn.take(fo) + ng
+            cpos[off] = np.where(go, first.take(cwg.take(off)), -1)  # -1: nothing ahead on the route
+            cq[off] = nq
+        live = np.flatnonzero(cpos >= 0)
+        if len(live) < len(fol):
+            fol, cpos, cq, cwg = fol.take(live), cpos.take(live), cq.take(live), cwg.take(live)
+        if not len(fol):
+            break
+        j = order.take(cpos)
+        gap = _pair_gap(tab, r.take(fol) * lay.n_routes + r.take(j), s32.take(fol), s32.take(j), L)
+        ok = gap < np.float32(np.inf)
+        found_i.append(fol[ok])
+        found_j.append(j[ok])
+        found_g.append(gap[ok])
+        nxt = ~ok
+        fol, cpos, cq, cwg = fol[nxt], cpos[nxt] + 1, cq[nxt], cwg[nxt]
+    if found_i:
+        li = ii.take(np.concatenate(found_i))
+        best[li] = np.concatenate(found_g).astype(np.float64)
+        v_lead[li] = v_flat.take(ii.take(np.concatenate(found_j)))
+        v_lead = np.where(best < FREE_GAP, v_lead, v_flat)
+    return best.reshape(n_w, n_v), v_lead.reshape(n_w, n_v)
+
+
+def _pair_gap(tab, p, s_i, s_j, length):
+    """Gap [m] (float32) from ``i`` to ``j`` ahead of it on a shared segment, inf where none.
+
+    The entries :func:`_shared_gap` gives for the pairs, as one array (the smaller of
+    the two segments where a route pair has two).
+    """
+    out = np.full(len(p), np.inf, dtype=np.float32)
+    sel = np.arange(len(p))
+    for k in range(MAX_SHARED_SEGMENTS):
+        if k:
+            sel = np.flatnonzero(tab["n_share"].take(p) > k)
+            if not len(sel):
+                break
+        pk, si, sj = p.take(sel), s_i.take(sel), s_j.take(sel)
+        b0 = tab[f"share_b0_{k}"].take(pk)
+        proj = sj - b0 + tab[f"share_a0_{k}"].take(pk)
+        cond = (sj >= b0) & (sj <= tab[f"share_b1_{k}"].take(pk)) & (si <= tab[f"share_a1_{k}"].take(pk))
+        cond &= proj > si
+        q = np.flatnonzero(cond)
+        gap = np.minimum(proj.take(q) - si.take(q) - length, np.float32(FREE_GAP))
+        idx = sel.take(q)
+        out[idx] = np.minimum(out.take(idx), gap)
+    return out
+
+
+def leaders_pairwise(state, length: float):
+    """Nearest vehicle ahead on the same lane or a lane it merges into / diverges from.
+
+    The definition of :func:`leaders` (which gives the same result faster), kept for
+    the tests.
 
     A vehicle ``j`` leads ``i`` when both are on a lane segment their routes share (``j``
     already on it, ``i`` on it or approaching it) and ``j``'s position mapped onto ``i``'s

@@ -149,6 +149,87 @@ class Layout:
         return np.cos(yaw), np.sin(yaw)
 
     @functools.cached_property
+    def lanes(self) -> tuple[np.ndarray, np.ndarray, int]:
+        """Routes cut into lane pieces shared by every route that drives them.
+
+        The pairwise shared segments (:attr:`share_a0` …) are turned into one lane
+        graph: each route is cut at every segment end (its own and, inside a shared
+        segment, its partner's, carried over), and pieces that a shared segment maps onto
+        each other get one global id. Vehicles sorted by (world, piece, position in the
+        piece) then have their leader next in that order, or on a later piece of their
+        route (:func:`~isgmt_train.sim.dynamics.leaders`).
+
+        Returns
+        -------
+        bounds : ndarray of shape (R, P + 1), float
+            Piece boundaries on each route [m] (arc length), padded with ``inf``.
+        piece : ndarray of shape (R, P + 1), int
+            Global piece id of each route piece, padded with -1 (the last column is
+            always padding: the sentinel of a walk past the end of the route).
+        n_pieces : int
+            Number of global pieces.
+        """
+        return _lane_pieces(self)
+
+    @functools.cached_property
+    def lane_search(self) -> tuple[np.ndarray, np.ndarray, int, float, np.ndarray]:
+        """Lookup of a vehicle's piece on its route (:attr:`lanes`) without a search.
+
+        A grid of ``PIECE_CELL`` metres holds, per route and cell, the index of the piece
+        at the cell's start; the few boundaries inside a cell are then passed by at most
+        ``n_fix`` comparisons (the roundabout's slivers put several in one cell).
+
+        Returns
+        -------
+        start : ndarray of shape (R · n_cells,), int16
+            Piece index at each cell start, flat ``r · n_cells + cell``.
+        bounds : ndarray of shape (R · (P + 2),)
+            :attr:`lanes` boundaries with one more column of ``inf``.
+        n_cells : int
+        n_fix : int
+            Most boundaries in one cell.
+        n_bounds : ndarray of shape (R,), int
+            Number of finite boundaries per route.
+        """
+        bounds, _, _ = self.lanes
+        n_cells = int(np.ceil(self.lengths.max() / PIECE_CELL)) + 2
+        edges = np.arange(n_cells + 1) * PIECE_CELL
+        start = np.empty((self.n_routes, n_cells), np.int16)
+        n_fix = 0
+        for r in range(self.n_routes):
+            b = bounds[r][np.isfinite(bounds[r])]
+            cnt = np.searchsorted(b, edges, side="right")
+            start[r] = cnt[:-1] - 1
+            n_fix = max(n_fix, int((cnt[1:] - cnt[:-1]).max()))
+        padded = np.concatenate((bounds, np.full((self.n_routes, 1), np.inf)), axis=1)
+        return start.reshape(-1), padded.reshape(-1), n_cells, n_fix, np.isfinite(bounds).sum(axis=1)
+
+    @functools.cached_property
+    def lane_bits(self) -> np.ndarray | None:
+        """Which routes drive each lane piece, as route-order bitmasks.
+
+        ``table[g, r]`` has bit ``q`` set when global piece ``g`` (:attr:`lanes`) is the
+        ``q``-th piece of route ``r``. OR-ing the rows of a world's occupied pieces gives,
+        per route, its occupied pieces in route order, so the next occupied piece ahead
+        of a vehicle is the lowest set bit above its own piece: one gather per vehicle
+        instead of a walk. None when a route has more than 63 pieces:
+        :func:`~isgmt_train.sim.dynamics.leaders` then uses the pairwise search.
+
+        Returns
+        -------
+        ndarray of shape (n_pieces, R), uint32 (uint64 past 31 pieces a route), or None
+        """
+        _, piece, n_g = self.lanes
+        if piece.shape[1] > 63:
+            return None
+        dt = np.uint32 if piece.shape[1] <= 31 else np.uint64  # half the traffic where it fits
+        out = np.zeros((n_g, self.n_routes), dt)
+        for r in range(self.n_routes):
+            for q in np.flatnonzero(piece[r] >= 0):
+                out[piece[r, q], r] |= dt(1) << dt(q)
+        return out
+
+    @functools.cached_property
     def relation_bits(self) -> dict[int, np.ndarray]:
         """``{1: shares a lane, 2: has a conflict zone}`` as bool arrays of shape (R·R,)."""
         return {1: (self.relation & 1).astype(bool), 2: (self.relation & 2).astype(bool)}
@@ -160,6 +241,68 @@ class Layout:
         share = self.share_ok.reshape(R * R, -1).any(axis=1)
         conf = self.conf_ok.reshape(R * R, -1).any(axis=1)
         return (share * 1 + conf * 2).astype(np.uint8)
+
+
+#: Segment ends closer than this on one route are one lane-piece boundary [m]: the
+#: pairwise tables of a roundabout ring disagree by up to a few cm about where it starts.
+PIECE_TOL = 1e-4
+#: Cell of the piece lookup grid (:attr:`Layout.lane_search`) [m].
+PIECE_CELL = 0.05
+
+
+def _lane_pieces(lay: Layout) -> tuple[np.ndarray, np.ndarray, int]:
+    """Lane pieces of :attr:`Layout.lanes` (a one-off at layout build; loops are fine)."""
+    R, L = lay.n_routes, lay.lengths
+    segs = [(a, b, lay.share_a0[a, b, k], lay.share_a1[a, b, k], lay.share_b0[a, b, k], lay.share_b1[a, b, k])
+            for a in range(R) for b in range(R) if a != b
+            for k in range(lay.share_ok.shape[2]) if lay.share_ok[a, b, k]]
+
+    def dedupe(x):
+        x = sorted(x)
+        out = [x[0]]
+        for v in x[1:]:
+            if v - out[-1] > PIECE_TOL:
+                out.append(v)
+        return out
+
+    bps = [[0.0, float(L[r])] for r in range(R)]
+    for a, _, a0, a1, _, _ in segs:
+        bps[a] += [float(a0), float(a1)]
+    bps = [dedupe(x) for x in bps]
+    for _ in range(4 * R):  # close: a partner's cut inside a shared segment cuts this route too
+        changed = False
+        for a, b, a0, _, b0, b1 in segs:
+            new = [v - b0 + a0 for v in bps[b] if b0 + PIECE_TOL < v < b1 - PIECE_TOL]
+            new = [u for u in new if min(abs(u - w) for w in bps[a]) > PIECE_TOL]
+            if new:
+                bps[a] = dedupe(bps[a] + new)
+                changed = True
+        if not changed:
+            break
+    ids = {(r, p): n for n, (r, p) in enumerate((r, p) for r in range(R) for p in range(len(bps[r]) - 1))}
+    parent = list(range(len(ids)))
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for a, b, a0, a1, b0, _ in segs:
+        for p in range(len(bps[a]) - 1):
+            mid = 0.5 * (bps[a][p] + bps[a][p + 1])
+            if a0 < mid < a1:
+                q = min(max(int(np.searchsorted(bps[b], mid - a0 + b0)) - 1, 0), len(bps[b]) - 2)
+                parent[find(ids[(a, p)])] = find(ids[(b, q)])
+    roots = {r: n for n, r in enumerate(sorted({find(i) for i in ids.values()}))}
+    P = max(len(b) for b in bps) - 1
+    bounds = np.full((R, P + 1), np.inf)
+    piece = np.full((R, P + 1), -1, dtype=np.int64)
+    for r in range(R):
+        bounds[r, : len(bps[r])] = bps[r]
+        for p in range(len(bps[r]) - 1):
+            piece[r, p] = roots[find(ids[(r, p)])]
+    return bounds, piece, len(roots)
 
 
 def default_routes(scene, scenario: str) -> tuple[str, tuple[str, ...]]:
