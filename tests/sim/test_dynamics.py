@@ -6,14 +6,7 @@ import numpy as np
 
 from isgmt_train.sim import core
 from isgmt_train.sim.collision import collisions, obb_overlap
-from isgmt_train.sim.dynamics import (
-    FREE_GAP,
-    idm_acceleration,
-    idm_inverse_desired_speed,
-    leaders,
-    leaders_pairwise,
-    leaders_sorted,
-)
+from isgmt_train.sim.dynamics import FREE_GAP, idm_acceleration, idm_inverse_desired_speed, leaders
 from isgmt_train.sim.social import SocialCommand
 
 
@@ -86,45 +79,6 @@ def test_leader_across_shared_lane(cross_layout, quiet_config):
     assert np.isclose(gap[0, 0], 50.0 - 20.0 - quiet_config.vehicle_length)
     assert gap[0, 1] == FREE_GAP  # nobody ahead of the front vehicle
     assert v_lead[0, 0] == 5.0
-
-
-def test_sorted_leaders_equal_pairwise_on_rollouts():
-    """The sort along lane pieces picks the same leader, bit for bit, as the pair search.
-
-    Rollouts of both scenarios (the roundabout's ring has the few-cm slivers where the
-    pairwise shared-segment tables disagree), checked at every step.
-    """
-    from isgmt_train.sim import make_vector_env
-
-    for scenario in ("roundabout", "t-intersection"):
-        env = make_vector_env(scenario, 32, seed=3, beta="uniform:-1,3")
-        env.reset()
-        rng = np.random.default_rng(0)
-        checked = 0
-        for _ in range(150):
-            st = env.state
-            g0, v0 = leaders_pairwise(st, 4.5)
-            g1, v1 = leaders_sorted(st, 4.5)
-            np.testing.assert_array_equal(g1, g0)
-            np.testing.assert_array_equal(v1, v0)
-            checked += int((g0 < FREE_GAP).sum())
-            env.step(rng.integers(0, 3, 32))
-        assert checked > 1000  # plenty of vehicles actually had a leader
-
-
-def test_sorted_leaders_on_one_lane_and_past_a_gap(cross_layout, quiet_config):
-    from dataclasses import replace
-
-    a, b = cross_layout.names.index("A"), cross_layout.names.index("B")
-    st = core.reset(replace(quiet_config, n_social=2), 0, 2, layout=cross_layout)
-    st = _place(st, 0, a, 20.0, 5.0, 5.0)
-    st = _place(st, 1, a, 50.0, 4.0, 5.0)
-    st = _place(st, 2, b, 150.0, 3.0, 5.0)  # another route: never a leader on A
-    gap, v_lead = leaders_sorted(st, quiet_config.vehicle_length)
-    assert np.allclose(gap[:, 0], 50.0 - 20.0 - quiet_config.vehicle_length)
-    assert (v_lead[:, 0] == 4.0).all()
-    assert (gap[:, 1] == FREE_GAP).all() and (gap[:, 2] == FREE_GAP).all()
-    assert (v_lead[:, 2] == 3.0).all()  # own speed when free
 
 
 def test_obb_overlap_sat_vs_near_miss():
