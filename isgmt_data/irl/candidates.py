@@ -46,6 +46,11 @@ class CandidateConfig:
         deceleration [m/s²], jam gap [m], time headway [s].
     b_max : float
         Physical braking limit [m/s²].
+    relax_time : float or None
+        Experimental (default None: reach the target as fast as ``a_acc`` / ``a_dec``
+        allow). If set, candidates approach their target as ``(target − v) / relax_time``
+        [s] (still clipped to ``a_acc`` / ``a_dec``), so candidates with nearby targets
+        differ from the first step on.
     """
 
     horizon_steps: int = 20
@@ -58,6 +63,7 @@ class CandidateConfig:
     idm_s0: float = 3.0
     idm_t: float = 1.5
     b_max: float = 8.0
+    relax_time: float | None = None
 
     def __post_init__(self) -> None:
         if self.horizon_steps < 1:
@@ -67,6 +73,8 @@ class CandidateConfig:
         for name in ("speed_band", "a_acc", "a_dec", "idm_a", "idm_b", "b_max"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.relax_time is not None and not self.relax_time > 0:
+            raise ValueError(f"relax_time must be > 0 or None, got {self.relax_time}")
 
     @property
     def horizon_s(self) -> float:
@@ -170,7 +178,7 @@ def candidate_profiles(
     vi = np.repeat(v0[:, None], K, axis=1)
     si = np.zeros((n, K))
     for i in range(1, H + 1):
-        a = np.clip((target - vi) / DT, -cfg.a_dec, cfg.a_acc)
+        a = np.clip((target - vi) / (cfg.relax_time or DT), -cfg.a_dec, cfg.a_acc)
         if np.any(has_leader):
             gap = gap0f + u_lead[:, None] * (i - 1) * DT - si
             a_int = _idm_interaction(vi, vi - u_lead[:, None], gap, cfg)

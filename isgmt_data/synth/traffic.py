@@ -56,6 +56,15 @@ class TrafficConfig:
         Arrival speed as a fraction of the route's speed cap, uniform in this range.
     spawn_grid_s : float
         Arrivals are rounded up to multiples of this [s]; a multiple of 0.2 s.
+    redecide_steps : int or None
+        Experimental (default None: off, every driver decides once per horizon). A
+        driver whose speed is below ``redecide_max_speed`` decides again after this many
+        steps (even, < horizon) instead of after the whole horizon, still planning over
+        the full horizon: more (correlated-state) decisions per vehicle while it waits.
+        The IRL's ``recording_decisions`` does not follow this schedule (it decides once
+        per horizon), so it is for the generator-side (oracle) measurement only.
+    redecide_max_speed : float
+        Speed below which ``redecide_steps`` applies [m/s]; ``inf``: every driver.
     features : FeatureConfig
         The decision model shared with the IRL.
     """
@@ -65,6 +74,8 @@ class TrafficConfig:
     min_spawn_gap: float = 6.0
     spawn_speed: tuple[float, float] = (0.6, 1.0)
     spawn_grid_s: float = 1.0
+    redecide_steps: int | None = None
+    redecide_max_speed: float = float("inf")
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
 
@@ -163,6 +174,9 @@ def simulate_traffic(
     H = fc.candidates.horizon_steps
     if H % 2:
         raise ValueError("horizon_steps must be even so that decisions fall on 25 Hz frames")
+    M = H if cfg.redecide_steps is None else int(cfg.redecide_steps)
+    if M < 2 or M % 2 or M > H:
+        raise ValueError(f"redecide_steps must be even and in [2, horizon_steps], got {cfg.redecide_steps}")
     rng = np.random.default_rng(seed)
     dens = standin or standin_density(scene.name)
     v_limit = float(speed_limit or scene.speed_limit)
@@ -258,8 +272,12 @@ def simulate_traffic(
         if len(ids) == 0:
             continue
         # --- decisions
-        deciding = ids[(n - plan_t0[ids]) % H == 0]
-        deciding = deciding[(n - plan_t0[deciding]) >= 0]
+        age = n - plan_t0[ids]
+        due = (age >= 0) & (age % H == 0)
+        if M < H:
+            # waiting drivers look again before their plan ends (the plan stays H long)
+            due |= (age > 0) & (age % M == 0) & (v[ids] < cfg.redecide_max_speed)
+        deciding = ids[due]
         if len(deciding):
             nd = len(deciding)
             pos_d = np.arange(nd)

@@ -243,3 +243,28 @@ def test_build_features_makes_decision_features(synthetic_recording):
         build_features(rec, horizon_s=0.15)
     with pytest.raises(InputError):
         build_features([])
+
+
+def _n_distinct_prefixes(p, steps: int = 2) -> list[int]:
+    """Distinct candidate speed prefixes over the first ``steps`` steps, per decision."""
+    return [len(np.unique(np.round(p.v[i, :, 1:steps + 1], 6), axis=0)) for i in range(p.v.shape[0])]
+
+
+def test_relax_time_off_by_default_and_separates_prefixes():
+    v0 = np.array([0.0, 4.0, 9.0])
+    base = candidate_profiles(v0, 14.0)
+    same = candidate_profiles(v0, 14.0, config=CandidateConfig(relax_time=None))
+    np.testing.assert_array_equal(base.v, same.v)  # the default is today's law
+    # today's law saturates at a_acc: candidates toward targets above v0 + 0.2 m/s share
+    # their first 0.2 s; with a relaxation time they differ from the first step on
+    slow = candidate_profiles(v0, 14.0, config=CandidateConfig(relax_time=3.0))
+    assert min(_n_distinct_prefixes(base)) < 8
+    assert _n_distinct_prefixes(slow) == [13, 13, 13]
+    # still clipped to the acceleration limits and the targets are approached, not passed
+    acc = np.diff(slow.v, axis=2) / 0.1
+    assert acc.max() <= 2.0 + 1e-9 and acc.min() >= -5.0 - 1e-9
+    tgt = CandidateConfig().targets(v0, np.full(3, 14.0))
+    up = tgt > v0[:, None]
+    assert (slow.v[..., -1][up] <= tgt[up] + 1e-9).all()
+    with pytest.raises(ValueError, match="relax_time"):
+        CandidateConfig(relax_time=0.0)

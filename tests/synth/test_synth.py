@@ -178,3 +178,41 @@ def test_cli(tmp_path, capsys):
     assert err.count("\n") == 1 and "isgmt-data: error:" in err
     assert run(["synth", "--out", str(tmp_path / "y"), "--recordings", "0"]) == 2
     assert run(["synth", "--help"]) == 0
+
+
+def _decision_gaps(traffic):
+    """Steps between consecutive decisions of each vehicle, and which ones were slow."""
+    d = traffic.decisions
+    order = np.lexsort((d["step"], d["vehicle"]))
+    veh, step = d["vehicle"][order], d["step"][order]
+    same = veh[1:] == veh[:-1]
+    return np.diff(step)[same]
+
+
+def test_redecision_flag_off_by_default_and_on_when_asked():
+    from isgmt_data.scenes import get_scene
+    from isgmt_data.synth.traffic import TrafficConfig, simulate_traffic
+
+    scene = get_scene("heckstrasse")
+    base = simulate_traffic(scene, duration_s=DUR, seed=3)
+    H = TrafficConfig().features.candidates.horizon_steps
+    assert (_decision_gaps(base) == H).all()  # default: one decision per horizon
+    fast = simulate_traffic(scene, duration_s=DUR, seed=3, config=TrafficConfig(redecide_steps=4))
+    gaps = _decision_gaps(fast)
+    assert (gaps == 4).all()  # every driver (no speed bound) looks again every 0.4 s
+    assert len(fast.decisions["step"]) > 3 * len(base.decisions["step"])
+    assert fast.decisions["r1"].shape[1] == base.decisions["r1"].shape[1]
+    slow = simulate_traffic(scene, duration_s=DUR, seed=3,
+                            config=TrafficConfig(redecide_steps=4, redecide_max_speed=2.0))
+    g = _decision_gaps(slow)
+    assert set(np.unique(g)) <= {4, 8, 12, 16, 20} and (g == H).any()
+    d = slow.decisions
+    o = np.lexsort((d["step"], d["vehicle"]))
+    veh, step = d["vehicle"][o], d["step"][o]
+    v_at = slow.v[slow.offsets[:-1][veh] + step - slow.spawn_step[veh]]
+    gap = np.r_[H, np.diff(step)]
+    early = (np.r_[False, veh[1:] == veh[:-1]]) & (gap < H)
+    assert early.sum() > 10
+    assert (v_at[early] < 2.0).all()  # early looks only for drivers below the speed bound
+    with pytest.raises(ValueError, match="redecide_steps"):
+        simulate_traffic(scene, duration_s=DUR, seed=3, config=TrafficConfig(redecide_steps=3))
