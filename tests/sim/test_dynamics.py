@@ -218,3 +218,23 @@ def test_memoised_route_grids_and_headings_stay_exact():
             np.testing.assert_allclose(c, np.cos(st.yaw), rtol=0, atol=1e-15)
             np.testing.assert_allclose(s, np.sin(st.yaw), rtol=0, atol=1e-15)
         assert carried == 60  # spawning and autoreset update the grids instead of dropping them
+
+
+def test_ego_zone_tests_on_distinct_zones_match_the_full_rows():
+    """The ego-route shortcut (distinct zones, column by column) equals the plain gather."""
+    from isgmt_train.sim.config import SimConfig
+    from isgmt_train.sim.scenarios import layout_for
+
+    rng = np.random.default_rng(0)
+    for scenario in ("roundabout", "t-intersection"):
+        lay = layout_for(SimConfig(scenario=scenario))
+        r = np.full(500, lay.ego_route)
+        s = rng.uniform(-5.0, lay.lengths[lay.ego_route] + 5.0, 500)
+        s[:20] = lay.zone_lo[lay.ego_route, 0] - 2.25  # exactly on a zone edge
+        lo, hi = lay.zone_lo[r], lay.zone_hi[r]
+        with np.errstate(invalid="ignore"):
+            ahead = np.where(hi + 2.25 > s[:, None], lo - 2.25 - s[:, None], np.inf).min(axis=1)
+            inside = ((s[:, None] + 2.25 >= lo) & (s[:, None] - 2.25 <= hi)).any(axis=1)
+        np.testing.assert_array_equal(core._next_zone(lay, r, s, 2.25), ahead)
+        np.testing.assert_array_equal(core._in_zone(lay, r, s, 2.25), inside)
+        assert inside.any() and (~inside).any() and np.isfinite(ahead).any() and np.isinf(ahead).any()
