@@ -236,28 +236,22 @@ class Recording:
 
         The array is read-only (it shares memory with the Arrow table).
         """
-        key = "tracks:" + name
-        arr = self._cols.get(key)
-        if arr is None:
-            if name not in self.tracks.column_names:
-                raise InputError(
-                    f"tracks has no column {name!r}; columns: {', '.join(self.tracks.column_names)}"
-                )
-            arr = _np(self.tracks.column(name))
-            self._cols[key] = arr
-        return arr
+        return self._cached_column(self.tracks, "tracks", name)
 
     def meta_column(self, name: str) -> np.ndarray:
         """A column of ``tracks_meta`` as numpy, shape (n_tracks,)."""
-        key = "meta:" + name
+        return self._cached_column(self.tracks_meta, "tracksMeta", name)
+
+    def _cached_column(self, table: pa.Table, label: str, name: str) -> np.ndarray:
+        # converted once per recording: the IRL and the filters ask for the same columns
+        key = f"{label}:{name}"
         arr = self._cols.get(key)
         if arr is None:
-            if name not in self.tracks_meta.column_names:
+            if name not in table.column_names:
                 raise InputError(
-                    f"tracksMeta has no column {name!r}; "
-                    f"columns: {', '.join(self.tracks_meta.column_names)}"
+                    f"{label} has no column {name!r}; columns: {', '.join(table.column_names)}"
                 )
-            arr = _np(self.tracks_meta.column(name))
+            arr = _np(table.column(name))
             self._cols[key] = arr
         return arr
 
