@@ -81,28 +81,25 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
                        f"SR {e['success']:.3f} CR {e['collision']:.3f} TR {e['timeout']:.3f}")
 
 
-@app.command("gep")
-def gep(natural: NaturalOpt, scenario: ScenarioOpt = "t-intersection", social: SocialOpt = "scripted",
-        timesteps: TimestepsOpt = 200_000, seed: SeedOpt = 0, out: OutOpt = None,
-        n_envs: EnvsOpt = 64) -> None:
-    """GEP: train on β ~ U(-1, 3), no importance weights (p_nat only recorded)."""
-    _train("gep", natural, scenario, social, timesteps, seed, out, n_envs)
+def _single_round_command(scheme: str, doc: str) -> None:
+    """Register ``isgmt-train <scheme>``: the schemes without rounds share one signature."""
+
+    def command(natural: NaturalOpt, scenario: ScenarioOpt = "t-intersection",
+                social: SocialOpt = "scripted", timesteps: TimestepsOpt = 200_000,
+                seed: SeedOpt = 0, out: OutOpt = None, n_envs: EnvsOpt = 64) -> None:
+        _train(scheme, natural, scenario, social, timesteps, seed, out, n_envs)
+
+    command.__doc__ = doc
+    command.__name__ = scheme
+    app.command(scheme)(command)
 
 
-@app.command("gis")
-def gis(natural: NaturalOpt, scenario: ScenarioOpt = "t-intersection", social: SocialOpt = "scripted",
-        timesteps: TimestepsOpt = 200_000, seed: SeedOpt = 0, out: OutOpt = None,
-        n_envs: EnvsOpt = 64) -> None:
-    """GIS: train on β ~ U(-1, 3) with rewards weighted by p_nat(β)/p_train(β)."""
-    _train("gis", natural, scenario, social, timesteps, seed, out, n_envs)
-
-
-@app.command("nep")
-def nep(natural: NaturalOpt, scenario: ScenarioOpt = "t-intersection", social: SocialOpt = "scripted",
-        timesteps: TimestepsOpt = 200_000, seed: SeedOpt = 0, out: OutOpt = None,
-        n_envs: EnvsOpt = 64) -> None:
-    """NEP: train on β ~ p_nat (every weight 1)."""
-    _train("nep", natural, scenario, social, timesteps, seed, out, n_envs)
+for _scheme, _doc in (
+    ("gep", "GEP: train on β ~ U(-1, 3), no importance weights (p_nat only recorded)."),
+    ("gis", "GIS: train on β ~ U(-1, 3) with rewards weighted by p_nat(β)/p_train(β)."),
+    ("nep", "NEP: train on β ~ p_nat (every weight 1)."),
+):
+    _single_round_command(_scheme, _doc)
 
 
 @app.command("ceis")
