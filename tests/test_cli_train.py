@@ -14,13 +14,8 @@ RATE_FIELDS = {"p", "se", "ci90", "ci95", "rel_half_width90", "raw", "raw_ci95",
 
 
 @pytest.fixture(autouse=True)
-def _one_torch_thread():
-    import torch
-
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+def _one_torch_thread(one_torch_thread):
+    """Every test here runs torch on one thread (fixture in tests/conftest.py)."""
 
 
 def _one_error_line(capsys) -> str:

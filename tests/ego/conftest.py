@@ -19,13 +19,8 @@ def _tiny_config(tmp_path, **kw) -> EgoTrainConfig:
 
 
 @pytest.fixture(autouse=True)
-def _one_torch_thread():
-    import torch
-
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+def _one_torch_thread(one_torch_thread):
+    """Every test here runs torch on one thread (fixture in tests/conftest.py)."""
 
 
 @pytest.fixture
