@@ -19,7 +19,7 @@ import numpy as np
 
 from isgmt_data.behaviour import DT, RewardParams, step_reward
 from isgmt_data.errors import InputError
-from isgmt_train.sim import _random
+from isgmt_train.sim import _kernels, _random
 from isgmt_train.sim.collision import collisions
 from isgmt_train.sim.config import SimConfig
 from isgmt_train.sim.dynamics import (
@@ -31,7 +31,6 @@ from isgmt_train.sim.dynamics import (
     leaders,
     poses,
     poses_trig,
-    update_route_grids,
 )
 from isgmt_train.sim.scenarios import Layout, layout_for
 from isgmt_train.sim.social import ScriptedSocial, SocialCommand, command_from_actions
@@ -265,7 +264,7 @@ def reset_worlds(state: WorldState, mask: np.ndarray) -> WorldState:
         a[idx] = getattr(sub, name)
         out[name] = a
     trig = state.__dict__.get("_trig")
-    new = update_route_grids(state, state.replace(**out), idx)
+    new = state.replace(**out)
     if trig is not None:  # keep the gathered cos / sin (see dynamics.heading_trig)
         cy, sy = trig[0].copy(), trig[1].copy()
         cy[idx], sy[idx] = heading_trig(sub)
@@ -341,7 +340,7 @@ def _spawn(state: WorldState) -> WorldState:
         new["beta"][w, slot] = state.beta_pool[w, (ids - 1) % P]
     n_spawned = state.n_spawned.copy()
     np.add.at(n_spawned, w, 1)
-    out = update_route_grids(state, state.replace(counter=counter, n_spawned=n_spawned, **new), w, slot)
+    out = state.replace(counter=counter, n_spawned=n_spawned, **new)
     return attach_trig(out, cy, sy) if trig is not None else out
 
 
@@ -453,7 +452,7 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     x, y, yaw, cy, sy = poses_trig(lay, state.route, s)
     present = state.valid & ~exited
     present[:, EGO] = True
-    hit, _ = collisions(present, x, y, yaw, L, cfg.vehicle_width)
+    hit, _ = collisions(present, x, y, yaw, L, cfg.vehicle_width, trig=(cy, sy))
     ego_col = hit[:, EGO]
     goal = exited[:, EGO] & ~ego_col
     in_zone = _in_zone(lay, state.route[:, EGO], s[:, EGO], half)
@@ -506,7 +505,7 @@ def _restore(state: WorldState, snaps) -> WorldState:
             a[idx] = getattr(sub, name)
         out[name] = a
     trig = state.__dict__.get("_trig")
-    new = update_route_grids(state, state.replace(**out), np.concatenate([idx for idx, _, _ in snaps]))
+    new = state.replace(**out)
     if trig is not None and all(tr is not None for _, _, tr in snaps):
         cy, sy = trig[0].copy(), trig[1].copy()
         for idx, _, tr in snaps:
@@ -632,54 +631,15 @@ def ego_observation(state: WorldState) -> np.ndarray:
       cos and sin of the relative heading. Absent blocks are all zero.
     """
     cfg, lay = state.config, state.layout
-    n_w, n_v = state.valid.shape
-    K, R = cfg.n_neighbours, cfg.obs_range
-    vmax = cfg.v_max
-    half = 0.5 * cfg.vehicle_length
-    out = np.zeros((n_w, 8 + 7 * K), np.float32)
-    e_s, e_v = state.s[:, EGO], state.v[:, EGO]
-    e_route = state.route[:, EGO]
-    nz = _next_zone(lay, e_route, e_s, half)
-    out[:, 0] = e_v / vmax
-    out[:, 1] = e_s / lay.lengths[e_route]
-    out[:, 2] = np.clip(np.maximum(nz, 0.0) / R, -1.0, 1.0)
     cos_all, sin_all = heading_trig(state)
-    c, s_ = cos_all[:, EGO], sin_all[:, EGO]
-    out[:, 3], out[:, 4] = c, s_
-    out[:, 5] = state.t / cfg.max_steps
-    out[:, 6] = np.minimum(state.standing / cfg.deadlock_time, 1.0)
-    out[:, 7] = state.v_des[:, EGO] / vmax
-    if n_v < 2:
-        return out
-    dx = state.x[:, 1:] - state.x[:, :1]
-    dy = state.y[:, 1:] - state.y[:, :1]
-    d2 = dx * dx + dy * dy
-    present = state.valid[:, 1:] & (d2 < R * R)
-    d2 = np.where(present, d2, np.inf)
-    k = min(K, n_v - 1)
-    nearest = np.argsort(d2, axis=1)[:, :k]
-    # flat indices of the K nearest social vehicles in the (n_worlds, n_vehicles) arrays
-    idx = (np.arange(n_w) * n_v)[:, None] + 1 + nearest
-    p = present.reshape(-1).take((np.arange(n_w) * (n_v - 1))[:, None] + nearest).astype(np.float64)
-    ddx = state.x.reshape(-1).take(idx) - state.x[:, :1]
-    ddy = state.y.reshape(-1).take(idx) - state.y[:, :1]
-    cn, sn = cos_all.reshape(-1).take(idx), sin_all.reshape(-1).take(idx)
-    v_n = state.v.reshape(-1).take(idx)
-    cc, ss = c[:, None], s_[:, None]
-    dvx = v_n * cn - (e_v * c)[:, None]
-    dvy = v_n * sn - (e_v * s_)[:, None]
-    pr, pv = p / R, p / vmax
-    blk = out[:, 8 : 8 + 7 * k].reshape(n_w, k, 7)  # a view: absent neighbours stay zero
-    blk[..., 0] = p
-    blk[..., 1] = (ddx * cc + ddy * ss) * pr
-    blk[..., 2] = (-ddx * ss + ddy * cc) * pr
-    blk[..., 3] = (dvx * cc + dvy * ss) * pv
-    blk[..., 4] = (-dvx * ss + dvy * cc) * pv
-    # cos / sin of the relative heading by the angle-difference identities (no trig
-    # calls; equal to cos(yaw_n - yaw_ego) within a few 1e-16, far below float32)
-    blk[..., 5] = (cn * cc + sn * ss) * p
-    blk[..., 6] = (sn * cc - cn * ss) * p
-    return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
+    out = np.empty((state.n_worlds, ego_observation_size(cfg)), np.float32)
+    _kernels.ego_observation(
+        state.valid, state.route, state.s, state.v, state.x, state.y, cos_all, sin_all,
+        state.v_des[:, EGO], state.standing, state.t, lay.lengths, lay.zone_lo, lay.zone_hi,
+        min(cfg.n_neighbours, state.n_vehicles - 1), cfg.obs_range, cfg.v_max,
+        0.5 * cfg.vehicle_length, float(cfg.max_steps), cfg.deadlock_time, OBS_BOUND, out,
+    )
+    return out
 
 
 def outcome_names(codes: np.ndarray) -> np.ndarray:

@@ -131,6 +131,30 @@ class Layout:
         return out
 
     @functools.cached_property
+    def stacked(self) -> dict[str, np.ndarray]:
+        """The route-pair tables of :attr:`flat` arranged for the compiled kernels.
+
+        - ``share``: (MAX_SHARED, R·R, 4) float32, shared segment ``k`` as
+          ``(a0, a1, b0, b1)``; ``conf``: (MAX_CONFLICTS, R·R, 4) float32, zone ``k`` as
+          ``(alo, ahi, blo, bhi)``; NaN where the pair has no segment / zone ``k`` (every
+          comparison with it is False, so the kernels need no count per pair).
+        - ``conf_yields``: (MAX_CONFLICTS, R·R) bool.
+        - ``share_multi``, ``conf_multi``: (R,) bool, whether a route has a partner with
+          more than one segment / zone (only those routes look at ``k >= 1``).
+        """
+        f, R = self.flat, self.n_routes
+        out = {}
+        for name, cols, n_max, count in (("share", ("a0", "a1", "b0", "b1"), MAX_SHARED, "n_share"),
+                                         ("conf", ("alo", "ahi", "blo", "bhi"), MAX_CONFLICTS, "n_conf")):
+            tab = np.stack([np.stack([f[f"{name}_{c}_{k}"] for c in cols], axis=-1) for k in range(n_max)])
+            for k in range(n_max):
+                tab[k][f[count] <= k] = np.nan
+            out[name] = np.ascontiguousarray(tab, dtype=np.float32)
+            out[f"{name}_multi"] = (f[count].reshape(R, R) > 1).any(axis=1)
+        out["conf_yields"] = np.stack([f[f"conf_yields_{k}"] for k in range(MAX_CONFLICTS)])
+        return out
+
+    @functools.cached_property
     def flat_path(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, float]:
         """The path table as flat 1-d arrays ``(x, y, yaw, n_grid, ds)``, index ``r·n_grid + i``."""
         t = self.table

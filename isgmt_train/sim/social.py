@@ -24,8 +24,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from isgmt_train.sim.dynamics import route_grids, valid_pairs
-from isgmt_train.sim.state import EGO, WorldState
+from isgmt_train.sim import _kernels
+from isgmt_train.sim.state import WorldState
 
 #: Distance a yielding vehicle keeps to the zone entry [m].
 STOP_MARGIN = 1.0
@@ -79,16 +79,6 @@ def command_from_actions(state: WorldState, actions) -> SocialCommand:
     return SocialCommand(v_des=v_des)
 
 
-def _time_to_cover(d, v, v_des, a):
-    """Time [s] to cover distance ``d`` [m] from speed ``v`` accelerating at ``a`` up to ``v_des``."""
-    v_top = np.maximum(v_des, v)
-    v_top = np.maximum(v_top, 0.5)
-    t_acc = (v_top - v) / a
-    d_acc = 0.5 * (v + v_top) * t_acc
-    t_in = (np.sqrt(v * v + 2.0 * a * np.maximum(d, 0.0)) - v) / a
-    return np.where(d <= d_acc, t_in, t_acc + (d - d_acc) / v_top)
-
-
 class ScriptedSocial:
     """β-dependent gap acceptance and yielding on top of IDM (the baseline social model).
 
@@ -104,93 +94,24 @@ class ScriptedSocial:
     def stop_gaps(state: WorldState) -> np.ndarray:
         """Distance to the nearest zone entry a vehicle must wait before [m] (inf: go).
 
-        Only pairs (social vehicle i, any vehicle j) whose routes have a conflict zone are
-        evaluated, as one compact list over all worlds.
+        Only vehicles i that can still wait before one of their zones and vehicles j that
+        have not cleared all of theirs are paired, per world, in a compiled kernel
+        (:func:`isgmt_train.sim._kernels.stop_gaps`).
 
         Returns
         -------
         ndarray of shape (n_worlds, n_vehicles)
         """
         cfg, lay = state.config, state.layout
-        tab = lay.flat
-        n_w, n_v = state.valid.shape
-        half = 0.5 * cfg.vehicle_length
-        out = np.full(n_w * n_v, np.inf)
-        # cheap per-vehicle filters first: i must still be able to wait before some zone,
-        # j must not have cleared all of its zones
-        rows = state.valid & (state.s + half < tab["last_zone_lo"].take(state.route))
-        rows[:, EGO] = False
-        cols = state.valid & (state.s - half < tab["last_zone_hi"].take(state.route))
-        # candidate pairs straight from the boolean (w, i, j) grid of the two filters (far
-        # fewer than all present pairs), then the conflict relation on the compact list
-        pair, _, conf = route_grids(state)
-        fi, fj, p = valid_pairs(rows, state.route, lay.relation_bits[2], lay.n_routes, cols=cols,
-                                grids=(conf, pair))
-        if len(fi) == 0:
-            return out.reshape(n_w, n_v)
-        # per-vehicle quantities once, in float32 like the zone tables (half the memory
-        # traffic), then gathered per pair only as far as each test needs them
-        beta = state.beta.reshape(-1)
-        beta = np.where(beta == beta, beta, 0.0)  # NaN (empty slots, the ego) -> 0
-        v = state.v.reshape(-1)
-        brake = np.clip(COMMIT_DECEL_MIN + COMMIT_DECEL_SLOPE * (beta + 1.0), COMMIT_DECEL_MIN, cfg.max_brake)
-        # how hard a driver is willing to brake to give way grows with β: aggressive
-        # drivers treat a zone as committed long before they could no longer stop
-        f32 = np.float32
-        per_i = {
-            "s": state.s.reshape(-1).astype(f32), "v": v.astype(f32),
-            "vdes": state.v_des.reshape(-1).astype(f32), "a": state.idm_a.reshape(-1).astype(f32),
-            "tau": (cfg.gap_base + cfg.gap_slope * (beta + 1.0)).astype(f32),
-            "stop": (v * v / (2.0 * brake)).astype(f32),
-        }
-        per_j = {"s": per_i["s"], "v": np.maximum(v, 0.1).astype(f32),
-                 "stop": (v * v / (2.0 * COMMIT_DECEL)).astype(f32)}
-        s_i, s_j, stop_i = per_i["s"].take(fi), per_i["s"].take(fj), per_i["stop"].take(fi)
-        for k, sub in ((0, None), (1, np.flatnonzero(tab["n_conf"].take(p) > 1))):
-            if sub is None:
-                args = (p, fi, fj, s_i, s_j, stop_i)
-            elif len(sub):
-                args = (p[sub], fi[sub], fj[sub], s_i[sub], s_j[sub], stop_i[sub])
-            else:
-                continue
-            wi, g = _zone_gap(tab, k, *args, per_i, per_j, half, cfg.priority_relief)
-            if len(wi):  # pairs where i must wait; the rest leave ``out`` at inf
-                np.minimum.at(out, wi, g.astype(np.float64))
-        return np.maximum(out, 0.0).reshape(n_w, n_v)
+        tab, flat = lay.stacked, lay.flat
+        out = np.empty(state.s.shape)
+        _kernels.stop_gaps(
+            state.valid, state.route, state.s, state.v, state.v_des, state.idm_a, state.beta,
+            lay.n_routes, flat["last_zone_lo"], flat["last_zone_hi"], tab["conf"], tab["conf_yields"],
+            tab["conf_multi"],
+            0.5 * cfg.vehicle_length, cfg.gap_base, cfg.gap_slope, cfg.priority_relief, cfg.max_brake,
+            COMMIT_DECEL, COMMIT_DECEL_MIN, COMMIT_DECEL_SLOPE, STOP_MARGIN, out,
+        )
+        return out
 
 
-def _zone_gap(tab, k, p, fi, fj, s_i, s_j, stop_i, per_i, per_j, half, relief):
-    """Stop lines for conflict zone ``k`` of pairs ``(fi, fj)`` with route pairs ``p``.
-
-    Returns
-    -------
-    wi : ndarray of int
-        Flat index of the waiting vehicle of every pair where it must wait.
-    gap : ndarray of float32, same length
-        Its distance to the stop line [m].
-    """
-    alo = tab[f"conf_alo_{k}"].take(p)
-    d_in_i = alo - half - s_i
-    d_out_j = tab[f"conf_bhi_{k}"].take(p) + half - s_j
-    live = (d_in_i > 0) & (d_out_j > 0) & (stop_i <= d_in_i)
-    q = np.flatnonzero(live)
-    if len(q) == 0:
-        return q, np.zeros(0, np.float32)
-    # only the pairs still undecided go through the timing test, gathering what it needs
-    pq, iq, jq = p.take(q), fi.take(q), fj.take(q)
-    di = d_in_i.take(q)
-    do = tab[f"conf_ahi_{k}"].take(pq) + half - s_i.take(q)
-    dj_in = tab[f"conf_blo_{k}"].take(pq) - half - s_j.take(q)
-    dj_out = d_out_j.take(q)
-    vq = per_j["v"].take(jq)
-    vi, vd, ai, tau = (per_i[n].take(iq) for n in ("v", "vdes", "a", "tau"))
-    commit_j = (dj_in <= 0) | (per_j["stop"].take(jq) > dj_in)
-    A_i = _time_to_cover(di, vi, vd, ai)
-    C_i = _time_to_cover(do, vi, vd, ai)
-    A_j = np.maximum(dj_in, 0.0) / vq
-    C_j = dj_out / vq
-    yq = tab[f"conf_yields_{k}"].take(pq)
-    margin = np.where(yq, tau, tau - np.float32(relief))
-    # right of way: give way only to a vehicle already committed or arriving first
-    must = np.flatnonzero((A_j < C_i + margin) & (A_i < C_j + margin) & (yq | commit_j | (A_j <= A_i)))
-    return iq.take(must), di.take(must) - np.float32(STOP_MARGIN)

@@ -18,9 +18,8 @@ from isgmt_train.sim.scenarios import Layout
 #: Slot of the ego vehicle.
 EGO = 0
 #: Memoised derived arrays and the one field each depends on (states are immutable, so a
-#: copy that keeps that field can keep the memo): cos / sin of the headings, and the
-#: dense route-pair grids of ``dynamics.route_grids``.
-_MEMO_DEPS = {"_trig": "yaw", "_route_grids": "route"}
+#: copy that keeps that field can keep the memo): cos / sin of the headings.
+_MEMO_DEPS = {"_trig": "yaw"}
 
 
 @dataclass(frozen=True, eq=False)

@@ -133,70 +133,8 @@ def test_staged_crossing_collision_and_near_miss(cross_layout, quiet_config):
     assert not hit_any[1]
 
 
-def test_compact_pairs_match_dense_grid():
-    from isgmt_train.sim.dynamics import related_pairs, route_pairs, valid_pairs
-
-    rng = np.random.default_rng(0)
-    R = 5
-    relation = rng.random(R * R) < 0.5
-    valid = rng.random((7, 6)) < 0.6
-    route = rng.integers(0, R, size=(7, 6))
-
-    class _S:  # the two functions only need these attributes
-        pass
-
-    st = _S()
-    st.route = route
-    st.layout = type("L", (), {"n_routes": R})()
-    dense = related_pairs(valid, valid, route_pairs(st), relation)
-    compact = valid_pairs(valid, route, relation, R)
-    for a, b in zip(dense, compact, strict=True):
-        np.testing.assert_array_equal(a, b)
-
-
-def test_candidate_pairs_row_list_and_dense_grid_agree(monkeypatch):
-    from isgmt_train.sim import dynamics
-
-    rng = np.random.default_rng(1)
-    rows = rng.random((9, 7)) < 0.4
-    cols = rng.random((9, 7)) < 0.7
-    w, i, j = np.nonzero(rows[:, :, None] & cols[:, None, :] & ~np.eye(7, dtype=bool)[None])
-    brute_i, brute_j = w * 7 + i, w * 7 + j
-    for upper in (False, True):
-        keep = (i < j) if upper else np.ones(len(i), bool)
-        for fraction in (0.0, 1.01):  # 0: always the dense grid, > 1: always the row list
-            monkeypatch.setattr(dynamics, "DENSE_ROW_FRACTION", fraction)
-            fi, fj = dynamics.candidate_pairs(rows, cols, upper=upper)
-            np.testing.assert_array_equal(fi, brute_i[keep])
-            np.testing.assert_array_equal(fj, brute_j[keep])
-
-
-def test_dense_and_compact_pair_paths_give_the_same_rollout(monkeypatch):
-    from isgmt_train.sim import collision, dynamics
-    from isgmt_train.sim.config import SimConfig
-
-    def rollout(scenario):
-        cfg = SimConfig.from_kwargs(scenario=scenario, beta="uniform:-1,3")
-        st = core.reset(cfg, seed=5, n_worlds=16)
-        rng = np.random.default_rng(2)
-        out = []
-        for _ in range(80):
-            st, _, term, trunc, _ = core.step(st, rng.integers(0, 3, 16))
-            out.append(np.stack([st.s, st.v, st.x]))
-            st = core.reset_worlds(st, term | trunc)
-        return np.stack(out)
-
-    for scenario in ("t-intersection", "roundabout"):
-        runs = []
-        for fraction in (0.0, 1.01):
-            monkeypatch.setattr(dynamics, "DENSE_ROW_FRACTION", fraction)
-            monkeypatch.setattr(collision, "DENSE_FRACTION", fraction)
-            runs.append(rollout(scenario))
-        np.testing.assert_array_equal(runs[0], runs[1])
-
-
-def test_memoised_route_grids_and_headings_stay_exact():
-    """The route grids and cos / sin carried from step to step equal a fresh computation."""
+def test_memoised_headings_stay_exact():
+    """The cos / sin carried from step to step (spawn, autoreset) equal a fresh computation."""
     from isgmt_train.sim import dynamics
     from isgmt_train.sim.config import SimConfig
 
@@ -204,20 +142,13 @@ def test_memoised_route_grids_and_headings_stay_exact():
         cfg = SimConfig.from_kwargs(scenario=scenario, beta="uniform:-1,3", action_repeat=repeat)
         st = core.reset(cfg, seed=3, n_worlds=32)
         rng = np.random.default_rng(4)
-        carried = 0
         for _ in range(60):
             st, _, term, trunc, _ = core.step(st, rng.integers(0, 3, 32))
             st = core.reset_worlds(st, term | trunc)
-            memo = st.__dict__.get("_route_grids")
-            if memo is not None and memo[0] is st.route:
-                carried += 1
-                fresh = dynamics.route_grids(st.replace(route=st.route.copy()))
-                for a, b in zip(memo[1:], fresh, strict=True):
-                    np.testing.assert_array_equal(a, b)
+            assert "_trig" in st.__dict__  # carried, not recomputed
             c, s = dynamics.heading_trig(st)
             np.testing.assert_allclose(c, np.cos(st.yaw), rtol=0, atol=1e-15)
             np.testing.assert_allclose(s, np.sin(st.yaw), rtol=0, atol=1e-15)
-        assert carried == 60  # spawning and autoreset update the grids instead of dropping them
 
 
 def test_ego_zone_tests_on_distinct_zones_match_the_full_rows():

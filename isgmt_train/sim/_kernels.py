@@ -1,0 +1,381 @@
+"""Compiled step kernels (numba): the simulator's per-world pair work in loops.
+
+A world holds at most 13 vehicles, so its pairwise tasks (who leads whom, who must wait
+for whom, who touches whom, who is nearest to the ego) are a few dozen iterations of
+branchy scalar code: cheap when compiled, and expensive as whole-batch numpy, where
+every branch becomes a mask and every mask a pass over all pairs of all worlds. Each
+kernel loops over worlds with ``numba.prange`` (worlds are independent, so the result
+does not depend on the number of threads or on how worlds are batched) and over the
+vehicles of a world inside.
+
+Arithmetic follows the numpy formulation it replaced operation by operation: pair
+quantities in float32 where the layout tables are float32 (the ``np.float32(...)``
+casts are what numpy's promotion did implicitly), everything else in float64, no
+fast-math, so rollouts stay the same up to the last bit of the transcendental
+functions (none are called here).
+
+Conventions: vehicle arrays are ``(n_worlds, n_vehicles)``, slot 0 the ego; route-pair
+tables are indexed by ``a·R + b`` (``Layout.flat``), stacked over the shared segment /
+conflict zone ``k`` as ``(MAX_SHARED or MAX_CONFLICTS, R·R)``.
+
+All kernels are compiled on first use and cached on disk (``cache=True``), so only the
+first process after an install pays the compile time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+#: Gap reported when there is no leader [m] (``dynamics.FREE_GAP``).
+FREE_GAP = 1e6
+
+_F32 = np.float32
+#: Worlds per task of a parallel loop: the per-world scratch arrays are allocated once
+#: per chunk (an allocation per world costs as much as the world's work).
+CHUNK = 64
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def leaders(valid, route, s, v, n_routes, share, multi, length, gap, v_lead):  # pragma: no cover
+    """Nearest leader of every vehicle on a lane its route shares (in place).
+
+    Parameters
+    ----------
+    valid : ndarray of shape (n_worlds, n_vehicles), bool
+    route : ndarray of shape (n_worlds, n_vehicles), int
+    s, v : ndarray of shape (n_worlds, n_vehicles), float64
+        Arc length [m] and speed [m/s].
+    n_routes : int
+        R.
+    share : ndarray of shape (MAX_SHARED, R·R, 4), float32
+        Shared lane segment ``k`` of each ordered route pair: where it starts / ends on
+        route a (the follower's) and on b [m]; NaN where the pair has no segment ``k``.
+    multi : ndarray of shape (R,), bool
+        Whether a route has a partner with more than one shared segment.
+    length : float
+        Vehicle length [m].
+    gap, v_lead : ndarray of shape (n_worlds, n_vehicles), float64
+        Outputs: bumper-to-bumper gap [m] (``FREE_GAP`` if none) and leader speed
+        [m/s] (own speed if none).
+
+    Notes
+    -----
+    ``j`` leads ``i`` on segment ``k`` when ``j`` is on it, ``i`` has not passed its end,
+    and ``j``'s position mapped onto ``i``'s route is ahead of ``i``; the gap is computed
+    in float32 like the tables. Among equal gaps the last candidate in (segment, slot)
+    order wins. The test is branch-free over the present vehicles of the world (NaN
+    entries fail every comparison), which beats skipping unrelated pairs with a branch
+    the CPU cannot predict.
+    """
+    n_w, n_v = valid.shape
+    L = _F32(length)
+    big = _F32(FREE_GAP)
+    for c in prange((n_w + CHUNK - 1) // CHUNK):
+      idx = np.empty(n_v, np.int64)
+      rt = np.empty(n_v, np.int64)
+      s32 = np.empty(n_v, np.float32)
+      for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
+        m = 0
+        for i in range(n_v):
+            gap[w, i] = FREE_GAP
+            v_lead[w, i] = v[w, i]
+            if valid[w, i]:
+                idx[m] = i
+                rt[m] = route[w, i]
+                s32[m] = _F32(s[w, i])
+                m += 1
+        for a in range(m):
+            si = s32[a]
+            row = rt[a] * n_routes
+            best = big
+            bj = -1
+            for k in range(share.shape[0] if multi[rt[a]] else 1):
+                for b in range(m):
+                    p = row + rt[b]
+                    sj = s32[b]
+                    b0 = share[k, p, 2]
+                    proj = sj - b0 + share[k, p, 0]
+                    g = min(proj - si - L, big)
+                    if ((sj >= b0) & (sj <= share[k, p, 3]) & (si <= share[k, p, 1]) & (proj > si)
+                            & (b != a) & (g <= best)):
+                        best = g
+                        bj = b
+            if best < big:
+                gap[w, idx[a]] = np.float64(best)
+                v_lead[w, idx[a]] = v[w, idx[bj]]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _time_to_cover(d, v, v_des, a):  # pragma: no cover
+    """Time [s] to cover ``d`` [m] from speed ``v`` accelerating at ``a`` up to ``v_des`` (float32)."""
+    v_top = max(max(v_des, v), _F32(0.5))
+    t_acc = (v_top - v) / a
+    d_acc = _F32(0.5) * (v + v_top) * t_acc
+    if d <= d_acc:
+        return (np.sqrt(v * v + _F32(2.0) * a * max(d, _F32(0.0))) - v) / a
+    return t_acc + (d - d_acc) / v_top
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi, conf, yields,
+              multi, half, gap_base, gap_slope, relief, max_brake, commit_decel, commit_min,
+              commit_slope, stop_margin, out):  # pragma: no cover
+    """β-dependent gap acceptance: distance to the stop line each social vehicle keeps (in place).
+
+    Parameters
+    ----------
+    valid, route, s, v, v_des, accel, beta : ndarray of shape (n_worlds, n_vehicles)
+        Occupancy, route, arc length [m], speed and desired speed [m/s], IDM maximum
+        acceleration [m/s²] and β (NaN reads as 0).
+    n_routes : int
+    last_lo, last_hi : ndarray of shape (R,), float64
+        Start / end of each route's last conflict zone [m] (-inf: none).
+    conf : ndarray of shape (MAX_CONFLICTS, R·R, 4), float32
+        Conflict zone ``k`` of each ordered route pair: its interval on route a (the
+        deciding vehicle's) and on b [m]; NaN where the pair has no zone ``k``.
+    yields : ndarray of shape (MAX_CONFLICTS, R·R), bool
+        Whether a gives way to b in the zone.
+    multi : ndarray of shape (R,), bool
+        Whether a route has a partner with more than one conflict zone.
+    half : float
+        Half the vehicle length [m].
+    gap_base, gap_slope, relief : float
+        Margin τ(β) = gap_base + gap_slope·(β + 1) [s] and its reduction with right of way.
+    max_brake, commit_decel, commit_min, commit_slope : float
+        Braking limit; the deceleration that judges whether another vehicle can still
+        stop; the own give-way braking commit_min + commit_slope·(β + 1) [m/s²].
+    stop_margin : float
+        Distance kept to the zone entry [m].
+    out : ndarray of shape (n_worlds, n_vehicles), float64
+        Output: distance from the front bumper to the stop line [m] (inf: go), >= 0.
+
+    Notes
+    -----
+    ``i`` (a social vehicle that can still wait before one of its zones) waits for ``j``
+    (any vehicle that has not cleared all of its zones) when their occupancy windows of
+    a shared zone are closer than the margin; pair quantities in float32 like the tables.
+    """
+    n_w, n_v = valid.shape
+    h = _F32(half)
+    rel = _F32(relief)
+    margin_stop = _F32(stop_margin)
+    zero = _F32(0.0)
+    for c in prange((n_w + CHUNK - 1) // CHUNK):
+      # per world: the vehicles that may be waited for, with what the test needs of them
+      idx = np.empty(n_v, np.int64)
+      rt = np.empty(n_v, np.int64)
+      s32 = np.empty(n_v, np.float32)
+      vq = np.empty(n_v, np.float32)
+      stop_j = np.empty(n_v, np.float32)
+      memo_d = np.empty(9, np.float32)  # 8 entries and a scratch slot
+      memo_t = np.empty(9, np.float32)
+      for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
+        m = 0
+        for j in range(n_v):
+            out[w, j] = np.inf
+            if valid[w, j] and s[w, j] - half < last_hi[route[w, j]]:
+                idx[m] = j
+                rt[m] = route[w, j]
+                s32[m] = _F32(s[w, j])
+                vq[m] = _F32(max(v[w, j], 0.1))
+                stop_j[m] = _F32(v[w, j] * v[w, j] / (2.0 * commit_decel))
+                m += 1
+        for i in range(1, n_v):
+            ri = route[w, i]
+            if not (valid[w, i] and s[w, i] + half < last_lo[ri]):
+                continue
+            b_i = beta[w, i]
+            b_i = b_i if b_i == b_i else 0.0
+            brake = min(max(commit_min + commit_slope * (b_i + 1.0), commit_min), max_brake)
+            si = _F32(s[w, i])
+            vi = _F32(v[w, i])
+            vd = _F32(v_des[w, i])
+            ai = _F32(accel[w, i])
+            tau = _F32(gap_base + gap_slope * (b_i + 1.0))
+            stop_i = _F32(v[w, i] * v[w, i] / (2.0 * brake))
+            row = ri * n_routes
+            best = np.inf
+            n_memo = 0
+            for k in range(conf.shape[0] if multi[ri] else 1):
+                for b in range(m):
+                    p = row + rt[b]
+                    d_in_i = conf[k, p, 0] - h - si
+                    d_out_j = conf[k, p, 3] + h - s32[b]
+                    if not ((d_in_i > 0) & (d_out_j > 0) & (stop_i <= d_in_i) & (idx[b] != i)):
+                        continue
+                    dj_in = conf[k, p, 2] - h - s32[b]
+                    commit_j = (dj_in <= 0) | (stop_j[b] > dj_in)
+                    a_j = max(dj_in, zero) / vq[b]
+                    c_j = d_out_j / vq[b]
+                    yq = yields[k, p]
+                    margin = tau if yq else tau - rel
+                    # i meets the same few zone entries with many partners: reuse its times
+                    q = 0
+                    while q < n_memo and memo_d[q] != d_in_i:
+                        q += 1
+                    if q == n_memo:
+                        memo_d[q] = d_in_i
+                        memo_t[q] = _time_to_cover(d_in_i, vi, vd, ai)
+                        n_memo = min(n_memo + 1, memo_d.shape[0] - 1)
+                    a_i = memo_t[q]
+                    # right of way: give way only to a vehicle committed or arriving first;
+                    # the time i leaves the zone only for pairs that pass the other tests
+                    if (a_i < c_j + margin) & (yq | commit_j | (a_j <= a_i)):
+                        c_i = _time_to_cover(conf[k, p, 1] + h - si, vi, vd, ai)
+                        if a_j < c_i + margin:
+                            best = min(best, np.float64(d_in_i - margin_stop))
+            out[w, i] = max(best, 0.0)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _boxes_overlap(dx, dy, ca, sa, cb, sb, hl, hw):  # pragma: no cover
+    """SAT test of two oriented boxes with half-extents hl × hw; b's centre at (dx, dy) from a's."""
+    c_aa = abs(ca * cb + sa * sb)  # a.long · b.long  (= a.lat · b.lat)
+    c_ab = abs(ca * -sb + sa * cb)  # a.long · b.lat  (= a.lat · b.long)
+    ext_l = hl + hl * c_aa + hw * c_ab + 1e-3
+    ext_w = hw + hl * c_ab + hw * c_aa + 1e-3
+    if abs(dx * ca + dy * sa) > ext_l or abs(-dx * sa + dy * ca) > ext_w:
+        return False
+    if abs(dx * cb + dy * sb) > ext_l or abs(-dx * sb + dy * cb) > ext_w:
+        return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def boxes_overlap(dx, dy, ca, sa, cb, sb, hl, hw, out):  # pragma: no cover
+    """Elementwise :func:`_boxes_overlap` over 1-d arrays (``out`` bool, in place)."""
+    for n in range(dx.shape[0]):
+        out[n] = _boxes_overlap(dx[n], dy[n], ca[n], sa[n], cb[n], sb[n], hl, hw)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def collisions(valid, x, y, cos_yaw, sin_yaw, length, width, hit, hit_ego):  # pragma: no cover
+    """Contacts between the present vehicles of each world (in place).
+
+    Parameters
+    ----------
+    valid : ndarray of shape (n_worlds, n_vehicles), bool
+    x, y, cos_yaw, sin_yaw : ndarray of shape (n_worlds, n_vehicles), float64
+        Box centres [m] and cos / sin of the headings.
+    length, width : float
+        Box size [m].
+    hit, hit_ego : ndarray of shape (n_worlds, n_vehicles), bool
+        Outputs (zeroed here): in contact with any other vehicle; social vehicle in
+        contact with the ego.
+
+    Notes
+    -----
+    A bounding-circle test (centres closer than the box diagonal) before the separating
+    axis test; boxes within 1 mm count as apart.
+    """
+    n_w, n_v = valid.shape
+    reach = length * length + width * width
+    hl, hw = 0.5 * length, 0.5 * width
+    for c in prange((n_w + CHUNK - 1) // CHUNK):
+      idx = np.empty(n_v, np.int64)
+      for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
+        m = 0
+        for i in range(n_v):
+            hit[w, i] = False
+            hit_ego[w, i] = False
+            if valid[w, i]:
+                idx[m] = i
+                m += 1
+        for a in range(m):
+            i = idx[a]
+            for b in range(a + 1, m):
+                j = idx[b]
+                dx = x[w, j] - x[w, i]
+                dy = y[w, j] - y[w, i]
+                if dx * dx + dy * dy >= reach:
+                    continue
+                if _boxes_overlap(dx, dy, cos_yaw[w, i], sin_yaw[w, i], cos_yaw[w, j], sin_yaw[w, j], hl, hw):
+                    hit[w, i] = True
+                    hit[w, j] = True
+                    if i == 0:
+                        hit_ego[w, j] = True
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def ego_observation(valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, standing, t, lengths,
+                    zone_lo, zone_hi, n_neighbours, obs_range, v_max, half, max_steps,
+                    deadlock_time, bound, out):  # pragma: no cover
+    """The ego observation of every world (``core.ego_observation`` documents the layout).
+
+    Parameters
+    ----------
+    valid, route, s, v, x, y, cos_yaw, sin_yaw : ndarray of shape (n_worlds, n_vehicles)
+        Occupancy, route, arc length [m], speed [m/s], position [m], cos / sin of the
+        heading.
+    ego_v_des, standing : ndarray of shape (n_worlds,), float64
+        Ego desired speed [m/s], time standing in a zone [s].
+    t : ndarray of shape (n_worlds,), int
+        Physics steps of the episode so far.
+    lengths : ndarray of shape (R,), float64
+        Route lengths [m].
+    zone_lo, zone_hi : ndarray of shape (R, n_zones), float64
+        Each route's conflict zones [m] (``Layout.zone_lo``; NaN padding reads as no zone).
+    n_neighbours : int
+        K, the social vehicles reported (nearest first).
+    obs_range, v_max, half, max_steps, deadlock_time, bound : float
+        Distance scale and range [m], speed scale [m/s], half vehicle length [m], time
+        limit [steps], deadlock time [s], clip bound of every entry.
+    out : ndarray of shape (n_worlds, 8 + 7·K), float32
+        Output (zeroed here).
+    """
+    n_w, n_v = valid.shape
+    K = n_neighbours
+    R = obs_range
+    r2 = R * R
+    for c in prange((n_w + CHUNK - 1) // CHUNK):
+      near_d = np.empty(max(K, 1))
+      near_j = np.empty(max(K, 1), np.int64)
+      for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
+        for q in range(out.shape[1]):
+            out[w, q] = 0.0
+        e_s, e_v, er = s[w, 0], v[w, 0], route[w, 0]
+        nz = np.inf
+        for z in range(zone_lo.shape[1]):
+            if zone_hi[er, z] + half > e_s:  # NaN compares False: padding is no zone
+                nz = min(nz, zone_lo[er, z] - half - e_s)
+        ce, sn = cos_yaw[w, 0], sin_yaw[w, 0]
+        vals = (e_v / v_max, e_s / lengths[er], min(max(max(nz, 0.0) / R, -1.0), 1.0), ce, sn,
+                t[w] / max_steps, min(standing[w] / deadlock_time, 1.0), ego_v_des[w] / v_max)
+        for q in range(8):
+            out[w, q] = min(max(np.float32(vals[q]), -bound), bound)
+        # the K nearest present social vehicles within range, nearest first (insertion
+        # into a short sorted list; a later vehicle at an equal distance goes behind)
+        m = 0
+        for j in range(1, n_v if K > 0 else 1):
+            if not valid[w, j]:
+                continue
+            dx = x[w, j] - x[w, 0]
+            dy = y[w, j] - y[w, 0]
+            d2 = dx * dx + dy * dy
+            if not d2 < r2:
+                continue
+            if m == K and d2 >= near_d[K - 1]:
+                continue
+            pos = min(m, K - 1)
+            while pos > 0 and near_d[pos - 1] > d2:
+                near_d[pos] = near_d[pos - 1]
+                near_j[pos] = near_j[pos - 1]
+                pos -= 1
+            near_d[pos] = d2
+            near_j[pos] = j
+            m = min(m + 1, K)
+        pr, pv = 1.0 / R, 1.0 / v_max
+        for q in range(m):
+            j = near_j[q]
+            ddx = x[w, j] - x[w, 0]
+            ddy = y[w, j] - y[w, 0]
+            cn, snn = cos_yaw[w, j], sin_yaw[w, j]
+            dvx = v[w, j] * cn - e_v * ce
+            dvy = v[w, j] * snn - e_v * sn
+            # cos / sin of the relative heading by the angle-difference identities
+            blk = (1.0, (ddx * ce + ddy * sn) * pr, (-ddx * sn + ddy * ce) * pr,
+                   (dvx * ce + dvy * sn) * pv, (-dvx * sn + dvy * ce) * pv,
+                   cn * ce + snn * sn, snn * ce - cn * sn)
+            for e in range(7):
+                out[w, 8 + 7 * q + e] = min(max(np.float32(blk[e]), -bound), bound)
