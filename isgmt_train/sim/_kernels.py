@@ -27,6 +27,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from isgmt_train.sim._random import draw
+
 #: Gap reported when there is no leader [m] (``dynamics.FREE_GAP``).
 FREE_GAP = 1e6
 
@@ -112,9 +114,9 @@ def _time_to_cover(d, v, v_des, a):  # pragma: no cover
     v_top = max(max(v_des, v), _F32(0.5))
     t_acc = (v_top - v) / a
     d_acc = _F32(0.5) * (v + v_top) * t_acc
-    if d <= d_acc:
-        return (np.sqrt(v * v + _F32(2.0) * a * max(d, _F32(0.0))) - v) / a
-    return t_acc + (d - d_acc) / v_top
+    # both branches, then a select: which one applies is a coin flip for the CPU
+    t_in = (np.sqrt(v * v + _F32(2.0) * a * max(d, _F32(0.0))) - v) / a
+    return t_in if d <= d_acc else t_acc + (d - d_acc) / v_top
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -168,8 +170,8 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
       s32 = np.empty(n_v, np.float32)
       vq = np.empty(n_v, np.float32)
       stop_j = np.empty(n_v, np.float32)
-      memo_d = np.empty(9, np.float32)  # 8 entries and a scratch slot
-      memo_t = np.empty(9, np.float32)
+      live_k = np.empty(conf.shape[0] * n_v + 1, np.int64)
+      live_b = np.empty(conf.shape[0] * n_v + 1, np.int64)
       for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
         m = 0
         for j in range(n_v):
@@ -196,35 +198,33 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
             stop_i = _F32(v[w, i] * v[w, i] / (2.0 * brake))
             row = ri * n_routes
             best = np.inf
-            n_memo = 0
+            # first the pairs still undecided (no branch: the CPU cannot predict them),
+            # then the timing test on those only
+            n_live = 0
             for k in range(conf.shape[0] if multi[ri] else 1):
                 for b in range(m):
                     p = row + rt[b]
                     d_in_i = conf[k, p, 0] - h - si
                     d_out_j = conf[k, p, 3] + h - s32[b]
-                    if not ((d_in_i > 0) & (d_out_j > 0) & (stop_i <= d_in_i) & (idx[b] != i)):
-                        continue
-                    dj_in = conf[k, p, 2] - h - s32[b]
-                    commit_j = (dj_in <= 0) | (stop_j[b] > dj_in)
-                    a_j = max(dj_in, zero) / vq[b]
-                    c_j = d_out_j / vq[b]
-                    yq = yields[k, p]
-                    margin = tau if yq else tau - rel
-                    # i meets the same few zone entries with many partners: reuse its times
-                    q = 0
-                    while q < n_memo and memo_d[q] != d_in_i:
-                        q += 1
-                    if q == n_memo:
-                        memo_d[q] = d_in_i
-                        memo_t[q] = _time_to_cover(d_in_i, vi, vd, ai)
-                        n_memo = min(n_memo + 1, memo_d.shape[0] - 1)
-                    a_i = memo_t[q]
-                    # right of way: give way only to a vehicle committed or arriving first;
-                    # the time i leaves the zone only for pairs that pass the other tests
-                    if (a_i < c_j + margin) & (yq | commit_j | (a_j <= a_i)):
-                        c_i = _time_to_cover(conf[k, p, 1] + h - si, vi, vd, ai)
-                        if a_j < c_i + margin:
-                            best = min(best, np.float64(d_in_i - margin_stop))
+                    live_k[n_live] = k
+                    live_b[n_live] = b
+                    n_live += (d_in_i > 0) & (d_out_j > 0) & (stop_i <= d_in_i) & (idx[b] != i)
+            for q in range(n_live):
+                k, b = live_k[q], live_b[q]
+                p = row + rt[b]
+                d_in_i = conf[k, p, 0] - h - si
+                d_out_j = conf[k, p, 3] + h - s32[b]
+                dj_in = conf[k, p, 2] - h - s32[b]
+                commit_j = (dj_in <= 0) | (stop_j[b] > dj_in)
+                a_j = max(dj_in, zero) / vq[b]
+                c_j = d_out_j / vq[b]
+                yq = yields[k, p]
+                margin = tau if yq else tau - rel
+                a_i = _time_to_cover(d_in_i, vi, vd, ai)
+                c_i = _time_to_cover(conf[k, p, 1] + h - si, vi, vd, ai)
+                # right of way: give way only to a vehicle committed or arriving first
+                must = (a_j < c_i + margin) & (a_i < c_j + margin) & (yq | commit_j | (a_j <= a_i))
+                best = min(best, np.float64(d_in_i - margin_stop) if must else np.inf)
             out[w, i] = max(best, 0.0)
 
 
@@ -379,3 +379,227 @@ def ego_observation(valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, stand
                    cn * ce + snn * sn, snn * ce - cn * sn)
             for e in range(7):
                 out[w, 8 + 7 * q + e] = min(max(np.float32(blk[e]), -bound), bound)
+
+
+# ---------------------------------------------------------------------------------------
+# longitudinal dynamics and poses (scalar helpers shared by the kernels and the public
+# array functions of ``dynamics``)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def idm(v, v_des, gap, v_lead, s0, T, a, b, delta):  # pragma: no cover
+    """Intelligent Driver Model acceleration [m/s²] of one vehicle (see ``dynamics.idm_acceleration``)."""
+    dv = v - v_lead
+    s_star = s0 + max(0.0, v * T + v * dv / (2.0 * np.sqrt(a * b)))
+    ratio = v / max(v_des, 1e-3)
+    if delta == 4.0:  # a float power is much slower than two squares
+        ratio = ratio * ratio
+        ratio = ratio * ratio
+    else:
+        ratio = ratio**delta
+    free = 1.0 - ratio if v_des > 0.0 else -v / 0.5
+    q = s_star / max(gap, 0.1)
+    return a * (min(free, 1.0) - q * q)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def integrate(s, v, acc, dt, max_brake):  # pragma: no cover
+    """One step of arc length [m] and speed [m/s] under acceleration ``acc`` (see ``dynamics.integrate``)."""
+    acc = max(acc, -max_brake)
+    v_new = max(v + acc * dt, 0.0)
+    # trapezoid; a stop inside the step is handled by the clipped end speed
+    return s + 0.5 * (v + v_new) * dt, v_new
+
+
+@njit(cache=True, nogil=True, inline="always")
+def pose(tx, ty, n_grid, inv_ds, r, s):  # pragma: no cover
+    """Position [m] at arc length ``s`` [m] on route ``r`` and the grid index of its heading.
+
+    Linear interpolation between the path table's grid points (flat tables, index
+    ``r·n_grid + i``); the heading is the grid point's below.
+    """
+    u = min(max(s * inv_ds, 0.0), n_grid - 1.000001)
+    i = np.int64(u)
+    f = u - i
+    idx = r * n_grid + i
+    x0, y0 = tx[idx], ty[idx]
+    return x0 + f * (tx[idx + 1] - x0), y0 + f * (ty[idx + 1] - y0), idx
+
+
+@njit(cache=True, nogil=True)
+def idm_array(v, v_des, gap, v_lead, s0, T, a, b, delta, out):  # pragma: no cover
+    """:func:`idm` over 1-d arrays of one length (``out`` in place)."""
+    for n in range(v.shape[0]):
+        out[n] = idm(v[n], v_des[n], gap[n], v_lead[n], s0[n], T[n], a[n], b[n], delta)
+
+
+@njit(cache=True, nogil=True)
+def integrate_array(s, v, acc, dt, max_brake, s_out, v_out):  # pragma: no cover
+    """:func:`integrate` over 1-d arrays of one length (in place)."""
+    for n in range(s.shape[0]):
+        s_out[n], v_out[n] = integrate(s[n], v[n], acc[n], dt, max_brake)
+
+
+@njit(cache=True, nogil=True)
+def poses_array(route, s, tx, ty, tyaw, tc, ts, n_grid, inv_ds, x, y, yaw, cos_yaw, sin_yaw):  # pragma: no cover
+    """:func:`pose` over 1-d arrays, with the heading and its cos / sin from the tables (in place)."""
+    for n in range(s.shape[0]):
+        x[n], y[n], idx = pose(tx, ty, n_grid, inv_ds, route[n], s[n])
+        yaw[n], cos_yaw[n], sin_yaw[n] = tyaw[idx], tc[idx], ts[idx]
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def advance(valid, route, s, v, v_des, ego_v_des, gap, v_lead, stop_gap, has_stop, s0, T, a, b,
+            delta, dt, max_brake, lengths, tx, ty, tyaw, tc, ts, n_grid, inv_ds,
+            s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out, exited):  # pragma: no cover
+    """One physics step of every vehicle: IDM, integration, route end, pose (outputs in place).
+
+    Parameters
+    ----------
+    valid, route, s, v : ndarray of shape (n_worlds, n_vehicles)
+        Occupancy, route, arc length [m] and speed [m/s] before the step.
+    v_des : ndarray of shape (n_worlds, n_vehicles)
+        Commanded desired speeds [m/s] (the ego column is replaced by ``ego_v_des``).
+    ego_v_des : ndarray of shape (n_worlds,)
+    gap, v_lead : ndarray of shape (n_worlds, n_vehicles)
+        Gap to the leader [m] and its speed [m/s] (:func:`leaders`).
+    stop_gap : ndarray of shape (n_worlds, n_vehicles)
+        Distance to a virtual stop line [m]; used only when ``has_stop``.
+    s0, T, a, b : ndarray of shape (n_worlds, n_vehicles)
+        Per-vehicle IDM parameters [m], [s], [m/s²], [m/s²]; ``delta`` the exponent.
+    dt, max_brake : float
+        Time step [s] and braking limit [m/s²].
+    lengths : ndarray of shape (R,)
+        Route lengths [m].
+    tx, ty, tyaw, tc, ts : ndarray of shape (R·n_grid,)
+        Flat path tables: position [m], heading [rad] and its cos / sin.
+    n_grid : int
+    inv_ds : float
+        1 / grid step [1/m].
+    s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out : ndarray of shape (n_worlds, n_vehicles)
+        Outputs. Empty slots keep their arc length and get speed 0; ``s_out`` is
+        clipped to the route length.
+    exited : ndarray of shape (n_worlds, n_vehicles), bool
+        Output: present vehicles that reached the end of their route.
+    """
+    n_w, n_v = valid.shape
+    for w in prange(n_w):
+        for i in range(n_v):
+            vd = ego_v_des[w] if i == 0 else v_des[w, i]
+            g, vl = gap[w, i], v_lead[w, i]
+            if has_stop and stop_gap[w, i] < g:
+                g, vl = stop_gap[w, i], 0.0
+            acc = idm(v[w, i], vd, g, vl, s0[w, i], T[w, i], a[w, i], b[w, i], delta)
+            sn, vn = integrate(s[w, i], v[w, i], acc, dt, max_brake)
+            if not valid[w, i]:
+                sn, vn = s[w, i], 0.0
+            r = route[w, i]
+            exited[w, i] = valid[w, i] and sn >= lengths[r]
+            sn = min(sn, lengths[r])
+            x[w, i], y[w, i], idx = pose(tx, ty, n_grid, inv_ds, r, sn)
+            yaw[w, i], cos_yaw[w, i], sin_yaw[w, i] = tyaw[idx], tc[idx], ts[idx]
+            s_out[w, i], v_out[w, i], v_des_out[w, i] = sn, vn, vd
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def settle(valid, exited, hit, route, beta, vehicle_id, n_spawned, key, counter, do_spawn,
+           p_arrival, entry_xy, entry_count, entry_routes, v_desired, clearance, length, s0,
+           decel, jitter, per_vehicle, world_beta, beta_pool, tx, ty, tyaw, tc, ts, n_grid,
+           valid_out, route_out, beta_out, vid_out, n_spawned_out, counter_out,
+           s, v, v_des, x, y, yaw, cos_yaw, sin_yaw):  # pragma: no cover
+    """Remove the vehicles that left or collided, then spawn arrivals (outputs in place).
+
+    Parameters
+    ----------
+    valid, exited, hit : ndarray of shape (n_worlds, n_vehicles), bool
+        Occupancy before the step, route ends and contacts of this step.
+    route, beta, vehicle_id : ndarray of shape (n_worlds, n_vehicles)
+    n_spawned, key, counter : ndarray of shape (n_worlds,)
+        Vehicles spawned this episode, random stream and draw counter.
+    do_spawn : bool
+        Whether spawning is on (arrival rate > 0, social slots and entries exist); the
+        counter advances by one only then.
+    p_arrival : float
+        Arrival probability per entry and step.
+    entry_xy, entry_count, entry_routes : ndarray
+        Entry points [m] (E, 2), routes per entry (E,), route indices (E, max), -1 padded.
+    v_desired : ndarray of shape (R,)
+        Free speed of each route [m/s].
+    clearance, length, s0, decel, jitter : float
+        Free distance an arrival needs at its entry [m]; vehicle length [m]; IDM jam gap
+        [m] and comfortable deceleration [m/s²] (the entry speed lets it stop behind the
+        nearest vehicle); relative desired-speed jitter.
+    per_vehicle : bool
+        β per vehicle from ``beta_pool`` (spawn order) instead of ``world_beta``.
+    tx, ty, tyaw, tc, ts, n_grid : flat path tables (see :func:`advance`).
+    valid_out, route_out, beta_out, vid_out, n_spawned_out, counter_out : ndarray
+        Outputs.
+    s, v, v_des, x, y, yaw, cos_yaw, sin_yaw : ndarray of shape (n_worlds, n_vehicles)
+        This step's new arrays (from :func:`advance`): ``v_des`` is zeroed in removed
+        slots, and spawned slots are filled, in place.
+
+    Notes
+    -----
+    The draw of a world is ``(key, counter)`` with column ``e`` the arrival at entry
+    ``e``, ``E + e`` the route pick and ``2E + e`` the speed jitter. An arrival needs
+    every present vehicle (before this step's arrivals) farther than ``clearance`` from
+    its entry; the k-th arrival of a world takes the world's k-th free slot.
+    """
+    n_w, n_v = valid.shape
+    E = entry_count.shape[0]
+    P = beta_pool.shape[1]
+    for w in prange(n_w):
+        for i in range(n_v):
+            keep = i == 0 or (valid[w, i] and not exited[w, i] and not hit[w, i])
+            valid_out[w, i] = keep
+            route_out[w, i] = route[w, i]
+            beta_out[w, i] = beta[w, i] if keep else np.nan
+            vid_out[w, i] = vehicle_id[w, i] if keep else -1
+            if not keep:
+                v_des[w, i] = 0.0
+        n_new = 0
+        counter_out[w] = counter[w] + np.uint64(1) if do_spawn else counter[w]
+        if not do_spawn:
+            n_spawned_out[w] = n_spawned[w]
+            continue
+        kw, cw = key[w], counter[w]
+        taken = np.int64(0)  # bitmask of this step's arrivals: not there for later entries
+        rank = 0
+        for e in range(E):
+            if not draw(kw, cw, e) < p_arrival:
+                continue
+            dist = np.inf
+            for j in range(n_v):
+                if valid_out[w, j] and not (taken >> j) & 1:
+                    dx = x[w, j] - entry_xy[e, 0]
+                    dy = y[w, j] - entry_xy[e, 1]
+                    dist = min(dist, np.sqrt(dx * dx + dy * dy))
+            if not dist > clearance:
+                continue
+            slot = 1
+            while slot < n_v and valid_out[w, slot]:
+                slot += 1
+            if slot == n_v:  # no free slot: later arrivals find none either
+                rank += 1
+                continue
+            u_pick = draw(kw, cw, E + e)
+            u_jit = draw(kw, cw, 2 * E + e)
+            pick = min(np.int64(u_pick * entry_count[e]), entry_count[e] - 1)
+            r = entry_routes[e, pick]
+            vd = v_desired[r] * (1.0 + jitter * (2.0 * u_jit - 1.0))
+            room = max(dist - length - s0, 0.0)
+            ids = n_spawned[w] + 1 + rank
+            g0 = r * n_grid
+            valid_out[w, slot] = True
+            route_out[w, slot] = r
+            s[w, slot] = 0.0
+            v[w, slot] = min(vd, np.sqrt(2.0 * decel * room))
+            v_des[w, slot] = vd
+            vid_out[w, slot] = ids
+            x[w, slot], y[w, slot], yaw[w, slot] = tx[g0], ty[g0], tyaw[g0]
+            cos_yaw[w, slot], sin_yaw[w, slot] = tc[g0], ts[g0]
+            beta_out[w, slot] = beta_pool[w, (ids - 1) % P] if per_vehicle else world_beta[w]
+            taken |= np.int64(1) << slot
+            rank += 1
+            n_new += 1
+        n_spawned_out[w] = n_spawned[w] + n_new

@@ -3,27 +3,70 @@
 Each world carries a 64-bit key (from the user's seed and the world's global index) and a
 draw counter. A draw hashes (key, counter, j) with SplitMix64, so the numbers a world sees
 depend only on its seed and index, never on how many worlds are batched together: the
-same worlds split over several vector envs give the same rollouts. All of it is plain
-uint64 array arithmetic, vectorised over worlds.
+same worlds split over several vector envs give the same rollouts. The hash is compiled
+(numba, wrapping uint64 arithmetic) so that the step kernels draw from the same streams
+as the vectorised functions here.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
+_ONE = np.uint64(1)
+_TO_UNIT = 1.0 / 9007199254740992.0  # 2**-53
+
+
+@njit(cache=True, nogil=True, inline="always")
+def mix(x):  # pragma: no cover
+    """SplitMix64 finaliser of one uint64 (wrapping arithmetic)."""
+    z = x + _GOLDEN
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    return z ^ (z >> _S31)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def draw(key, counter, column):  # pragma: no cover
+    """Entry ``column`` of draw ``counter`` of the stream ``key``: a uniform in [0, 1)."""
+    base = mix(key ^ mix(counter))
+    bits = mix(base + (np.uint64(column) + _ONE) * _GOLDEN)
+    return np.float64(bits >> _S11) * _TO_UNIT
+
+
+@njit(cache=True, nogil=True)
+def _mix_array(x, out):  # pragma: no cover
+    for n in range(x.shape[0]):
+        out[n] = mix(x[n])
+
+
+@njit(cache=True, nogil=True)
+def _uniform(key, counter, n, out):  # pragma: no cover
+    for w in range(key.shape[0]):
+        for j in range(n):
+            out[w, j] = draw(key[w], counter[w], j)
+
+
+@njit(cache=True, nogil=True)
+def _uniform_at(key, counter, column, out):  # pragma: no cover
+    for w in range(key.shape[0]):
+        out[w] = draw(key[w], counter[w], column[w])
+
+
+def _u64(a) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(a, dtype=np.uint64)).reshape(-1)
 
 
 def splitmix64(x: np.ndarray) -> np.ndarray:
     """SplitMix64 finaliser of uint64 arrays (wrapping arithmetic), same shape."""
-    with np.errstate(over="ignore"):
-        z = x + _GOLDEN
-        z = (z ^ (z >> _S30)) * _M1
-        z = (z ^ (z >> _S27)) * _M2
-        return z ^ (z >> _S31)
+    x = np.asarray(x, dtype=np.uint64)
+    out = np.empty(x.size, np.uint64)
+    _mix_array(_u64(x), out)
+    return out.reshape(x.shape)
 
 
 def world_keys(seed: int, world_index: np.ndarray) -> np.ndarray:
@@ -45,11 +88,10 @@ def uniform(key: np.ndarray, counter: np.ndarray, n: int) -> np.ndarray:
     -------
     ndarray of shape (n_worlds, n), float64
     """
-    with np.errstate(over="ignore"):
-        base = splitmix64(key ^ splitmix64(counter))
-        j = np.arange(1, n + 1, dtype=np.uint64) * _GOLDEN
-        bits = splitmix64(base[:, None] + j[None, :])
-    return (bits >> _S11).astype(np.float64) * (1.0 / 9007199254740992.0)
+    key = _u64(key)
+    out = np.empty((len(key), int(n)))
+    _uniform(key, _u64(counter), int(n), out)
+    return out
 
 
 def uniform_at(key: np.ndarray, counter: np.ndarray, column: np.ndarray) -> np.ndarray:
@@ -64,13 +106,12 @@ def uniform_at(key: np.ndarray, counter: np.ndarray, column: np.ndarray) -> np.n
     -------
     ndarray of shape (m,), float64
         Bit-identical to the matching entries of :func:`uniform`, without drawing the
-        other columns (the step's spawn draws need them only for the rare arrivals).
+        other columns.
     """
-    with np.errstate(over="ignore"):
-        base = splitmix64(key ^ splitmix64(counter))
-        j = (np.asarray(column).astype(np.uint64) + np.uint64(1)) * _GOLDEN
-        bits = splitmix64(base + j)
-    return (bits >> _S11).astype(np.float64) * (1.0 / 9007199254740992.0)
+    key = _u64(key)
+    out = np.empty(len(key))
+    _uniform_at(key, _u64(counter), np.ascontiguousarray(np.asarray(column, np.int64)).reshape(-1), out)
+    return out
 
 
 def normal_from_uniform(u1: np.ndarray, u2: np.ndarray) -> np.ndarray:

@@ -26,8 +26,6 @@ from isgmt_train.sim.dynamics import (
     FREE_GAP,
     attach_trig,
     heading_trig,
-    idm_acceleration,
-    integrate,
     leaders,
     poses,
     poses_trig,
@@ -276,80 +274,6 @@ def reset_worlds(state: WorldState, mask: np.ndarray) -> WorldState:
 # step
 
 
-def _spawn(state: WorldState) -> WorldState:
-    """Poisson arrivals at every entry; an arrival spawns if the entry is clear and a slot free."""
-    cfg, lay = state.config, state.layout
-    n_w, n_v = state.valid.shape
-    E = len(lay.entry_count)
-    if n_v < 2 or E == 0 or cfg.spawn_rate <= 0:
-        return state
-    # the draw has 3·E columns (arrival, route pick, speed jitter per entry); only the
-    # arrival column is needed in every world, the others for the arrivals only
-    u = _random.uniform(state.key, state.counter, E)
-    counter = state.counter + np.uint64(1)
-    p = 1.0 - np.exp(-cfg.spawn_rate * DT)
-    w, e = np.nonzero(u[:, :E] < p)  # arrivals are rare: work on the compact list only
-    if len(w):
-        dx = state.x[w] - lay.entry_xy[e, 0][:, None]
-        dy = state.y[w] - lay.entry_xy[e, 1][:, None]
-        dist = np.where(state.valid[w], np.sqrt(dx * dx + dy * dy), np.inf).min(axis=1)
-        keep = dist > cfg.spawn_clearance
-        w, e, dist = w[keep], e[keep], dist[keep]
-    if len(w) == 0:
-        return _keep_trig(state, state.replace(counter=counter))
-    # the k-th arrival of a world this step takes that world's k-th free slot
-    k = np.arange(len(w)) - np.searchsorted(w, w)
-    free = ~state.valid[w, 1:]
-    rank = np.cumsum(free, axis=1) - 1
-    target = free & (rank == k[:, None])
-    ok = target.any(axis=1)
-    w, e, dist, k, target = w[ok], e[ok], dist[ok], k[ok], target[ok]
-    if len(w) == 0:
-        return _keep_trig(state, state.replace(counter=counter))
-    slot = 1 + np.argmax(target, axis=1)
-    kw, cw = state.key[w], state.counter[w]
-    u_pick, u_jit = _random.uniform_at(np.concatenate((kw, kw)), np.concatenate((cw, cw)),
-                                       np.concatenate((E + e, 2 * E + e))).reshape(2, -1)
-    pick = np.minimum((u_pick * lay.entry_count[e]).astype(np.int64), lay.entry_count[e] - 1)
-    r = lay.entry_routes[e, pick]
-    vd = lay.v_desired[r] * (1.0 + cfg.speed_jitter * (2.0 * u_jit - 1.0))
-    room = np.maximum(dist - cfg.vehicle_length - cfg.idm_s0, 0.0)
-    v0 = np.minimum(vd, np.sqrt(2.0 * cfg.idm_decel * room))
-    ids = state.n_spawned[w] + 1 + k
-    new = {n: getattr(state, n).copy() for n in ("valid", "route", "s", "v", "v_des", "vehicle_id",
-                                                  "x", "y", "yaw", "beta")}
-    new["valid"][w, slot] = True
-    new["route"][w, slot] = r
-    new["s"][w, slot] = 0.0
-    new["v"][w, slot] = v0
-    new["v_des"][w, slot] = vd
-    new["vehicle_id"][w, slot] = ids
-    xy = lay.table.xy[r, 0]
-    new["x"][w, slot], new["y"][w, slot] = xy[:, 0], xy[:, 1]
-    new["yaw"][w, slot] = lay.table.yaw[r, 0]
-    trig = state.__dict__.get("_trig")
-    if trig is not None:
-        tc, ts = lay.flat_trig
-        n_grid = lay.flat_path[3]
-        cy, sy = trig[0].copy(), trig[1].copy()
-        cy[w, slot], sy[w, slot] = tc.take(r * n_grid), ts.take(r * n_grid)
-    if cfg.beta_mode == "scenario":
-        new["beta"][w, slot] = state.world_beta[w]
-    else:
-        P = state.beta_pool.shape[1]
-        new["beta"][w, slot] = state.beta_pool[w, (ids - 1) % P]
-    n_spawned = state.n_spawned.copy()
-    np.add.at(n_spawned, w, 1)
-    out = state.replace(counter=counter, n_spawned=n_spawned, **new)
-    return attach_trig(out, cy, sy) if trig is not None else out
-
-
-def _keep_trig(old: WorldState, new: WorldState) -> WorldState:
-    """``new`` (same headings as ``old``) with ``old``'s memoised cos / sin of the headings."""
-    trig = old.__dict__.get("_trig")
-    return attach_trig(new, *trig) if trig is not None else new
-
-
 def _zone_rows(layout: Layout, route: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``layout.zone_lo[route]``, ``zone_hi[route]``: one broadcast row when every entry is one route.
 
@@ -434,22 +358,21 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     """
     cfg, lay = state.config, state.layout
     L, half = cfg.vehicle_length, 0.5 * cfg.vehicle_length
-    v_des = np.array(command.v_des, dtype=np.float64, copy=True)
-    v_des[:, EGO] = ego_v_des
+    shape = state.s.shape
+    n_w, n_v = shape
+    f64 = lambda a, shp: np.ascontiguousarray(np.broadcast_to(np.asarray(a, np.float64), shp))  # noqa: E731
     gap, v_lead = leaders(state, L)
-    if command.stop_gap is not None:
-        line = command.stop_gap < gap
-        gap = np.where(line, command.stop_gap, gap)
-        v_lead = np.where(line, 0.0, v_lead)
-    acc = idm_acceleration(state.v, v_des, gap, v_lead, state.idm_s0, state.idm_T,
-                           state.idm_a, state.idm_b, cfg.idm_delta)
-    s, v = integrate(state.s, state.v, acc, DT, cfg.max_brake)
-    s = np.where(state.valid, s, state.s)
-    v = np.where(state.valid, v, 0.0)
-    length = lay.lengths.take(state.route)
-    exited = state.valid & (s >= length)
-    s = np.minimum(s, length)
-    x, y, yaw, cy, sy = poses_trig(lay, state.route, s)
+    has_stop = command.stop_gap is not None
+    tx, ty, tyaw, n_grid, ds = lay.flat_path
+    tc, ts = lay.flat_trig
+    s, v, x, y, yaw, cy, sy, v_des = (np.empty(shape) for _ in range(8))
+    exited = np.empty(shape, bool)
+    _kernels.advance(
+        state.valid, state.route, state.s, state.v, f64(command.v_des, shape), f64(ego_v_des, (n_w,)),
+        gap, v_lead, f64(command.stop_gap, shape) if has_stop else gap, has_stop,
+        state.idm_s0, state.idm_T, state.idm_a, state.idm_b, float(cfg.idm_delta), DT, cfg.max_brake,
+        lay.lengths, tx, ty, tyaw, tc, ts, n_grid, 1.0 / ds, s, v, x, y, yaw, cy, sy, v_des, exited,
+    )
     present = state.valid & ~exited
     present[:, EGO] = True
     hit, _ = collisions(present, x, y, yaw, L, cfg.vehicle_width, trig=(cy, sy))
@@ -465,23 +388,38 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     params = RewardParams(v_ref=lay.v_ref)
     b_soc = state.beta[:, 1:]
     b_soc = np.where(b_soc == b_soc, b_soc, 0.0)  # NaN in empty slots (cheaper than nan_to_num)
+    # before the arrivals below overwrite the speeds of the slots they fill
     r_soc = step_reward(v[:, 1:], v[:, EGO : EGO + 1], soc_exit, soc_col, b_soc, params)
     r_soc = np.where(soc_valid, r_soc, 0.0)
+    ego_speed = v[:, EGO].copy()
 
-    valid = state.valid & ~exited & ~hit
-    valid[:, EGO] = True
-    new = state.replace(
-        valid=valid, s=s, v=v, x=x, y=y, yaw=yaw, v_des=np.where(valid, v_des, 0.0),
-        beta=np.where(valid, state.beta, np.nan), vehicle_id=np.where(valid, state.vehicle_id, -1),
-        standing=standing, t=state.t + 1,
+    # removal of the vehicles that left or collided, then Poisson arrivals at the entries
+    E = len(lay.entry_count)
+    do_spawn = bool(n_v >= 2 and E > 0 and cfg.spawn_rate > 0)
+    valid = np.empty(shape, bool)
+    route = np.empty_like(state.route)
+    beta = np.empty(shape)
+    vid = np.empty_like(state.vehicle_id)
+    n_spawned = np.empty_like(state.n_spawned)
+    counter = np.empty_like(state.counter)
+    _kernels.settle(
+        state.valid, exited, hit, state.route, state.beta, state.vehicle_id, state.n_spawned,
+        state.key, state.counter, do_spawn, float(1.0 - np.exp(-cfg.spawn_rate * DT)),
+        lay.entry_xy, lay.entry_count, lay.entry_routes, lay.v_desired, cfg.spawn_clearance, L,
+        cfg.idm_s0, cfg.idm_decel, cfg.speed_jitter, cfg.beta_mode == "vehicle", state.world_beta,
+        state.beta_pool, tx, ty, tyaw, tc, ts, n_grid,
+        valid, route, beta, vid, n_spawned, counter, s, v, v_des, x, y, yaw, cy, sy,
     )
-    new = _spawn(attach_trig(new, cy, sy))
+    new = state.replace(
+        valid=valid, route=route, s=s, v=v, x=x, y=y, yaw=yaw, v_des=v_des, beta=beta,
+        vehicle_id=vid, standing=standing, t=state.t + 1, n_spawned=n_spawned, counter=counter,
+    )
     events = {
         "goal": goal, "ego_collision": ego_col, "deadlock": deadlock, "social_exited": soc_exit,
         "social_collided": soc_col, "social_reward": r_soc, "social_present": soc_valid,
-        "ego_speed": v[:, EGO],
+        "ego_speed": ego_speed,
     }
-    return new, events
+    return attach_trig(new, cy, sy), events
 
 
 def _social_command(state: WorldState, social_action) -> SocialCommand:

@@ -1,8 +1,9 @@
 """Longitudinal dynamics: IDM car following along route paths, by arc length.
 
-Every function is elementwise or pairwise over ``(n_worlds, n_vehicles)`` arrays; pairs
-are ``(n_worlds, n_vehicles, n_vehicles)`` with ``[w, i, j]`` = vehicle ``i`` looking at
-vehicle ``j``.
+Array functions over ``(n_worlds, n_vehicles)`` arrays (or any broadcastable arrays for
+the elementwise ones). The arithmetic lives in the compiled kernels of
+:mod:`isgmt_train.sim._kernels` (one scalar definition each, shared with the fused step
+kernels); the functions here shape the arrays and document the units.
 """
 
 from __future__ import annotations
@@ -13,8 +14,7 @@ from isgmt_train.sim import _kernels
 from isgmt_train.sim.scenarios import Layout
 
 #: Gap reported when there is no leader [m].
-FREE_GAP = 1e6
-_BIG = 1e7
+FREE_GAP = _kernels.FREE_GAP
 
 
 def idm_acceleration(v, v_des, gap, v_lead, s0, T, a, b, delta: float = 4.0):
@@ -39,17 +39,11 @@ def idm_acceleration(v, v_des, gap, v_lead, s0, T, a, b, delta: float = 4.0):
     ndarray of the broadcast shape
         Acceleration [m/s²]; a vehicle with desired speed 0 brakes towards standstill.
     """
-    dv = v - v_lead
-    s_star = s0 + np.maximum(0.0, v * T + v * dv / (2.0 * np.sqrt(a * b)))
-    ratio = v / np.maximum(v_des, 1e-3)
-    if delta == 4.0:  # np.power with a float exponent is ~20x slower than two squares
-        ratio = ratio * ratio
-        ratio = ratio * ratio
-    else:
-        ratio = ratio**delta
-    free = np.where(v_des > 0.0, 1.0 - ratio, -v / 0.5)
-    q = s_star / np.maximum(gap, 0.1)
-    return a * (np.minimum(free, 1.0) - q * q)
+    args = np.broadcast_arrays(*(np.asarray(q, np.float64) for q in (v, v_des, gap, v_lead, s0, T, a, b)))
+    flat = [np.ascontiguousarray(q).reshape(-1) for q in args]
+    out = np.empty(flat[0].shape)
+    _kernels.idm_array(*flat, float(delta), out)
+    return out.reshape(args[0].shape)
 
 
 def idm_inverse_desired_speed(v, acc, a, delta: float = 4.0):
@@ -69,8 +63,8 @@ def leaders(state, length: float):
     A vehicle ``j`` leads ``i`` when both are on a lane segment their routes share (``j``
     already on it, ``i`` on it or approaching it) and ``j``'s position mapped onto ``i``'s
     route is ahead of ``i``. A vehicle still on its own approach before a merge is not a
-    leader: that is the conflict zones' business (yielding, gap acceptance). Only pairs
-    of vehicles whose routes share a lane are evaluated (a compact pair list).
+    leader: that is the conflict zones' business (yielding, gap acceptance). Computed per
+    world over its present vehicles by :func:`isgmt_train.sim._kernels.leaders`.
 
     Parameters
     ----------
@@ -111,24 +105,25 @@ def integrate(s, v, acc, dt: float, max_brake: float):
     -------
     s_new, v_new : ndarray
     """
-    acc = np.maximum(acc, -max_brake)
-    v_new = np.maximum(v + acc * dt, 0.0)
-    # trapezoid with the stop inside the step handled by the clipped end speed
-    s_new = s + 0.5 * (v + v_new) * dt
-    return s_new, v_new
+    args = np.broadcast_arrays(*(np.asarray(q, np.float64) for q in (s, v, acc)))
+    flat = [np.ascontiguousarray(q).reshape(-1) for q in args]
+    s_new, v_new = np.empty(flat[0].shape), np.empty(flat[0].shape)
+    _kernels.integrate_array(*flat, float(dt), float(max_brake), s_new, v_new)
+    return s_new.reshape(args[0].shape), v_new.reshape(args[0].shape)
 
 
 def poses(layout: Layout, route, s):
     """Position [m] and heading [rad] of vehicles at arc lengths ``s`` on ``route``.
 
     Same lookup as ``PathTable.position`` / ``heading`` (linear interpolation on the
-    grid, heading of the grid point below), through flat 1-d tables.
+    grid, heading of the grid point below), through flat 1-d tables
+    (:func:`isgmt_train.sim._kernels.pose`).
 
     Returns
     -------
     x, y, yaw : ndarray of the shape of ``s``
     """
-    x, y, yaw, _ = _poses(layout, route, s)
+    x, y, yaw, _, _ = poses_trig(layout, route, s)
     return x, y, yaw
 
 
@@ -140,21 +135,13 @@ def poses_trig(layout: Layout, route, s):
     x, y, yaw, cos_yaw, sin_yaw : ndarray of the shape of ``s``
         Position [m], heading [rad] and its cosine / sine.
     """
-    x, y, yaw, idx = _poses(layout, route, s)
-    tc, ts = layout.flat_trig
-    return x, y, yaw, tc.take(idx), ts.take(idx)
-
-
-def _poses(layout: Layout, route, s):
+    route, s = np.broadcast_arrays(np.asarray(route, np.int64), np.asarray(s, np.float64))
     tx, ty, tyaw, n_grid, ds = layout.flat_path
-    u = np.clip(s * (1.0 / ds), 0.0, n_grid - 1.000001)
-    i = u.astype(np.int64)
-    f = u - i
-    idx = route * n_grid + i
-    x0, y0 = tx.take(idx), ty.take(idx)
-    x = x0 + f * (tx.take(idx + 1) - x0)
-    y = y0 + f * (ty.take(idx + 1) - y0)
-    return x, y, tyaw.take(idx), idx
+    tc, ts = layout.flat_trig
+    out = [np.empty(s.size) for _ in range(5)]
+    _kernels.poses_array(np.ascontiguousarray(route).reshape(-1), np.ascontiguousarray(s).reshape(-1),
+                         tx, ty, tyaw, tc, ts, n_grid, 1.0 / ds, *out)
+    return tuple(q.reshape(s.shape) for q in out)
 
 
 def heading_trig(state) -> tuple[np.ndarray, np.ndarray]:
