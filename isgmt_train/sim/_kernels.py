@@ -74,38 +74,38 @@ def leaders(valid, route, s, v, n_routes, share, multi, length, gap, v_lead):  #
     L = _F32(length)
     big = _F32(FREE_GAP)
     for c in prange((n_w + CHUNK - 1) // CHUNK):
-      idx = np.empty(n_v, np.int64)
-      rt = np.empty(n_v, np.int64)
-      s32 = np.empty(n_v, np.float32)
-      for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
-        m = 0
-        for i in range(n_v):
-            gap[w, i] = FREE_GAP
-            v_lead[w, i] = v[w, i]
-            if valid[w, i]:
-                idx[m] = i
-                rt[m] = route[w, i]
-                s32[m] = _F32(s[w, i])
-                m += 1
-        for a in range(m):
-            si = s32[a]
-            row = rt[a] * n_routes
-            best = big
-            bj = -1
-            for k in range(share.shape[0] if multi[rt[a]] else 1):
-                for b in range(m):
-                    p = row + rt[b]
-                    sj = s32[b]
-                    b0 = share[k, p, 2]
-                    proj = sj - b0 + share[k, p, 0]
-                    g = min(proj - si - L, big)
-                    if ((sj >= b0) & (sj <= share[k, p, 3]) & (si <= share[k, p, 1]) & (proj > si)
-                            & (b != a) & (g <= best)):
-                        best = g
-                        bj = b
-            if best < big:
-                gap[w, idx[a]] = np.float64(best)
-                v_lead[w, idx[a]] = v[w, idx[bj]]
+        idx = np.empty(n_v, np.int64)
+        rt = np.empty(n_v, np.int64)
+        s32 = np.empty(n_v, np.float32)
+        for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
+            m = 0
+            for i in range(n_v):
+                gap[w, i] = FREE_GAP
+                v_lead[w, i] = v[w, i]
+                if valid[w, i]:
+                    idx[m] = i
+                    rt[m] = route[w, i]
+                    s32[m] = _F32(s[w, i])
+                    m += 1
+            for a in range(m):
+                si = s32[a]
+                row = rt[a] * n_routes
+                best = big
+                bj = -1
+                for k in range(share.shape[0] if multi[rt[a]] else 1):
+                    for b in range(m):
+                        p = row + rt[b]
+                        sj = s32[b]
+                        b0 = share[k, p, 2]
+                        proj = sj - b0 + share[k, p, 0]
+                        g = min(proj - si - L, big)
+                        if ((sj >= b0) & (sj <= share[k, p, 3]) & (si <= share[k, p, 1]) & (proj > si)
+                                & (b != a) & (g <= best)):
+                            best = g
+                            bj = b
+                if best < big:
+                    gap[w, idx[a]] = np.float64(best)
+                    v_lead[w, idx[a]] = v[w, idx[bj]]
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -164,68 +164,68 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
     margin_stop = _F32(stop_margin)
     zero = _F32(0.0)
     for c in prange((n_w + CHUNK - 1) // CHUNK):
-      # per world: the vehicles that may be waited for, with what the test needs of them
-      idx = np.empty(n_v, np.int64)
-      rt = np.empty(n_v, np.int64)
-      s32 = np.empty(n_v, np.float32)
-      vq = np.empty(n_v, np.float32)
-      stop_j = np.empty(n_v, np.float32)
-      live_k = np.empty(conf.shape[0] * n_v + 1, np.int64)
-      live_b = np.empty(conf.shape[0] * n_v + 1, np.int64)
-      for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
-        m = 0
-        for j in range(n_v):
-            out[w, j] = np.inf
-            if valid[w, j] and s[w, j] - half < last_hi[route[w, j]]:
-                idx[m] = j
-                rt[m] = route[w, j]
-                s32[m] = _F32(s[w, j])
-                vq[m] = _F32(max(v[w, j], 0.1))
-                stop_j[m] = _F32(v[w, j] * v[w, j] / (2.0 * commit_decel))
-                m += 1
-        for i in range(1, n_v):
-            ri = route[w, i]
-            if not (valid[w, i] and s[w, i] + half < last_lo[ri]):
-                continue
-            b_i = beta[w, i]
-            b_i = b_i if b_i == b_i else 0.0
-            brake = min(max(commit_min + commit_slope * (b_i + 1.0), commit_min), max_brake)
-            si = _F32(s[w, i])
-            vi = _F32(v[w, i])
-            vd = _F32(v_des[w, i])
-            ai = _F32(accel[w, i])
-            tau = _F32(gap_base + gap_slope * (b_i + 1.0))
-            stop_i = _F32(v[w, i] * v[w, i] / (2.0 * brake))
-            row = ri * n_routes
-            best = np.inf
-            # first the pairs still undecided (no branch: the CPU cannot predict them),
-            # then the timing test on those only
-            n_live = 0
-            for k in range(conf.shape[0] if multi[ri] else 1):
-                for b in range(m):
+        # per world: the vehicles that may be waited for, with what the test needs of them
+        idx = np.empty(n_v, np.int64)
+        rt = np.empty(n_v, np.int64)
+        s32 = np.empty(n_v, np.float32)
+        vq = np.empty(n_v, np.float32)
+        stop_j = np.empty(n_v, np.float32)
+        live_k = np.empty(conf.shape[0] * n_v + 1, np.int64)
+        live_b = np.empty(conf.shape[0] * n_v + 1, np.int64)
+        for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
+            m = 0
+            for j in range(n_v):
+                out[w, j] = np.inf
+                if valid[w, j] and s[w, j] - half < last_hi[route[w, j]]:
+                    idx[m] = j
+                    rt[m] = route[w, j]
+                    s32[m] = _F32(s[w, j])
+                    vq[m] = _F32(max(v[w, j], 0.1))
+                    stop_j[m] = _F32(v[w, j] * v[w, j] / (2.0 * commit_decel))
+                    m += 1
+            for i in range(1, n_v):
+                ri = route[w, i]
+                if not (valid[w, i] and s[w, i] + half < last_lo[ri]):
+                    continue
+                b_i = beta[w, i]
+                b_i = b_i if b_i == b_i else 0.0
+                brake = min(max(commit_min + commit_slope * (b_i + 1.0), commit_min), max_brake)
+                si = _F32(s[w, i])
+                vi = _F32(v[w, i])
+                vd = _F32(v_des[w, i])
+                ai = _F32(accel[w, i])
+                tau = _F32(gap_base + gap_slope * (b_i + 1.0))
+                stop_i = _F32(v[w, i] * v[w, i] / (2.0 * brake))
+                row = ri * n_routes
+                best = np.inf
+                # first the pairs still undecided (no branch: the CPU cannot predict them),
+                # then the timing test on those only
+                n_live = 0
+                for k in range(conf.shape[0] if multi[ri] else 1):
+                    for b in range(m):
+                        p = row + rt[b]
+                        d_in_i = conf[k, p, 0] - h - si
+                        d_out_j = conf[k, p, 3] + h - s32[b]
+                        live_k[n_live] = k
+                        live_b[n_live] = b
+                        n_live += (d_in_i > 0) & (d_out_j > 0) & (stop_i <= d_in_i) & (idx[b] != i)
+                for q in range(n_live):
+                    k, b = live_k[q], live_b[q]
                     p = row + rt[b]
                     d_in_i = conf[k, p, 0] - h - si
                     d_out_j = conf[k, p, 3] + h - s32[b]
-                    live_k[n_live] = k
-                    live_b[n_live] = b
-                    n_live += (d_in_i > 0) & (d_out_j > 0) & (stop_i <= d_in_i) & (idx[b] != i)
-            for q in range(n_live):
-                k, b = live_k[q], live_b[q]
-                p = row + rt[b]
-                d_in_i = conf[k, p, 0] - h - si
-                d_out_j = conf[k, p, 3] + h - s32[b]
-                dj_in = conf[k, p, 2] - h - s32[b]
-                commit_j = (dj_in <= 0) | (stop_j[b] > dj_in)
-                a_j = max(dj_in, zero) / vq[b]
-                c_j = d_out_j / vq[b]
-                yq = yields[k, p]
-                margin = tau if yq else tau - rel
-                a_i = _time_to_cover(d_in_i, vi, vd, ai)
-                c_i = _time_to_cover(conf[k, p, 1] + h - si, vi, vd, ai)
-                # right of way: give way only to a vehicle committed or arriving first
-                must = (a_j < c_i + margin) & (a_i < c_j + margin) & (yq | commit_j | (a_j <= a_i))
-                best = min(best, np.float64(d_in_i - margin_stop) if must else np.inf)
-            out[w, i] = max(best, 0.0)
+                    dj_in = conf[k, p, 2] - h - s32[b]
+                    commit_j = (dj_in <= 0) | (stop_j[b] > dj_in)
+                    a_j = max(dj_in, zero) / vq[b]
+                    c_j = d_out_j / vq[b]
+                    yq = yields[k, p]
+                    margin = tau if yq else tau - rel
+                    a_i = _time_to_cover(d_in_i, vi, vd, ai)
+                    c_i = _time_to_cover(conf[k, p, 1] + h - si, vi, vd, ai)
+                    # right of way: give way only to a vehicle committed or arriving first
+                    must = (a_j < c_i + margin) & (a_i < c_j + margin) & (yq | commit_j | (a_j <= a_i))
+                    best = min(best, np.float64(d_in_i - margin_stop) if must else np.inf)
+                out[w, i] = max(best, 0.0)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -273,28 +273,28 @@ def collisions(valid, x, y, cos_yaw, sin_yaw, length, width, hit, hit_ego):  # p
     reach = length * length + width * width
     hl, hw = 0.5 * length, 0.5 * width
     for c in prange((n_w + CHUNK - 1) // CHUNK):
-      idx = np.empty(n_v, np.int64)
-      for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
-        m = 0
-        for i in range(n_v):
-            hit[w, i] = False
-            hit_ego[w, i] = False
-            if valid[w, i]:
-                idx[m] = i
-                m += 1
-        for a in range(m):
-            i = idx[a]
-            for b in range(a + 1, m):
-                j = idx[b]
-                dx = x[w, j] - x[w, i]
-                dy = y[w, j] - y[w, i]
-                if dx * dx + dy * dy >= reach:
-                    continue
-                if _boxes_overlap(dx, dy, cos_yaw[w, i], sin_yaw[w, i], cos_yaw[w, j], sin_yaw[w, j], hl, hw):
-                    hit[w, i] = True
-                    hit[w, j] = True
-                    if i == 0:
-                        hit_ego[w, j] = True
+        idx = np.empty(n_v, np.int64)
+        for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
+            m = 0
+            for i in range(n_v):
+                hit[w, i] = False
+                hit_ego[w, i] = False
+                if valid[w, i]:
+                    idx[m] = i
+                    m += 1
+            for a in range(m):
+                i = idx[a]
+                for b in range(a + 1, m):
+                    j = idx[b]
+                    dx = x[w, j] - x[w, i]
+                    dy = y[w, j] - y[w, i]
+                    if dx * dx + dy * dy >= reach:
+                        continue
+                    if _boxes_overlap(dx, dy, cos_yaw[w, i], sin_yaw[w, i], cos_yaw[w, j], sin_yaw[w, j], hl, hw):
+                        hit[w, i] = True
+                        hit[w, j] = True
+                        if i == 0:
+                            hit_ego[w, j] = True
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -329,56 +329,56 @@ def ego_observation(valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, stand
     R = obs_range
     r2 = R * R
     for c in prange((n_w + CHUNK - 1) // CHUNK):
-      near_d = np.empty(max(K, 1))
-      near_j = np.empty(max(K, 1), np.int64)
-      for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
-        for q in range(out.shape[1]):
-            out[w, q] = 0.0
-        e_s, e_v, er = s[w, 0], v[w, 0], route[w, 0]
-        nz = np.inf
-        for z in range(zone_lo.shape[1]):
-            if zone_hi[er, z] + half > e_s:  # NaN compares False: padding is no zone
-                nz = min(nz, zone_lo[er, z] - half - e_s)
-        ce, sn = cos_yaw[w, 0], sin_yaw[w, 0]
-        vals = (e_v / v_max, e_s / lengths[er], min(max(max(nz, 0.0) / R, -1.0), 1.0), ce, sn,
-                t[w] / max_steps, min(standing[w] / deadlock_time, 1.0), ego_v_des[w] / v_max)
-        for q in range(8):
-            out[w, q] = min(max(np.float32(vals[q]), -bound), bound)
-        # the K nearest present social vehicles within range, nearest first (insertion
-        # into a short sorted list; a later vehicle at an equal distance goes behind)
-        m = 0
-        for j in range(1, n_v if K > 0 else 1):
-            if not valid[w, j]:
-                continue
-            dx = x[w, j] - x[w, 0]
-            dy = y[w, j] - y[w, 0]
-            d2 = dx * dx + dy * dy
-            if not d2 < r2:
-                continue
-            if m == K and d2 >= near_d[K - 1]:
-                continue
-            pos = min(m, K - 1)
-            while pos > 0 and near_d[pos - 1] > d2:
-                near_d[pos] = near_d[pos - 1]
-                near_j[pos] = near_j[pos - 1]
-                pos -= 1
-            near_d[pos] = d2
-            near_j[pos] = j
-            m = min(m + 1, K)
-        pr, pv = 1.0 / R, 1.0 / v_max
-        for q in range(m):
-            j = near_j[q]
-            ddx = x[w, j] - x[w, 0]
-            ddy = y[w, j] - y[w, 0]
-            cn, snn = cos_yaw[w, j], sin_yaw[w, j]
-            dvx = v[w, j] * cn - e_v * ce
-            dvy = v[w, j] * snn - e_v * sn
-            # cos / sin of the relative heading by the angle-difference identities
-            blk = (1.0, (ddx * ce + ddy * sn) * pr, (-ddx * sn + ddy * ce) * pr,
-                   (dvx * ce + dvy * sn) * pv, (-dvx * sn + dvy * ce) * pv,
-                   cn * ce + snn * sn, snn * ce - cn * sn)
-            for e in range(7):
-                out[w, 8 + 7 * q + e] = min(max(np.float32(blk[e]), -bound), bound)
+        near_d = np.empty(max(K, 1))
+        near_j = np.empty(max(K, 1), np.int64)
+        for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
+            for q in range(out.shape[1]):
+                out[w, q] = 0.0
+            e_s, e_v, er = s[w, 0], v[w, 0], route[w, 0]
+            nz = np.inf
+            for z in range(zone_lo.shape[1]):
+                if zone_hi[er, z] + half > e_s:  # NaN compares False: padding is no zone
+                    nz = min(nz, zone_lo[er, z] - half - e_s)
+            ce, sn = cos_yaw[w, 0], sin_yaw[w, 0]
+            vals = (e_v / v_max, e_s / lengths[er], min(max(max(nz, 0.0) / R, -1.0), 1.0), ce, sn,
+                    t[w] / max_steps, min(standing[w] / deadlock_time, 1.0), ego_v_des[w] / v_max)
+            for q in range(8):
+                out[w, q] = min(max(np.float32(vals[q]), -bound), bound)
+            # the K nearest present social vehicles within range, nearest first (insertion
+            # into a short sorted list; a later vehicle at an equal distance goes behind)
+            m = 0
+            for j in range(1, n_v if K > 0 else 1):
+                if not valid[w, j]:
+                    continue
+                dx = x[w, j] - x[w, 0]
+                dy = y[w, j] - y[w, 0]
+                d2 = dx * dx + dy * dy
+                if not d2 < r2:
+                    continue
+                if m == K and d2 >= near_d[K - 1]:
+                    continue
+                pos = min(m, K - 1)
+                while pos > 0 and near_d[pos - 1] > d2:
+                    near_d[pos] = near_d[pos - 1]
+                    near_j[pos] = near_j[pos - 1]
+                    pos -= 1
+                near_d[pos] = d2
+                near_j[pos] = j
+                m = min(m + 1, K)
+            pr, pv = 1.0 / R, 1.0 / v_max
+            for q in range(m):
+                j = near_j[q]
+                ddx = x[w, j] - x[w, 0]
+                ddy = y[w, j] - y[w, 0]
+                cn, snn = cos_yaw[w, j], sin_yaw[w, j]
+                dvx = v[w, j] * cn - e_v * ce
+                dvy = v[w, j] * snn - e_v * sn
+                # cos / sin of the relative heading by the angle-difference identities
+                blk = (1.0, (ddx * ce + ddy * sn) * pr, (-ddx * sn + ddy * ce) * pr,
+                       (dvx * ce + dvy * sn) * pv, (-dvx * sn + dvy * ce) * pv,
+                       cn * ce + snn * sn, snn * ce - cn * sn)
+                for e in range(7):
+                    out[w, 8 + 7 * q + e] = min(max(np.float32(blk[e]), -bound), bound)
 
 
 # ---------------------------------------------------------------------------------------

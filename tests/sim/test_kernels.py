@@ -1,0 +1,140 @@
+"""The compiled step kernels against direct per-pair references, and thread independence."""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import pytest
+
+from isgmt_train.sim import core, social
+from isgmt_train.sim.config import SimConfig
+from isgmt_train.sim.dynamics import FREE_GAP, leaders
+
+f32 = np.float32
+
+
+def _states(scenario, n_worlds=16, steps=120, every=20, seed=8):
+    """Mid-episode states of a short rollout (both β modes mixed: per-vehicle βs)."""
+    cfg = SimConfig.from_kwargs(scenario=scenario, beta="uniform:-1,3", beta_mode="vehicle")
+    st = core.reset(cfg, seed=seed, n_worlds=n_worlds)
+    rng = np.random.default_rng(seed)
+    for k in range(1, steps + 1):
+        st, _, term, trunc, _ = core.step(st, rng.integers(0, 3, n_worlds))
+        st = core.reset_worlds(st, term | trunc)
+        if k % every == 0:
+            yield st
+
+
+def _leaders_reference(st, length):
+    """The leader rule pair by pair, in the tables' float32 (ties: last (segment, slot) wins)."""
+    lay = st.layout
+    gap = np.full(st.s.shape, FREE_GAP)
+    v_lead = st.v.copy()
+    for w, i in zip(*np.nonzero(st.valid), strict=True):
+        best, vl = f32(FREE_GAP), st.v[w, i]
+        si = f32(st.s[w, i])
+        for k in range(lay.share_ok.shape[2]):
+            for j in np.flatnonzero(st.valid[w]):
+                a, b = st.route[w, i], st.route[w, j]
+                if j == i or not lay.share_ok[a, b, k]:
+                    continue
+                sj = f32(st.s[w, j])
+                a0, a1, b0, b1 = (f32(getattr(lay, f"share_{c}")[a, b, k]) for c in ("a0", "a1", "b0", "b1"))
+                proj = sj - b0 + a0
+                if b0 <= sj <= b1 and si <= a1 and proj > si:
+                    g = min(proj - si - f32(length), f32(FREE_GAP))
+                    if g <= best:
+                        best, vl = g, st.v[w, j]
+        if best < FREE_GAP:
+            gap[w, i], v_lead[w, i] = float(best), vl
+    return gap, v_lead
+
+
+def _time_to_cover(d, v, v_des, a):
+    v_top = max(max(v_des, v), f32(0.5))
+    t_acc = (v_top - v) / a
+    d_acc = f32(0.5) * (v + v_top) * t_acc
+    if d <= d_acc:
+        return (np.sqrt(v * v + f32(2.0) * a * max(d, f32(0.0))) - v) / a
+    return t_acc + (d - d_acc) / v_top
+
+
+def _stop_gaps_reference(st):
+    """Gap acceptance pair by pair (the rule of ``social``'s docstring), float32 like the tables."""
+    cfg, lay = st.config, st.layout
+    half = f32(0.5 * cfg.vehicle_length)
+    last_lo, last_hi = lay.flat["last_zone_lo"], lay.flat["last_zone_hi"]
+    out = np.full(st.s.shape, np.inf)
+    for w in range(st.n_worlds):
+        for i in range(1, st.n_vehicles):
+            ri = st.route[w, i]
+            if not (st.valid[w, i] and st.s[w, i] + 0.5 * cfg.vehicle_length < last_lo[ri]):
+                continue
+            beta = 0.0 if np.isnan(st.beta[w, i]) else st.beta[w, i]
+            brake = min(max(social.COMMIT_DECEL_MIN + social.COMMIT_DECEL_SLOPE * (beta + 1.0),
+                            social.COMMIT_DECEL_MIN), cfg.max_brake)
+            tau = f32(cfg.gap_base + cfg.gap_slope * (beta + 1.0))
+            stop_i = f32(st.v[w, i] ** 2 / (2.0 * brake))
+            si, vi, vd, ai = (f32(q[w, i]) for q in (st.s, st.v, st.v_des, st.idm_a))
+            for j in range(st.n_vehicles):
+                rj = st.route[w, j]
+                if j == i or not st.valid[w, j] or not st.s[w, j] - 0.5 * cfg.vehicle_length < last_hi[rj]:
+                    continue
+                sj, vq = f32(st.s[w, j]), f32(max(st.v[w, j], 0.1))
+                stop_j = f32(st.v[w, j] ** 2 / (2.0 * social.COMMIT_DECEL))
+                for k in range(lay.conf_ok.shape[2]):
+                    if not lay.conf_ok[ri, rj, k]:
+                        continue
+                    alo, ahi, blo, bhi = (f32(getattr(lay, f"conf_{c}")[ri, rj, k]) for c in ("alo", "ahi", "blo", "bhi"))
+                    d_in_i, d_out_j = alo - half - si, bhi + half - sj
+                    if not (d_in_i > 0 and d_out_j > 0 and stop_i <= d_in_i):
+                        continue
+                    dj_in = blo - half - sj
+                    commit_j = dj_in <= 0 or stop_j > dj_in
+                    a_i, c_i = _time_to_cover(d_in_i, vi, vd, ai), _time_to_cover(ahi + half - si, vi, vd, ai)
+                    a_j, c_j = max(dj_in, f32(0.0)) / vq, d_out_j / vq
+                    yields = lay.conf_a_yields[ri, rj, k]
+                    margin = tau if yields else tau - f32(cfg.priority_relief)
+                    if a_j < c_i + margin and a_i < c_j + margin and (yields or commit_j or a_j <= a_i):
+                        out[w, i] = min(out[w, i], float(d_in_i - f32(social.STOP_MARGIN)))
+    return np.maximum(out, 0.0)
+
+
+@pytest.mark.parametrize("scenario", ["roundabout", "t-intersection"])
+def test_leader_and_gap_acceptance_kernels_match_pairwise_references(scenario):
+    n_follow = n_wait = 0
+    for st in _states(scenario):
+        gap, v_lead = leaders(st, st.config.vehicle_length)
+        ref_gap, ref_v = _leaders_reference(st, st.config.vehicle_length)
+        np.testing.assert_array_equal(gap, ref_gap)
+        np.testing.assert_array_equal(v_lead, ref_v)
+        stop = social.ScriptedSocial.stop_gaps(st)
+        np.testing.assert_array_equal(stop, _stop_gaps_reference(st))
+        n_follow += int((gap < FREE_GAP).sum())
+        n_wait += int(np.isfinite(stop).sum())
+    assert n_follow > 20 and n_wait > 0  # the states have followers and waiting vehicles
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="numba has one thread only")
+def test_rollout_independent_of_the_number_of_kernel_threads():
+    def rollout():
+        cfg = SimConfig.from_kwargs(scenario="roundabout", beta="uniform:-1,3")
+        st = core.reset(cfg, seed=2, n_worlds=200)  # more than one chunk of worlds per thread
+        rng = np.random.default_rng(0)
+        out = []
+        for _ in range(40):
+            st, _, term, trunc, _ = core.step(st, rng.integers(0, 3, 200))
+            out += [st.s, st.v, st.x, st.valid, core.ego_observation(st)]
+            st = core.reset_worlds(st, term | trunc)
+        return out
+
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = rollout()
+        numba.set_num_threads(2)
+        two = rollout()
+    finally:
+        numba.set_num_threads(before)
+    for a, b in zip(one, two, strict=True):
+        np.testing.assert_array_equal(a, b)
