@@ -4,9 +4,11 @@ A world holds at most 13 vehicles, so its pairwise tasks (who leads whom, who mu
 for whom, who touches whom, who is nearest to the ego) are a few dozen iterations of
 branchy scalar code: cheap when compiled, and expensive as whole-batch numpy, where
 every branch becomes a mask and every mask a pass over all pairs of all worlds. Each
-kernel loops over worlds with ``numba.prange`` (worlds are independent, so the result
-does not depend on the number of threads or on how worlds are batched) and over the
-vehicles of a world inside.
+kernel loops over worlds (independent of each other, so nothing depends on how worlds
+are batched) and over the vehicles of a world inside. The kernels are single-threaded
+on purpose (see ``docs/simulator.md``, Speed: numba's threads lost more on the shared
+box, and against torch in PPO, than they gained); ``nogil`` lets callers run
+independent envs in threads.
 
 Arithmetic follows the numpy formulation it replaced operation by operation: pair
 quantities in float32 where the layout tables are float32 (the ``np.float32(...)``
@@ -25,7 +27,7 @@ first process after an install pays the compile time.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from isgmt_train.sim._random import draw
 
@@ -33,12 +35,9 @@ from isgmt_train.sim._random import draw
 FREE_GAP = 1e6
 
 _F32 = np.float32
-#: Worlds per task of a parallel loop: the per-world scratch arrays are allocated once
-#: per chunk (an allocation per world costs as much as the world's work).
-CHUNK = 64
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True)
 def leaders(valid, route, s, v, n_routes, share, multi, length, gap, v_lead):  # pragma: no cover
     """Nearest leader of every vehicle on a lane its route shares (in place).
 
@@ -73,39 +72,38 @@ def leaders(valid, route, s, v, n_routes, share, multi, length, gap, v_lead):  #
     n_w, n_v = valid.shape
     L = _F32(length)
     big = _F32(FREE_GAP)
-    for c in prange((n_w + CHUNK - 1) // CHUNK):
-        idx = np.empty(n_v, np.int64)
-        rt = np.empty(n_v, np.int64)
-        s32 = np.empty(n_v, np.float32)
-        for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
-            m = 0
-            for i in range(n_v):
-                gap[w, i] = FREE_GAP
-                v_lead[w, i] = v[w, i]
-                if valid[w, i]:
-                    idx[m] = i
-                    rt[m] = route[w, i]
-                    s32[m] = _F32(s[w, i])
-                    m += 1
-            for a in range(m):
-                si = s32[a]
-                row = rt[a] * n_routes
-                best = big
-                bj = -1
-                for k in range(share.shape[0] if multi[rt[a]] else 1):
-                    for b in range(m):
-                        p = row + rt[b]
-                        sj = s32[b]
-                        b0 = share[k, p, 2]
-                        proj = sj - b0 + share[k, p, 0]
-                        g = min(proj - si - L, big)
-                        if ((sj >= b0) & (sj <= share[k, p, 3]) & (si <= share[k, p, 1]) & (proj > si)
-                                & (b != a) & (g <= best)):
-                            best = g
-                            bj = b
-                if best < big:
-                    gap[w, idx[a]] = np.float64(best)
-                    v_lead[w, idx[a]] = v[w, idx[bj]]
+    idx = np.empty(n_v, np.int64)
+    rt = np.empty(n_v, np.int64)
+    s32 = np.empty(n_v, np.float32)
+    for w in range(n_w):
+        m = 0
+        for i in range(n_v):
+            gap[w, i] = FREE_GAP
+            v_lead[w, i] = v[w, i]
+            if valid[w, i]:
+                idx[m] = i
+                rt[m] = route[w, i]
+                s32[m] = _F32(s[w, i])
+                m += 1
+        for a in range(m):
+            si = s32[a]
+            row = rt[a] * n_routes
+            best = big
+            bj = -1
+            for k in range(share.shape[0] if multi[rt[a]] else 1):
+                for b in range(m):
+                    p = row + rt[b]
+                    sj = s32[b]
+                    b0 = share[k, p, 2]
+                    proj = sj - b0 + share[k, p, 0]
+                    g = min(proj - si - L, big)
+                    if ((sj >= b0) & (sj <= share[k, p, 3]) & (si <= share[k, p, 1]) & (proj > si)
+                            & (b != a) & (g <= best)):
+                        best = g
+                        bj = b
+            if best < big:
+                gap[w, idx[a]] = np.float64(best)
+                v_lead[w, idx[a]] = v[w, idx[bj]]
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -119,7 +117,7 @@ def _time_to_cover(d, v, v_des, a):  # pragma: no cover
     return t_in if d <= d_acc else t_acc + (d - d_acc) / v_top
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True)
 def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi, conf, yields,
               multi, half, gap_base, gap_slope, relief, max_brake, commit_decel, commit_min,
               commit_slope, stop_margin, out):  # pragma: no cover
@@ -163,69 +161,68 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
     rel = _F32(relief)
     margin_stop = _F32(stop_margin)
     zero = _F32(0.0)
-    for c in prange((n_w + CHUNK - 1) // CHUNK):
-        # per world: the vehicles that may be waited for, with what the test needs of them
-        idx = np.empty(n_v, np.int64)
-        rt = np.empty(n_v, np.int64)
-        s32 = np.empty(n_v, np.float32)
-        vq = np.empty(n_v, np.float32)
-        stop_j = np.empty(n_v, np.float32)
-        live_k = np.empty(conf.shape[0] * n_v + 1, np.int64)
-        live_b = np.empty(conf.shape[0] * n_v + 1, np.int64)
-        for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
-            m = 0
-            for j in range(n_v):
-                out[w, j] = np.inf
-                if valid[w, j] and s[w, j] - half < last_hi[route[w, j]]:
-                    idx[m] = j
-                    rt[m] = route[w, j]
-                    s32[m] = _F32(s[w, j])
-                    vq[m] = _F32(max(v[w, j], 0.1))
-                    stop_j[m] = _F32(v[w, j] * v[w, j] / (2.0 * commit_decel))
-                    m += 1
-            for i in range(1, n_v):
-                ri = route[w, i]
-                if not (valid[w, i] and s[w, i] + half < last_lo[ri]):
-                    continue
-                b_i = beta[w, i]
-                b_i = b_i if b_i == b_i else 0.0
-                brake = min(max(commit_min + commit_slope * (b_i + 1.0), commit_min), max_brake)
-                si = _F32(s[w, i])
-                vi = _F32(v[w, i])
-                vd = _F32(v_des[w, i])
-                ai = _F32(accel[w, i])
-                tau = _F32(gap_base + gap_slope * (b_i + 1.0))
-                stop_i = _F32(v[w, i] * v[w, i] / (2.0 * brake))
-                row = ri * n_routes
-                best = np.inf
-                # first the pairs still undecided (no branch: the CPU cannot predict them),
-                # then the timing test on those only
-                n_live = 0
-                for k in range(conf.shape[0] if multi[ri] else 1):
-                    for b in range(m):
-                        p = row + rt[b]
-                        d_in_i = conf[k, p, 0] - h - si
-                        d_out_j = conf[k, p, 3] + h - s32[b]
-                        live_k[n_live] = k
-                        live_b[n_live] = b
-                        n_live += (d_in_i > 0) & (d_out_j > 0) & (stop_i <= d_in_i) & (idx[b] != i)
-                for q in range(n_live):
-                    k, b = live_k[q], live_b[q]
+    # per world: the vehicles that may be waited for, with what the test needs of them
+    idx = np.empty(n_v, np.int64)
+    rt = np.empty(n_v, np.int64)
+    s32 = np.empty(n_v, np.float32)
+    vq = np.empty(n_v, np.float32)
+    stop_j = np.empty(n_v, np.float32)
+    live_k = np.empty(conf.shape[0] * n_v + 1, np.int64)
+    live_b = np.empty(conf.shape[0] * n_v + 1, np.int64)
+    for w in range(n_w):
+        m = 0
+        for j in range(n_v):
+            out[w, j] = np.inf
+            if valid[w, j] and s[w, j] - half < last_hi[route[w, j]]:
+                idx[m] = j
+                rt[m] = route[w, j]
+                s32[m] = _F32(s[w, j])
+                vq[m] = _F32(max(v[w, j], 0.1))
+                stop_j[m] = _F32(v[w, j] * v[w, j] / (2.0 * commit_decel))
+                m += 1
+        for i in range(1, n_v):
+            ri = route[w, i]
+            if not (valid[w, i] and s[w, i] + half < last_lo[ri]):
+                continue
+            b_i = beta[w, i]
+            b_i = b_i if b_i == b_i else 0.0
+            brake = min(max(commit_min + commit_slope * (b_i + 1.0), commit_min), max_brake)
+            si = _F32(s[w, i])
+            vi = _F32(v[w, i])
+            vd = _F32(v_des[w, i])
+            ai = _F32(accel[w, i])
+            tau = _F32(gap_base + gap_slope * (b_i + 1.0))
+            stop_i = _F32(v[w, i] * v[w, i] / (2.0 * brake))
+            row = ri * n_routes
+            best = np.inf
+            # first the pairs still undecided (no branch: the CPU cannot predict them),
+            # then the timing test on those only
+            n_live = 0
+            for k in range(conf.shape[0] if multi[ri] else 1):
+                for b in range(m):
                     p = row + rt[b]
                     d_in_i = conf[k, p, 0] - h - si
                     d_out_j = conf[k, p, 3] + h - s32[b]
-                    dj_in = conf[k, p, 2] - h - s32[b]
-                    commit_j = (dj_in <= 0) | (stop_j[b] > dj_in)
-                    a_j = max(dj_in, zero) / vq[b]
-                    c_j = d_out_j / vq[b]
-                    yq = yields[k, p]
-                    margin = tau if yq else tau - rel
-                    a_i = _time_to_cover(d_in_i, vi, vd, ai)
-                    c_i = _time_to_cover(conf[k, p, 1] + h - si, vi, vd, ai)
-                    # right of way: give way only to a vehicle committed or arriving first
-                    must = (a_j < c_i + margin) & (a_i < c_j + margin) & (yq | commit_j | (a_j <= a_i))
-                    best = min(best, np.float64(d_in_i - margin_stop) if must else np.inf)
-                out[w, i] = max(best, 0.0)
+                    live_k[n_live] = k
+                    live_b[n_live] = b
+                    n_live += (d_in_i > 0) & (d_out_j > 0) & (stop_i <= d_in_i) & (idx[b] != i)
+            for q in range(n_live):
+                k, b = live_k[q], live_b[q]
+                p = row + rt[b]
+                d_in_i = conf[k, p, 0] - h - si
+                d_out_j = conf[k, p, 3] + h - s32[b]
+                dj_in = conf[k, p, 2] - h - s32[b]
+                commit_j = (dj_in <= 0) | (stop_j[b] > dj_in)
+                a_j = max(dj_in, zero) / vq[b]
+                c_j = d_out_j / vq[b]
+                yq = yields[k, p]
+                margin = tau if yq else tau - rel
+                a_i = _time_to_cover(d_in_i, vi, vd, ai)
+                c_i = _time_to_cover(conf[k, p, 1] + h - si, vi, vd, ai)
+                # right of way: give way only to a vehicle committed or arriving first
+                must = (a_j < c_i + margin) & (a_i < c_j + margin) & (yq | commit_j | (a_j <= a_i))
+                best = min(best, np.float64(d_in_i - margin_stop) if must else np.inf)
+            out[w, i] = max(best, 0.0)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -249,7 +246,7 @@ def boxes_overlap(dx, dy, ca, sa, cb, sb, hl, hw, out):  # pragma: no cover
         out[n] = _boxes_overlap(dx[n], dy[n], ca[n], sa[n], cb[n], sb[n], hl, hw)
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True)
 def collisions(valid, x, y, cos_yaw, sin_yaw, length, width, hit, hit_ego):  # pragma: no cover
     """Contacts between the present vehicles of each world (in place).
 
@@ -272,32 +269,52 @@ def collisions(valid, x, y, cos_yaw, sin_yaw, length, width, hit, hit_ego):  # p
     n_w, n_v = valid.shape
     reach = length * length + width * width
     hl, hw = 0.5 * length, 0.5 * width
-    for c in prange((n_w + CHUNK - 1) // CHUNK):
-        idx = np.empty(n_v, np.int64)
-        for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
-            m = 0
-            for i in range(n_v):
-                hit[w, i] = False
-                hit_ego[w, i] = False
-                if valid[w, i]:
-                    idx[m] = i
-                    m += 1
-            for a in range(m):
-                i = idx[a]
-                for b in range(a + 1, m):
-                    j = idx[b]
-                    dx = x[w, j] - x[w, i]
-                    dy = y[w, j] - y[w, i]
-                    if dx * dx + dy * dy >= reach:
-                        continue
-                    if _boxes_overlap(dx, dy, cos_yaw[w, i], sin_yaw[w, i], cos_yaw[w, j], sin_yaw[w, j], hl, hw):
-                        hit[w, i] = True
-                        hit[w, j] = True
-                        if i == 0:
-                            hit_ego[w, j] = True
+    idx = np.empty(n_v, np.int64)
+    for w in range(n_w):
+        m = 0
+        for i in range(n_v):
+            hit[w, i] = False
+            hit_ego[w, i] = False
+            if valid[w, i]:
+                idx[m] = i
+                m += 1
+        for a in range(m):
+            i = idx[a]
+            for b in range(a + 1, m):
+                j = idx[b]
+                dx = x[w, j] - x[w, i]
+                dy = y[w, j] - y[w, i]
+                if dx * dx + dy * dy >= reach:
+                    continue
+                if _boxes_overlap(dx, dy, cos_yaw[w, i], sin_yaw[w, i], cos_yaw[w, j], sin_yaw[w, j], hl, hw):
+                    hit[w, i] = True
+                    hit[w, j] = True
+                    if i == 0:
+                        hit_ego[w, j] = True
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True, inline="always")
+def next_zone(zone_lo, zone_hi, r, s, half):  # pragma: no cover
+    """Distance [m] from the front bumper at ``s`` on route ``r`` to the next zone it has not left.
+
+    Negative inside a zone; inf when no zone is ahead. ``zone_lo``, ``zone_hi``: (R,
+    n_zones) with NaN padding (which compares False: no zone).
+    """
+    out = np.inf
+    for z in range(zone_lo.shape[1]):
+        if zone_hi[r, z] + half > s:
+            out = min(out, zone_lo[r, z] - half - s)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def next_zone_array(zone_lo, zone_hi, route, s, half, out):  # pragma: no cover
+    """:func:`next_zone` over 1-d arrays (``out`` in place)."""
+    for n in range(s.shape[0]):
+        out[n] = next_zone(zone_lo, zone_hi, route[n], s[n], half)
+
+
+@njit(cache=True, nogil=True)
 def ego_observation(valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, standing, t, lengths,
                     zone_lo, zone_hi, n_neighbours, obs_range, v_max, half, max_steps,
                     deadlock_time, bound, out):  # pragma: no cover
@@ -328,57 +345,53 @@ def ego_observation(valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, stand
     K = n_neighbours
     R = obs_range
     r2 = R * R
-    for c in prange((n_w + CHUNK - 1) // CHUNK):
-        near_d = np.empty(max(K, 1))
-        near_j = np.empty(max(K, 1), np.int64)
-        for w in range(c * CHUNK, min(n_w, (c + 1) * CHUNK)):
-            for q in range(out.shape[1]):
-                out[w, q] = 0.0
-            e_s, e_v, er = s[w, 0], v[w, 0], route[w, 0]
-            nz = np.inf
-            for z in range(zone_lo.shape[1]):
-                if zone_hi[er, z] + half > e_s:  # NaN compares False: padding is no zone
-                    nz = min(nz, zone_lo[er, z] - half - e_s)
-            ce, sn = cos_yaw[w, 0], sin_yaw[w, 0]
-            vals = (e_v / v_max, e_s / lengths[er], min(max(max(nz, 0.0) / R, -1.0), 1.0), ce, sn,
-                    t[w] / max_steps, min(standing[w] / deadlock_time, 1.0), ego_v_des[w] / v_max)
-            for q in range(8):
-                out[w, q] = min(max(np.float32(vals[q]), -bound), bound)
-            # the K nearest present social vehicles within range, nearest first (insertion
-            # into a short sorted list; a later vehicle at an equal distance goes behind)
-            m = 0
-            for j in range(1, n_v if K > 0 else 1):
-                if not valid[w, j]:
-                    continue
-                dx = x[w, j] - x[w, 0]
-                dy = y[w, j] - y[w, 0]
-                d2 = dx * dx + dy * dy
-                if not d2 < r2:
-                    continue
-                if m == K and d2 >= near_d[K - 1]:
-                    continue
-                pos = min(m, K - 1)
-                while pos > 0 and near_d[pos - 1] > d2:
-                    near_d[pos] = near_d[pos - 1]
-                    near_j[pos] = near_j[pos - 1]
-                    pos -= 1
-                near_d[pos] = d2
-                near_j[pos] = j
-                m = min(m + 1, K)
-            pr, pv = 1.0 / R, 1.0 / v_max
-            for q in range(m):
-                j = near_j[q]
-                ddx = x[w, j] - x[w, 0]
-                ddy = y[w, j] - y[w, 0]
-                cn, snn = cos_yaw[w, j], sin_yaw[w, j]
-                dvx = v[w, j] * cn - e_v * ce
-                dvy = v[w, j] * snn - e_v * sn
-                # cos / sin of the relative heading by the angle-difference identities
-                blk = (1.0, (ddx * ce + ddy * sn) * pr, (-ddx * sn + ddy * ce) * pr,
-                       (dvx * ce + dvy * sn) * pv, (-dvx * sn + dvy * ce) * pv,
-                       cn * ce + snn * sn, snn * ce - cn * sn)
-                for e in range(7):
-                    out[w, 8 + 7 * q + e] = min(max(np.float32(blk[e]), -bound), bound)
+    near_d = np.empty(max(K, 1))
+    near_j = np.empty(max(K, 1), np.int64)
+    for w in range(n_w):
+        for q in range(out.shape[1]):
+            out[w, q] = 0.0
+        e_s, e_v, er = s[w, 0], v[w, 0], route[w, 0]
+        nz = next_zone(zone_lo, zone_hi, er, e_s, half)
+        ce, sn = cos_yaw[w, 0], sin_yaw[w, 0]
+        vals = (e_v / v_max, e_s / lengths[er], min(max(max(nz, 0.0) / R, -1.0), 1.0), ce, sn,
+                t[w] / max_steps, min(standing[w] / deadlock_time, 1.0), ego_v_des[w] / v_max)
+        for q in range(8):
+            out[w, q] = min(max(np.float32(vals[q]), -bound), bound)
+        # the K nearest present social vehicles within range, nearest first (insertion
+        # into a short sorted list; a later vehicle at an equal distance goes behind)
+        m = 0
+        for j in range(1, n_v if K > 0 else 1):
+            if not valid[w, j]:
+                continue
+            dx = x[w, j] - x[w, 0]
+            dy = y[w, j] - y[w, 0]
+            d2 = dx * dx + dy * dy
+            if not d2 < r2:
+                continue
+            if m == K and d2 >= near_d[K - 1]:
+                continue
+            pos = min(m, K - 1)
+            while pos > 0 and near_d[pos - 1] > d2:
+                near_d[pos] = near_d[pos - 1]
+                near_j[pos] = near_j[pos - 1]
+                pos -= 1
+            near_d[pos] = d2
+            near_j[pos] = j
+            m = min(m + 1, K)
+        pr, pv = 1.0 / R, 1.0 / v_max
+        for q in range(m):
+            j = near_j[q]
+            ddx = x[w, j] - x[w, 0]
+            ddy = y[w, j] - y[w, 0]
+            cn, snn = cos_yaw[w, j], sin_yaw[w, j]
+            dvx = v[w, j] * cn - e_v * ce
+            dvy = v[w, j] * snn - e_v * sn
+            # cos / sin of the relative heading by the angle-difference identities
+            blk = (1.0, (ddx * ce + ddy * sn) * pr, (-ddx * sn + ddy * ce) * pr,
+                   (dvx * ce + dvy * sn) * pv, (-dvx * sn + dvy * ce) * pv,
+                   cn * ce + snn * sn, snn * ce - cn * sn)
+            for e in range(7):
+                out[w, 8 + 7 * q + e] = min(max(np.float32(blk[e]), -bound), bound)
 
 
 # ---------------------------------------------------------------------------------------
@@ -448,10 +461,10 @@ def poses_array(route, s, tx, ty, tyaw, tc, ts, n_grid, inv_ds, x, y, yaw, cos_y
         yaw[n], cos_yaw[n], sin_yaw[n] = tyaw[idx], tc[idx], ts[idx]
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True)
 def advance(valid, route, s, v, v_des, ego_v_des, gap, v_lead, stop_gap, has_stop, s0, T, a, b,
-            delta, dt, max_brake, lengths, tx, ty, tyaw, tc, ts, n_grid, inv_ds,
-            s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out, exited):  # pragma: no cover
+            delta, dt, max_brake, lengths, tx, ty, tyaw, tc, ts, n_grid, inv_ds, zone_lo, zone_hi,
+            half, s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out, exited, ego_in_zone):  # pragma: no cover
     """One physics step of every vehicle: IDM, integration, route end, pose (outputs in place).
 
     Parameters
@@ -476,14 +489,19 @@ def advance(valid, route, s, v, v_des, ego_v_des, gap, v_lead, stop_gap, has_sto
     n_grid : int
     inv_ds : float
         1 / grid step [1/m].
+    zone_lo, zone_hi : ndarray of shape (R, n_zones)
+        Each route's conflict zones [m] (NaN padding); ``half`` half the vehicle length [m].
     s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out : ndarray of shape (n_worlds, n_vehicles)
         Outputs. Empty slots keep their arc length and get speed 0; ``s_out`` is
         clipped to the route length.
     exited : ndarray of shape (n_worlds, n_vehicles), bool
         Output: present vehicles that reached the end of their route.
+    ego_in_zone : ndarray of shape (n_worlds,), bool
+        Output: the ego's box overlaps one of its route's conflict zones after the step
+        (the deadlock rule).
     """
     n_w, n_v = valid.shape
-    for w in prange(n_w):
+    for w in range(n_w):
         for i in range(n_v):
             vd = ego_v_des[w] if i == 0 else v_des[w, i]
             g, vl = gap[w, i], v_lead[w, i]
@@ -499,9 +517,14 @@ def advance(valid, route, s, v, v_des, ego_v_des, gap, v_lead, stop_gap, has_sto
             x[w, i], y[w, i], idx = pose(tx, ty, n_grid, inv_ds, r, sn)
             yaw[w, i], cos_yaw[w, i], sin_yaw[w, i] = tyaw[idx], tc[idx], ts[idx]
             s_out[w, i], v_out[w, i], v_des_out[w, i] = sn, vn, vd
+        inside = False
+        r = route[w, 0]
+        for z in range(zone_lo.shape[1]):  # NaN padding compares False
+            inside |= (s_out[w, 0] + half >= zone_lo[r, z]) & (s_out[w, 0] - half <= zone_hi[r, z])
+        ego_in_zone[w] = inside
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True)
 def settle(valid, exited, hit, route, beta, vehicle_id, n_spawned, key, counter, do_spawn,
            p_arrival, entry_xy, entry_count, entry_routes, v_desired, clearance, length, s0,
            decel, jitter, per_vehicle, world_beta, beta_pool, tx, ty, tyaw, tc, ts, n_grid,
@@ -548,7 +571,7 @@ def settle(valid, exited, hit, route, beta, vehicle_id, n_spawned, key, counter,
     n_w, n_v = valid.shape
     E = entry_count.shape[0]
     P = beta_pool.shape[1]
-    for w in prange(n_w):
+    for w in range(n_w):
         for i in range(n_v):
             keep = i == 0 or (valid[w, i] and not exited[w, i] and not hit[w, i])
             valid_out[w, i] = keep

@@ -274,69 +274,6 @@ def reset_worlds(state: WorldState, mask: np.ndarray) -> WorldState:
 # step
 
 
-def _zone_rows(layout: Layout, route: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``layout.zone_lo[route]``, ``zone_hi[route]``: one broadcast row when every entry is one route.
-
-    The ego column is always the layout's ego route, so its zone rows need no gather of
-    ``(n_worlds, n_zones)`` values per step (same values, same results).
-    """
-    r = np.asarray(route)
-    if r.ndim == 1 and len(r) and r[0] == r[-1] and (r == r[0]).all():
-        return _route_zones(layout, int(r[0]))
-    return layout.zone_lo[r], layout.zone_hi[r]
-
-
-_ROUTE_ZONES: dict[tuple[int, int], tuple[Layout, np.ndarray, np.ndarray]] = {}
-
-
-def _route_zones(layout: Layout, r: int) -> tuple[np.ndarray, np.ndarray]:
-    """The distinct zones of route ``r``, rows of shape (1, n) (cached per layout).
-
-    ``zone_lo`` / ``zone_hi`` list a zone once per partner route plus NaN padding (the
-    roundabout's ego route: 9 entries, 2 zones); the minimum and the any() over them do
-    not depend on repeats or on the padding (NaN compares False), so one copy of each
-    gives the same results with less work.
-    """
-    hit = _ROUTE_ZONES.get((id(layout), r))
-    if hit is None or hit[0] is not layout:
-        lo, hi = layout.zone_lo[r], layout.zone_hi[r]
-        keep = ~np.isnan(lo) & ~np.isnan(hi)
-        pairs = np.unique(np.stack((lo[keep], hi[keep]), axis=1), axis=0)
-        if len(pairs) == 0:  # no zone at all: one all-NaN column keeps the shapes
-            pairs = np.full((1, 2), np.nan)
-        hit = (layout, pairs[None, :, 0].copy(), pairs[None, :, 1].copy())
-        _ROUTE_ZONES[(id(layout), r)] = hit
-    return hit[1], hit[2]
-
-
-def _in_zone(layout: Layout, route: np.ndarray, s: np.ndarray, half: float) -> np.ndarray:
-    lo, hi = _zone_rows(layout, route)
-    if lo.shape[0] == 1 and lo.shape[1] <= 8:  # one route's few zones: column by column
-        front, back = s + half, s - half
-        out = np.zeros(s.shape, bool)
-        with np.errstate(invalid="ignore"):
-            for a, b in zip(lo[0].tolist(), hi[0].tolist(), strict=True):
-                out |= (front >= a) & (back <= b)
-        return out
-    with np.errstate(invalid="ignore"):
-        inside = (s[..., None] + half >= lo) & (s[..., None] - half <= hi)
-    return _reduce_last(np.logical_or, inside)
-
-
-def _reduce_last(ufunc, a: np.ndarray) -> np.ndarray:
-    """``ufunc.reduce(a, axis=-1)`` by columns when the last axis is short.
-
-    numpy reduces a short contiguous last axis row by row (≈ 80 µs for 1024 rows of 2);
-    a few whole-column operations give the same values (min / or are exact) in a few µs.
-    """
-    if a.shape[-1] == 0 or a.shape[-1] > 8:
-        return ufunc.reduce(a, axis=-1)
-    out = a[..., 0].copy()
-    for k in range(1, a.shape[-1]):
-        ufunc(out, a[..., k], out=out)
-    return out
-
-
 def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialCommand):
     """Advance every world by one physics step of ``DT`` (no autoreset, no time limit).
 
@@ -367,18 +304,19 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     tc, ts = lay.flat_trig
     s, v, x, y, yaw, cy, sy, v_des = (np.empty(shape) for _ in range(8))
     exited = np.empty(shape, bool)
+    in_zone = np.empty(n_w, bool)
     _kernels.advance(
         state.valid, state.route, state.s, state.v, f64(command.v_des, shape), f64(ego_v_des, (n_w,)),
         gap, v_lead, f64(command.stop_gap, shape) if has_stop else gap, has_stop,
         state.idm_s0, state.idm_T, state.idm_a, state.idm_b, float(cfg.idm_delta), DT, cfg.max_brake,
-        lay.lengths, tx, ty, tyaw, tc, ts, n_grid, 1.0 / ds, s, v, x, y, yaw, cy, sy, v_des, exited,
+        lay.lengths, tx, ty, tyaw, tc, ts, n_grid, 1.0 / ds, lay.zone_lo, lay.zone_hi, half,
+        s, v, x, y, yaw, cy, sy, v_des, exited, in_zone,
     )
     present = state.valid & ~exited
     present[:, EGO] = True
     hit, _ = collisions(present, x, y, yaw, L, cfg.vehicle_width, trig=(cy, sy))
     ego_col = hit[:, EGO]
     goal = exited[:, EGO] & ~ego_col
-    in_zone = _in_zone(lay, state.route[:, EGO], s[:, EGO], half)
     standing = np.where(in_zone & (v[:, EGO] < STANDING_SPEED), state.standing + DT, 0.0)
     deadlock = (standing >= cfg.deadlock_time - 1e-9) & ~ego_col & ~goal
 
@@ -540,18 +478,27 @@ def ego_observation_size(config: SimConfig) -> int:
     return 8 + 7 * config.n_neighbours
 
 
-def _next_zone(layout: Layout, route, s, half):
-    lo, hi = _zone_rows(layout, route)
-    if lo.shape[0] == 1 and lo.shape[1] <= 8:  # one route's few zones: column by column
-        out = np.full(np.shape(s), np.inf)
-        with np.errstate(invalid="ignore"):
-            for a, b in zip(lo[0].tolist(), hi[0].tolist(), strict=True):
-                np.minimum(out, np.where(b + half > s, a - half - s, np.inf), out=out)
-        return out
-    # padding is NaN in both tables: its comparison is False, so it reads as inf (no zone)
-    with np.errstate(invalid="ignore"):
-        ahead = np.where(hi + half > s[..., None], lo - half - s[..., None], np.inf)
-    return _reduce_last(np.minimum, ahead)
+def _next_zone(layout: Layout, route, s, half: float) -> np.ndarray:
+    """Distance [m] from the front bumper to the next conflict zone of each vehicle's route.
+
+    Parameters
+    ----------
+    layout : Layout
+    route, s : array-like of the same shape
+        Route index and arc length [m].
+    half : float
+        Half the vehicle length [m].
+
+    Returns
+    -------
+    ndarray of the shape of ``s``
+        Negative inside a zone, inf when none is ahead (:func:`_kernels.next_zone`).
+    """
+    route, s = np.broadcast_arrays(np.asarray(route, np.int64), np.asarray(s, np.float64))
+    out = np.empty(s.size)
+    _kernels.next_zone_array(layout.zone_lo, layout.zone_hi, np.ascontiguousarray(route).reshape(-1),
+                             np.ascontiguousarray(s).reshape(-1), float(half), out)
+    return out.reshape(s.shape)
 
 
 def ego_observation(state: WorldState) -> np.ndarray:

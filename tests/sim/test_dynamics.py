@@ -151,21 +151,32 @@ def test_memoised_headings_stay_exact():
             np.testing.assert_allclose(s, np.sin(st.yaw), rtol=0, atol=1e-15)
 
 
-def test_ego_zone_tests_on_distinct_zones_match_the_full_rows():
-    """The ego-route shortcut (distinct zones, column by column) equals the plain gather."""
+def test_ego_zone_distance_and_deadlock_zone_match_a_plain_gather():
+    """Observation entry 2 and the deadlock rule's zone test against the zone table rows."""
     from isgmt_train.sim.config import SimConfig
-    from isgmt_train.sim.scenarios import layout_for
 
     rng = np.random.default_rng(0)
     for scenario in ("roundabout", "t-intersection"):
-        lay = layout_for(SimConfig(scenario=scenario))
+        cfg = SimConfig.from_kwargs(scenario=scenario, n_social=1, spawn_rate=0.0)
+        st = core.reset(cfg, seed=0, n_worlds=500)
+        lay, half = st.layout, 0.5 * cfg.vehicle_length
         r = np.full(500, lay.ego_route)
         s = rng.uniform(-5.0, lay.lengths[lay.ego_route] + 5.0, 500)
-        s[:20] = lay.zone_lo[lay.ego_route, 0] - 2.25  # exactly on a zone edge
+        s[:20] = lay.zone_lo[lay.ego_route, 0] - half  # exactly on a zone edge
+        s = np.clip(s, 0.0, lay.lengths[lay.ego_route] - 0.5)
+        valid = st.valid.copy()
+        valid[:, 1:] = False
+        s_all = st.s.copy()
+        s_all[:, 0] = s
+        st = st.replace(valid=valid, s=s_all, v=np.zeros_like(st.v), standing=np.zeros(500))
         lo, hi = lay.zone_lo[r], lay.zone_hi[r]
         with np.errstate(invalid="ignore"):
-            ahead = np.where(hi + 2.25 > s[:, None], lo - 2.25 - s[:, None], np.inf).min(axis=1)
-            inside = ((s[:, None] + 2.25 >= lo) & (s[:, None] - 2.25 <= hi)).any(axis=1)
-        np.testing.assert_array_equal(core._next_zone(lay, r, s, 2.25), ahead)
-        np.testing.assert_array_equal(core._in_zone(lay, r, s, 2.25), inside)
+            ahead = np.where(hi + half > s[:, None], lo - half - s[:, None], np.inf).min(axis=1)
+            inside = ((s[:, None] + half >= lo) & (s[:, None] - half <= hi)).any(axis=1)
+        obs = core.ego_observation(st)
+        np.testing.assert_array_equal(obs[:, 2], np.clip(np.maximum(ahead, 0.0) / cfg.obs_range, -1, 1).astype(np.float32))
+        # standing still (v = v_des = 0 keeps s): the standing timer runs exactly inside a zone
+        new, _ = core.physics_step(st, np.zeros(500), SocialCommand(v_des=np.zeros_like(st.v)))
+        np.testing.assert_array_equal(new.s[:, 0], s)
+        np.testing.assert_array_equal(new.standing > 0, inside)
         assert inside.any() and (~inside).any() and np.isfinite(ahead).any() and np.isinf(ahead).any()

@@ -1,8 +1,7 @@
-"""The compiled step kernels against direct per-pair references, and thread independence."""
+"""The compiled step kernels against direct per-pair references."""
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 import pytest
 
@@ -113,28 +112,3 @@ def test_leader_and_gap_acceptance_kernels_match_pairwise_references(scenario):
         n_follow += int((gap < FREE_GAP).sum())
         n_wait += int(np.isfinite(stop).sum())
     assert n_follow > 20 and n_wait > 0  # the states have followers and waiting vehicles
-
-
-@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="numba has one thread only")
-def test_rollout_independent_of_the_number_of_kernel_threads():
-    def rollout():
-        cfg = SimConfig.from_kwargs(scenario="roundabout", beta="uniform:-1,3")
-        st = core.reset(cfg, seed=2, n_worlds=200)  # more than one chunk of worlds per thread
-        rng = np.random.default_rng(0)
-        out = []
-        for _ in range(40):
-            st, _, term, trunc, _ = core.step(st, rng.integers(0, 3, 200))
-            out += [st.s, st.v, st.x, st.valid, core.ego_observation(st)]
-            st = core.reset_worlds(st, term | trunc)
-        return out
-
-    before = numba.get_num_threads()
-    try:
-        numba.set_num_threads(1)
-        one = rollout()
-        numba.set_num_threads(2)
-        two = rollout()
-    finally:
-        numba.set_num_threads(before)
-    for a, b in zip(one, two, strict=True):
-        np.testing.assert_array_equal(a, b)
