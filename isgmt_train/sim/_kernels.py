@@ -37,16 +37,17 @@ FREE_GAP = 1e6
 _F32 = np.float32
 
 
-@njit(cache=True, nogil=True)
-def leaders(valid, route, s, v, n_routes, share, multi, length, gap, v_lead):  # pragma: no cover
-    """Nearest leader of every vehicle on a lane its route shares (in place).
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt, s32, wo, gap, v_lead):  # pragma: no cover
+    """Leaders of the vehicles of world ``w`` (in place; rows are indexed, not sliced:
+    a view per world costs as much as the world's work).
 
     Parameters
     ----------
-    valid : ndarray of shape (n_worlds, n_vehicles), bool
-    route : ndarray of shape (n_worlds, n_vehicles), int
-    s, v : ndarray of shape (n_worlds, n_vehicles), float64
-        Arc length [m] and speed [m/s].
+    w : int
+        Row of the inputs.
+    valid, route, s, v : ndarray of shape (n_worlds, n_vehicles)
+        Occupancy, route, arc length [m] and speed [m/s].
     n_routes : int
         R.
     share : ndarray of shape (MAX_SHARED, R·R, 4), float32
@@ -56,7 +57,11 @@ def leaders(valid, route, s, v, n_routes, share, multi, length, gap, v_lead):  #
         Whether a route has a partner with more than one shared segment.
     length : float
         Vehicle length [m].
-    gap, v_lead : ndarray of shape (n_worlds, n_vehicles), float64
+    idx, rt, s32 : ndarray of shape (n_vehicles,)
+        Scratch (int64, int64, float32).
+    wo : int
+        Row of the outputs.
+    gap, v_lead : ndarray of shape (n_rows, n_vehicles), float64
         Outputs: bumper-to-bumper gap [m] (``FREE_GAP`` if none) and leader speed
         [m/s] (own speed if none).
 
@@ -65,48 +70,51 @@ def leaders(valid, route, s, v, n_routes, share, multi, length, gap, v_lead):  #
     ``j`` leads ``i`` on segment ``k`` when ``j`` is on it, ``i`` has not passed its end,
     and ``j``'s position mapped onto ``i``'s route is ahead of ``i``; the gap is computed
     in float32 like the tables. Among equal gaps the last candidate in (segment, slot)
-    order wins. The test is branch-free over the present vehicles of the world (NaN
-    entries fail every comparison), which beats skipping unrelated pairs with a branch
-    the CPU cannot predict.
+    order wins. The test is branch-free over the present vehicles (NaN entries fail every
+    comparison), which beats skipping unrelated pairs with a branch the CPU cannot predict.
     """
-    n_w, n_v = valid.shape
     L = _F32(length)
     big = _F32(FREE_GAP)
-    idx = np.empty(n_v, np.int64)
-    rt = np.empty(n_v, np.int64)
-    s32 = np.empty(n_v, np.float32)
-    for w in range(n_w):
-        m = 0
-        for i in range(n_v):
-            gap[w, i] = FREE_GAP
-            v_lead[w, i] = v[w, i]
-            if valid[w, i]:
-                idx[m] = i
-                rt[m] = route[w, i]
-                s32[m] = _F32(s[w, i])
-                m += 1
-        for a in range(m):
-            si = s32[a]
-            row = rt[a] * n_routes
-            best = big
-            bj = -1
-            for k in range(share.shape[0] if multi[rt[a]] else 1):
-                for b in range(m):
-                    p = row + rt[b]
-                    sj = s32[b]
-                    b0 = share[k, p, 2]
-                    proj = sj - b0 + share[k, p, 0]
-                    g = min(proj - si - L, big)
-                    if ((sj >= b0) & (sj <= share[k, p, 3]) & (si <= share[k, p, 1]) & (proj > si)
-                            & (b != a) & (g <= best)):
-                        best = g
-                        bj = b
-            if best < big:
-                gap[w, idx[a]] = np.float64(best)
-                v_lead[w, idx[a]] = v[w, idx[bj]]
+    m = 0
+    for i in range(valid.shape[1]):
+        gap[wo, i] = FREE_GAP
+        v_lead[wo, i] = v[w, i]
+        if valid[w, i]:
+            idx[m] = i
+            rt[m] = route[w, i]
+            s32[m] = _F32(s[w, i])
+            m += 1
+    for a in range(m):
+        si = s32[a]
+        row = rt[a] * n_routes
+        best = big
+        bj = -1
+        for k in range(share.shape[0] if multi[rt[a]] else 1):
+            for b in range(m):
+                p = row + rt[b]
+                sj = s32[b]
+                b0 = share[k, p, 2]
+                proj = sj - b0 + share[k, p, 0]
+                g = min(proj - si - L, big)
+                if ((sj >= b0) & (sj <= share[k, p, 3]) & (si <= share[k, p, 1]) & (proj > si)
+                        & (b != a) & (g <= best)):
+                    best = g
+                    bj = b
+        if best < big:
+            gap[wo, idx[a]] = np.float64(best)
+            v_lead[wo, idx[a]] = v[w, idx[bj]]
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy")
+def leaders(valid, route, s, v, n_routes, share, multi, length, gap, v_lead):  # pragma: no cover
+    """:func:`world_leaders` of every world; arrays of shape (n_worlds, n_vehicles)."""
+    n_v = valid.shape[1]
+    idx, rt, s32 = np.empty(n_v, np.int64), np.empty(n_v, np.int64), np.empty(n_v, np.float32)
+    for w in range(valid.shape[0]):
+        world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt, s32, w, gap, v_lead)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _time_to_cover(d, v, v_des, a):  # pragma: no cover
     """Time [s] to cover ``d`` [m] from speed ``v`` accelerating at ``a`` up to ``v_des`` (float32)."""
     v_top = max(max(v_des, v), _F32(0.5))
@@ -117,7 +125,7 @@ def _time_to_cover(d, v, v_des, a):  # pragma: no cover
     return t_in if d <= d_acc else t_acc + (d - d_acc) / v_top
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi, conf, yields,
               multi, half, gap_base, gap_slope, relief, max_brake, commit_decel, commit_min,
               commit_slope, stop_margin, out):  # pragma: no cover
@@ -225,7 +233,7 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
             out[w, i] = max(best, 0.0)
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _boxes_overlap(dx, dy, ca, sa, cb, sb, hl, hw):  # pragma: no cover
     """SAT test of two oriented boxes with half-extents hl × hw; b's centre at (dx, dy) from a's."""
     c_aa = abs(ca * cb + sa * sb)  # a.long · b.long  (= a.lat · b.lat)
@@ -239,61 +247,71 @@ def _boxes_overlap(dx, dy, ca, sa, cb, sb, hl, hw):  # pragma: no cover
     return True
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def boxes_overlap(dx, dy, ca, sa, cb, sb, hl, hw, out):  # pragma: no cover
     """Elementwise :func:`_boxes_overlap` over 1-d arrays (``out`` bool, in place)."""
     for n in range(dx.shape[0]):
         out[n] = _boxes_overlap(dx[n], dy[n], ca[n], sa[n], cb[n], sb[n], hl, hw)
 
 
-@njit(cache=True, nogil=True)
-def collisions(valid, x, y, cos_yaw, sin_yaw, length, width, hit, hit_ego):  # pragma: no cover
-    """Contacts between the present vehicles of each world (in place).
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def world_collisions(w, valid, wv, x, y, cos_yaw, sin_yaw, length, width, idx, hit, hit_ego, we):  # pragma: no cover
+    """Contacts between the present vehicles of world ``w`` (in place).
 
     Parameters
     ----------
-    valid : ndarray of shape (n_worlds, n_vehicles), bool
+    w : int
+        Row of ``x``, ``y``, ``cos_yaw``, ``sin_yaw`` and ``hit``.
+    valid : ndarray of shape (n_rows, n_vehicles), bool
+        Present vehicles, row ``wv``.
     x, y, cos_yaw, sin_yaw : ndarray of shape (n_worlds, n_vehicles), float64
         Box centres [m] and cos / sin of the headings.
     length, width : float
         Box size [m].
-    hit, hit_ego : ndarray of shape (n_worlds, n_vehicles), bool
-        Outputs (zeroed here): in contact with any other vehicle; social vehicle in
-        contact with the ego.
+    idx : ndarray of shape (n_vehicles,), int64
+        Scratch.
+    hit, hit_ego : ndarray of shape (n_worlds, n_vehicles) and (n_rows, n_vehicles), bool
+        Outputs (zeroed here; ``hit_ego`` in row ``we``): in contact with any other
+        vehicle; social vehicle in contact with the ego (slot 0).
 
     Notes
     -----
     A bounding-circle test (centres closer than the box diagonal) before the separating
     axis test; boxes within 1 mm count as apart.
     """
-    n_w, n_v = valid.shape
     reach = length * length + width * width
     hl, hw = 0.5 * length, 0.5 * width
-    idx = np.empty(n_v, np.int64)
-    for w in range(n_w):
-        m = 0
-        for i in range(n_v):
-            hit[w, i] = False
-            hit_ego[w, i] = False
-            if valid[w, i]:
-                idx[m] = i
-                m += 1
-        for a in range(m):
-            i = idx[a]
-            for b in range(a + 1, m):
-                j = idx[b]
-                dx = x[w, j] - x[w, i]
-                dy = y[w, j] - y[w, i]
-                if dx * dx + dy * dy >= reach:
-                    continue
-                if _boxes_overlap(dx, dy, cos_yaw[w, i], sin_yaw[w, i], cos_yaw[w, j], sin_yaw[w, j], hl, hw):
-                    hit[w, i] = True
-                    hit[w, j] = True
-                    if i == 0:
-                        hit_ego[w, j] = True
+    m = 0
+    for i in range(valid.shape[1]):
+        hit[w, i] = False
+        hit_ego[we, i] = False
+        if valid[wv, i]:
+            idx[m] = i
+            m += 1
+    for a in range(m):
+        i = idx[a]
+        for b in range(a + 1, m):
+            j = idx[b]
+            dx = x[w, j] - x[w, i]
+            dy = y[w, j] - y[w, i]
+            if dx * dx + dy * dy >= reach:
+                continue
+            if _boxes_overlap(dx, dy, cos_yaw[w, i], sin_yaw[w, i], cos_yaw[w, j], sin_yaw[w, j], hl, hw):
+                hit[w, i] = True
+                hit[w, j] = True
+                if i == 0:
+                    hit_ego[we, j] = True
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy")
+def collisions(valid, x, y, cos_yaw, sin_yaw, length, width, hit, hit_ego):  # pragma: no cover
+    """:func:`world_collisions` of every world; arrays of shape (n_worlds, n_vehicles)."""
+    idx = np.empty(valid.shape[1], np.int64)
+    for w in range(valid.shape[0]):
+        world_collisions(w, valid, w, x, y, cos_yaw, sin_yaw, length, width, idx, hit, hit_ego, w)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def next_zone(zone_lo, zone_hi, r, s, half):  # pragma: no cover
     """Distance [m] from the front bumper at ``s`` on route ``r`` to the next zone it has not left.
 
@@ -307,14 +325,14 @@ def next_zone(zone_lo, zone_hi, r, s, half):  # pragma: no cover
     return out
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def next_zone_array(zone_lo, zone_hi, route, s, half, out):  # pragma: no cover
     """:func:`next_zone` over 1-d arrays (``out`` in place)."""
     for n in range(s.shape[0]):
         out[n] = next_zone(zone_lo, zone_hi, route[n], s[n], half)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def ego_observation(valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, standing, t, lengths,
                     zone_lo, zone_hi, n_neighbours, obs_range, v_max, half, max_steps,
                     deadlock_time, bound, out):  # pragma: no cover
@@ -399,7 +417,7 @@ def ego_observation(valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, stand
 # array functions of ``dynamics``)
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def idm(v, v_des, gap, v_lead, s0, T, a, b, delta):  # pragma: no cover
     """Intelligent Driver Model acceleration [m/s²] of one vehicle (see ``dynamics.idm_acceleration``)."""
     dv = v - v_lead
@@ -415,7 +433,7 @@ def idm(v, v_des, gap, v_lead, s0, T, a, b, delta):  # pragma: no cover
     return a * (min(free, 1.0) - q * q)
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def integrate(s, v, acc, dt, max_brake):  # pragma: no cover
     """One step of arc length [m] and speed [m/s] under acceleration ``acc`` (see ``dynamics.integrate``)."""
     acc = max(acc, -max_brake)
@@ -424,7 +442,7 @@ def integrate(s, v, acc, dt, max_brake):  # pragma: no cover
     return s + 0.5 * (v + v_new) * dt, v_new
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def pose(tx, ty, n_grid, inv_ds, r, s):  # pragma: no cover
     """Position [m] at arc length ``s`` [m] on route ``r`` and the grid index of its heading.
 
@@ -439,21 +457,21 @@ def pose(tx, ty, n_grid, inv_ds, r, s):  # pragma: no cover
     return x0 + f * (tx[idx + 1] - x0), y0 + f * (ty[idx + 1] - y0), idx
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def idm_array(v, v_des, gap, v_lead, s0, T, a, b, delta, out):  # pragma: no cover
     """:func:`idm` over 1-d arrays of one length (``out`` in place)."""
     for n in range(v.shape[0]):
         out[n] = idm(v[n], v_des[n], gap[n], v_lead[n], s0[n], T[n], a[n], b[n], delta)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def integrate_array(s, v, acc, dt, max_brake, s_out, v_out):  # pragma: no cover
     """:func:`integrate` over 1-d arrays of one length (in place)."""
     for n in range(s.shape[0]):
         s_out[n], v_out[n] = integrate(s[n], v[n], acc[n], dt, max_brake)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def poses_array(route, s, tx, ty, tyaw, tc, ts, n_grid, inv_ds, x, y, yaw, cos_yaw, sin_yaw):  # pragma: no cover
     """:func:`pose` over 1-d arrays, with the heading and its cos / sin from the tables (in place)."""
     for n in range(s.shape[0]):
@@ -461,11 +479,17 @@ def poses_array(route, s, tx, ty, tyaw, tc, ts, n_grid, inv_ds, x, y, yaw, cos_y
         yaw[n], cos_yaw[n], sin_yaw[n] = tyaw[idx], tc[idx], ts[idx]
 
 
-@njit(cache=True, nogil=True)
-def advance(valid, route, s, v, v_des, ego_v_des, gap, v_lead, stop_gap, has_stop, s0, T, a, b,
-            delta, dt, max_brake, lengths, tx, ty, tyaw, tc, ts, n_grid, inv_ds, zone_lo, zone_hi,
-            half, s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out, exited, ego_in_zone):  # pragma: no cover
-    """One physics step of every vehicle: IDM, integration, route end, pose (outputs in place).
+@njit(cache=True, nogil=True, error_model="numpy")
+def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, s0, T, a, b, delta, dt,
+            max_brake, lengths, n_routes, share, share_multi, length, width, tx, ty, tyaw, tc, ts,
+            n_grid, inv_ds, zone_lo, zone_hi, standing, standing_speed, deadlock_time,
+            s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out, exited, hit,
+            standing_out, ego_collision, goal, deadlock):  # pragma: no cover
+    """One physics step of every world (outputs in place).
+
+    Per world: leaders (:func:`world_leaders`), IDM towards the desired speed under the
+    leader and the stop line, integration, route ends, poses, contacts of the vehicles
+    still present (:func:`world_collisions`), and the ego's end-of-episode events.
 
     Parameters
     ----------
@@ -474,8 +498,6 @@ def advance(valid, route, s, v, v_des, ego_v_des, gap, v_lead, stop_gap, has_sto
     v_des : ndarray of shape (n_worlds, n_vehicles)
         Commanded desired speeds [m/s] (the ego column is replaced by ``ego_v_des``).
     ego_v_des : ndarray of shape (n_worlds,)
-    gap, v_lead : ndarray of shape (n_worlds, n_vehicles)
-        Gap to the leader [m] and its speed [m/s] (:func:`leaders`).
     stop_gap : ndarray of shape (n_worlds, n_vehicles)
         Distance to a virtual stop line [m]; used only when ``has_stop``.
     s0, T, a, b : ndarray of shape (n_worlds, n_vehicles)
@@ -484,47 +506,69 @@ def advance(valid, route, s, v, v_des, ego_v_des, gap, v_lead, stop_gap, has_sto
         Time step [s] and braking limit [m/s²].
     lengths : ndarray of shape (R,)
         Route lengths [m].
+    n_routes, share, share_multi : see :func:`world_leaders`.
+    length, width : float
+        Vehicle box [m].
     tx, ty, tyaw, tc, ts : ndarray of shape (R·n_grid,)
         Flat path tables: position [m], heading [rad] and its cos / sin.
     n_grid : int
     inv_ds : float
         1 / grid step [1/m].
     zone_lo, zone_hi : ndarray of shape (R, n_zones)
-        Each route's conflict zones [m] (NaN padding); ``half`` half the vehicle length [m].
+        Each route's conflict zones [m] (NaN padding).
+    standing : ndarray of shape (n_worlds,)
+        Time the ego has stood inside a zone [s].
+    standing_speed, deadlock_time : float
+        Speed below which the ego stands [m/s]; standing time that is a deadlock [s].
     s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out : ndarray of shape (n_worlds, n_vehicles)
         Outputs. Empty slots keep their arc length and get speed 0; ``s_out`` is
         clipped to the route length.
-    exited : ndarray of shape (n_worlds, n_vehicles), bool
-        Output: present vehicles that reached the end of their route.
-    ego_in_zone : ndarray of shape (n_worlds,), bool
-        Output: the ego's box overlaps one of its route's conflict zones after the step
-        (the deadlock rule).
+    exited, hit : ndarray of shape (n_worlds, n_vehicles), bool
+        Outputs: present vehicles that reached the end of their route; vehicles still
+        present (and the ego) in contact with another.
+    standing_out : ndarray of shape (n_worlds,)
+        Output: the ego's standing time after the step [s].
+    ego_collision, goal, deadlock : ndarray of shape (n_worlds,), bool
+        Outputs: the ego touches a vehicle; it reached its route's end without touching;
+        it stood in a zone for ``deadlock_time`` (neither of the other two).
     """
     n_w, n_v = valid.shape
+    half = 0.5 * length
+    idx, rt, s32 = np.empty(n_v, np.int64), np.empty(n_v, np.int64), np.empty(n_v, np.float32)
+    gap, v_lead = np.empty((1, n_v)), np.empty((1, n_v))
+    present = np.empty((1, n_v), np.bool_)
+    hit_ego = np.empty((1, n_v), np.bool_)
     for w in range(n_w):
+        world_leaders(w, valid, route, s, v, n_routes, share, share_multi, length, idx, rt, s32, 0, gap, v_lead)
         for i in range(n_v):
             vd = ego_v_des[w] if i == 0 else v_des[w, i]
-            g, vl = gap[w, i], v_lead[w, i]
-            if has_stop and stop_gap[w, i] < g:
-                g, vl = stop_gap[w, i], 0.0
-            acc = idm(v[w, i], vd, g, vl, s0[w, i], T[w, i], a[w, i], b[w, i], delta)
-            sn, vn = integrate(s[w, i], v[w, i], acc, dt, max_brake)
-            if not valid[w, i]:
-                sn, vn = s[w, i], 0.0
+            sn, vn = s[w, i], 0.0  # empty slots stay where they are
+            if valid[w, i]:
+                g, vl = gap[0, i], v_lead[0, i]
+                if has_stop and stop_gap[w, i] < g:
+                    g, vl = stop_gap[w, i], 0.0
+                acc = idm(v[w, i], vd, g, vl, s0[w, i], T[w, i], a[w, i], b[w, i], delta)
+                sn, vn = integrate(s[w, i], v[w, i], acc, dt, max_brake)
             r = route[w, i]
             exited[w, i] = valid[w, i] and sn >= lengths[r]
+            present[0, i] = i == 0 or (valid[w, i] and not exited[w, i])
             sn = min(sn, lengths[r])
-            x[w, i], y[w, i], idx = pose(tx, ty, n_grid, inv_ds, r, sn)
-            yaw[w, i], cos_yaw[w, i], sin_yaw[w, i] = tyaw[idx], tc[idx], ts[idx]
+            x[w, i], y[w, i], k = pose(tx, ty, n_grid, inv_ds, r, sn)
+            yaw[w, i], cos_yaw[w, i], sin_yaw[w, i] = tyaw[k], tc[k], ts[k]
             s_out[w, i], v_out[w, i], v_des_out[w, i] = sn, vn, vd
+        world_collisions(w, present, 0, x, y, cos_yaw, sin_yaw, length, width, idx, hit, hit_ego, 0)
         inside = False
         r = route[w, 0]
         for z in range(zone_lo.shape[1]):  # NaN padding compares False
             inside |= (s_out[w, 0] + half >= zone_lo[r, z]) & (s_out[w, 0] - half <= zone_hi[r, z])
-        ego_in_zone[w] = inside
+        st = standing[w] + dt if inside and v_out[w, 0] < standing_speed else 0.0
+        standing_out[w] = st
+        ego_collision[w] = hit[w, 0]
+        goal[w] = exited[w, 0] and not hit[w, 0]
+        deadlock[w] = st >= deadlock_time - 1e-9 and not hit[w, 0] and not goal[w]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def settle(valid, exited, hit, route, beta, vehicle_id, n_spawned, key, counter, do_spawn,
            p_arrival, entry_xy, entry_count, entry_routes, v_desired, clearance, length, s0,
            decel, jitter, per_vehicle, world_beta, beta_pool, tx, ty, tyaw, tc, ts, n_grid,

@@ -21,7 +21,7 @@ _ONE = np.uint64(1)
 _TO_UNIT = 1.0 / 9007199254740992.0  # 2**-53
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def mix(x):  # pragma: no cover
     """SplitMix64 finaliser of one uint64 (wrapping arithmetic)."""
     z = x + _GOLDEN
@@ -30,7 +30,7 @@ def mix(x):  # pragma: no cover
     return z ^ (z >> _S31)
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def draw(key, counter, column):  # pragma: no cover
     """Entry ``column`` of draw ``counter`` of the stream ``key``: a uniform in [0, 1)."""
     base = mix(key ^ mix(counter))
@@ -38,20 +38,20 @@ def draw(key, counter, column):  # pragma: no cover
     return np.float64(bits >> _S11) * _TO_UNIT
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _mix_array(x, out):  # pragma: no cover
     for n in range(x.shape[0]):
         out[n] = mix(x[n])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _uniform(key, counter, n, out):  # pragma: no cover
     for w in range(key.shape[0]):
         for j in range(n):
             out[w, j] = draw(key[w], counter[w], j)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _uniform_at(key, counter, column, out):  # pragma: no cover
     for w in range(key.shape[0]):
         out[w] = draw(key[w], counter[w], column[w])

@@ -20,13 +20,11 @@ import numpy as np
 from isgmt_data.behaviour import DT, RewardParams, step_reward
 from isgmt_data.errors import InputError
 from isgmt_train.sim import _kernels, _random
-from isgmt_train.sim.collision import collisions
 from isgmt_train.sim.config import SimConfig
 from isgmt_train.sim.dynamics import (
     FREE_GAP,
     attach_trig,
     heading_trig,
-    leaders,
     poses,
     poses_trig,
 )
@@ -294,31 +292,27 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
         this step (before despawn), ``social_present`` (n_worlds, n_social), ``ego_speed``.
     """
     cfg, lay = state.config, state.layout
-    L, half = cfg.vehicle_length, 0.5 * cfg.vehicle_length
+    L = cfg.vehicle_length
     shape = state.s.shape
     n_w, n_v = shape
     f64 = lambda a, shp: np.ascontiguousarray(np.broadcast_to(np.asarray(a, np.float64), shp))  # noqa: E731
-    gap, v_lead = leaders(state, L)
     has_stop = command.stop_gap is not None
     tx, ty, tyaw, n_grid, ds = lay.flat_path
     tc, ts = lay.flat_trig
+    stacked = lay.stacked
     s, v, x, y, yaw, cy, sy, v_des = (np.empty(shape) for _ in range(8))
-    exited = np.empty(shape, bool)
-    in_zone = np.empty(n_w, bool)
+    exited, hit = np.empty(shape, bool), np.empty(shape, bool)
+    standing = np.empty(n_w)
+    ego_col, goal, deadlock = (np.empty(n_w, bool) for _ in range(3))
     _kernels.advance(
         state.valid, state.route, state.s, state.v, f64(command.v_des, shape), f64(ego_v_des, (n_w,)),
-        gap, v_lead, f64(command.stop_gap, shape) if has_stop else gap, has_stop,
+        f64(command.stop_gap, shape) if has_stop else state.s, has_stop,
         state.idm_s0, state.idm_T, state.idm_a, state.idm_b, float(cfg.idm_delta), DT, cfg.max_brake,
-        lay.lengths, tx, ty, tyaw, tc, ts, n_grid, 1.0 / ds, lay.zone_lo, lay.zone_hi, half,
-        s, v, x, y, yaw, cy, sy, v_des, exited, in_zone,
+        lay.lengths, lay.n_routes, stacked["share"], stacked["share_multi"], L, cfg.vehicle_width,
+        tx, ty, tyaw, tc, ts, n_grid, 1.0 / ds, lay.zone_lo, lay.zone_hi, state.standing,
+        STANDING_SPEED, cfg.deadlock_time,
+        s, v, x, y, yaw, cy, sy, v_des, exited, hit, standing, ego_col, goal, deadlock,
     )
-    present = state.valid & ~exited
-    present[:, EGO] = True
-    hit, _ = collisions(present, x, y, yaw, L, cfg.vehicle_width, trig=(cy, sy))
-    ego_col = hit[:, EGO]
-    goal = exited[:, EGO] & ~ego_col
-    standing = np.where(in_zone & (v[:, EGO] < STANDING_SPEED), state.standing + DT, 0.0)
-    deadlock = (standing >= cfg.deadlock_time - 1e-9) & ~ego_col & ~goal
 
     soc_valid = state.valid[:, 1:]
     soc_exit = exited[:, 1:]
