@@ -35,16 +35,12 @@ TARGET_RATIO = 1000.0
 TARGET_PPO = 10_000.0
 
 
-def set_kernel_threads(n: int | None) -> dict:
-    """Set the numba thread count of the simulator's kernels; returns what is in effect.
+def first_steps() -> float:
+    """Wall time [s] of the first reset and step of both scenarios in this process.
 
-    Also times the first step of each scenario in a fresh process: loading the cached
-    compiled kernels (or compiling them, on the first run after an install).
+    That is loading the simulator's cached compiled kernels (or compiling them, on the
+    first run after an install or a change of ``isgmt_train/sim/_kernels.py``).
     """
-    import numba
-
-    if n is not None:
-        numba.set_num_threads(n)
     from isgmt_train.sim import make_vector_env
 
     t0 = time.perf_counter()
@@ -52,8 +48,7 @@ def set_kernel_threads(n: int | None) -> dict:
         env = make_vector_env(scen, 4, seed=0)
         env.reset()
         env.step(np.zeros(4, np.int64))
-    first = time.perf_counter() - t0
-    return {"threads": numba.get_num_threads(), "layer": numba.threading_layer(), "first_steps_s": first}
+    return time.perf_counter() - t0
 
 
 def bench_highway(env_id: str, steps: int, seed: int = 0) -> dict:
@@ -141,10 +136,8 @@ def main(argv=None) -> dict:
     p.add_argument("--quick", action="store_true", help="smaller step counts")
     p.add_argument("--json", default=None, help="also write the results to this JSON file")
     p.add_argument("--no-ppo", action="store_true", help="skip the SB3 PPO measurement")
-    p.add_argument("--threads", type=int, default=None,
-                   help="numba threads of the step kernels (default: numba's, one per core)")
     args = p.parse_args(argv)
-    threads = set_kernel_threads(args.threads)
+    first = first_steps()
     q = args.quick
     hw_steps = 60 if q else 200
     world_steps = {1: 300 if q else 1000, 256: 60 if q else 200, 1024: 30 if q else 100, 4096: 10 if q else 40}
@@ -168,8 +161,8 @@ def main(argv=None) -> dict:
         r = bench_ppo("t-intersection", n_ppo, n_ppo * 32 * (6 if not q else 3))
         rows.append(r | {"ratio": None, "baseline": None})
 
-    print(f"numba kernels: {threads['threads']} thread(s), {threads['layer']} layer; first steps "
-          f"(kernel load or compile) {threads['first_steps_s']:.1f} s")
+    print(f"isgmt step kernels: numba, single-threaded; first reset + step of both scenarios "
+          f"(cached kernels loaded, or compiled) {first:.1f} s")
     print(f"{'environment':<46}{'worlds':>7}{'env steps/s':>14}{'sim s / wall s':>16}{'ratio':>10}")
     for r in rows:
         ratio = "" if r["ratio"] is None else f"{r['ratio']:.0f}x"
@@ -192,7 +185,7 @@ def main(argv=None) -> dict:
         ok = "meets" if r["steps_per_s"] >= TARGET_PPO else "MISSES"
         print(f"SB3 PPO end to end at {r['num_envs']} worlds: {r['steps_per_s']:,.0f} env steps/s "
               f"-> {ok} the {TARGET_PPO:,.0f} target")
-    out = {"rows": rows, "baseline_sim_s_per_s": base, "kernels": threads}
+    out = {"rows": rows, "baseline_sim_s_per_s": base, "first_steps_s": first}
     if args.json:
         from isgmt_data._atomic import write_text_atomic
 

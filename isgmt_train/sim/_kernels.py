@@ -12,13 +12,15 @@ independent envs in threads.
 
 Arithmetic follows the numpy formulation it replaced operation by operation: pair
 quantities in float32 where the layout tables are float32 (the ``np.float32(...)``
-casts are what numpy's promotion did implicitly), everything else in float64, no
-fast-math, so rollouts stay the same up to the last bit of the transcendental
-functions (none are called here).
+casts are what numpy's promotion did implicitly), everything else in float64, IEEE
+division (``error_model="numpy"``), no fast-math and no fused multiply-adds. Fixed-seed
+rollouts are bit-identical to those of the numpy code (positions, speeds, occupancy,
+rewards, episode ends, observations).
 
 Conventions: vehicle arrays are ``(n_worlds, n_vehicles)``, slot 0 the ego; route-pair
-tables are indexed by ``a·R + b`` (``Layout.flat``), stacked over the shared segment /
-conflict zone ``k`` as ``(MAX_SHARED or MAX_CONFLICTS, R·R)``.
+tables are indexed by ``a·R + b`` and stacked over the shared segment / conflict zone
+``k`` (``Layout.stacked``: ``(MAX_SHARED or MAX_CONFLICTS, R·R, 4)``, NaN where a pair
+has no segment / zone ``k``). Units: m, s, m/s, m/s², rad.
 
 All kernels are compiled on first use and cached on disk (``cache=True``), so only the
 first process after an install pays the compile time.
