@@ -124,28 +124,29 @@ def oracle_site(dataset: str, location: str, n_recordings: int, duration_s: floa
     scene = get_scene(loc.slug)
     dens = standin_density(loc.slug)
     speed = float(loc.speed_limit or scene.speed_limit)
-    r1s, r2s, vehs, betas = [], [], [], []
+    r1s, r2s, oks, vehs, betas = [], [], [], [], []
     n_veh = 0
     for i in range(n_recordings):
         tr = simulate_traffic(scene, duration_s=duration_s, seed=10_000 + seed * 100 + i, lam=lam, standin=dens, speed_limit=speed)
         d = tr.decisions
         rows = np.arange(len(d["choice"]))
-        r1, r2 = d["r1"].copy(), d["r2"].copy()
-        for a in (r1, r2):  # the chosen candidate goes to column 0
+        r1, r2, ok = d["r1"].copy(), d["r2"].copy(), d["valid"].copy()
+        for a in (r1, r2, ok):  # the chosen candidate goes to column 0
             first = a[:, 0].copy()
             a[:, 0] = a[rows, d["choice"]]
             a[rows, d["choice"]] = first
         uv, idx = np.unique(d["vehicle"], return_inverse=True)
         r1s.append(r1)
         r2s.append(r2)
+        oks.append(ok)
         vehs.append(idx + n_veh)
         betas.append(tr.beta[uv])
         n_veh += len(uv)
     veh = np.concatenate(vehs)
     order = np.argsort(veh, kind="stable")
-    r1, r2 = np.concatenate(r1s)[order], np.concatenate(r2s)[order]
+    r1, r2, ok = np.concatenate(r1s)[order], np.concatenate(r2s)[order], np.concatenate(oks)[order]
     feats = DecisionFeatures(
-        r1=r1, r2=r2, valid=np.ones(r1.shape, bool), vehicle=veh[order].astype(np.int64),
+        r1=r1, r2=r2, valid=ok, vehicle=veh[order].astype(np.int64),
         recording_id=np.zeros(n_veh, np.int64), track_id=np.arange(n_veh, dtype=np.int64),
         vehicle_class=np.array(["car"] * n_veh, dtype=object),
     )

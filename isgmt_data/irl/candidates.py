@@ -1,18 +1,31 @@
 """Candidate speed profiles at a decision point: ONE definition for the IRL and the generator.
 
 At a decision point a driver at arc length ``s0`` [m] along its own path with speed ``v0``
-[m/s] picks one of ``K`` longitudinal profiles, each executed for the whole horizon of
-``H`` steps of :data:`~isgmt_data.behaviour.DT` s. Candidate ``k`` drives toward the
-target speed ``clip(v0 + Δ_k, 0, v_max)`` (``Δ_k`` evenly spaced in
-``[-speed_band, +speed_band]``, the band clipped to ``[0, v_max]``) with a constant
-acceleration ``a_acc`` (or deceleration ``a_dec``) until it reaches the target, then
-holds it. When a leader drives ahead on the
-same lane, each step's acceleration is capped by the IDM interaction term toward the
-leader predicted at constant speed, so no candidate drives into its leader.
+[m/s] weighs ``K`` longitudinal profiles over a horizon of ``H`` steps of
+:data:`~isgmt_data.behaviour.DT` s, commits to the chosen one for the first ``M ≤ H``
+steps (``commit_steps``) and then decides again. Two candidate laws:
 
-The synthetic drivers (:mod:`isgmt_data.synth`) sample their choice from exactly these
-profiles and the IRL (:mod:`isgmt_data.irl.features`) scores exactly these profiles, with
-the observed one swapped in for its nearest neighbour (:func:`replace_nearest`).
+- ``law="accel"`` (default): candidate ``k`` holds the acceleration ``a_k`` over the
+  horizon, ``a_k`` from ``-a_dec`` to ``+a_acc`` (``K`` levels, 0 among them when ``K``
+  is odd), never accelerating past ``v_max`` nor reversing. Different levels differ from
+  the first step on, so a short committed stretch of a trajectory tells which candidate
+  was chosen.
+- ``law="target"``: candidate ``k`` drives toward the target speed
+  ``clip(v0 + Δ_k, 0, v_max)`` (``Δ_k`` evenly spaced in ``[-speed_band, +speed_band]``,
+  the band clipped to ``[0, v_max]``) with ``a_acc`` / ``a_dec`` (or with the relaxation
+  time ``relax_time``) and then holds it.
+
+When a leader drives ahead on the same lane, each step's acceleration is capped by the
+IDM interaction term toward the leader predicted at constant speed, so no candidate
+drives into its leader.
+
+Candidates whose committed stretch ends where, and as fast as, that of a lower-numbered
+candidate (within ``prefix_tol``; the IDM cap, standing still or the speed cap merge
+them) are dropped by :func:`distinct_prefixes`: an observer could not tell them apart, and a
+choice between twins is not a choice. The synthetic drivers (:mod:`isgmt_data.synth`)
+sample their choice from exactly the remaining profiles, and the IRL
+(:mod:`isgmt_data.irl.features`) scores exactly these profiles and finds the chosen one
+from the observed stretch (:func:`match_prefix`).
 
 Speeds are piecewise linear between steps, so the displacement of a step is the
 trapezoid of its end speeds, exactly.
@@ -34,27 +47,39 @@ class CandidateConfig:
     Attributes
     ----------
     horizon_steps : int
-        Steps ``H`` of :data:`~isgmt_data.behaviour.DT` s per decision (20 → 2 s).
+        Steps ``H`` of :data:`~isgmt_data.behaviour.DT` s over which candidates are
+        scored (20 → 2 s).
     n_candidates : int
         Number ``K`` of candidate profiles per decision.
+    law : {"accel", "target"}
+        Candidate law (module docstring).
+    commit_steps : int or None
+        Steps ``M`` a driver executes its choice before deciding again (even, so that
+        decisions fall on 25 Hz frames; ``≤ horizon_steps``). None: the whole horizon.
+    prefix_tol : float
+        Candidates whose speed and mean speed over the committed steps both differ from
+        a lower-numbered candidate's by less than this are twins and dropped [m/s].
     speed_band : float
-        Targets are ``v0 + linspace(-speed_band, speed_band, K)`` [m/s].
+        ``law="target"``: targets are ``v0 + linspace(-speed_band, speed_band, K)`` [m/s].
     a_acc, a_dec : float
-        Acceleration / deceleration magnitude toward the target [m/s²].
+        Largest acceleration / deceleration magnitude of the candidates [m/s²].
     idm_a, idm_b, idm_s0, idm_t : float
         IDM interaction toward a leader: max acceleration [m/s²], comfortable
         deceleration [m/s²], jam gap [m], time headway [s].
     b_max : float
         Physical braking limit [m/s²].
     relax_time : float or None
-        Experimental (default None: reach the target as fast as ``a_acc`` / ``a_dec``
-        allow). If set, candidates approach their target as ``(target − v) / relax_time``
+        ``law="target"`` only (default None: reach the target as fast as ``a_acc`` /
+        ``a_dec`` allow). If set, candidates approach their target as ``(target − v) / relax_time``
         [s] (still clipped to ``a_acc`` / ``a_dec``), so candidates with nearby targets
         differ from the first step on.
     """
 
     horizon_steps: int = 20
-    n_candidates: int = 13
+    n_candidates: int = 17
+    law: str = "accel"
+    commit_steps: int | None = 2
+    prefix_tol: float = 0.01
     speed_band: float = 6.0
     a_acc: float = 2.0
     a_dec: float = 5.0
@@ -75,6 +100,27 @@ class CandidateConfig:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.relax_time is not None and not self.relax_time > 0:
             raise ValueError(f"relax_time must be > 0 or None, got {self.relax_time}")
+        if self.law not in ("accel", "target"):
+            raise ValueError(f"law must be 'accel' or 'target', got {self.law!r}")
+        m = self.commit
+        if m < 1 or m > self.horizon_steps:
+            raise ValueError(f"commit_steps must be in [1, horizon_steps], got {self.commit_steps}")
+        if not self.prefix_tol >= 0:
+            raise ValueError(f"prefix_tol must be >= 0, got {self.prefix_tol}")
+
+    @property
+    def commit(self) -> int:
+        """Steps ``M`` executed before the next decision (``commit_steps`` or ``H``)."""
+        return self.horizon_steps if self.commit_steps is None else int(self.commit_steps)
+
+    def accelerations(self) -> np.ndarray:
+        """``law="accel"``: the ``K`` acceleration levels [m/s²], from ``-a_dec`` to ``+a_acc``.
+
+        ``u = linspace(-1, 1, K)`` scaled by ``a_dec`` below 0 and by ``a_acc`` above, so
+        braking and accelerating each get half of the levels and 0 is one when ``K`` is odd.
+        """
+        u = np.linspace(-1.0, 1.0, self.n_candidates)
+        return np.where(u < 0, self.a_dec * u, self.a_acc * u)
 
     @property
     def horizon_s(self) -> float:
@@ -160,7 +206,9 @@ def candidate_profiles(
     v0 = np.asarray(v0, dtype=np.float64).reshape(-1)
     n = len(v0)
     vmax = np.broadcast_to(np.asarray(v_max, dtype=np.float64), (n,))
-    target = cfg.targets(v0, vmax)  # (n, K)
+    accel = cfg.law == "accel"
+    target = None if accel else cfg.targets(v0, vmax)  # (n, K)
+    levels = cfg.accelerations()[None, :] if accel else None
     if leader_gap is None:
         gap0 = np.full(n, np.inf)
         u_lead = np.zeros(n)
@@ -178,7 +226,11 @@ def candidate_profiles(
     vi = np.repeat(v0[:, None], K, axis=1)
     si = np.zeros((n, K))
     for i in range(1, H + 1):
-        a = np.clip((target - vi) / (cfg.relax_time or DT), -cfg.a_dec, cfg.a_acc)
+        if accel:
+            # accelerate up to v_max, never beyond; braking levels stay as they are
+            a = np.where(levels > 0, np.minimum(levels, np.maximum(vmax[:, None] - vi, 0.0) / DT), levels)
+        else:
+            a = np.clip((target - vi) / (cfg.relax_time or DT), -cfg.a_dec, cfg.a_acc)
         if np.any(has_leader):
             gap = gap0f + u_lead[:, None] * (i - 1) * DT - si
             a_int = _idm_interaction(vi, vi - u_lead[:, None], gap, cfg)
@@ -192,34 +244,72 @@ def candidate_profiles(
     return Profiles(v=v, ds=ds)
 
 
-def replace_nearest(profiles: Profiles, v_obs: np.ndarray, ds_obs: np.ndarray) -> tuple[Profiles, np.ndarray]:
-    """Put the observed profile in slot 0, dropping the generated candidate nearest to it.
+def _committed_end(profiles: Profiles, steps: int) -> np.ndarray:
+    """Speed [m/s] and distance / (steps·DT) [m/s] at the end of the committed stretch, (n, K, 2).
+
+    The end of the stretch is what a 25 Hz recording shows exactly (an even number of
+    0.1 s steps is a whole number of frames); the samples inside it fall between frames,
+    where interpolating across a change of acceleration would blur the comparison. The
+    distance is divided by the stretch's duration so that both are in m/s.
+    """
+    return np.stack([profiles.v[:, :, steps], profiles.ds[:, :, steps] / (steps * DT)], axis=-1)
+
+
+def distinct_prefixes(profiles: Profiles, steps: int, tol: float) -> np.ndarray:
+    """Which candidates an observer can tell from every lower-numbered one.
+
+    Two candidates are twins when their speed and their distance travelled at the end of
+    the first ``steps`` steps agree within ``tol`` (the distance divided by the
+    stretch's duration, so both in m/s): a recording cannot tell which was chosen.
 
     Parameters
     ----------
     profiles : Profiles
-        Generated candidates, shape ``(n, K, H + 1)``.
-    v_obs, ds_obs : ndarray of shape (n, H + 1)
-        Observed speed [m/s] and distance since the decision [m] at the step times.
+        Shape ``(n, K, H + 1)``.
+    steps : int
+        Committed steps ``M``.
+    tol : float
+        [m/s].
 
     Returns
     -------
-    Profiles
-        Shape ``(n, K, H + 1)``: slot 0 observed, slots 1.. the remaining candidates in
-        their original order.
-    nearest : ndarray of shape (n,), int64
-        Index of the dropped candidate (the driver's choice when the observation is
-        exactly one of them).
+    ndarray of shape (n, K), bool
+        False for a candidate that is a twin of an earlier one (candidate 0 is always True).
     """
-    v_obs = np.asarray(v_obs, dtype=np.float64)
-    ds_obs = np.asarray(ds_obs, dtype=np.float64)
-    dist = np.mean((profiles.v - v_obs[:, None, :]) ** 2, axis=2)
-    nearest = np.argmin(dist, axis=1)
-    n, K, _ = profiles.v.shape
-    keep = np.ones((n, K), dtype=bool)
-    keep[np.arange(n), nearest] = False
-    rest_v = profiles.v[keep].reshape(n, K - 1, -1)
-    rest_ds = profiles.ds[keep].reshape(n, K - 1, -1)
-    v = np.concatenate([v_obs[:, None, :], rest_v], axis=1)
-    ds = np.concatenate([ds_obs[:, None, :], rest_ds], axis=1)
-    return Profiles(v=v, ds=ds), nearest
+    end = _committed_end(profiles, steps)
+    diff = np.abs(end[:, :, None, :] - end[:, None, :, :]).max(axis=-1)  # (n, K, K)
+    K = end.shape[1]
+    earlier = np.tri(K, K, -1, dtype=bool).T  # [j, k]: j < k
+    twin = (diff < tol) & earlier[None]
+    return ~twin.any(axis=1)
+
+
+def match_prefix(
+    profiles: Profiles, valid: np.ndarray, v_end: np.ndarray, ds_end: np.ndarray, steps: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The valid candidate nearest to the observed end of the committed stretch.
+
+    Parameters
+    ----------
+    profiles : Profiles
+        Shape ``(n, K, H + 1)``.
+    valid : ndarray of shape (n, K), bool
+        From :func:`distinct_prefixes`.
+    v_end, ds_end : ndarray of shape (n,)
+        Observed speed [m/s] and distance travelled [m] ``steps`` steps after the decision.
+    steps : int
+        ``M``.
+
+    Returns
+    -------
+    choice : ndarray of shape (n,), int64
+        Index of the chosen candidate.
+    error : ndarray of shape (n,)
+        Its distance to the observation in the units of :func:`distinct_prefixes` [m/s]
+        (a few 1e-4 for a synthetic recording's own drivers, the CSV's rounding).
+    """
+    obs = np.stack([np.asarray(v_end, np.float64), np.asarray(ds_end, np.float64) / (steps * DT)], axis=-1)
+    err = np.abs(_committed_end(profiles, steps) - obs[:, None, :]).max(axis=-1)
+    err = np.where(valid, err, np.inf)
+    choice = np.argmin(err, axis=1)
+    return choice, err[np.arange(len(choice)), choice]

@@ -5,22 +5,26 @@ both turn the *state at a decision time* — the subject's arc length and speed 
 path, its leader on the lane, its conflicting partners (distance to the conflict point,
 speed) — into candidate profiles (:func:`~isgmt_data.irl.candidates.candidate_profiles`)
 and their summed rewards (:func:`score_profiles`). The generator samples a choice from
-``exp(λ·(R1 + β·R2))``; the IRL reads the same state back from the recorded tracks, puts
-the observed profile in slot 0 and hands the rewards to the β estimator.
+``exp(λ·(R1 + β·R2))``; the IRL reads the same state back from the recorded tracks, finds
+the chosen candidate from the observed trajectory, puts it in slot 0 and hands the
+rewards to the β estimator.
 
 From recordings (:func:`build_features`), without any map:
 
 1. Vehicles: :func:`select_vehicles` (vehicle classes, moving).
 2. Each vehicle's path is its own recorded trajectory; the arc length at each 25 Hz frame
    is the cumulative distance between positions.
-3. Decision points every horizon from the first frame, kept only where the whole horizon
-   is recorded and no candidate could leave the scene within it (a condition on the
-   state, not on the choice, so it does not bias the estimate). Tracks cut by the end of
-   the recording only show part of their path: their decisions are kept only where the
-   known path reaches past anything the candidates could claim, and the last seconds of
-   a recording (where partners' paths are cut) are dropped.
-4. The observed profile is the track resampled from the frame rate to the behaviour
-   model's :data:`~isgmt_data.behaviour.DT`.
+3. Decision points every ``commit_steps`` (0.2 s) from the first frame, the generator's
+   schedule, kept only where the committed stretch is recorded and no candidate could
+   leave the scene within the horizon (a condition on the state, not on the choice, so
+   it does not bias the estimate). Tracks cut by the end of the recording only show
+   part of their path: their decisions are kept only where the known path reaches past
+   anything the candidates could claim, and the last seconds of a recording (where
+   partners' paths are cut) are dropped.
+4. The observed committed stretch (the track resampled from the frame rate to the
+   behaviour model's :data:`~isgmt_data.behaviour.DT`) tells which candidate was chosen
+   (:func:`~isgmt_data.irl.candidates.match_prefix`); it goes to column 0, and twins
+   (:func:`~isgmt_data.irl.candidates.distinct_prefixes`) are marked invalid.
 5. Partners and leaders from the other vehicles present at the decision frame
    (:mod:`isgmt_data.irl.partners`).
 
@@ -38,7 +42,13 @@ import numpy as np
 
 from isgmt_data.behaviour import DT, RewardParams, r1, r2
 from isgmt_data.errors import InputError
-from isgmt_data.irl.candidates import CandidateConfig, Profiles, candidate_profiles, replace_nearest
+from isgmt_data.irl.candidates import (
+    CandidateConfig,
+    Profiles,
+    candidate_profiles,
+    distinct_prefixes,
+    match_prefix,
+)
 from isgmt_data.irl.partners import (
     PartnerConfig,
     PartnerState,
@@ -86,6 +96,7 @@ class FeatureConfig:
             "horizon_s": self.candidates.horizon_s,
             "dt_s": DT,
             "n_candidates": self.candidates.n_candidates,
+            "commit_s": self.candidates.commit * DT,
             "candidates": asdict(self.candidates),
             "partners": asdict(self.partners),
             "path_ds_m": self.path_ds,
@@ -301,9 +312,17 @@ def score_profiles(
     return R1, R2
 
 
-def choice_probabilities(R1: np.ndarray, R2: np.ndarray, beta: np.ndarray, lam: float) -> np.ndarray:
-    """Boltzmann choice ``p_k ∝ exp(λ·(R1_k + β·R2_k))`` of shape (n, K); β of shape (n,)."""
+def choice_probabilities(
+    R1: np.ndarray, R2: np.ndarray, beta: np.ndarray, lam: float, valid: np.ndarray | None = None
+) -> np.ndarray:
+    """Boltzmann choice ``p_k ∝ exp(λ·(R1_k + β·R2_k))`` of shape (n, K); β of shape (n,).
+
+    ``valid`` (n, K) bool, optional: candidates that exist (the others get probability 0;
+    at least one per row must be valid).
+    """
     u = lam * (R1 + np.asarray(beta, dtype=np.float64)[:, None] * R2)
+    if valid is not None:
+        u = np.where(valid, u, -np.inf)
     u -= u.max(axis=1, keepdims=True)
     p = np.exp(u)
     return p / p.sum(axis=1, keepdims=True)
@@ -363,6 +382,7 @@ def select_vehicles(recording: Any, *, min_path_length: float = 10.0) -> np.ndar
 class _Acc:
     r1: list = field(default_factory=list)
     r2: list = field(default_factory=list)
+    valid: list = field(default_factory=list)
     vehicle: list = field(default_factory=list)
     rec: list = field(default_factory=list)
     tid: list = field(default_factory=list)
@@ -383,23 +403,26 @@ def recording_decisions(
     Returns
     -------
     dict
-        ``r1``, ``r2`` (n_decisions, K) with the observed profile in column 0,
+        ``r1``, ``r2``, ``valid`` (n_decisions, K) with the chosen candidate (the one
+        matching the observed committed stretch) in column 0 and twins marked invalid,
         ``track`` (n_decisions,) position of the vehicle in ``selected``, ``selected``
         (n_selected,) track positions of the selected vehicles, ``n_partners``
-        (n_decisions,), ``nearest`` (n_decisions,) the candidate the observation replaced,
-        ``frame`` (n_decisions,) the decision frame.
+        (n_decisions,), ``choice`` (n_decisions,) the chosen candidate's index among the
+        generated ones, ``match_error`` (n_decisions,) its largest speed difference to the
+        observation [m/s], ``frame`` (n_decisions,) the decision frame.
     """
     cc, pc = config.candidates, config.partners
-    H = cc.horizon_steps
+    H, M = cc.horizon_steps, cc.commit
     fr = recording.frame_rate
     per_step = fr * DT
-    fph = H * per_step
-    if abs(fph - round(fph)) > 1e-9:
+    fpc = M * per_step
+    if abs(fpc - round(fpc)) > 1e-9:
         raise InputError(
-            f"recording {recording.recording_id:02d}: a horizon of {cc.horizon_s} s is not a whole "
-            f"number of frames at {fr} Hz; choose a horizon that is"
+            f"recording {recording.recording_id:02d}: a decision every {M * DT:g} s is not a whole "
+            f"number of frames at {fr} Hz; choose commit steps that are"
         )
-    fph = int(round(fph))
+    fpc = int(round(fpc))
+    fph = int(np.ceil(H * per_step))
     v_limit = float(recording.recording_meta.get("speedLimit") or np.nan)
     if not np.isfinite(v_limit) or v_limit <= 0:
         v_limit = DEFAULT_SPEED_LIMIT
@@ -409,7 +432,8 @@ def recording_decisions(
     empty = {
         "r1": np.zeros((0, cc.n_candidates)), "r2": np.zeros((0, cc.n_candidates)),
         "track": np.zeros(0, np.int64), "selected": sel, "n_partners": np.zeros(0, np.int64),
-        "nearest": np.zeros(0, np.int64), "frame": np.zeros(0, np.int64),
+        "choice": np.zeros(0, np.int64), "match_error": np.zeros(0), "frame": np.zeros(0, np.int64),
+        "valid": np.zeros((0, cc.n_candidates), bool),
     }
     if len(sel) == 0:
         return empty
@@ -435,27 +459,25 @@ def recording_decisions(
     bank = PathBank.from_flat(np.stack([x, y], axis=1), size, config.path_ds)
     curv = path_curvature(bank, config.curvature_smoothing)
 
-    # decision points: every horizon from the first frame, whole horizon recorded
-    n_dec = np.maximum((size - 1) // fph, 0)
+    # decision points: every M steps from the first frame, where the committed stretch is
+    # recorded (the generator's drivers decide on exactly this schedule)
+    n_dec = np.maximum((size - 1) // fpc, 0)
     d_track = np.repeat(np.arange(len(sel)), n_dec)
     if len(d_track) == 0:
         return empty
     j = np.arange(len(d_track)) - np.repeat(np.r_[0, np.cumsum(n_dec)[:-1]], n_dec)
-    d_local = j * fph
+    d_local = j * fpc
     d_row = off[d_track] + d_local
     d_frame = init[d_track] + d_local
 
-    # observed profile at the behaviour model's steps (fractional frames → interpolate)
-    frac_idx = d_row[:, None] + np.arange(H + 1)[None, :] * per_step
-    lo = np.floor(frac_idx).astype(np.int64)
-    hi = np.minimum(lo + 1, off[d_track + 1][:, None] - 1)
-    w = frac_idx - lo
-    obs_s = (1 - w) * arc[lo] + w * arc[hi]
-    obs_v = (1 - w) * spd[lo] + w * spd[hi]
-    s0 = obs_s[:, 0]
+    # observed end of the committed stretch: M steps = a whole number of frames later
+    end_row = d_row + fpc
+    obs_v_end = spd[end_row]
+    obs_ds_end = arc[end_row] - arc[d_row]
+    s0 = arc[d_row]
     v0 = spd[d_row]
 
-    out_r1, out_r2, out_tr, out_np, out_near, out_fr = [], [], [], [], [], []
+    out_r1, out_r2, out_tr, out_np, out_ch, out_err, out_fr, out_ok = [], [], [], [], [], [], [], []
     for c0 in range(0, len(d_track), chunk):
         c = slice(c0, c0 + chunk)
         dt_, df_ = d_track[c], d_frame[c]
@@ -473,9 +495,8 @@ def recording_decisions(
             has_u[inv], cs_u[inv], co_u[inv], arc[orow], config,
         )
         prof = model_profiles(inputs, config)
-        obs = (obs_v[c], obs_s[c] - s0[c][:, None])
         # keep only decisions where no candidate could leave the scene (state-based)
-        reach = np.maximum(prof.ds[:, :, -1].max(axis=1), obs[1][:, -1])
+        reach = prof.ds[:, :, -1].max(axis=1)
         keep = reach < inputs.remaining - 1e-6
         # a track cut by the end of the recording stops before its real path does: keep
         # a decision only if the path is known beyond any conflict it could claim, and
@@ -487,21 +508,30 @@ def recording_decisions(
             continue
         inputs = _subset(inputs, keep)
         prof = Profiles(prof.v[keep], prof.ds[keep])
-        prof, nearest = replace_nearest(prof, obs[0][keep], obs[1][keep])
+        ok = distinct_prefixes(prof, M, cc.prefix_tol)
+        choice, err = match_prefix(prof, ok, obs_v_end[c][keep], obs_ds_end[c][keep], M)
         R1, R2 = score_profiles(prof, inputs, params, config)
+        rows = np.arange(len(choice))
+        for a in (R1, R2, ok):  # the chosen candidate goes to column 0
+            first = a[:, 0].copy()
+            a[:, 0] = a[rows, choice]
+            a[rows, choice] = first
         out_r1.append(R1)
         out_r2.append(R2)
+        out_ok.append(ok)
         out_tr.append(dt_[keep])
         out_np.append(inputs.partners.n_partners)
-        out_near.append(nearest)
+        out_ch.append(choice)
+        out_err.append(err)
         out_fr.append(df_[keep])
     if not out_r1:
         return empty
     return {
         "r1": np.concatenate(out_r1), "r2": np.concatenate(out_r2),
         "track": np.concatenate(out_tr), "selected": sel,
-        "n_partners": np.concatenate(out_np), "nearest": np.concatenate(out_near),
-        "frame": np.concatenate(out_fr),
+        "n_partners": np.concatenate(out_np), "choice": np.concatenate(out_ch),
+        "match_error": np.concatenate(out_err), "frame": np.concatenate(out_fr),
+        "valid": np.concatenate(out_ok),
     }
 
 
@@ -531,7 +561,7 @@ def build_features(
         Decision horizon [s] (default 2.0: 20 steps of DT; must be a whole number of
         frames).
     n_candidates : int, optional
-        Candidates per decision (default 13).
+        Candidates per decision (default 17).
     config : FeatureConfig, optional
         The full model configuration (``horizon_s`` / ``n_candidates`` override it).
     progress : callable, optional
@@ -555,6 +585,7 @@ def build_features(
         sel = res["selected"]
         acc.r1.append(res["r1"])
         acc.r2.append(res["r2"])
+        acc.valid.append(res["valid"])
         acc.vehicle.append(res["track"] + acc.n_veh)
         acc.rec.append(np.full(len(sel), rec.recording_id, dtype=np.int64))
         acc.tid.append(rec.meta_column("trackId").astype(np.int64)[sel])
@@ -567,12 +598,13 @@ def build_features(
     K = cfg.candidates.n_candidates
     r1a = np.concatenate(acc.r1) if acc.r1 else np.zeros((0, K))
     r2a = np.concatenate(acc.r2) if acc.r2 else np.zeros((0, K))
+    oka = np.concatenate(acc.valid) if acc.valid else np.zeros((0, K), bool)
     veh = np.concatenate(acc.vehicle).astype(np.int64)
     order = np.argsort(veh, kind="stable")
     return DecisionFeatures(
         r1=r1a[order],
         r2=r2a[order],
-        valid=np.ones(r1a.shape, dtype=bool),
+        valid=oka[order],
         vehicle=veh[order],
         recording_id=np.concatenate(acc.rec),
         track_id=np.concatenate(acc.tid),

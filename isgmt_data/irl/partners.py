@@ -70,6 +70,18 @@ class PartnerConfig:
     collision_dist : float
         Collision when subject and partner are both within this of the conflict point at
         the same step [m].
+    collision_soft : float
+        Half-width of the ramp that makes the collision a degree in [0, 1] instead of a
+        switch [m]: 1 when the larger of the two distances to the conflict point is below
+        ``collision_dist − collision_soft``, 0 above ``collision_dist + collision_soft``,
+        linear between (0 gives the hard switch). Rewards then move continuously with the
+        state, so the centimetres by which a recording differs from the model's state
+        (rounding, resampling) cannot turn a clear pass into a full collision.
+    claim_soft : float
+        Width of the ramps that make claiming a degree [s]: the weight of the partner's
+        braking for the subject goes from 0 to 1 as the subject's lead over the partner
+        grows from ``claim_margin − claim_soft/2`` to ``claim_margin + claim_soft/2`` (and
+        likewise at the end of the claim window); 0 gives the hard switch.
     caution_time : float
         A partner already driving (speed >= ``u_floor``) is cautious toward a yielding
         candidate too: it brakes for the conflict point with its IDM interaction scaled
@@ -96,6 +108,8 @@ class PartnerConfig:
     claim_margin: float = 0.0
     clear_dist: float = 6.0
     collision_dist: float = 2.5
+    collision_soft: float = 1.0
+    claim_soft: float = 0.2
     caution_time: float = 1.0
 
 
@@ -540,7 +554,11 @@ def partner_reaction(
     a moving partner brakes for the same obstacle with the interaction scaled by
     ``exp(−lag / caution_time)`` (``lag``: how much later than the partner the subject
     arrives). A collision is both being within ``collision_dist`` of the conflict point
-    at the same step.
+    at the same step, softened into a degree by ``collision_soft``: per partner the
+    closeness ``o_i = clip((collision_dist + soft − max(|d_s|, |d_p|)) / (2·soft), 0, 1)``,
+    its running maximum over steps minus its value at the decision time (contact that
+    already exists is not the candidate's doing), the largest over partners; the step's
+    collision is the increase of that degree, so the steps sum to at most 1.
 
     Parameters
     ----------
@@ -553,8 +571,9 @@ def partner_reaction(
     -------
     speed : ndarray of shape (n, P, K, H + 1)
         Partner speed [m/s] at each step under each candidate (0 for invalid partners).
-    collided : ndarray of shape (n, K, H + 1), bool
-        True at the first step where the candidate collides with any partner.
+    collided : ndarray of shape (n, K, H + 1), float
+        Collision degree added at each step (in [0, 1], summing to at most 1 over the
+        horizon; with ``collision_soft = 0`` it is 1 at the first step of a collision).
     """
     cfg = config or PartnerConfig()
     n, K, H1 = ds.shape
@@ -565,8 +584,8 @@ def partner_reaction(
     pos = np.zeros((n, P, K))  # partner distance travelled
     speed = np.zeros((n, P, K, H1))
     speed[..., 0] = u0
-    coll_any = np.zeros((n, K, H1), dtype=bool)
-    hit = np.zeros((n, K), dtype=bool)
+    coll_any = np.zeros((n, K, H1))
+    degree = np.zeros((n, K))
     sqrt_ab = 2.0 * np.sqrt(cfg.idm_a * cfg.idm_b)
     d_s0 = partners.d_subject[:, :, None]
     d_p0 = partners.d_partner[:, :, None]
@@ -577,7 +596,13 @@ def partner_reaction(
     t_h = (H1 - 1) * DT
     reach_step = ds[:, None, :, :] >= d_s0[..., None]  # (n, P, K, H+1)
     reached = reach_step.any(axis=-1)
-    t_reach = np.argmax(reach_step, axis=-1) * DT
+    # arrival time interpolated inside its step, so that it moves continuously with the state
+    i_hit = np.argmax(reach_step, axis=-1)
+    ds_p = ds[:, None, :, :]
+    d_hi = np.take_along_axis(np.broadcast_to(ds_p, reach_step.shape), i_hit[..., None], axis=-1)[..., 0]
+    d_lo = np.take_along_axis(np.broadcast_to(ds_p, reach_step.shape), np.maximum(i_hit - 1, 0)[..., None], axis=-1)[..., 0]
+    frac = np.where(i_hit > 0, (d_s0 - d_lo) / np.maximum(d_hi - d_lo, 1e-9), 0.0)
+    t_reach = (np.maximum(i_hit - 1, 0) + np.clip(frac, 0.0, 1.0)) * DT
     t_extra = t_h + (d_s0 - ds[:, None, :, -1]) / np.maximum(v[:, None, :, -1], 0.5)
     t_sub = np.where(reached, t_reach, t_extra)
     # the partner's own arrival: free IDM toward max(u0, u_floor), no obstacle
@@ -594,7 +619,14 @@ def partner_reaction(
     t_par = np.where(
         np.isinf(t_par), t_h + (partners.d_partner - pf) / np.maximum(uf, 0.1), t_par
     )[..., None]
-    claim = (t_sub + cfg.claim_margin <= t_par) & (t_sub < t_h + cfg.claim_time) & (d_s0 > -cfg.clear_dist) & (d_p0 > 0.0)
+    # Claiming is a degree too (ramps of claim_soft seconds around both time limits), so a
+    # hair's breadth in arrival time cannot switch a partner between braking and not.
+    if cfg.claim_soft > 0:
+        ramp = lambda x: np.clip(x / cfg.claim_soft + 0.5, 0.0, 1.0)  # noqa: E731
+        claim_w = ramp(t_par - t_sub - cfg.claim_margin) * ramp(t_h + cfg.claim_time - t_sub)
+    else:
+        claim_w = ((t_sub + cfg.claim_margin <= t_par) & (t_sub < t_h + cfg.claim_time)) * 1.0
+    claim_w = claim_w * ((d_s0 > -cfg.clear_dist) & (d_p0 > 0.0))
     # A yielding candidate still makes the partner cautious: the shorter the time by
     # which the subject would arrive after it, the harder the partner brakes
     # (weight exp(−gap / caution_time)), so the partner's loss grows smoothly as the
@@ -606,22 +638,29 @@ def partner_reaction(
         # it (a deadlock of two polite drivers).
         moving = (partners.speed >= cfg.u_floor)[..., None]
         cautious = moving & (d_s0 > -cfg.clear_dist) & (d_p0 > 0.0)
-        weight = np.where(claim, 1.0, np.exp(-lag / cfg.caution_time) * cautious)
+        weight = np.maximum(claim_w, np.exp(-lag / cfg.caution_time) * cautious)
     else:
-        weight = claim * 1.0
+        weight = claim_w
     claim = weight > 0.0
     for i in range(H1):
         d_s = d_s0 - ds[:, None, :, i]  # (n, P, K)
         d_p = d_p0 - pos
-        near = (np.abs(d_s) < cfg.collision_dist) & (np.abs(d_p) < cfg.collision_dist) & valid
-        if i == 0:
-            # already too close at the decision time: not the candidate's doing (and
-            # penalising every way out would keep the two stuck on each other)
-            near0 = near
+        gap = np.maximum(np.abs(d_s), np.abs(d_p))
+        if cfg.collision_soft > 0:
+            close = np.clip((cfg.collision_dist + cfg.collision_soft - gap) / (2.0 * cfg.collision_soft), 0.0, 1.0)
         else:
-            c = (near & ~near0).any(axis=1) & ~hit
-            coll_any[:, :, i] = c
-            hit |= c
+            close = (gap < cfg.collision_dist) * 1.0
+        close = close * valid
+        if i == 0:
+            # already that close at the decision time: not the candidate's doing (and
+            # penalising every way out would keep the two stuck on each other)
+            close0 = close
+            run = close
+        else:
+            run = np.maximum(run, close)
+            new_degree = np.maximum((run - close0).max(axis=1), degree)
+            coll_any[:, :, i] = new_degree - degree
+            degree = new_degree
         if i == H1 - 1:
             break
         occupied = claim & (d_s > -cfg.clear_dist) & (d_p > 0.0)

@@ -1,8 +1,9 @@
 """The synthetic traffic model: Boltzmann-rational drivers with known β on a scene's routes.
 
 Vehicles arrive on each entry arm as a Poisson process and drive a route of the scene.
-Every ``H`` steps from its arrival a driver picks one candidate speed profile with
-probability ``∝ exp(λ·(R1_k + β·R2_k))`` and executes it for the whole horizon; the
+Every ``M`` steps from its arrival (``CandidateConfig.commit_steps``) a driver picks one
+candidate speed profile with probability ``∝ exp(λ·(R1_k + β·R2_k))``, the profiles
+scored over the horizon of ``H ≥ M`` steps, and executes the first ``M`` steps of it; the
 candidates, partners, reactions and rewards are those of the IRL
 (:mod:`isgmt_data.irl.features`), computed from the same state at the decision time.
 Car following is part of the candidates (IDM toward the leader), so drivers do not run
@@ -22,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from isgmt_data.behaviour import DT, RewardParams
+from isgmt_data.irl.candidates import distinct_prefixes
 from isgmt_data.irl.features import (
     FeatureConfig,
     choice_probabilities,
@@ -56,15 +58,6 @@ class TrafficConfig:
         Arrival speed as a fraction of the route's speed cap, uniform in this range.
     spawn_grid_s : float
         Arrivals are rounded up to multiples of this [s]; a multiple of 0.2 s.
-    redecide_steps : int or None
-        Experimental (default None: off, every driver decides once per horizon). A
-        driver whose speed is below ``redecide_max_speed`` decides again after this many
-        steps (even, < horizon) instead of after the whole horizon, still planning over
-        the full horizon: more (correlated-state) decisions per vehicle while it waits.
-        The IRL's ``recording_decisions`` does not follow this schedule (it decides once
-        per horizon), so it is for the generator-side (oracle) measurement only.
-    redecide_max_speed : float
-        Speed below which ``redecide_steps`` applies [m/s]; ``inf``: every driver.
     features : FeatureConfig
         The decision model shared with the IRL.
     """
@@ -74,8 +67,6 @@ class TrafficConfig:
     min_spawn_gap: float = 6.0
     spawn_speed: tuple[float, float] = (0.6, 1.0)
     spawn_grid_s: float = 1.0
-    redecide_steps: int | None = None
-    redecide_max_speed: float = float("inf")
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
 
@@ -100,8 +91,8 @@ class TrafficResult:
     s, v : ndarray of shape (n_samples,)
         Arc length along the route [m] and speed [m/s] at consecutive steps.
     decisions : dict of str to ndarray
-        Per decision: ``vehicle``, ``step``, ``choice`` and the model's ``r1``, ``r2``
-        (n, K) — for checking that the IRL recomputes them.
+        Per decision: ``vehicle``, ``step``, ``choice`` and the model's ``r1``, ``r2``,
+        ``valid`` (n, K) — for checking that the IRL recomputes them.
     lam : float
         Rationality scale used.
     """
@@ -171,12 +162,9 @@ def simulate_traffic(
 
     cfg = config or TrafficConfig()
     fc = cfg.features
-    H = fc.candidates.horizon_steps
-    if H % 2:
-        raise ValueError("horizon_steps must be even so that decisions fall on 25 Hz frames")
-    M = H if cfg.redecide_steps is None else int(cfg.redecide_steps)
-    if M < 2 or M % 2 or M > H:
-        raise ValueError(f"redecide_steps must be even and in [2, horizon_steps], got {cfg.redecide_steps}")
+    H, M = fc.candidates.horizon_steps, fc.candidates.commit
+    if M % 2:
+        raise ValueError(f"commit_steps must be even so that decisions fall on 25 Hz frames, got {M}")
     rng = np.random.default_rng(seed)
     dens = standin or standin_density(scene.name)
     v_limit = float(speed_limit or scene.speed_limit)
@@ -228,7 +216,7 @@ def simulate_traffic(
     plan_s0 = np.zeros(N)
     plan_t0 = np.zeros(N, dtype=np.int64)
     hist_id, hist_step, hist_s, hist_v = [], [], [], []
-    dec_veh, dec_step, dec_k, dec_r1, dec_r2, dec_info = [], [], [], [], [], []
+    dec_veh, dec_step, dec_k, dec_r1, dec_r2, dec_ok, dec_info = [], [], [], [], [], [], []
     last_of_entry = np.full(len(entries), -1, dtype=np.int64)
     pending = 0  # arrivals are sorted by time; those not yet spawned wait in order per entry
     waiting = np.zeros(N, dtype=bool)
@@ -273,10 +261,8 @@ def simulate_traffic(
             continue
         # --- decisions
         age = n - plan_t0[ids]
-        due = (age >= 0) & (age % H == 0)
-        if M < H:
-            # waiting drivers look again before their plan ends (the plan stays H long)
-            due |= (age > 0) & (age % M == 0) & (v[ids] < cfg.redecide_max_speed)
+        due = age >= M
+        due[spawn_step[ids] == n] = True
         deciding = ids[due]
         if len(deciding):
             nd = len(deciding)
@@ -296,8 +282,9 @@ def simulate_traffic(
                 has[rs[ps], ro], ca[rs[ps], ro], cb[rs[ps], ro], s[po], fc,
             )
             prof = model_profiles(inputs, fc)
+            ok = distinct_prefixes(prof, M, fc.candidates.prefix_tol)
             R1, R2 = score_profiles(prof, inputs, params, fc)
-            p = choice_probabilities(R1, R2, beta[deciding], lam)
+            p = choice_probabilities(R1, R2, beta[deciding], lam, ok)
             u = rng.uniform(size=nd)
             k = np.minimum((np.cumsum(p, axis=1) < u[:, None]).sum(axis=1), p.shape[1] - 1)
             plan_v[deciding] = prof.v[pos_d, k]
@@ -309,6 +296,7 @@ def simulate_traffic(
             dec_k.append(k)
             dec_r1.append(R1)
             dec_r2.append(R2)
+            dec_ok.append(ok)
             pt = inputs.partners
             dec_info.append(np.stack([inputs.v0, inputs.v_max, inputs.leader_gap,
                                       pt.n_partners.astype(float), beta[deciding],
@@ -348,6 +336,7 @@ def simulate_traffic(
         "choice": (np.concatenate(dec_k) if dec_k else np.zeros(0, np.int64))[dm],
         "r1": (np.concatenate(dec_r1) if dec_r1 else np.zeros((0, K)))[dm],
         "r2": (np.concatenate(dec_r2) if dec_r2 else np.zeros((0, K)))[dm],
+        "valid": (np.concatenate(dec_ok) if dec_ok else np.zeros((0, K), bool))[dm],
         # v0, v_max, leader gap, number of partners, β, first partner's d_s, d_p, u
         "info": (np.concatenate(dec_info) if dec_info else np.zeros((0, 8)))[dm],
     }

@@ -97,8 +97,15 @@ def test_partner_brakes_only_for_candidates_that_get_there_first():
     np.testing.assert_allclose(mean_u[0], 8.0)
     assert mean_u[-1] < 6.0
     assert np.all(np.diff(mean_u) <= 1e-9)
-    # a candidate arriving right after the partner collides with it
-    assert collided[0].any()
+    # a candidate arriving about when the partner does collides with it, fully when
+    # both are at the point together; the others pass clear of it (degree 0)
+    _, col = partner_reaction(prof.ds, prof.v, _one_partner(15.0, 15.0, 8.0), no_caution)
+    degree = col[0].sum(axis=-1)
+    assert degree.max() == pytest.approx(1.0) and (degree == 0.0).sum() >= 7
+    # degrees in [0, 1] that never add up beyond one collision
+    assert (col >= 0).all() and (degree <= 1.0 + 1e-12).all()
+    _, col14 = partner_reaction(prof.ds, prof.v, _one_partner(15.0, 14.0, 8.0), no_caution)
+    assert 0.0 < col14[0].sum(axis=-1).max() < 1.0  # a near miss is a partial degree
 
 
 def test_cautious_partner_loses_more_the_closer_the_subject_follows_it():
@@ -107,14 +114,18 @@ def test_cautious_partner_loses_more_the_closer_the_subject_follows_it():
     speed, _ = partner_reaction(prof.ds, prof.v, part)
     loss = 8.0 - speed[0, 0, :, 1:].mean(axis=1)
     hard, _ = partner_reaction(prof.ds, prof.v, part, PartnerConfig(caution_time=0.0))
-    claims = 8.0 - hard[0, 0, :, 1:].mean(axis=1) > 1e-9
-    # yielding candidates: a small loss that grows the harder the subject presses on, so
-    # the trade-off between own and partner progress is graded, not a single switch
-    yield_loss = loss[~claims]
-    assert len(yield_loss) >= 3 and yield_loss[0] > 0.0
+    hard_loss = 8.0 - hard[0, 0, :, 1:].mean(axis=1)
+    # yielding candidates (no loss without caution) that get near the point: a loss that
+    # grows the harder the subject presses on, so the trade-off between own and partner
+    # progress is graded, not a single switch
+    yield_loss = loss[(hard_loss < 1e-9) & (loss > 0.0)]
+    assert len(yield_loss) >= 3
     assert np.all(np.diff(yield_loss) > 0.0)
-    # a claiming candidate costs the partner what it did without caution
-    np.testing.assert_allclose(speed[0, 0, claims], hard[0, 0, claims])
+    assert np.all(loss >= hard_loss - 1e-9)
+    # a candidate that fully claims the point costs the partner what it did without caution
+    full = hard_loss > hard_loss.max() - 1e-9
+    assert full.sum() >= 3
+    np.testing.assert_allclose(speed[0, 0, full], hard[0, 0, full])
 
 
 def test_a_waiting_partner_is_not_made_cautious():
@@ -208,18 +219,31 @@ def test_irl_recomputes_the_generators_rewards(synthetic_recording):
     assert len(ia) >= 0.6 * len(gen_key)
     n = len(ia)
     rows = np.arange(n)
+    # the IRL finds the generator's choice from the observed first 0.2 s (4-decimal CSV
+    # at 25 Hz), and the same twins
     ch = d["choice"][ib]
-    r1g, r2g = d["r1"][ib], d["r2"][ib]
-    r1i, r2i = res["r1"][ia], res["r2"][ia]
-    # candidate 0 (observed, read back from 4-decimal CSV at 25 Hz) = the chosen candidate
-    err0 = np.maximum(np.abs(r1i[:, 0] - r1g[rows, ch]), np.abs(r2i[:, 0] - r2g[rows, ch]))
-    keep = np.ones(r1g.shape, bool)
-    keep[rows, ch] = False
-    err = np.maximum(
-        np.abs(r1i[:, 1:] - r1g[keep].reshape(n, -1)).max(axis=1),
-        np.abs(r2i[:, 1:] - r2g[keep].reshape(n, -1)).max(axis=1),
-    )
-    assert np.mean(np.maximum(err0, err) < 1e-3) >= 0.99
+    assert np.mean(res["choice"][ia] == ch) >= 0.99
+    assert np.median(res["match_error"][ia]) < 1e-3
+    r1i, r2i, oki = res["r1"][ia].copy(), res["r2"][ia].copy(), res["valid"][ia].copy()
+    for a in (r1i, r2i, oki):  # undo the swap of the chosen candidate into column 0
+        c = res["choice"][ia]
+        first = a[:, 0].copy()
+        a[:, 0] = a[rows, c]
+        a[rows, c] = first
+    assert np.mean((oki == d["valid"][ib]).all(axis=1)) >= 0.99
+    both = oki & d["valid"][ib]
+    # what the likelihood sees: each candidate's rewards relative to the chosen one's (a
+    # constant per decision, e.g. a partner whose speed no choice changes, cancels out)
+    rel = lambda a, ref: a - ref[rows, ch][:, None]  # noqa: E731
+    err = np.where(both, np.maximum(np.abs(rel(r1i, r1i) - rel(d["r1"][ib], d["r1"][ib])),
+                                    np.abs(rel(r2i, r2i) - rel(d["r2"][ib], d["r2"][ib]))), 0.0).max(axis=1)
+    print("R1/R2 error quantiles 50/99/99.9 %:", np.quantile(err, [0.5, 0.99, 0.999]), "max", err.max())
+    # the rewards move continuously with the state (soft collision and claim), so the
+    # centimetres between a trajectory and its route give small differences, never a
+    # switch between a clear pass and a collision (a difference of c_col = 3)
+    assert np.median(err) < 1e-4
+    assert np.mean(err < 2e-2) >= 0.99
+    assert err.max() < 0.5
     # and the interactions are there: R2 varies at a good share of decisions
     assert np.mean(np.ptp(r2i, axis=1) > 1e-6) > 0.05
 
@@ -250,16 +274,16 @@ def _n_distinct_prefixes(p, steps: int = 2) -> list[int]:
     return [len(np.unique(np.round(p.v[i, :, 1:steps + 1], 6), axis=0)) for i in range(p.v.shape[0])]
 
 
-def test_relax_time_off_by_default_and_separates_prefixes():
+def test_relax_time_separates_the_target_laws_prefixes():
     v0 = np.array([0.0, 4.0, 9.0])
-    base = candidate_profiles(v0, 14.0)
-    same = candidate_profiles(v0, 14.0, config=CandidateConfig(relax_time=None))
-    np.testing.assert_array_equal(base.v, same.v)  # the default is today's law
-    # today's law saturates at a_acc: candidates toward targets above v0 + 0.2 m/s share
+    base = candidate_profiles(v0, 14.0, config=CandidateConfig(law="target"))
+    same = candidate_profiles(v0, 14.0, config=CandidateConfig(law="target", relax_time=None))
+    np.testing.assert_array_equal(base.v, same.v)
+    # the target law saturates at a_acc: candidates toward targets above v0 + 0.2 m/s share
     # their first 0.2 s; with a relaxation time they differ from the first step on
-    slow = candidate_profiles(v0, 14.0, config=CandidateConfig(relax_time=3.0))
+    slow = candidate_profiles(v0, 14.0, config=CandidateConfig(law="target", relax_time=3.0))
     assert min(_n_distinct_prefixes(base)) < 8
-    assert _n_distinct_prefixes(slow) == [13, 13, 13]
+    assert _n_distinct_prefixes(slow) == [CandidateConfig().n_candidates] * 3
     # still clipped to the acceleration limits and the targets are approached, not passed
     acc = np.diff(slow.v, axis=2) / 0.1
     assert acc.max() <= 2.0 + 1e-9 and acc.min() >= -5.0 - 1e-9

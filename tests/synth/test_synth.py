@@ -189,30 +189,27 @@ def _decision_gaps(traffic):
     return np.diff(step)[same]
 
 
-def test_redecision_flag_off_by_default_and_on_when_asked():
+def test_drivers_decide_again_after_their_commit_steps():
+    from dataclasses import replace
+
+    from isgmt_data.irl.features import FeatureConfig
     from isgmt_data.scenes import get_scene
     from isgmt_data.synth.traffic import TrafficConfig, simulate_traffic
 
     scene = get_scene("heckstrasse")
     base = simulate_traffic(scene, duration_s=DUR, seed=3)
-    H = TrafficConfig().features.candidates.horizon_steps
-    assert (_decision_gaps(base) == H).all()  # default: one decision per horizon
-    fast = simulate_traffic(scene, duration_s=DUR, seed=3, config=TrafficConfig(redecide_steps=4))
-    gaps = _decision_gaps(fast)
-    assert (gaps == 4).all()  # every driver (no speed bound) looks again every 0.4 s
-    assert len(fast.decisions["step"]) > 3 * len(base.decisions["step"])
-    assert fast.decisions["r1"].shape[1] == base.decisions["r1"].shape[1]
-    slow = simulate_traffic(scene, duration_s=DUR, seed=3,
-                            config=TrafficConfig(redecide_steps=4, redecide_max_speed=2.0))
-    g = _decision_gaps(slow)
-    assert set(np.unique(g)) <= {4, 8, 12, 16, 20} and (g == H).any()
-    d = slow.decisions
-    o = np.lexsort((d["step"], d["vehicle"]))
-    veh, step = d["vehicle"][o], d["step"][o]
-    v_at = slow.v[slow.offsets[:-1][veh] + step - slow.spawn_step[veh]]
-    gap = np.r_[H, np.diff(step)]
-    early = (np.r_[False, veh[1:] == veh[:-1]]) & (gap < H)
-    assert early.sum() > 10
-    assert (v_at[early] < 2.0).all()  # early looks only for drivers below the speed bound
-    with pytest.raises(ValueError, match="redecide_steps"):
-        simulate_traffic(scene, duration_s=DUR, seed=3, config=TrafficConfig(redecide_steps=3))
+    M = TrafficConfig().features.candidates.commit
+    assert M == 2 and (_decision_gaps(base) == M).all()  # default: every 0.2 s
+    # twins are never chosen
+    d = base.decisions
+    assert d["valid"][np.arange(len(d["choice"])), d["choice"]].all()
+    assert (~d["valid"]).any()
+    fc = FeatureConfig()
+    whole = TrafficConfig(features=replace(fc, candidates=replace(fc.candidates, commit_steps=None)))
+    slow = simulate_traffic(scene, duration_s=DUR, seed=3, config=whole)
+    H = fc.candidates.horizon_steps
+    assert (_decision_gaps(slow) == H).all()  # None: the whole horizon
+    assert len(base.decisions["step"]) > 5 * len(slow.decisions["step"])
+    odd = TrafficConfig(features=replace(fc, candidates=replace(fc.candidates, commit_steps=3)))
+    with pytest.raises(ValueError, match="commit_steps"):
+        simulate_traffic(scene, duration_s=DUR, seed=3, config=odd)
