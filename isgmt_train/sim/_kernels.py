@@ -52,15 +52,16 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
         Occupancy, route, arc length [m] and speed [m/s].
     n_routes : int
         R.
-    share : ndarray of shape (MAX_SHARED, R·R, 4), float32
-        Shared lane segment ``k`` of each ordered route pair: where it starts / ends on
-        route a (the follower's) and on b [m]; NaN where the pair has no segment ``k``.
+    share : ndarray of shape (MAX_SHARED · R·R · 4,), float32
+        ``Layout.stacked["share"]`` flattened: shared lane segment ``k`` of each ordered
+        route pair, where it starts / ends on route a (the follower's) and on b [m]; NaN
+        where the pair has no segment ``k``.
     multi : ndarray of shape (R,), bool
         Whether a route has a partner with more than one shared segment.
     length : float
         Vehicle length [m].
     idx, rt, s32 : ndarray of shape (n_vehicles,)
-        Scratch (int64, int64, float32).
+        Scratch (int64, uint64, float32).
     wo : int
         Row of the outputs.
     gap, v_lead : ndarray of shape (n_rows, n_vehicles), float64
@@ -83,22 +84,28 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
         v_lead[wo, i] = v[w, i]
         if valid[w, i]:
             idx[m] = i
-            rt[m] = route[w, i]
+            rt[m] = np.uint64(route[w, i])
             s32[m] = _F32(s[w, i])
             m += 1
+    # unsigned flat offsets into the (k, pair, 4) table: numba checks every signed index
+    # for wrap-around, which costs more than the comparisons of the test itself
+    rr4 = np.uint64(n_routes * n_routes * 4)
+    n_k = np.uint64(share.shape[0]) // rr4
+    four, one, two, three = np.uint64(4), np.uint64(1), np.uint64(2), np.uint64(3)
     for a in range(m):
         si = s32[a]
-        row = rt[a] * n_routes
+        row = rt[a] * np.uint64(n_routes)
         best = big
-        bj = -1
-        for k in range(share.shape[0] if multi[rt[a]] else 1):
+        bj = 0
+        for k in range(n_k if multi[rt[a]] else one):
+            base = k * rr4
             for b in range(m):
-                p = row + rt[b]
+                q = base + (row + rt[b]) * four
                 sj = s32[b]
-                b0 = share[k, p, 2]
-                proj = sj - b0 + share[k, p, 0]
+                b0 = share[q + two]
+                proj = sj - b0 + share[q]
                 g = min(proj - si - L, big)
-                if ((sj >= b0) & (sj <= share[k, p, 3]) & (si <= share[k, p, 1]) & (proj > si)
+                if ((sj >= b0) & (sj <= share[q + three]) & (si <= share[q + one]) & (proj > si)
                         & (b != a) & (g <= best)):
                     best = g
                     bj = b
@@ -111,9 +118,10 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
 def leaders(valid, route, s, v, n_routes, share, multi, length, gap, v_lead):  # pragma: no cover
     """:func:`world_leaders` of every world; arrays of shape (n_worlds, n_vehicles)."""
     n_v = valid.shape[1]
-    idx, rt, s32 = np.empty(n_v, np.int64), np.empty(n_v, np.int64), np.empty(n_v, np.float32)
+    idx, rt, s32 = np.empty(n_v, np.int64), np.empty(n_v, np.uint64), np.empty(n_v, np.float32)
+    flat = share.reshape(-1)
     for w in range(valid.shape[0]):
-        world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt, s32, w, gap, v_lead)
+        world_leaders(w, valid, route, s, v, n_routes, flat, multi, length, idx, rt, s32, w, gap, v_lead)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -171,13 +179,19 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
     rel = _F32(relief)
     margin_stop = _F32(stop_margin)
     zero = _F32(0.0)
+    # unsigned flat offsets into the (k, pair, 4) table (see world_leaders)
+    flat = conf.reshape(-1)
+    yflat = yields.reshape(-1)
+    rr = np.uint64(n_routes * n_routes)
+    four, one, two, three = np.uint64(4), np.uint64(1), np.uint64(2), np.uint64(3)
+    n_k = np.uint64(conf.shape[0])
     # per world: the vehicles that may be waited for, with what the test needs of them
     idx = np.empty(n_v, np.int64)
-    rt = np.empty(n_v, np.int64)
+    rt = np.empty(n_v, np.uint64)
     s32 = np.empty(n_v, np.float32)
     vq = np.empty(n_v, np.float32)
     stop_j = np.empty(n_v, np.float32)
-    live_k = np.empty(conf.shape[0] * n_v + 1, np.int64)
+    live_q = np.empty(conf.shape[0] * n_v + 1, np.uint64)  # table offset of each live pair
     live_b = np.empty(conf.shape[0] * n_v + 1, np.int64)
     for w in range(n_w):
         m = 0
@@ -185,7 +199,7 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
             out[w, j] = np.inf
             if valid[w, j] and s[w, j] - half < last_hi[route[w, j]]:
                 idx[m] = j
-                rt[m] = route[w, j]
+                rt[m] = np.uint64(route[w, j])
                 s32[m] = _F32(s[w, j])
                 vq[m] = _F32(max(v[w, j], 0.1))
                 stop_j[m] = _F32(v[w, j] * v[w, j] / (2.0 * commit_decel))
@@ -203,32 +217,31 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
             ai = _F32(accel[w, i])
             tau = _F32(gap_base + gap_slope * (b_i + 1.0))
             stop_i = _F32(v[w, i] * v[w, i] / (2.0 * brake))
-            row = ri * n_routes
+            row = np.uint64(ri * n_routes)
             best = np.inf
             # first the pairs still undecided (no branch: the CPU cannot predict them),
             # then the timing test on those only
             n_live = 0
-            for k in range(conf.shape[0] if multi[ri] else 1):
+            for k in range(n_k if multi[ri] else one):
                 for b in range(m):
-                    p = row + rt[b]
-                    d_in_i = conf[k, p, 0] - h - si
-                    d_out_j = conf[k, p, 3] + h - s32[b]
-                    live_k[n_live] = k
+                    q = (k * rr + row + rt[b]) * four
+                    d_in_i = flat[q] - h - si
+                    d_out_j = flat[q + three] + h - s32[b]
+                    live_q[n_live] = q
                     live_b[n_live] = b
                     n_live += (d_in_i > 0) & (d_out_j > 0) & (stop_i <= d_in_i) & (idx[b] != i)
-            for q in range(n_live):
-                k, b = live_k[q], live_b[q]
-                p = row + rt[b]
-                d_in_i = conf[k, p, 0] - h - si
-                d_out_j = conf[k, p, 3] + h - s32[b]
-                dj_in = conf[k, p, 2] - h - s32[b]
+            for n in range(n_live):
+                q, b = live_q[n], live_b[n]
+                d_in_i = flat[q] - h - si
+                d_out_j = flat[q + three] + h - s32[b]
+                dj_in = flat[q + two] - h - s32[b]
                 commit_j = (dj_in <= 0) | (stop_j[b] > dj_in)
                 a_j = max(dj_in, zero) / vq[b]
                 c_j = d_out_j / vq[b]
-                yq = yields[k, p]
+                yq = yflat[q // four]  # (k, pair) like the table
                 margin = tau if yq else tau - rel
                 a_i = _time_to_cover(d_in_i, vi, vd, ai)
-                c_i = _time_to_cover(conf[k, p, 1] + h - si, vi, vd, ai)
+                c_i = _time_to_cover(flat[q + one] + h - si, vi, vd, ai)
                 # right of way: give way only to a vehicle committed or arriving first
                 must = (a_j < c_i + margin) & (a_i < c_j + margin) & (yq | commit_j | (a_j <= a_i))
                 best = min(best, np.float64(d_in_i - margin_stop) if must else np.inf)
@@ -536,12 +549,14 @@ def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, s0, T, a, 
     """
     n_w, n_v = valid.shape
     half = 0.5 * length
-    idx, rt, s32 = np.empty(n_v, np.int64), np.empty(n_v, np.int64), np.empty(n_v, np.float32)
+    idx, rt, s32 = np.empty(n_v, np.int64), np.empty(n_v, np.uint64), np.empty(n_v, np.float32)
+    share_flat = share.reshape(-1)
     gap, v_lead = np.empty((1, n_v)), np.empty((1, n_v))
     present = np.empty((1, n_v), np.bool_)
     hit_ego = np.empty((1, n_v), np.bool_)
     for w in range(n_w):
-        world_leaders(w, valid, route, s, v, n_routes, share, share_multi, length, idx, rt, s32, 0, gap, v_lead)
+        world_leaders(w, valid, route, s, v, n_routes, share_flat, share_multi, length, idx, rt, s32, 0, gap,
+                      v_lead)
         for i in range(n_v):
             vd = ego_v_des[w] if i == 0 else v_des[w, i]
             sn, vn = s[w, i], 0.0  # empty slots stay where they are
