@@ -7,7 +7,8 @@ Measures, on this machine and in this process:
 - isgmt ``t-intersection`` and ``roundabout`` with the scripted social model at
   ``num_envs`` = 1, 256, 1024, 4096 and random ego actions, through the gymnasium
   vector env with autoreset (one step = 0.1 s simulated in every world: the policy acts
-  at every 0.1 s physics step). These default rows are what the 1000x target refers to;
+  at every 0.1 s physics step), the median of three timed blocks. These default rows
+  are what the 1000x target refers to;
 - the same with ``action_repeat=10`` (extra rows, labelled ``policy 1 Hz``): the policy
   acts once per simulated second over ten 0.1 s physics steps, like highway-env's 1 Hz
   policy over 15 Hz physics, so per-policy-step overhead (observation, autoreset, infos)
@@ -74,31 +75,40 @@ def bench_highway(env_id: str, steps: int, seed: int = 0) -> dict:
             "steps": steps, "wall_s": wall}
 
 
-def bench_isgmt(scenario: str, num_envs: int, steps: int, seed: int = 0, action_repeat: int = 1) -> dict:
+def bench_isgmt(scenario: str, num_envs: int, steps: int, seed: int = 0, action_repeat: int = 1,
+                blocks: int = 3) -> dict:
     """Random ego actions over ``num_envs`` batched worlds (vector env with autoreset).
 
-    ``action_repeat`` physics steps of 0.1 s per policy step (1: the default rows).
+    ``action_repeat`` physics steps of 0.1 s per policy step (1: the default rows). The
+    ``steps`` are timed in ``blocks`` consecutive blocks and the median block's rate is
+    reported (``block_steps_per_s`` lists all): one block of a fast row lasts a few
+    tenths of a second, short enough for a neighbour's burst of load on a shared machine
+    to halve it.
     """
     from isgmt_train.sim import make_vector_env
 
     env = make_vector_env(scenario, num_envs, seed=seed, beta="uniform:-1,3", action_repeat=action_repeat)
     env.reset()
     rng = np.random.default_rng(seed)
-    acts = rng.integers(0, 3, size=(steps + 5, num_envs))
+    acts = rng.integers(0, 3, size=(blocks * steps + 5, num_envs))
     for k in range(5):  # warm-up (layout cache, first allocations)
         env.step(acts[k])
     ends = 0
-    t0 = time.perf_counter()
-    for k in range(steps):
-        _, _, te, tr, _ = env.step(acts[k + 5])
-        ends += int((te | tr).sum())
-    wall = time.perf_counter() - t0
-    sps = steps * num_envs / wall
+    rates, wall = [], 0.0
+    for b in range(blocks):
+        t0 = time.perf_counter()
+        for k in range(steps):
+            _, _, te, tr, _ = env.step(acts[5 + b * steps + k])
+            ends += int((te | tr).sum())
+        dt_wall = time.perf_counter() - t0
+        wall += dt_wall
+        rates.append(steps * num_envs / dt_wall)
+    sps = float(np.median(rates))
     dt = env.config.dt * env.config.action_repeat
     label = f"isgmt {scenario}" + ("" if action_repeat == 1 else f" (policy {1 / dt:g} Hz)")
     return {"env": label, "num_envs": num_envs, "steps_per_s": sps, "sim_s_per_s": sps * dt,
-            "steps": steps * num_envs, "wall_s": wall, "episodes": ends,
-            "action_repeat": action_repeat, "policy_dt_s": dt}
+            "steps": blocks * steps * num_envs, "wall_s": wall, "episodes": ends,
+            "block_steps_per_s": rates, "action_repeat": action_repeat, "policy_dt_s": dt}
 
 
 def bench_ppo(scenario: str, num_envs: int, total: int, seed: int = 0, torch_threads: int = 1) -> dict:
