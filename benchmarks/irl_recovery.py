@@ -249,6 +249,14 @@ def markdown_table(results: list[dict]) -> str:
             else "–",
             "",
         ),
+        (
+            "previous rule (information at β̂ ≥ 1): n, Spearman, RMSE, coverage",
+            lambda r: ", ".join(
+                [str(r["by_information"]["I>=1 (SE<=1)"]["n"])]
+                + [f(r["by_information"]["I>=1 (SE<=1)"][k], ".3f") for k in ("spearman", "rmse", "coverage90")]
+            ),
+            "",
+        ),
         ("extract time (generation)", lambda r: f"{r['seconds']['extract']:.1f} s ({r['seconds']['generate']:.1f} s)", ""),
     ]
     head = "| | " + " | ".join(r["location"] for r in results) + " | target |"

@@ -167,6 +167,33 @@ def _evaluate(
     return ll, grad, info
 
 
+def support_information(
+    dec: _Decisions, lam: float, bounds: tuple[float, float], n_grid: int = 17
+) -> np.ndarray:
+    """Least data Fisher information ``λ² Σ_d Var_p[R2_d]`` over a grid of β (per vehicle).
+
+    Parameters
+    ----------
+    dec : _Decisions
+    lam : float
+        Rationality scale λ > 0.
+    bounds : (float, float)
+        Support of β; the grid has ``n_grid`` evenly spaced points on it, ends included.
+    n_grid : int
+
+    Returns
+    -------
+    ndarray of shape (n_vehicles,)
+        [1/β²]. A function of the candidate sets only (not of the choices).
+    """
+    lam_r1 = lam * dec.r1
+    out = np.full(dec.n_vehicles, np.inf)
+    for b in np.linspace(bounds[0], bounds[1], n_grid):  # grid points, not vehicles
+        _, _, info = _evaluate(dec, np.full(dec.n_vehicles, b), lam, lam_r1)
+        np.minimum(out, info, out=out)
+    return out
+
+
 class BetaSolution:
     """Result of :func:`solve_betas` for one λ (plain arrays of shape (n_vehicles,)).
 
@@ -334,6 +361,7 @@ def _check_params(est: MaxEntBetaEstimator) -> None:
             "a pair (low, high) with 0 < low < high",
         ),
         ("min_information", lambda x: np.isscalar(x) and x >= 0, "a number >= 0"),
+        ("information_at", lambda x: x in ("support", "estimate"), "'support' or 'estimate'"),
         ("lambda_method", lambda x: x in ("jackknife", "profile"), "'jackknife' or 'profile'"),
     ]
     for name, ok, expected in table:
@@ -371,10 +399,18 @@ class MaxEntBetaEstimator:
     lambda_bounds : (float, float), default (1e-2, 1e4)
         Search interval of λ when it is estimated.
     min_information : float, default 1.0
-        Least data Fisher information ``λ² Σ_d Var_p[R2_d]`` at β̂ [1/β²] for a vehicle
-        to count as identifiable. 1.0 means the data alone pin β down to a standard error
+        Least data Fisher information ``λ² Σ_d Var_p[R2_d]`` [1/β²] for a vehicle to
+        count as identifiable. 1.0 means the data alone pin β down to a standard error
         of at most 1 (a quarter of the support's width); below it β̂ is mostly the prior.
         0 keeps every vehicle whose R2 varies.
+    information_at : {"support", "estimate"}, default "support"
+        Where that information is taken. ``"support"``: its least value over a grid of
+        the support (17 points), i.e. whatever its β, the vehicle's situations pin it
+        down. This depends on the candidate sets only, never on which candidates were
+        chosen, so selecting vehicles by it does not select on their estimation errors.
+        ``"estimate"``: at β̂, which does: a vehicle whose β̂ landed where the information
+        is high gets selected, and a kinked likelihood (a collision wall near β = −1)
+        shows a huge information at a β̂ that can be far off.
     lambda_method : {"jackknife", "profile"}, default "jackknife"
         How λ is estimated when ``lam`` is None. ``"profile"``: maximiser of the profile
         log-likelihood ``Σ_v max_β ℓ_v(β; λ)`` over log λ. It is biased upwards by
@@ -403,6 +439,8 @@ class MaxEntBetaEstimator:
         about β, and that information reaches ``min_information``.
     information_ : ndarray of shape (n_vehicles,)
         Data Fisher information at β̂ (without the prior's precision) [1/β²].
+    support_information_ : ndarray of shape (n_vehicles,)
+        Least data Fisher information over the grid of the support [1/β²].
     finite_root_ : ndarray of shape (n_vehicles,), bool
         The likelihood alone has a finite maximiser: at some decision the observed
         candidate is not the one with the largest R2, and at some decision not the one
@@ -440,6 +478,7 @@ class MaxEntBetaEstimator:
         lambda_bounds: tuple[float, float] = (1e-2, 1e4),
         min_information: float = 1.0,
         lambda_method: str = "jackknife",
+        information_at: str = "support",
     ) -> None:
         self.lam = lam
         self.beta_bounds = beta_bounds
@@ -449,6 +488,7 @@ class MaxEntBetaEstimator:
         self.lambda_bounds = lambda_bounds
         self.min_information = min_information
         self.lambda_method = lambda_method
+        self.information_at = information_at
 
     # ------------------------------------------------------------------ fitting
     def fit(self, features: DecisionFeatures) -> MaxEntBetaEstimator:
@@ -501,7 +541,9 @@ class MaxEntBetaEstimator:
             se[~r2_varies] = np.inf
         info_data = sol.info - (0.0 if self.prior is None else 1.0 / float(self.prior[1]) ** 2)
         info_data = np.maximum(info_data, 0.0)
-        identifiable = r2_varies & (info_data >= float(self.min_information))
+        info_support = support_information(dec, lam, self.beta_bounds)
+        info_rule = info_support if self.information_at == "support" else info_data
+        identifiable = r2_varies & (info_rule >= float(self.min_information))
 
         self._features = features
         self.lambda_ = lam
@@ -511,6 +553,7 @@ class MaxEntBetaEstimator:
         self.identifiable_ = identifiable
         self.finite_root_ = finite_root & r2_varies
         self.information_ = info_data
+        self.support_information_ = info_support
         self.at_bound_ = sol.at_bound
         self.converged_ = sol.converged
         self.n_decisions_ = n_dec
@@ -650,6 +693,7 @@ class MaxEntBetaEstimator:
             "tol": float(self.tol),
             "lambda_bounds": list(self.lambda_bounds),
             "min_information": float(self.min_information),
+            "information_at": self.information_at,
             "lambda_method": self.lambda_method,
         }
 

@@ -139,26 +139,46 @@ def test_identifiable_needs_enough_information():
     # Information λ²·n·q(1 − q) = 0.25 · 9 · (7/9)(2/9) ≈ 0.39 at λ = 0.5, ≈ 6.2 at λ = 2.
     f = _two_choice(7, 2)
     wide = (-50.0, 50.0)  # keep β̂ = 1 + logit(7/9)/λ interior
-    weak = MaxEntBetaEstimator(lam=0.5, prior=None, beta_bounds=wide).fit(f)
-    strong = MaxEntBetaEstimator(lam=2.0, prior=None, beta_bounds=wide).fit(f)
+    at_est = dict(prior=None, beta_bounds=wide, information_at="estimate")
+    weak = MaxEntBetaEstimator(lam=0.5, **at_est).fit(f)
+    strong = MaxEntBetaEstimator(lam=2.0, **at_est).fit(f)
     assert weak.information_[0] == pytest.approx(0.25 * 9 * 14 / 81, rel=1e-6)
     assert not weak.identifiable_[0] and strong.identifiable_[0]
-    assert MaxEntBetaEstimator(lam=0.5, prior=None, beta_bounds=wide, min_information=0.3).fit(f).identifiable_[0]
+    assert MaxEntBetaEstimator(lam=0.5, min_information=0.3, **at_est).fit(f).identifiable_[0]
+
+
+@pytest.mark.parametrize("lam", [0.5, 1.0, 1.2, 2.0])
+def test_identifiable_over_the_support_does_not_look_at_the_choices(lam):
+    # Two candidates (0, 1) vs (1, 0): Var_p[R2] = σ(x)σ(−x), x = λ(β − 1), whoever chose
+    # what; over β in [−1, 3] it is least at the ends, x = ±2λ.
+    expected = lam**2 * 9 * (1 / (1 + math.exp(-2 * lam))) * (1 / (1 + math.exp(2 * lam)))
+    flags = []
+    for n_a, n_b in [(7, 2), (2, 7), (9, 0)]:  # the same 9 situations, other choices
+        est = MaxEntBetaEstimator(lam=lam).fit(_two_choice(n_a, n_b))
+        assert est.support_information_[0] == pytest.approx(expected, rel=1e-9)
+        assert est.identifiable_[0] == (expected >= 1.0)
+        flags.append(bool(est.identifiable_[0]))
+    assert len(set(flags)) == 1
+    # at β̂ the flag can depend on the choices: the info there differs between them
+    at_est = [MaxEntBetaEstimator(lam=lam, information_at="estimate").fit(_two_choice(a, b)).information_[0]
+              for a, b in [(7, 2), (9, 0)]]
+    assert at_est[0] != pytest.approx(at_est[1], rel=1e-3)
 
 
 def test_unidentifiable_when_r2_never_varies():
     r1 = np.array([[0.0, 0.5, 1.0], [0.3, 0.1, 0.2], [0.0, 1.0, 0.0]])
     r2 = np.array([[0.4, 0.4, 0.4], [0.1, 0.1, 0.1], [2.0, 2.0, 2.0]])
-    # vehicle 1 is a normal identifiable vehicle beside the flat one
-    r1 = np.vstack([r1, [[0.0, 1.0], [1.0, 0.0]] @ np.eye(2, 3)])
-    r2 = np.vstack([r2, [[1.0, 0.0], [0.0, 1.0]] @ np.eye(2, 3)])
+    # vehicle 1 is a normal identifiable vehicle beside the flat one (6 decisions each way:
+    # enough information at every β of the support)
+    r1 = np.vstack([r1, np.repeat([[0.0, 1.0], [1.0, 0.0]], 6, axis=0) @ np.eye(2, 3)])
+    r2 = np.vstack([r2, np.repeat([[1.0, 0.0], [0.0, 1.0]], 6, axis=0) @ np.eye(2, 3)])
     valid = np.ones(r1.shape, bool)
     valid[3:, 2] = False
-    f = _features(r1, r2, valid, vehicle=[0, 0, 0, 1, 1])
-    est = MaxEntBetaEstimator(lam=2.0, prior=(1.0, 2.0)).fit(f)
+    f = _features(r1, r2, valid, vehicle=[0, 0, 0] + [1] * 12)
+    est = MaxEntBetaEstimator(lam=1.0, prior=(1.0, 2.0)).fit(f)
     assert list(est.identifiable_) == [False, True]
     assert est.beta_[0] == pytest.approx(1.0) and est.beta_se_[0] == pytest.approx(2.0)
-    est = MaxEntBetaEstimator(lam=2.0, prior=None).fit(f)
+    est = MaxEntBetaEstimator(lam=1.0, prior=None).fit(f)
     assert np.isnan(est.beta_[0]) and est.beta_se_[0] == np.inf
     assert est.beta_[1] == pytest.approx(1.0, abs=1e-9)  # one decision each way → x = 0
 
@@ -245,7 +265,7 @@ def test_bad_input():
     f = _two_choice(1, 1)
     bad = (
         {"lam": -1.0}, {"beta_bounds": (3, -1)}, {"prior": (0.0, 0.0)}, {"max_iter": 0}, {"tol": 0},
-        {"lambda_method": "bayes"}, {"min_information": -1}, {"lambda_bounds": (0, 10)},
+        {"lambda_method": "bayes"}, {"min_information": -1}, {"information_at": "mode"}, {"lambda_bounds": (0, 10)},
     )
     for kw in bad:
         with pytest.raises(InputError, match=next(iter(kw))):
