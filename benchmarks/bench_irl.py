@@ -63,6 +63,15 @@ def bench_solve(n_vehicles: int, loop_subset: int, seed: int = 0) -> None:
         est.fit(feats)
         times.append(time.perf_counter() - t0)
     t_batch = min(times)
+    # the same fit with the identifiability flag taken at β̂: what the solve costs without
+    # the support rule's extra pass over the informative decisions (17 grid points)
+    est_e = MaxEntBetaEstimator(lam=lam, prior=prior, beta_bounds=bounds, information_at="estimate")
+    times_e = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        est_e.fit(feats)
+        times_e.append(time.perf_counter() - t0)
+    t_est = min(times_e)
 
     sub = np.sort(rng.choice(n_vehicles, size=min(loop_subset, n_vehicles), replace=False))
     loop_times = []
@@ -79,6 +88,10 @@ def bench_solve(n_vehicles: int, loop_subset: int, seed: int = 0) -> None:
         f"(best of 3 on {len(sub)} vehicles: {t_sub * 1e3:.0f} ms, extrapolated linearly)"
     )
     print(f"  ratio                   : {t_loop / t_batch:9.1f}x  (target >= 50x)")
+    print(
+        f"  without the support pass: {t_est * 1e3:9.1f} ms  (information_at='estimate'; "
+        f"ratio {t_loop / t_est:.1f}x)"
+    )
     print(f"  max |Δβ̂| batched vs scipy on the subset: {dmax:.2e}")
     t0 = time.perf_counter()
     est_l = MaxEntBetaEstimator(prior=prior, beta_bounds=bounds).fit(feats)

@@ -186,11 +186,19 @@ def support_information(
     ndarray of shape (n_vehicles,)
         [1/β²]. A function of the candidate sets only (not of the choices).
     """
-    lam_r1 = lam * dec.r1
+    # decisions whose R2 is the same for every candidate add nothing (Var = 0): skip them
+    # (most decisions of real traffic: no partner the choice affects)
+    rows = np.nonzero(dec.c.max(axis=0) - dec.c.min(axis=0) > R2_SPREAD_TOL)[0]
     out = np.full(dec.n_vehicles, np.inf)
+    has = np.bincount(dec.vehicle[rows], minlength=dec.n_vehicles) > 0
+    out[~has] = 0.0
+    if len(rows) == 0:
+        return out
+    sub = dec.subset(rows)
+    lam_r1 = lam * sub.r1
     for b in np.linspace(bounds[0], bounds[1], n_grid):  # grid points, not vehicles
-        _, _, info = _evaluate(dec, np.full(dec.n_vehicles, b), lam, lam_r1)
-        np.minimum(out, info, out=out)
+        _, _, info = _evaluate(sub, np.full(dec.n_vehicles, b), lam, lam_r1)
+        np.minimum(out, np.where(has, info, 0.0), out=out)
     return out
 
 

@@ -305,8 +305,9 @@ def sample_root(
     ``$ISGMT_CACHE_DIR``, ``$XDG_CACHE_HOME/isgmt`` or ``~/.cache/isgmt``) and is made by
     :func:`isgmt_data.synth.generate_dataset` with :data:`SAMPLE_PARAMS`. It is generated
     into a temporary folder beside it and renamed into place, so an interrupted run never
-    leaves a half sample; a stamp file ``sample.json`` records the parameters and the
-    package version, and a sample with another stamp is generated again.
+    leaves a half sample; a stamp file ``sample.json`` records the parameters, the
+    package version and the drivers' decision model, and a sample with another stamp is
+    generated again.
 
     Parameters
     ----------
@@ -335,7 +336,14 @@ def sample_root(
     loc = get_location(ds, location)
     base = Path(cache_dir) if cache_dir is not None else cache_root()
     target = base / "sample" / f"{ds}-dataset-v1.1-{loc.slug}"
-    stamp = {"isgmt_version": isgmt_data.__version__, "dataset": ds, "location": loc.slug, **SAMPLE_PARAMS}
+    from isgmt_data.irl.features import FeatureConfig
+    from isgmt_data.synth import DEFAULT_LAMBDA
+
+    # the drivers' decision model is part of the stamp: a sample written by another
+    # model (same package version, changed defaults) would not match the IRL's features
+    model = {"features": FeatureConfig().settings(), "lambda": DEFAULT_LAMBDA}
+    stamp = {"isgmt_version": isgmt_data.__version__, "dataset": ds, "location": loc.slug,
+             **SAMPLE_PARAMS, "model": json.loads(json.dumps(model))}
     stamp_file = target / "sample.json"
     try:
         if json.loads(stamp_file.read_text(encoding="utf-8")) == stamp:
