@@ -347,6 +347,60 @@ def next_zone_array(zone_lo, zone_hi, route, s, half, out):  # pragma: no cover
         out[n] = next_zone(zone_lo, zone_hi, route[n], s[n], half)
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def world_ego_observation(w, valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, standing, t, lengths,
+                          zone_lo, zone_hi, n_neighbours, obs_range, v_max, half, max_steps,
+                          deadlock_time, bound, near_d, near_j, out):  # pragma: no cover
+    """Row ``w`` of :func:`ego_observation` (``near_d``, ``near_j``: scratch of length >= K)."""
+    n_v = valid.shape[1]
+    K = n_neighbours
+    R = obs_range
+    for q in range(out.shape[1]):
+        out[w, q] = 0.0
+    e_s, e_v, er = s[w, 0], v[w, 0], route[w, 0]
+    nz = next_zone(zone_lo, zone_hi, er, e_s, half)
+    ce, sn = cos_yaw[w, 0], sin_yaw[w, 0]
+    vals = (e_v / v_max, e_s / lengths[er], min(max(max(nz, 0.0) / R, -1.0), 1.0), ce, sn,
+            t[w] / max_steps, min(standing[w] / deadlock_time, 1.0), ego_v_des[w] / v_max)
+    for q in range(8):
+        out[w, q] = min(max(np.float32(vals[q]), -bound), bound)
+    # the K nearest present social vehicles within range, nearest first (insertion into a
+    # short sorted list; a later vehicle at an equal distance goes behind)
+    m = 0
+    for j in range(1, n_v if K > 0 else 1):
+        if not valid[w, j]:
+            continue
+        dx = x[w, j] - x[w, 0]
+        dy = y[w, j] - y[w, 0]
+        d2 = dx * dx + dy * dy
+        if not d2 < R * R:
+            continue
+        if m == K and d2 >= near_d[K - 1]:
+            continue
+        pos = min(m, K - 1)
+        while pos > 0 and near_d[pos - 1] > d2:
+            near_d[pos] = near_d[pos - 1]
+            near_j[pos] = near_j[pos - 1]
+            pos -= 1
+        near_d[pos] = d2
+        near_j[pos] = j
+        m = min(m + 1, K)
+    pr, pv = 1.0 / R, 1.0 / v_max
+    for q in range(m):
+        j = near_j[q]
+        ddx = x[w, j] - x[w, 0]
+        ddy = y[w, j] - y[w, 0]
+        cn, snn = cos_yaw[w, j], sin_yaw[w, j]
+        dvx = v[w, j] * cn - e_v * ce
+        dvy = v[w, j] * snn - e_v * sn
+        # cos / sin of the relative heading by the angle-difference identities
+        blk = (1.0, (ddx * ce + ddy * sn) * pr, (-ddx * sn + ddy * ce) * pr,
+               (dvx * ce + dvy * sn) * pv, (-dvx * sn + dvy * ce) * pv,
+               cn * ce + snn * sn, snn * ce - cn * sn)
+        for e in range(7):
+            out[w, 8 + 7 * q + e] = min(max(np.float32(blk[e]), -bound), bound)
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def ego_observation(valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, standing, t, lengths,
                     zone_lo, zone_hi, n_neighbours, obs_range, v_max, half, max_steps,
@@ -374,57 +428,12 @@ def ego_observation(valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, stand
     out : ndarray of shape (n_worlds, 8 + 7·K), float32
         Output (zeroed here).
     """
-    n_w, n_v = valid.shape
-    K = n_neighbours
-    R = obs_range
-    r2 = R * R
-    near_d = np.empty(max(K, 1))
-    near_j = np.empty(max(K, 1), np.int64)
-    for w in range(n_w):
-        for q in range(out.shape[1]):
-            out[w, q] = 0.0
-        e_s, e_v, er = s[w, 0], v[w, 0], route[w, 0]
-        nz = next_zone(zone_lo, zone_hi, er, e_s, half)
-        ce, sn = cos_yaw[w, 0], sin_yaw[w, 0]
-        vals = (e_v / v_max, e_s / lengths[er], min(max(max(nz, 0.0) / R, -1.0), 1.0), ce, sn,
-                t[w] / max_steps, min(standing[w] / deadlock_time, 1.0), ego_v_des[w] / v_max)
-        for q in range(8):
-            out[w, q] = min(max(np.float32(vals[q]), -bound), bound)
-        # the K nearest present social vehicles within range, nearest first (insertion
-        # into a short sorted list; a later vehicle at an equal distance goes behind)
-        m = 0
-        for j in range(1, n_v if K > 0 else 1):
-            if not valid[w, j]:
-                continue
-            dx = x[w, j] - x[w, 0]
-            dy = y[w, j] - y[w, 0]
-            d2 = dx * dx + dy * dy
-            if not d2 < r2:
-                continue
-            if m == K and d2 >= near_d[K - 1]:
-                continue
-            pos = min(m, K - 1)
-            while pos > 0 and near_d[pos - 1] > d2:
-                near_d[pos] = near_d[pos - 1]
-                near_j[pos] = near_j[pos - 1]
-                pos -= 1
-            near_d[pos] = d2
-            near_j[pos] = j
-            m = min(m + 1, K)
-        pr, pv = 1.0 / R, 1.0 / v_max
-        for q in range(m):
-            j = near_j[q]
-            ddx = x[w, j] - x[w, 0]
-            ddy = y[w, j] - y[w, 0]
-            cn, snn = cos_yaw[w, j], sin_yaw[w, j]
-            dvx = v[w, j] * cn - e_v * ce
-            dvy = v[w, j] * snn - e_v * sn
-            # cos / sin of the relative heading by the angle-difference identities
-            blk = (1.0, (ddx * ce + ddy * sn) * pr, (-ddx * sn + ddy * ce) * pr,
-                   (dvx * ce + dvy * sn) * pv, (-dvx * sn + dvy * ce) * pv,
-                   cn * ce + snn * sn, snn * ce - cn * sn)
-            for e in range(7):
-                out[w, 8 + 7 * q + e] = min(max(np.float32(blk[e]), -bound), bound)
+    near_d = np.empty(max(n_neighbours, 1))
+    near_j = np.empty(max(n_neighbours, 1), np.int64)
+    for w in range(valid.shape[0]):
+        world_ego_observation(w, valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, standing, t,
+                              lengths, zone_lo, zone_hi, n_neighbours, obs_range, v_max, half,
+                              max_steps, deadlock_time, bound, near_d, near_j, out)
 
 
 # ---------------------------------------------------------------------------------------
@@ -590,7 +599,9 @@ def settle(valid, exited, hit, route, beta, vehicle_id, n_spawned, key, counter,
            p_arrival, entry_xy, entry_count, entry_routes, v_desired, clearance, length, s0,
            decel, jitter, per_vehicle, world_beta, beta_pool, tx, ty, tyaw, tc, ts, n_grid,
            valid_out, route_out, beta_out, vid_out, n_spawned_out, counter_out,
-           s, v, v_des, x, y, yaw, cos_yaw, sin_yaw):  # pragma: no cover
+           s, v, v_des, x, y, yaw, cos_yaw, sin_yaw, observe, t, standing, lengths, zone_lo,
+           zone_hi, n_neighbours, obs_range, v_max, max_steps, deadlock_time, bound,
+           obs):  # pragma: no cover
     """Remove the vehicles that left or collided, then spawn arrivals (outputs in place).
 
     Parameters
@@ -621,6 +632,14 @@ def settle(valid, exited, hit, route, beta, vehicle_id, n_spawned, key, counter,
     s, v, v_des, x, y, yaw, cos_yaw, sin_yaw : ndarray of shape (n_worlds, n_vehicles)
         This step's new arrays (from :func:`advance`): ``v_des`` is zeroed in removed
         slots, and spawned slots are filled, in place.
+    observe : bool
+        Also write the ego observation of the new state into ``obs``.
+    t, standing : ndarray of shape (n_worlds,)
+        The new state's step count and ego standing time [s].
+    lengths, zone_lo, zone_hi, n_neighbours, obs_range, v_max, max_steps, deadlock_time, bound
+        As :func:`ego_observation`.
+    obs : ndarray of shape (n_worlds, 8 + 7·K), float32
+        Output when ``observe``.
 
     Notes
     -----
@@ -632,6 +651,9 @@ def settle(valid, exited, hit, route, beta, vehicle_id, n_spawned, key, counter,
     n_w, n_v = valid.shape
     E = entry_count.shape[0]
     P = beta_pool.shape[1]
+    near_d = np.empty(max(n_neighbours, 1))
+    near_j = np.empty(max(n_neighbours, 1), np.int64)
+    ego_v_des = v_des[:, 0]
     for w in range(n_w):
         for i in range(n_v):
             keep = i == 0 or (valid[w, i] and not exited[w, i] and not hit[w, i])
@@ -643,13 +665,10 @@ def settle(valid, exited, hit, route, beta, vehicle_id, n_spawned, key, counter,
                 v_des[w, i] = 0.0
         n_new = 0
         counter_out[w] = counter[w] + np.uint64(1) if do_spawn else counter[w]
-        if not do_spawn:
-            n_spawned_out[w] = n_spawned[w]
-            continue
         kw, cw = key[w], counter[w]
         taken = np.int64(0)  # bitmask of this step's arrivals: not there for later entries
         rank = 0
-        for e in range(E):
+        for e in range(E if do_spawn else 0):
             if not draw(kw, cw, e) < p_arrival:
                 continue
             dist = np.inf
@@ -687,3 +706,8 @@ def settle(valid, exited, hit, route, beta, vehicle_id, n_spawned, key, counter,
             rank += 1
             n_new += 1
         n_spawned_out[w] = n_spawned[w] + n_new
+        if observe:  # the world's data are in cache now; a separate pass costs twice as much
+            world_ego_observation(w, valid_out, route_out, s, v, x, y, cos_yaw, sin_yaw, ego_v_des,
+                                  standing, t, lengths, zone_lo, zone_hi, n_neighbours, obs_range,
+                                  v_max, 0.5 * length, max_steps, deadlock_time, bound, near_d, near_j,
+                                  obs)

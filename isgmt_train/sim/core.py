@@ -265,6 +265,10 @@ def reset_worlds(state: WorldState, mask: np.ndarray) -> WorldState:
         cy, sy = trig[0].copy(), trig[1].copy()
         cy[idx], sy[idx] = heading_trig(sub)
         attach_trig(new, cy, sy)
+    obs = state.__dict__.pop("_ego_obs", None)
+    if obs is not None:  # the step's observation moves over, with the new episodes' rows
+        obs[idx] = ego_observation(sub)
+        object.__setattr__(new, "_ego_obs", obs)
     return new
 
 
@@ -272,7 +276,8 @@ def reset_worlds(state: WorldState, mask: np.ndarray) -> WorldState:
 # step
 
 
-def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialCommand):
+def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialCommand, *,
+                 observe: bool = False):
     """Advance every world by one physics step of ``DT`` (no autoreset, no time limit).
 
     Parameters
@@ -282,6 +287,9 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
         Desired speed of the ego [m/s].
     command : SocialCommand
         Desired speeds / stop lines of the social slots.
+    observe : bool
+        Compute the new state's ego observation in the same pass and memoise it on the
+        state (:func:`ego_observation` then hands it out once instead of recomputing).
 
     Returns
     -------
@@ -334,6 +342,8 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     vid = np.empty_like(state.vehicle_id)
     n_spawned = np.empty_like(state.n_spawned)
     counter = np.empty_like(state.counter)
+    t_new = state.t + 1
+    obs = np.empty((n_w, ego_observation_size(cfg)), np.float32) if observe else np.empty((1, 1), np.float32)
     _kernels.settle(
         state.valid, exited, hit, state.route, state.beta, state.vehicle_id, state.n_spawned,
         state.key, state.counter, do_spawn, float(1.0 - np.exp(-cfg.spawn_rate * DT)),
@@ -341,11 +351,16 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
         cfg.idm_s0, cfg.idm_decel, cfg.speed_jitter, cfg.beta_mode == "vehicle", state.world_beta,
         state.beta_pool, tx, ty, tyaw, tc, ts, n_grid,
         valid, route, beta, vid, n_spawned, counter, s, v, v_des, x, y, yaw, cy, sy,
+        observe, t_new, standing, lay.lengths, lay.zone_lo, lay.zone_hi,
+        min(cfg.n_neighbours, n_v - 1), cfg.obs_range, cfg.v_max, float(cfg.max_steps),
+        cfg.deadlock_time, OBS_BOUND, obs,
     )
     new = state.replace(
         valid=valid, route=route, s=s, v=v, x=x, y=y, yaw=yaw, v_des=v_des, beta=beta,
-        vehicle_id=vid, standing=standing, t=state.t + 1, n_spawned=n_spawned, counter=counter,
+        vehicle_id=vid, standing=standing, t=t_new, n_spawned=n_spawned, counter=counter,
     )
+    if observe:
+        object.__setattr__(new, "_ego_obs", obs)
     events = {
         "goal": goal, "ego_collision": ego_col, "deadlock": deadlock, "social_exited": soc_exit,
         "social_collided": soc_col, "social_reward": r_soc, "social_present": soc_valid,
@@ -427,9 +442,11 @@ def step(state: WorldState, ego_action, social_action=None):
     # merging every array of every world after each later physics step (the worlds go on
     # being stepped meanwhile, independently of the others, and the result is discarded)
     snaps: list[tuple[np.ndarray, WorldState, tuple | None]] = []
-    for _ in range(cfg.action_repeat):
+    for k in range(cfg.action_repeat):
         cmd = _social_command(state, social_action)
-        state, ev = physics_step(state, ego_v_des, cmd)
+        # the last physics step also observes (a world frozen by a snapshot below is
+        # observed again after the restore: the restored state has no memo)
+        state, ev = physics_step(state, ego_v_des, cmd, observe=k == cfg.action_repeat - 1)
         live = ~done
         col = (ev["ego_collision"] | ev["deadlock"]) & live
         goal = ev["goal"] & live
@@ -498,6 +515,10 @@ def _next_zone(layout: Layout, route, s, half: float) -> np.ndarray:
 def ego_observation(state: WorldState) -> np.ndarray:
     """The ego's observation, shape (n_worlds, 8 + 7·K), float32. No β in it.
 
+    A state made by :func:`step` (or :func:`reset_worlds` of one) carries the observation
+    computed in the step's last kernel; it is handed out once (a fresh array the caller
+    owns) and computed anew on later calls.
+
     Layout (positions / distances divided by ``obs_range`` [m], speeds by ``v_max``
     [m/s]):
 
@@ -509,6 +530,9 @@ def ego_observation(state: WorldState) -> np.ndarray:
       flag (1/0), dx, dy in the ego frame, relative velocity dvx, dvy in the ego frame,
       cos and sin of the relative heading. Absent blocks are all zero.
     """
+    memo = state.__dict__.pop("_ego_obs", None)  # from the step that made the state
+    if memo is not None:
+        return memo
     cfg, lay = state.config, state.layout
     cos_all, sin_all = heading_trig(state)
     out = np.empty((state.n_worlds, ego_observation_size(cfg)), np.float32)

@@ -112,3 +112,20 @@ def test_leader_and_gap_acceptance_kernels_match_pairwise_references(scenario):
         n_follow += int((gap < FREE_GAP).sum())
         n_wait += int(np.isfinite(stop).sum())
     assert n_follow > 20 and n_wait > 0  # the states have followers and waiting vehicles
+
+
+@pytest.mark.parametrize("repeat", [1, 3])
+def test_observation_from_the_step_equals_a_fresh_one(repeat):
+    """The observation the step's last kernel computes (and autoreset patches) is exact."""
+    cfg = SimConfig.from_kwargs(scenario="roundabout", beta="uniform:-1,3", action_repeat=repeat)
+    st = core.reset(cfg, seed=4, n_worlds=64)
+    rng = np.random.default_rng(1)
+    handed_out = 0
+    for _ in range(150 // repeat):
+        st, _, term, trunc, _ = core.step(st, rng.integers(0, 3, 64))
+        st = core.reset_worlds(st, term | trunc)
+        handed_out += "_ego_obs" in st.__dict__
+        fresh = core.ego_observation(st.replace())  # replace() drops the memo
+        np.testing.assert_array_equal(core.ego_observation(st), fresh)
+        np.testing.assert_array_equal(core.ego_observation(st), fresh)  # handed out once, then recomputed
+    assert handed_out > 0
