@@ -245,8 +245,22 @@ def reset(
     return _new_episodes(config, layout, keys, world_index, np.zeros(n_worlds, np.int64))
 
 
-def reset_worlds(state: WorldState, mask: np.ndarray) -> WorldState:
-    """Start the next episode in the worlds where ``mask`` (shape (n_worlds,)) is True."""
+def reset_worlds(state: WorldState, mask: np.ndarray, *, consume: bool = False) -> WorldState:
+    """Start the next episode in the worlds where ``mask`` (shape (n_worlds,)) is True.
+
+    Parameters
+    ----------
+    state : WorldState
+    mask : ndarray of shape (n_worlds,), bool
+    consume : bool
+        The caller gives ``state`` up (the vector envs do): the arrays the step that made
+        it allocated are then updated in place instead of copied. ``state`` must not be
+        used afterwards. Default False: ``state`` is left as it was.
+
+    Returns
+    -------
+    WorldState
+    """
     mask = np.asarray(mask, bool)
     if not mask.any():
         return state
@@ -254,15 +268,20 @@ def reset_worlds(state: WorldState, mask: np.ndarray) -> WorldState:
     sub = _new_episodes(
         state.config, state.layout, state.key[idx], state.world_index[idx], state.episode[idx] + 1
     )
+    owned = state.__dict__.pop("_owned", frozenset()) if consume else frozenset()
     out = {}
     for name in state.array_fields():
-        a = getattr(state, name).copy()
-        a[idx] = getattr(sub, name)
+        a, b = getattr(state, name), getattr(sub, name)
+        if name in owned:
+            a[idx] = b
+        elif not np.array_equal(a[idx], b, equal_nan=True):  # (keys, IDM parameters: shared)
+            a = a.copy()
+            a[idx] = b
         out[name] = a
     trig = state.__dict__.get("_trig")
     new = state.replace(**out)
     if trig is not None:  # keep the gathered cos / sin (see dynamics.heading_trig)
-        cy, sy = trig[0].copy(), trig[1].copy()
+        cy, sy = (trig[0], trig[1]) if "_trig" in owned else (trig[0].copy(), trig[1].copy())
         cy[idx], sy[idx] = heading_trig(sub)
         attach_trig(new, cy, sy)
     obs = state.__dict__.pop("_ego_obs", None)
@@ -361,12 +380,20 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     )
     if observe:
         object.__setattr__(new, "_ego_obs", obs)
+    # the arrays allocated here belong to ``new`` alone: reset_worlds(consume=True) may
+    # update them in place (``replace`` does not carry this memo over)
+    object.__setattr__(new, "_owned", _STEP_OWNED)
     events = {
         "goal": goal, "ego_collision": ego_col, "deadlock": deadlock, "social_exited": soc_exit,
         "social_collided": soc_col, "social_reward": r_soc, "social_present": soc_valid,
         "ego_speed": ego_speed,
     }
     return attach_trig(new, cy, sy), events
+
+
+#: Arrays (and the heading cos / sin memo) that :func:`physics_step` allocates afresh.
+_STEP_OWNED = frozenset(("valid", "route", "s", "v", "x", "y", "yaw", "v_des", "beta", "vehicle_id",
+                         "standing", "t", "n_spawned", "counter", "_trig"))
 
 
 def _social_command(state: WorldState, social_action) -> SocialCommand:

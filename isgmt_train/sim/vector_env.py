@@ -106,7 +106,7 @@ class BatchedEpisodes:
                     n = int(st.n_spawned[w])
                     vb[w] = st.beta_pool[w, np.arange(n) % P].copy()
                 ended["vehicle_betas"] = vb
-            st = core.reset_worlds(st, done)
+            st = core.reset_worlds(st, done, consume=True)  # st is dropped here
             self._ret[done] = 0.0
             self._len[done] = 0
         self.state = st

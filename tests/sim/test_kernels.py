@@ -129,3 +129,22 @@ def test_observation_from_the_step_equals_a_fresh_one(repeat):
         np.testing.assert_array_equal(core.ego_observation(st), fresh)
         np.testing.assert_array_equal(core.ego_observation(st), fresh)  # handed out once, then recomputed
     assert handed_out > 0
+
+
+def test_reset_worlds_leaves_its_input_alone_unless_consumed():
+    cfg = SimConfig.from_kwargs(scenario="t-intersection", beta="uniform:-1,3", beta_mode="vehicle")
+    st = core.reset(cfg, seed=6, n_worlds=16)
+    rng = np.random.default_rng(2)
+    for _ in range(30):
+        st, *_ = core.step(st, rng.integers(0, 3, 16))
+    mask = np.zeros(16, bool)
+    mask[[2, 9]] = True
+    before = {n: getattr(st, n).copy() for n in st.array_fields()}
+    kept = core.reset_worlds(st, mask)
+    for n in st.array_fields():  # the input state is untouched
+        np.testing.assert_array_equal(getattr(st, n), before[n])
+    consumed = core.reset_worlds(st, mask, consume=True)
+    for n in st.array_fields():  # same result either way; untouched rows stay as they were
+        np.testing.assert_array_equal(getattr(consumed, n), getattr(kept, n))
+        np.testing.assert_array_equal(getattr(consumed, n)[~mask], before[n][~mask])
+    assert kept.episode[2] == before["episode"][2] + 1 and (kept.t[mask] == 0).all()
