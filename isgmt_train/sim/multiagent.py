@@ -122,7 +122,7 @@ class MultiAgentSocialEnv:
         present = info["social_present"]
         agent_done = (info["social_exited"] | info["social_collided"]) | (done[:, None] & present)
         out_info = {"world_done": done, "outcome": info["outcome"], "world_beta": st.world_beta.copy()}
-        self.state = core.reset_worlds(st, done)
+        self.state = core.reset_worlds(st, done, consume=True)  # st is dropped here
         return agent_observations(self.state), info["social_reward"], agent_done, present, out_info
 
 
