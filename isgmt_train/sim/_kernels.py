@@ -476,9 +476,10 @@ def pose(tx, ty, n_grid, inv_ds, r, s):  # pragma: no cover
     u = min(max(s * inv_ds, 0.0), n_grid - 1.000001)
     i = np.int64(u)
     f = u - i
-    idx = r * n_grid + i
+    idx = np.uint64(r * n_grid + i)  # unsigned: no wrap-around checks on the 7 lookups
     x0, y0 = tx[idx], ty[idx]
-    return x0 + f * (tx[idx + 1] - x0), y0 + f * (ty[idx + 1] - y0), idx
+    nxt = idx + np.uint64(1)
+    return x0 + f * (tx[nxt] - x0), y0 + f * (ty[nxt] - y0), idx
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
