@@ -572,7 +572,7 @@ def build_features(
     DecisionFeatures
         One entry per selected vehicle (``vehicle_class``, ``track_id``,
         ``recording_id``), also vehicles without any decision (they have 0 decisions
-        and are not identifiable); candidate 0 of every decision is the observed profile.
+        and are not identifiable); candidate 0 of every decision is the candidate the trajectory shows was chosen.
     """
     cfg = (config or FeatureConfig()).with_horizon(horizon_s, n_candidates)
     if hasattr(recordings, "tracks_meta"):

@@ -3,7 +3,7 @@
 A *decision* is one point along a vehicle's track where the driver picks one of a finite
 set of candidate speed profiles over a horizon. Decisions of all vehicles are stored flat
 (ragged per vehicle): row ``d`` belongs to vehicle ``vehicle[d]``. Candidate 0 of every
-decision is the observed profile.
+decision is the chosen (observed) one.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ class DecisionFeatures:
         ``R2`` of each candidate (partner's progress, shared collision cost), summed.
     valid : ndarray of shape (n_decisions, n_candidates), bool
         Candidate exists (sets may be smaller than ``n_candidates``). ``valid[:, 0]`` is
-        always True: candidate 0 is the observed profile.
+        always True: candidate 0 is the chosen (observed) one.
     vehicle : ndarray of shape (n_decisions,), int64
         Index into the per-vehicle arrays below; non-decreasing.
     recording_id, track_id : ndarray of shape (n_vehicles,), int64
@@ -59,7 +59,7 @@ class DecisionFeatures:
         if n_dec and (self.vehicle.min() < 0 or self.vehicle.max() >= n_veh):
             raise ValueError("vehicle indices must lie in [0, n_vehicles)")
         if n_dec and not np.all(self.valid[:, 0]):
-            raise ValueError("candidate 0 (the observed profile) must be valid at every decision")
+            raise ValueError("candidate 0 (the chosen, observed one) must be valid at every decision")
 
     @property
     def n_vehicles(self) -> int:

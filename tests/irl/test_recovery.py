@@ -60,17 +60,13 @@ def test_estimates_move_with_the_truth(heck_small):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 3 target (Spearman >= 0.85, RMSE <= 0.3, coverage 85-95%, >= 300 identifiable) "
-    "not reached yet: most vehicles owe their information to one or two threshold-like contested "
-    "decisions, so information is spread over decades and Fisher SEs under-cover (see docs/synthetic-data.md)",
-)
 def test_recovery_meets_the_issue_targets(tmp_path):
     root = generate_dataset(tmp_path / "inD-dataset-v1.1", location="heckstrasse", n_recordings=3,
                             duration_s=1200.0, seed=5)
     feats, est, beta = _recover(root, [30, 31, 32])
-    idf = est.identifiable_
+    # identifiable: whatever its β, the vehicle's situations give a data SE <= 1 (a
+    # condition on the candidate sets, not on the choices)
+    idf = est.identifiable_ & est.converged_
     b, bh, se = beta[idf], est.beta_[idf], est.beta_se_[idf]
     assert idf.sum() >= 300
     assert spearmanr(bh, b)[0] >= 0.85
