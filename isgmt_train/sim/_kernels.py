@@ -40,7 +40,7 @@ _F32 = np.float32
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt, s32, wo, gap, v_lead):  # pragma: no cover
+def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt, s32, gs, wo, gap, v_lead):  # pragma: no cover
     """Leaders of the vehicles of world ``w`` (in place; rows are indexed, not sliced:
     a view per world costs as much as the world's work).
 
@@ -60,8 +60,8 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
         Whether a route has a partner with more than one shared segment.
     length : float
         Vehicle length [m].
-    idx, rt, s32 : ndarray of shape (n_vehicles,)
-        Scratch (int64, uint64, float32).
+    idx, rt, s32, gs : ndarray of shape (n_vehicles,)
+        Scratch (int64, uint64, float32, float32).
     wo : int
         Row of the outputs.
     gap, v_lead : ndarray of shape (n_rows, n_vehicles), float64
@@ -97,12 +97,32 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
         row = rt[a] * np.uint64(n_routes)
         best = big
         bj = 0
-        for k in range(n_k if multi[rt[a]] else one):
+        # segment 0 in three passes: each candidate's gap (``big`` if it is none), their
+        # minimum, the last slot at the minimum; the one loop's compare-and-select chain
+        # through ``best`` was slower than the three (same result: the last slot wins ties)
+        for b in range(m):
+            q = (row + rt[b]) * four
+            sj = s32[b]
+            b0 = share[q + two]
+            proj = sj - b0 + share[q]
+            g = min(proj - si - L, big)
+            ok = (sj >= b0) & (sj <= share[q + three]) & (si <= share[q + one]) & (proj > si) & (b != a)
+            gs[b] = g if ok else big
+        for b in range(m):
+            best = min(best, gs[b])
+        for b in range(m):  # at best == big any slot may be taken: the result reads as no leader
+            bj = b if gs[b] == best else bj
+        # segments k >= 1: few pairs have one (the roundabout: 4 of 144), so a branch on
+        # the table's NaN (which would fail the test anyway) skips the others; the
+        # (segment, slot) order of the candidates, and so the tie rule, is unchanged
+        for k in range(one, n_k if multi[rt[a]] else one):
             base = k * rr4
             for b in range(m):
                 q = base + (row + rt[b]) * four
-                sj = s32[b]
                 b0 = share[q + two]
+                if b0 != b0:
+                    continue
+                sj = s32[b]
                 proj = sj - b0 + share[q]
                 g = min(proj - si - L, big)
                 if ((sj >= b0) & (sj <= share[q + three]) & (si <= share[q + one]) & (proj > si)
@@ -119,9 +139,10 @@ def leaders(valid, route, s, v, n_routes, share, multi, length, gap, v_lead):  #
     """:func:`world_leaders` of every world; arrays of shape (n_worlds, n_vehicles)."""
     n_v = valid.shape[1]
     idx, rt, s32 = np.empty(n_v, np.int64), np.empty(n_v, np.uint64), np.empty(n_v, np.float32)
+    gs = np.empty(n_v, np.float32)
     flat = share.reshape(-1)
     for w in range(valid.shape[0]):
-        world_leaders(w, valid, route, s, v, n_routes, flat, multi, length, idx, rt, s32, w, gap, v_lead)
+        world_leaders(w, valid, route, s, v, n_routes, flat, multi, length, idx, rt, s32, gs, w, gap, v_lead)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -222,10 +243,21 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
             # first the pairs still undecided (no branch: the CPU cannot predict them),
             # then the timing test on those only
             n_live = 0
-            for k in range(n_k if multi[ri] else one):
+            for b in range(m):
+                q = (row + rt[b]) * four
+                d_in_i = flat[q] - h - si
+                d_out_j = flat[q + three] + h - s32[b]
+                live_q[n_live] = q
+                live_b[n_live] = b
+                n_live += (d_in_i > 0) & (d_out_j > 0) & (stop_i <= d_in_i) & (idx[b] != i)
+            # zones k >= 1: few pairs have one; skip the NaN rows (never live) by a branch
+            for k in range(one, n_k if multi[ri] else one):
                 for b in range(m):
                     q = (k * rr + row + rt[b]) * four
-                    d_in_i = flat[q] - h - si
+                    z_in = flat[q]
+                    if z_in != z_in:
+                        continue
+                    d_in_i = z_in - h - si
                     d_out_j = flat[q + three] + h - s32[b]
                     live_q[n_live] = q
                     live_b[n_live] = b
@@ -507,9 +539,9 @@ def poses_array(route, s, tx, ty, tyaw, tc, ts, n_grid, inv_ds, x, y, yaw, cos_y
 @njit(cache=True, nogil=True, error_model="numpy")
 def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, s0, T, a, b, delta, dt,
             max_brake, lengths, n_routes, share, share_multi, length, width, tx, ty, tyaw, tc, ts,
-            n_grid, inv_ds, zone_lo, zone_hi, standing, standing_speed, deadlock_time,
+            n_grid, inv_ds, zone_lo, zone_hi, standing, standing_speed, deadlock_time, beta,
             s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out, exited, hit,
-            standing_out, ego_collision, goal, deadlock):  # pragma: no cover
+            standing_out, ego_collision, goal, deadlock, beta_social):  # pragma: no cover
     """One physics step of every world (outputs in place).
 
     Per world: leaders (:func:`world_leaders`), IDM towards the desired speed under the
@@ -545,6 +577,8 @@ def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, s0, T, a, 
         Time the ego has stood inside a zone [s].
     standing_speed, deadlock_time : float
         Speed below which the ego stands [m/s]; standing time that is a deadlock [s].
+    beta : ndarray of shape (n_worlds, n_vehicles)
+        β of the vehicles (NaN in empty slots).
     s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out : ndarray of shape (n_worlds, n_vehicles)
         Outputs. Empty slots keep their arc length and get speed 0; ``s_out`` is
         clipped to the route length.
@@ -556,16 +590,20 @@ def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, s0, T, a, 
     ego_collision, goal, deadlock : ndarray of shape (n_worlds,), bool
         Outputs: the ego touches a vehicle; it reached its route's end without touching;
         it stood in a zone for ``deadlock_time`` (neither of the other two).
+    beta_social : ndarray of shape (n_worlds, n_vehicles - 1)
+        Output: ``beta`` of the social slots with NaN read as 0 (what the social reward
+        takes; here, while the row is in cache, instead of a numpy pass).
     """
     n_w, n_v = valid.shape
     half = 0.5 * length
     idx, rt, s32 = np.empty(n_v, np.int64), np.empty(n_v, np.uint64), np.empty(n_v, np.float32)
     share_flat = share.reshape(-1)
+    gs = np.empty(n_v, np.float32)
     gap, v_lead = np.empty((1, n_v)), np.empty((1, n_v))
     present = np.empty((1, n_v), np.bool_)
     hit_ego = np.empty((1, n_v), np.bool_)
     for w in range(n_w):
-        world_leaders(w, valid, route, s, v, n_routes, share_flat, share_multi, length, idx, rt, s32, 0, gap,
+        world_leaders(w, valid, route, s, v, n_routes, share_flat, share_multi, length, idx, rt, s32, gs, 0, gap,
                       v_lead)
         for i in range(n_v):
             vd = ego_v_des[w] if i == 0 else v_des[w, i]
@@ -583,6 +621,9 @@ def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, s0, T, a, 
             x[w, i], y[w, i], k = pose(tx, ty, n_grid, inv_ds, r, sn)
             yaw[w, i], cos_yaw[w, i], sin_yaw[w, i] = tyaw[k], tc[k], ts[k]
             s_out[w, i], v_out[w, i], v_des_out[w, i] = sn, vn, vd
+            if i > 0:
+                bt = beta[w, i]
+                beta_social[w, i - 1] = bt if bt == bt else 0.0
         world_collisions(w, present, 0, x, y, cos_yaw, sin_yaw, length, width, idx, hit, hit_ego, 0)
         inside = False
         r = route[w, 0]

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from isgmt_data.behaviour import DT, RewardParams, step_reward
+from isgmt_data.behaviour import DT, step_reward
 from isgmt_data.errors import InputError
 from isgmt_train.sim import _kernels, _random
 from isgmt_train.sim.config import SimConfig
@@ -331,24 +331,22 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     exited, hit = np.empty(shape, bool), np.empty(shape, bool)
     standing = np.empty(n_w)
     ego_col, goal, deadlock = (np.empty(n_w, bool) for _ in range(3))
+    b_soc = np.empty((n_w, n_v - 1))  # β of the social slots, NaN (empty) read as 0
     _kernels.advance(
         state.valid, state.route, state.s, state.v, f64(command.v_des, shape), f64(ego_v_des, (n_w,)),
         f64(command.stop_gap, shape) if has_stop else state.s, has_stop,
         state.idm_s0, state.idm_T, state.idm_a, state.idm_b, float(cfg.idm_delta), DT, cfg.max_brake,
         lay.lengths, lay.n_routes, stacked["share"], stacked["share_multi"], L, cfg.vehicle_width,
         tx, ty, tyaw, tc, ts, n_grid, 1.0 / ds, lay.zone_lo, lay.zone_hi, state.standing,
-        STANDING_SPEED, cfg.deadlock_time,
-        s, v, x, y, yaw, cy, sy, v_des, exited, hit, standing, ego_col, goal, deadlock,
+        STANDING_SPEED, cfg.deadlock_time, state.beta,
+        s, v, x, y, yaw, cy, sy, v_des, exited, hit, standing, ego_col, goal, deadlock, b_soc,
     )
 
     soc_valid = state.valid[:, 1:]
     soc_exit = exited[:, 1:]
-    soc_col = hit[:, 1:] & soc_valid
-    params = RewardParams(v_ref=lay.v_ref)
-    b_soc = state.beta[:, 1:]
-    b_soc = np.where(b_soc == b_soc, b_soc, 0.0)  # NaN in empty slots (cheaper than nan_to_num)
+    soc_col = hit[:, 1:]  # contacts are only reported for present vehicles (and the ego)
     # before the arrivals below overwrite the speeds of the slots they fill
-    r_soc = step_reward(v[:, 1:], v[:, EGO : EGO + 1], soc_exit, soc_col, b_soc, params)
+    r_soc = step_reward(v[:, 1:], v[:, EGO : EGO + 1], soc_exit, soc_col, b_soc, lay.reward_params)
     r_soc = np.where(soc_valid, r_soc, 0.0)
     ego_speed = v[:, EGO].copy()
 
@@ -458,7 +456,7 @@ def step(state: WorldState, ego_action, social_action=None):
     if a.shape != (state.n_worlds,):
         raise InputError(f"ego_action must have shape ({state.n_worlds},), got {np.shape(ego_action)}")
     speeds = np.asarray(cfg.ego_speeds)
-    ego_v_des = speeds[np.clip(a.astype(np.int64), 0, len(speeds) - 1)]
+    ego_v_des = speeds.take(a.astype(np.int64), mode="clip")  # clipped to [0, len - 1]
     n_w = state.n_worlds
     reward = np.zeros(n_w)
     done = np.zeros(n_w, bool)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from isgmt_data.behaviour import RewardParams
 from isgmt_data.errors import InputError
 from isgmt_data.scenes.geometry import PathTable
 
@@ -171,6 +172,11 @@ class Layout:
         """
         yaw = self.flat_path[2]
         return np.cos(yaw), np.sin(yaw)
+
+    @functools.cached_property
+    def reward_params(self) -> RewardParams:
+        """The social reward's parameters for this layout (``v_ref``; built once, not every step)."""
+        return RewardParams(v_ref=self.v_ref)
 
     @functools.cached_property
     def relation_bits(self) -> dict[int, np.ndarray]:
