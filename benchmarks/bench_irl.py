@@ -63,8 +63,8 @@ def bench_solve(n_vehicles: int, loop_subset: int, seed: int = 0) -> None:
         est.fit(feats)
         times.append(time.perf_counter() - t0)
     t_batch = min(times)
-    # the same fit with the identifiability flag taken at β̂: what the solve costs without
-    # the support rule's extra pass over the informative decisions (17 grid points)
+    # the β solve the scipy loop does too: the fit with the identifiability flag taken at β̂
+    # (the default adds the support rule's pass over the informative decisions)
     est_e = MaxEntBetaEstimator(lam=lam, prior=prior, beta_bounds=bounds, information_at="estimate")
     times_e = []
     for _ in range(reps):
@@ -82,15 +82,15 @@ def bench_solve(n_vehicles: int, loop_subset: int, seed: int = 0) -> None:
     t_sub = min(loop_times)
     t_loop = t_sub * n_vehicles / len(sub)
     dmax = float(np.max(np.abs(ref - est.beta_[sub])))
-    print(f"  batched Newton          : {t_batch * 1e3:9.1f} ms  ({est.n_iter_} iterations, best of {reps})")
+    print(f"  batched Newton          : {t_est * 1e3:9.1f} ms  ({est.n_iter_} iterations, flags at β̂, best of {reps})")
     print(
         f"  per-vehicle scipy loop  : {t_loop * 1e3:9.1f} ms  "
         f"(best of 3 on {len(sub)} vehicles: {t_sub * 1e3:.0f} ms, extrapolated linearly)"
     )
-    print(f"  ratio                   : {t_loop / t_batch:9.1f}x  (target >= 50x)")
+    print(f"  ratio                   : {t_loop / t_est:9.1f}x  (target >= 50x; the same β solve on both sides)")
     print(
-        f"  without the support pass: {t_est * 1e3:9.1f} ms  (information_at='estimate'; "
-        f"ratio {t_loop / t_est:.1f}x)"
+        f"  default fit             : {t_batch * 1e3:9.1f} ms  (+ the support rule's identifiability pass, "
+        f"17 grid points over every informative decision; {t_loop / t_batch:.1f}x the loop, which has no such flag)"
     )
     print(f"  max |Δβ̂| batched vs scipy on the subset: {dmax:.2e}")
     t0 = time.perf_counter()

@@ -168,7 +168,11 @@ def _evaluate(
 
 
 def support_information(
-    dec: _Decisions, lam: float, bounds: tuple[float, float], n_grid: int = 17
+    dec: _Decisions,
+    lam: float,
+    bounds: tuple[float, float],
+    n_grid: int = 17,
+    threshold: float | None = None,
 ) -> np.ndarray:
     """Least data Fisher information ``λ² Σ_d Var_p[R2_d]`` over a grid of β (per vehicle).
 
@@ -180,6 +184,10 @@ def support_information(
     bounds : (float, float)
         Support of β; the grid has ``n_grid`` evenly spaced points on it, ends included.
     n_grid : int
+    threshold : float, optional
+        Stop evaluating a vehicle once its information falls below this at some grid
+        point (the ends come first, where choices are most deterministic and the
+        information is usually least); its value is then that first value below.
 
     Returns
     -------
@@ -192,13 +200,20 @@ def support_information(
     out = np.full(dec.n_vehicles, np.inf)
     has = np.bincount(dec.vehicle[rows], minlength=dec.n_vehicles) > 0
     out[~has] = 0.0
-    if len(rows) == 0:
-        return out
-    sub = dec.subset(rows)
-    lam_r1 = lam * sub.r1
-    for b in np.linspace(bounds[0], bounds[1], n_grid):  # grid points, not vehicles
+    grid = np.linspace(bounds[0], bounds[1], n_grid)
+    grid = np.r_[grid[0], grid[-1], grid[1:-1]]
+    sub = None
+    for b in grid:  # grid points, not vehicles
+        if len(rows) == 0:
+            break
+        if sub is None or len(rows) < sub.c.shape[1]:  # re-gather only when vehicles dropped out
+            sub = dec.subset(rows)
+            lam_r1 = lam * sub.r1
+            live = np.bincount(sub.vehicle, minlength=dec.n_vehicles) > 0
         _, _, info = _evaluate(sub, np.full(dec.n_vehicles, b), lam, lam_r1)
-        np.minimum(out, np.where(has, info, 0.0), out=out)
+        np.minimum(out, np.where(live, info, np.inf), out=out)
+        if threshold is not None:
+            rows = rows[out[dec.vehicle[rows]] >= threshold]
     return out
 
 
@@ -448,7 +463,9 @@ class MaxEntBetaEstimator:
     information_ : ndarray of shape (n_vehicles,)
         Data Fisher information at β̂ (without the prior's precision) [1/β²].
     support_information_ : ndarray of shape (n_vehicles,)
-        Least data Fisher information over the grid of the support [1/β²].
+        Least data Fisher information over the grid of the support [1/β²] of the
+        identifiable vehicles (``information_at="support"``); NaN for the others (their
+        evaluation stops at the first grid point below ``min_information``).
     finite_root_ : ndarray of shape (n_vehicles,), bool
         The likelihood alone has a finite maximiser: at some decision the observed
         candidate is not the one with the largest R2, and at some decision not the one
@@ -549,9 +566,16 @@ class MaxEntBetaEstimator:
             se[~r2_varies] = np.inf
         info_data = sol.info - (0.0 if self.prior is None else 1.0 / float(self.prior[1]) ** 2)
         info_data = np.maximum(info_data, 0.0)
-        info_support = support_information(dec, lam, self.beta_bounds)
-        info_rule = info_support if self.information_at == "support" else info_data
-        identifiable = r2_varies & (info_rule >= float(self.min_information))
+        identifiable = r2_varies & (info_data >= float(self.min_information))
+        info_support = np.full(nv, np.nan)
+        if self.information_at == "support" and identifiable.any():
+            # β̂ lies in the support, so the least information over it is at most the
+            # information at β̂: only the vehicles that pass there need the grid
+            rows = np.nonzero(identifiable[dec.vehicle])[0]
+            least = support_information(dec.subset(rows), lam, self.beta_bounds,
+                                        threshold=float(self.min_information))
+            identifiable &= least >= float(self.min_information)
+            info_support[identifiable] = least[identifiable]
 
         self._features = features
         self.lambda_ = lam

@@ -155,8 +155,13 @@ def test_identifiable_over_the_support_does_not_look_at_the_choices(lam):
     flags = []
     for n_a, n_b in [(7, 2), (2, 7), (9, 0)]:  # the same 9 situations, other choices
         est = MaxEntBetaEstimator(lam=lam).fit(_two_choice(n_a, n_b))
-        assert est.support_information_[0] == pytest.approx(expected, rel=1e-9)
         assert est.identifiable_[0] == (expected >= 1.0)
+        if expected >= 1.0:
+            assert est.support_information_[0] == pytest.approx(expected, rel=1e-9)
+        else:
+            assert np.isnan(est.support_information_[0])
+        full = MaxEntBetaEstimator(lam=lam, min_information=0.0).fit(_two_choice(n_a, n_b))
+        assert full.support_information_[0] == pytest.approx(expected, rel=1e-9)
         flags.append(bool(est.identifiable_[0]))
     assert len(set(flags)) == 1
     # at β̂ the flag can depend on the choices: the info there differs between them
