@@ -82,11 +82,11 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
     for i in range(valid.shape[1]):
         gap[wo, i] = FREE_GAP
         v_lead[wo, i] = v[w, i]
-        if valid[w, i]:
-            idx[m] = i
-            rt[m] = np.uint64(route[w, i])
-            s32[m] = _F32(s[w, i])
-            m += 1
+        # the present vehicles listed without a branch (written every time, kept by the count)
+        idx[m] = i
+        rt[m] = np.uint64(route[w, i])
+        s32[m] = _F32(s[w, i])
+        m += valid[w, i]
     # unsigned flat offsets into the (k, pair, 4) table: numba checks every signed index
     # for wrap-around, which costs more than the comparisons of the test itself
     rr4 = np.uint64(n_routes * n_routes * 4)
@@ -212,23 +212,27 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
     s32 = np.empty(n_v, np.float32)
     vq = np.empty(n_v, np.float32)
     stop_j = np.empty(n_v, np.float32)
+    dec = np.empty(n_v, np.int64)
     live_q = np.empty(conf.shape[0] * n_v + 1, np.uint64)  # table offset of each live pair
     live_b = np.empty(conf.shape[0] * n_v + 1, np.int64)
     for w in range(n_w):
         m = 0
+        n_dec = 0
         for j in range(n_v):
             out[w, j] = np.inf
-            if valid[w, j] and s[w, j] - half < last_hi[route[w, j]]:
-                idx[m] = j
-                rt[m] = np.uint64(route[w, j])
-                s32[m] = _F32(s[w, j])
-                vq[m] = _F32(max(v[w, j], 0.1))
-                stop_j[m] = _F32(v[w, j] * v[w, j] / (2.0 * commit_decel))
-                m += 1
-        for i in range(1, n_v):
+            # the deciding vehicles listed without a branch (which one decides is a coin flip)
+            dec[n_dec] = j
+            n_dec += (j > 0) & valid[w, j] & (s[w, j] + half < last_lo[route[w, j]])
+            # written every time, kept by advancing the count (no branch, as above)
+            idx[m] = j
+            rt[m] = np.uint64(route[w, j])
+            s32[m] = _F32(s[w, j])
+            vq[m] = _F32(max(v[w, j], 0.1))
+            stop_j[m] = _F32(v[w, j] * v[w, j] / (2.0 * commit_decel))
+            m += valid[w, j] & (s[w, j] - half < last_hi[route[w, j]])
+        for n_i in range(n_dec):
+            i = dec[n_i]
             ri = route[w, i]
-            if not (valid[w, i] and s[w, i] + half < last_lo[ri]):
-                continue
             b_i = beta[w, i]
             b_i = b_i if b_i == b_i else 0.0
             brake = min(max(commit_min + commit_slope * (b_i + 1.0), commit_min), max_brake)
@@ -332,9 +336,8 @@ def world_collisions(w, valid, wv, x, y, cos_yaw, sin_yaw, length, width, idx, h
     for i in range(valid.shape[1]):
         hit[w, i] = False
         hit_ego[we, i] = False
-        if valid[wv, i]:
-            idx[m] = i
-            m += 1
+        idx[m] = i  # no branch: kept by advancing the count
+        m += valid[wv, i]
     for a in range(m):
         i = idx[a]
         for b in range(a + 1, m):
