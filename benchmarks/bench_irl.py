@@ -42,6 +42,16 @@ def scipy_loop(feats, lam: float, prior, bounds, vehicles) -> np.ndarray:
     return out
 
 
+def best_of(fn, reps: int) -> float:
+    """Least wall time [s] of ``reps`` calls of ``fn``."""
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
 def bench_solve(n_vehicles: int, loop_subset: int, seed: int = 0) -> None:
     rng = np.random.default_rng(seed)
     beta = np.clip(rng.normal(1.0, 0.8, n_vehicles), -1, 3)
@@ -57,21 +67,11 @@ def bench_solve(n_vehicles: int, loop_subset: int, seed: int = 0) -> None:
     # Best of several runs for both sides: the box is shared, and the minimum is the
     # measurement least disturbed by other processes.
     reps = 7
-    times = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        est.fit(feats)
-        times.append(time.perf_counter() - t0)
-    t_batch = min(times)
+    t_batch = best_of(lambda: est.fit(feats), reps)
     # the β solve the scipy loop does too: the fit with the identifiability flag taken at β̂
     # (the default adds the support rule's pass over the informative decisions)
     est_e = MaxEntBetaEstimator(lam=lam, prior=prior, beta_bounds=bounds, information_at="estimate")
-    times_e = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        est_e.fit(feats)
-        times_e.append(time.perf_counter() - t0)
-    t_est = min(times_e)
+    t_est = best_of(lambda: est_e.fit(feats), reps)
 
     sub = np.sort(rng.choice(n_vehicles, size=min(loop_subset, n_vehicles), replace=False))
     loop_times = []
