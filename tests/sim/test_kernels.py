@@ -148,3 +148,33 @@ def test_reset_worlds_leaves_its_input_alone_unless_consumed():
         np.testing.assert_array_equal(getattr(consumed, n), getattr(kept, n))
         np.testing.assert_array_equal(getattr(consumed, n)[~mask], before[n][~mask])
     assert kept.episode[2] == before["episode"][2] + 1 and (kept.t[mask] == 0).all()
+
+
+@pytest.mark.parametrize("scenario", ["t-intersection", "roundabout"])
+def test_social_rewards_of_the_step_follow_the_reward_model(scenario):
+    """The step's social rewards and contacts against ``behaviour.step_reward`` on its own arrays.
+
+    The step takes the social slots' β (NaN read as 0) from ``advance`` and reports the
+    contacts without masking them by occupancy; both must give what the reward model
+    computes from the state before the step and the vehicles' speeds after it.
+    """
+    from isgmt_data.behaviour import RewardParams, step_reward
+
+    n_exits = 0
+    for st in _states(scenario, n_worlds=32, steps=200, every=25):
+        cmd = social.ScriptedSocial()(st)
+        new, ev = core.physics_step(st, np.full(st.n_worlds, 5.0), cmd)
+        soc_valid = st.valid[:, 1:]
+        # contacts only among vehicles present before the step (and the ego)
+        assert not (ev["social_collided"] & ~soc_valid).any()
+        b = np.nan_to_num(st.beta[:, 1:], nan=0.0)
+        # the new state's speeds are the step's except in slots an arrival filled (removed
+        # vehicles keep theirs): compare every vehicle present before the step but those
+        arrived = new.valid[:, 1:] & (new.vehicle_id[:, 1:] != st.vehicle_id[:, 1:])
+        kept = soc_valid & ~arrived
+        ref = step_reward(new.v[:, 1:], ev["ego_speed"][:, None], ev["social_exited"], ev["social_collided"],
+                          b, RewardParams(v_ref=st.layout.v_ref))
+        np.testing.assert_array_equal(ev["social_reward"][kept], ref[kept])
+        np.testing.assert_array_equal(ev["social_reward"][~soc_valid], 0.0)
+        n_exits += int((ev["social_exited"] & kept).sum())
+    assert n_exits > 0  # the exit term was exercised
