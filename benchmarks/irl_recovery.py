@@ -115,7 +115,7 @@ def oracle_site(dataset: str, location: str, n_recordings: int, duration_s: floa
     """
     from isgmt_data.ingest import get_location
     from isgmt_data.irl.estimator import MaxEntBetaEstimator
-    from isgmt_data.irl.types import DecisionFeatures
+    from isgmt_data.irl.types import DecisionFeatures, chosen_first
     from isgmt_data.scenes import get_scene
     from isgmt_data.synth.standins import standin_density
     from isgmt_data.synth.traffic import simulate_traffic
@@ -129,12 +129,7 @@ def oracle_site(dataset: str, location: str, n_recordings: int, duration_s: floa
     for i in range(n_recordings):
         tr = simulate_traffic(scene, duration_s=duration_s, seed=10_000 + seed * 100 + i, lam=lam, standin=dens, speed_limit=speed)
         d = tr.decisions
-        rows = np.arange(len(d["choice"]))
-        r1, r2, ok = d["r1"].copy(), d["r2"].copy(), d["valid"].copy()
-        for a in (r1, r2, ok):  # the chosen candidate goes to column 0
-            first = a[:, 0].copy()
-            a[:, 0] = a[rows, d["choice"]]
-            a[rows, d["choice"]] = first
+        r1, r2, ok = chosen_first(d["choice"], d["r1"], d["r2"], d["valid"])
         uv, idx = np.unique(d["vehicle"], return_inverse=True)
         r1s.append(r1)
         r2s.append(r2)

@@ -57,8 +57,9 @@ class CandidateConfig:
         Steps ``M`` a driver executes its choice before deciding again (even, so that
         decisions fall on 25 Hz frames; ``≤ horizon_steps``). None: the whole horizon.
     prefix_tol : float
-        Candidates whose speed and mean speed over the committed steps both differ from
-        a lower-numbered candidate's by less than this are twins and dropped [m/s].
+        Candidates whose speed at the end of the committed steps and mean speed over them
+        both agree with a lower-numbered candidate's within this are twins and dropped
+        [m/s].
     speed_band : float
         ``law="target"``: targets are ``v0 + linspace(-speed_band, speed_band, K)`` [m/s].
     a_acc, a_dec : float

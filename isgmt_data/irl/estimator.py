@@ -173,6 +173,7 @@ def support_information(
     bounds: tuple[float, float],
     n_grid: int = 17,
     threshold: float | None = None,
+    vehicles: np.ndarray | None = None,
 ) -> np.ndarray:
     """Least data Fisher information ``λ² Σ_d Var_p[R2_d]`` over a grid of β (per vehicle).
 
@@ -188,6 +189,8 @@ def support_information(
         Stop evaluating a vehicle once its information falls below this at some grid
         point (the ends come first, where choices are most deterministic and the
         information is usually least); its value is then that first value below.
+    vehicles : ndarray of shape (n_vehicles,), bool, optional
+        Evaluate only these vehicles (the others get ``inf``).
 
     Returns
     -------
@@ -196,10 +199,12 @@ def support_information(
     """
     # decisions whose R2 is the same for every candidate add nothing (Var = 0): skip them
     # (most decisions of real traffic: no partner the choice affects)
-    rows = np.nonzero(dec.c.max(axis=0) - dec.c.min(axis=0) > R2_SPREAD_TOL)[0]
+    informative = dec.c.max(axis=0) - dec.c.min(axis=0) > R2_SPREAD_TOL
+    wanted = np.ones(dec.n_vehicles, bool) if vehicles is None else np.asarray(vehicles, bool)
+    rows = np.nonzero(informative & wanted[dec.vehicle])[0]
     out = np.full(dec.n_vehicles, np.inf)
     has = np.bincount(dec.vehicle[rows], minlength=dec.n_vehicles) > 0
-    out[~has] = 0.0
+    out[wanted & ~has] = 0.0
     grid = np.linspace(bounds[0], bounds[1], n_grid)
     grid = np.r_[grid[0], grid[-1], grid[1:-1]]
     sub = None
@@ -571,8 +576,7 @@ class MaxEntBetaEstimator:
         if self.information_at == "support" and identifiable.any():
             # β̂ lies in the support, so the least information over it is at most the
             # information at β̂: only the vehicles that pass there need the grid
-            rows = np.nonzero(identifiable[dec.vehicle])[0]
-            least = support_information(dec.subset(rows), lam, self.beta_bounds,
+            least = support_information(dec, lam, self.beta_bounds, vehicles=identifiable,
                                         threshold=float(self.min_information))
             identifiable &= least >= float(self.min_information)
             info_support[identifiable] = least[identifiable]

@@ -21,8 +21,8 @@ From recordings (:func:`build_features`), without any map:
    part of their path: their decisions are kept only where the known path reaches past
    anything the candidates could claim, and the last seconds of a recording (where
    partners' paths are cut) are dropped.
-4. The observed committed stretch (the track resampled from the frame rate to the
-   behaviour model's :data:`~isgmt_data.behaviour.DT`) tells which candidate was chosen
+4. The end of the observed committed stretch (speed and distance travelled at the frame
+   ``commit_steps`` model steps after the decision) tells which candidate was chosen
    (:func:`~isgmt_data.irl.candidates.match_prefix`); it goes to column 0, and twins
    (:func:`~isgmt_data.irl.candidates.distinct_prefixes`) are marked invalid.
 5. Partners and leaders from the other vehicles present at the decision frame
@@ -58,7 +58,7 @@ from isgmt_data.irl.partners import (
     path_conflicts,
     select_partners,
 )
-from isgmt_data.irl.types import DecisionFeatures
+from isgmt_data.irl.types import DecisionFeatures, chosen_first
 
 #: Fallback speed limit when a recording has none [m/s] (50 km/h, urban).
 DEFAULT_SPEED_LIMIT: float = 50.0 / 3.6
@@ -408,8 +408,8 @@ def recording_decisions(
         ``track`` (n_decisions,) position of the vehicle in ``selected``, ``selected``
         (n_selected,) track positions of the selected vehicles, ``n_partners``
         (n_decisions,), ``choice`` (n_decisions,) the chosen candidate's index among the
-        generated ones, ``match_error`` (n_decisions,) its largest speed difference to the
-        observation [m/s], ``frame`` (n_decisions,) the decision frame.
+        generated ones, ``match_error`` (n_decisions,) its distance to the observation
+        (largest difference of speed and mean speed over the stretch) [m/s], ``frame`` (n_decisions,) the decision frame.
     """
     cc, pc = config.candidates, config.partners
     H, M = cc.horizon_steps, cc.commit
@@ -511,11 +511,7 @@ def recording_decisions(
         ok = distinct_prefixes(prof, M, cc.prefix_tol)
         choice, err = match_prefix(prof, ok, obs_v_end[c][keep], obs_ds_end[c][keep], M)
         R1, R2 = score_profiles(prof, inputs, params, config)
-        rows = np.arange(len(choice))
-        for a in (R1, R2, ok):  # the chosen candidate goes to column 0
-            first = a[:, 0].copy()
-            a[:, 0] = a[rows, choice]
-            a[rows, choice] = first
+        R1, R2, ok = chosen_first(choice, R1, R2, ok)
         out_r1.append(R1)
         out_r2.append(R2)
         out_ok.append(ok)

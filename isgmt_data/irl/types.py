@@ -98,3 +98,29 @@ BETA_TABLE_EXTRA_COLUMNS: tuple[tuple[str, str], ...] = (
 )
 #: Parquet key-value metadata key holding the dataset root the table was extracted from.
 BETA_TABLE_ROOT_KEY = "isgmt.root"
+
+
+def chosen_first(choice: np.ndarray, *columns: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Swap each row's chosen candidate into column 0 (the layout of :class:`DecisionFeatures`).
+
+    Parameters
+    ----------
+    choice : ndarray of shape (n,), int
+        Index of the chosen candidate of each decision.
+    *columns : ndarray of shape (n, K)
+        Per-candidate arrays (R1, R2, valid, ...), left untouched.
+
+    Returns
+    -------
+    tuple of ndarray of shape (n, K)
+        Copies with columns 0 and ``choice`` exchanged per row. The swap is its own
+        inverse: applying it again with the same ``choice`` restores the original order.
+    """
+    rows = np.arange(len(choice))
+    out = []
+    for a in columns:
+        b = np.array(a, copy=True)
+        b[rows, 0], b[rows, choice] = a[rows, choice], a[rows, 0]
+        out.append(b)
+    return tuple(out)
+

@@ -254,7 +254,7 @@ def simulate_traffic(
                     s[i] = 0.0
                     v[i] = v_i
                     spawn_step[i] = n
-                    plan_t0[i] = n  # decide now
+                    plan_t0[i] = n - M  # a plan that ends now: decide at once
                     last_of_entry[e] = i
         ids = np.nonzero(alive)[0]
         if len(ids) == 0:
@@ -262,7 +262,6 @@ def simulate_traffic(
         # --- decisions
         age = n - plan_t0[ids]
         due = age >= M
-        due[spawn_step[ids] == n] = True
         deciding = ids[due]
         if len(deciding):
             nd = len(deciding)

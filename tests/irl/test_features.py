@@ -28,6 +28,7 @@ from isgmt_data.irl.partners import (
     partner_reaction,
     path_conflicts,
 )
+from isgmt_data.irl.types import chosen_first
 
 EAST = np.array([[0.0, 0.0], [100.0, 0.0]])
 NORTH = np.array([[50.0, -50.0], [50.0, 50.0]])
@@ -224,12 +225,8 @@ def test_irl_recomputes_the_generators_rewards(synthetic_recording):
     ch = d["choice"][ib]
     assert np.mean(res["choice"][ia] == ch) >= 0.99
     assert np.median(res["match_error"][ia]) < 1e-3
-    r1i, r2i, oki = res["r1"][ia].copy(), res["r2"][ia].copy(), res["valid"][ia].copy()
-    for a in (r1i, r2i, oki):  # undo the swap of the chosen candidate into column 0
-        c = res["choice"][ia]
-        first = a[:, 0].copy()
-        a[:, 0] = a[rows, c]
-        a[rows, c] = first
+    # undo the swap of the chosen candidate into column 0 (the swap is its own inverse)
+    r1i, r2i, oki = chosen_first(res["choice"][ia], res["r1"][ia], res["r2"][ia], res["valid"][ia])
     assert np.mean((oki == d["valid"][ib]).all(axis=1)) >= 0.99
     both = oki & d["valid"][ib]
     # what the likelihood sees: each candidate's rewards relative to the chosen one's (a
@@ -237,7 +234,6 @@ def test_irl_recomputes_the_generators_rewards(synthetic_recording):
     rel = lambda a, ref: a - ref[rows, ch][:, None]  # noqa: E731
     err = np.where(both, np.maximum(np.abs(rel(r1i, r1i) - rel(d["r1"][ib], d["r1"][ib])),
                                     np.abs(rel(r2i, r2i) - rel(d["r2"][ib], d["r2"][ib]))), 0.0).max(axis=1)
-    print("R1/R2 error quantiles 50/99/99.9 %:", np.quantile(err, [0.5, 0.99, 0.999]), "max", err.max())
     # the rewards move continuously with the state (soft collision and claim), so the
     # centimetres between a trajectory and its route give small differences, never a
     # switch between a clear pass and a collision (a difference of c_col = 3)
@@ -292,3 +288,19 @@ def test_relax_time_separates_the_target_laws_prefixes():
     assert (slow.v[..., -1][up] <= tgt[up] + 1e-9).all()
     with pytest.raises(ValueError, match="relax_time"):
         CandidateConfig(relax_time=0.0)
+
+
+def test_chosen_first_swaps_the_choice_into_column_0_and_back():
+    a = np.arange(12.0).reshape(3, 4)
+    ok = np.array([[1, 0, 1, 1], [1, 1, 0, 1], [0, 1, 1, 1]], bool)
+    choice = np.array([2, 0, 3])
+    b, okb = chosen_first(choice, a, ok)
+    np.testing.assert_array_equal(b[:, 0], a[np.arange(3), choice])
+    np.testing.assert_array_equal(b[[0, 2], [2, 3]], a[[0, 2], 0])
+    np.testing.assert_array_equal(b[1], a[1])  # choice 0: unchanged
+    assert okb[:, 0].all()
+    back, okback = chosen_first(choice, b, okb)
+    np.testing.assert_array_equal(back, a)
+    np.testing.assert_array_equal(okback, ok)
+    assert a[0, 0] == 0.0  # the inputs are left alone
+
