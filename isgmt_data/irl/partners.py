@@ -598,9 +598,9 @@ def partner_reaction(
     reached = reach_step.any(axis=-1)
     # arrival time interpolated inside its step, so that it moves continuously with the state
     i_hit = np.argmax(reach_step, axis=-1)
-    ds_p = ds[:, None, :, :]
-    d_hi = np.take_along_axis(np.broadcast_to(ds_p, reach_step.shape), i_hit[..., None], axis=-1)[..., 0]
-    d_lo = np.take_along_axis(np.broadcast_to(ds_p, reach_step.shape), np.maximum(i_hit - 1, 0)[..., None], axis=-1)[..., 0]
+    ds_p = ds[:, None, :, :]  # take_along_axis broadcasts it over the partners
+    d_hi = np.take_along_axis(ds_p, i_hit[..., None], axis=-1)[..., 0]
+    d_lo = np.take_along_axis(ds_p, np.maximum(i_hit - 1, 0)[..., None], axis=-1)[..., 0]
     frac = np.where(i_hit > 0, (d_s0 - d_lo) / np.maximum(d_hi - d_lo, 1e-9), 0.0)
     t_reach = (np.maximum(i_hit - 1, 0) + np.clip(frac, 0.0, 1.0)) * DT
     t_extra = t_h + (d_s0 - ds[:, None, :, -1]) / np.maximum(v[:, None, :, -1], 0.5)
