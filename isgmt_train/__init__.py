@@ -5,11 +5,7 @@ and cross-entropy importance-sampling evaluation.
 and ``isgmt/Roundabout-v0``.
 """
 
-import importlib
-import importlib.util
+from isgmt_data import __version__  # one distribution, one version
+from isgmt_train.sim import registration as _registration  # noqa: F401  (gymnasium ids)
 
-__version__ = "0.1.0"
-
-# Registration needs the simulator; the check keeps the package importable while it grows.
-if importlib.util.find_spec("isgmt_train.sim.registration") is not None:
-    importlib.import_module("isgmt_train.sim.registration")
+__all__ = ["__version__"]

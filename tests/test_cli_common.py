@@ -4,7 +4,7 @@ import pytest
 import typer
 
 from isgmt_data._atomic import atomic_path, write_text_atomic
-from isgmt_data.cli._common import new_app, run_app
+from isgmt_data.cli.common import new_app, run_app
 from isgmt_data.errors import InputError
 
 
@@ -91,3 +91,10 @@ def test_atomic_write_has_ordinary_permissions(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert stat.S_IMODE(target.stat().st_mode) == 0o666 & ~umask
+
+
+def test_a_listed_command_module_that_does_not_exist_fails_loudly():
+    from isgmt_data.cli.common import register_commands
+
+    with pytest.raises(ModuleNotFoundError, match="no_such_command"):
+        register_commands("isgmt_data.cli", ("inspect", "no_such_command"))

@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from isgmt_data.cli._app import app
-from isgmt_data.cli._common import register_commands, run_app
+from isgmt_data.cli.common import register_commands, run_app
 
 register_commands(__name__, ("synth", "inspect", "extract", "fit_kde"))
 

@@ -1,6 +1,6 @@
 """The ``isgmt-data`` command group (commands live in sibling modules, one per command)."""
 
-from isgmt_data.cli._common import new_app
+from isgmt_data.cli.common import new_app
 
 app = new_app(
     "From levelX drone recordings to a naturalistic density of driver aggressiveness β.\n\n"

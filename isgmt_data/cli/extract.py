@@ -77,7 +77,7 @@ def extract(
     """
     import sys
 
-    from isgmt_data.cli._common import progress
+    from isgmt_data.cli.common import progress
     from isgmt_data.errors import InputError
     from isgmt_data.irl.pipeline import extract_betas, sample_root, write_betas
 

@@ -106,7 +106,7 @@ def inspect(
         _inspect_artifact(path, as_json)
         return
 
-    from isgmt_data.cli._common import progress
+    from isgmt_data.cli.common import progress
     from isgmt_data.ingest.summary import inspect_path
 
     if sys.stderr.isatty():

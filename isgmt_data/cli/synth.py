@@ -47,7 +47,7 @@ def synth(
     """
     import sys
 
-    from isgmt_data.cli._common import progress
+    from isgmt_data.cli.common import progress
     from isgmt_data.synth import check_request, generate_dataset
 
     check_request(dataset, location, recordings, duration, lam)

@@ -42,6 +42,7 @@ import numpy as np
 from isgmt_data._atomic import write_bytes_atomic, write_text_atomic
 from isgmt_data.density.kde import GaussianKDE
 from isgmt_data.errors import InputError, MissingInputError
+from isgmt_data.provenance import package_version
 
 __all__ = [
     "ARTIFACT_FORMAT",
@@ -64,12 +65,6 @@ MAX_ARTIFACT_BYTES = 256 * 1024 * 1024
 SUMMARY_QUANTILES = (5, 25, 50, 75, 95)
 
 _PLAIN_SCALARS = (str, int, float, bool, type(None))
-
-
-def _package_version() -> str:
-    from isgmt_data import __version__
-
-    return __version__
 
 
 class _ForbiddenGlobal(pickle.UnpicklingError):
@@ -176,7 +171,7 @@ def save_kde(
     doc: dict[str, Any] = {
         "format": ARTIFACT_FORMAT,
         "schema_version": SCHEMA_VERSION,
-        "isgmt_version": _package_version(),
+        "isgmt_version": package_version(),
         "created_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "provenance": _to_plain(dict(provenance or {})),
         "kde": {
@@ -248,7 +243,7 @@ def read_artifact(path: str | os.PathLike[str]) -> dict[str, Any]:
         writer = doc.get("isgmt_version", "a newer isgmt")
         raise InputError(
             f"{path}: written by schema {version} (isgmt {writer}); this isgmt "
-            f"({_package_version()}) reads up to {SCHEMA_VERSION}; upgrade isgmt "
+            f"({package_version()}) reads up to {SCHEMA_VERSION}; upgrade isgmt "
             f"to {writer} or later"
         )
     stored = doc.get("content_sha256")

@@ -18,6 +18,7 @@ import numpy as np
 
 from isgmt_data.errors import InputError
 from isgmt_data.irl.types import BETA_TABLE_COLUMNS, BETA_TABLE_EXTRA_COLUMNS
+from isgmt_data.provenance import json_default, package_version
 
 __all__ = [
     "BETAS_COLUMNS",
@@ -148,7 +149,6 @@ def extract_betas(
     """
     import pandas as pd
 
-    import isgmt_data
     from isgmt_data.ingest import discover_dataset, get_location, normalize_dataset, read_recording
     from isgmt_data.irl.estimator import MaxEntBetaEstimator
     from isgmt_data.irl.features import build_features
@@ -204,7 +204,7 @@ def extract_betas(
     ident = table["identifiable"].to_numpy()
     beta_id = table["beta"].to_numpy()[ident]
     provenance: dict[str, Any] = {
-        "isgmt_version": isgmt_data.__version__,
+        "isgmt_version": package_version(),
         "dataset": ds,
         "location": loc.slug,
         "location_id": int(loc.location_id),
@@ -260,22 +260,12 @@ def write_betas(table: Any, path: str | os.PathLike[str], provenance: dict[str, 
         [(name, arrow_type[t]) for name, t in BETA_TABLE_COLUMNS + BETA_TABLE_EXTRA_COLUMNS]
     )
     arrow = pa.Table.from_pandas(table[list(BETAS_COLUMNS)], schema=schema, preserve_index=False)
-    meta = {f"isgmt.{k}".encode(): json.dumps(v, default=_json_default).encode() for k, v in provenance.items()}
+    meta = {f"isgmt.{k}".encode(): json.dumps(v, default=json_default).encode() for k, v in provenance.items()}
     arrow = arrow.replace_schema_metadata({**(arrow.schema.metadata or {}), **meta})
     path = Path(path)
     with atomic_path(path) as tmp:
         pq.write_table(arrow, tmp)
     return path
-
-
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return os.fspath(obj)
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
 def read_betas_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -327,7 +317,6 @@ def sample_root(
     import shutil
     import tempfile
 
-    import isgmt_data
     from isgmt_data.ingest import get_location, normalize_dataset
     from isgmt_data.ingest.cache import cache_root
     from isgmt_data.synth import generate_dataset
@@ -342,7 +331,7 @@ def sample_root(
     # the drivers' decision model is part of the stamp: a sample written by another
     # model (same package version, changed defaults) would not match the IRL's features
     model = {"features": FeatureConfig().settings(), "lambda": DEFAULT_LAMBDA}
-    stamp = {"isgmt_version": isgmt_data.__version__, "dataset": ds, "location": loc.slug,
+    stamp = {"isgmt_version": package_version(), "dataset": ds, "location": loc.slug,
              **SAMPLE_PARAMS, "model": json.loads(json.dumps(model))}
     stamp_file = target / "sample.json"
     try:

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from isgmt_data.cli._common import register_commands, run_app
+from isgmt_data.cli.common import register_commands, run_app
 from isgmt_train.cli._app import app
 
-register_commands(__name__, ("social", "ego", "evaluate", "experiment"))
+# `social` and `experiment` join this list when their stages exist (issues 11, 15).
+register_commands(__name__, ("ego", "evaluate"))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -31,7 +31,7 @@ EnvsOpt = Annotated[int, typer.Option(help="Simulator worlds stepped together.")
 def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int, seed: int,
            out: Path | None, n_envs: int, iterations: int = 1, ce_episodes: int = 1000,
            ce_final_episodes: int = 1000, p0: str | None = None) -> None:
-    from isgmt_data.cli._common import progress
+    from isgmt_data.cli.common import progress
     from isgmt_data.density import load_density
     from isgmt_train.ego.config import EgoTrainConfig
     from isgmt_train.ego.train import resolve_social

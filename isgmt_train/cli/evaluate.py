@@ -33,7 +33,7 @@ def evaluate(
                                       "metrics.csv and the figures.")] = Path("runs/evaluate"),
 ) -> None:
     """Cross-entropy search for the ego's failures, then the unbiased IS estimate (SPEC §4)."""
-    from isgmt_data.cli._common import progress
+    from isgmt_data.cli.common import progress
     from isgmt_data.density import load_density
     from isgmt_data.errors import InputError
     from isgmt_train.ego.evaluate import evaluate_policy, write_report

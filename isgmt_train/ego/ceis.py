@@ -28,9 +28,9 @@ from typing import Any
 import numpy as np
 
 from isgmt_data._atomic import write_text_atomic
+from isgmt_data.provenance import json_default
 from isgmt_train.ego.config import EgoTrainConfig
 from isgmt_train.ego.train import (
-    _json_default,
     resolve_social,
     save_policy,
     sidecar_fields,
@@ -183,7 +183,7 @@ def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | No
     path = save_policy(model, out / "ego.zip", final_side)
     doc = {"config": config.to_dict(), "p0": getattr(start, "spec", str(p0)),
            "natural": config.natural, "wall_time_s": round(wall, 3), "iterations": history}
-    write_text_atomic(out / "ceis.json", json.dumps(doc, indent=2, default=_json_default,
+    write_text_atomic(out / "ceis.json", json.dumps(doc, indent=2, default=json_default,
                                                     allow_nan=False) + "\n")
     return path
 

@@ -19,7 +19,8 @@ from typing import Any
 import numpy as np
 
 from isgmt_data._atomic import write_bytes_atomic, write_text_atomic
-from isgmt_train.ego.train import _json_default, _package_version, load_policy, resolve_social
+from isgmt_data.provenance import json_default, package_version
+from isgmt_train.ego.train import load_policy, resolve_social
 
 __all__ = ["METRIC_COLUMNS", "evaluate_policy", "write_report"]
 
@@ -101,7 +102,7 @@ def evaluate_policy(
     n_all = est.n_episodes_total
     report = {
         "kind": "isgmt CE-IS evaluation",
-        "package_version": _package_version(),
+        "package_version": package_version(),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "ego": str(ego),
         "policy": {k: meta.get(k) for k in ("scheme", "scenario", "natural", "social", "seed",
@@ -231,5 +232,5 @@ def write_report(report: dict[str, Any], ce: Any, out_dir: str | Path) -> Path:
         write_bytes_atomic(out / name, data)
     report = dict(report, files=["metrics.csv", *figs])
     path = out / "report.json"
-    write_text_atomic(path, json.dumps(report, indent=2, default=_json_default, allow_nan=False) + "\n")
+    write_text_atomic(path, json.dumps(report, indent=2, default=json_default, allow_nan=False) + "\n")
     return path

@@ -21,6 +21,7 @@ import numpy as np
 
 from isgmt_data._atomic import atomic_path
 from isgmt_data.errors import InputError, MissingInputError
+from isgmt_data.provenance import json_default, package_version
 from isgmt_train.ego.config import EgoTrainConfig
 
 __all__ = [
@@ -78,12 +79,6 @@ def resolve_social(social: str | os.PathLike[str] | None) -> Any:
             "('isgmt-train social' is pending); use --social scripted"
         ) from None
     return load_social_policy(path)
-
-
-def _package_version() -> str:
-    from isgmt_train import __version__
-
-    return __version__
 
 
 class TrainResult:
@@ -237,16 +232,6 @@ def train_model(config: EgoTrainConfig, training: Any, *, seed: int | None = Non
     return TrainResult(model, model.num_timesteps - start, wall, dict(cb.outcomes), mean_ret)
 
 
-def _json_default(o: Any) -> Any:
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON-able: {type(o).__name__}")
-
-
 def _finite(v: float) -> float | None:
     return float(v) if np.isfinite(v) else None
 
@@ -267,7 +252,7 @@ def save_policy(model: Any, path: str | os.PathLike[str], sidecar: dict[str, Any
         path = path.with_suffix(".zip")
     buf = io.BytesIO()
     model.save(buf)
-    text = json.dumps(sidecar, indent=2, default=_json_default, allow_nan=False)
+    text = json.dumps(sidecar, indent=2, default=json_default, allow_nan=False)
     with atomic_path(path) as tmp_zip, atomic_path(path.with_suffix(".json")) as tmp_json:
         tmp_zip.write_bytes(buf.getvalue())
         tmp_json.write_text(text, encoding="utf-8")
@@ -289,7 +274,7 @@ def sidecar_fields(config: EgoTrainConfig, training: Any, result: TrainResult,
         "training_distribution": training.describe(),
         "seed": config.seed,
         "steps": int(steps_total if steps_total is not None else result.steps),
-        "package_version": _package_version(),
+        "package_version": package_version(),
         "wall_time_s": round(result.wall_s, 3),
         "steps_per_s": _finite(result.steps_per_s),
         "sim_options": opts,

@@ -34,6 +34,7 @@ import numpy as np
 from scipy import special
 
 from isgmt_data.errors import InputError
+from isgmt_train.sim.outcomes import OUTCOME_CODES, OUTCOMES
 
 __all__ = [
     "OUTCOMES",
@@ -52,12 +53,6 @@ __all__ = [
     "wilson_interval",
 ]
 
-#: The three terminal outcomes of an ego episode, in report order.
-OUTCOMES: tuple[str, ...] = ("success", "collision", "timeout")
-#: Integer codes of the outcomes, the same as the simulator's ``info["outcome"]``
-#: (``isgmt_train.sim.core``: 0 running, 1 success, 2 collision, 3 timeout; a test checks
-#: that the two agree). Code 0 ("running") is refused: a running episode has no outcome.
-OUTCOME_CODES: dict[str, int] = {"success": 1, "collision": 2, "timeout": 3}
 
 _Z90 = float(special.ndtri(0.95))  # two-sided 90 %: 1.6449
 _Z95 = float(special.ndtri(0.975))  # two-sided 95 %: 1.9600
@@ -370,8 +365,9 @@ def outcome_codes(outcomes: Any) -> np.ndarray:
         )
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
+        bad_value = arr[i].item() if isinstance(arr[i], np.generic) else arr[i]  # object arrays hold str
         raise InputError(
-            f"unknown outcome {arr[i].item()!r} at episode {i}; expected one of {OUTCOMES} "
+            f"unknown outcome {bad_value!r} at episode {i}; expected one of {OUTCOMES} "
             f"or the codes 1/2/3 (0 = still running is not an outcome)"
         )
     return codes.astype(np.int8)

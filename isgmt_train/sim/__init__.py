@@ -7,15 +7,16 @@ See ``docs/simulator.md``.
 """
 
 from isgmt_train.sim.config import SCENARIOS, SimConfig
-from isgmt_train.sim.core import OUTCOMES, ego_observation, reset, reset_worlds, step
+from isgmt_train.sim.core import ego_observation, reset, reset_worlds, step
 from isgmt_train.sim.multiagent import MultiAgentSocialEnv, agent_observations, make_multiagent_env
+from isgmt_train.sim.outcomes import OUTCOME_NAMES, OUTCOMES
 from isgmt_train.sim.scenarios import Layout, build_layout, layout_for
 from isgmt_train.sim.social import ScriptedSocial, SocialCommand, command_from_actions
 from isgmt_train.sim.state import WorldState
 from isgmt_train.sim.vector_env import IsgmtVectorEnv, make_vector_env
 
 __all__ = [
-    "OUTCOMES", "SCENARIOS", "IsgmtVectorEnv", "Layout", "MultiAgentSocialEnv", "ScriptedSocial",
+    "OUTCOME_NAMES", "OUTCOMES", "SCENARIOS", "IsgmtVectorEnv", "Layout", "MultiAgentSocialEnv", "ScriptedSocial",
     "SimConfig", "SocialCommand", "WorldState", "agent_observations", "build_layout",
     "command_from_actions", "ego_observation", "layout_for", "make_multiagent_env",
     "make_vector_env", "reset", "reset_worlds", "step",

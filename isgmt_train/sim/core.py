@@ -28,12 +28,18 @@ from isgmt_train.sim.dynamics import (
     poses,
     poses_trig,
 )
+from isgmt_train.sim.outcomes import (
+    COLLISION,
+    OUTCOME_NAMES,
+    RUNNING,
+    SUCCESS,
+    TIMEOUT,
+    outcome_names,
+)
 from isgmt_train.sim.scenarios import Layout, layout_for
 from isgmt_train.sim.social import ScriptedSocial, SocialCommand, command_from_actions
 from isgmt_train.sim.state import EGO, WorldState
 
-RUNNING, SUCCESS, COLLISION, TIMEOUT = 0, 1, 2, 3
-OUTCOMES = ("running", "success", "collision", "timeout")
 #: Speed below which a vehicle counts as standing [m/s].
 STANDING_SPEED = 0.1
 #: Every ego observation entry lies in [-OBS_BOUND, OBS_BOUND] (clipped).
@@ -570,12 +576,7 @@ def ego_observation(state: WorldState) -> np.ndarray:
     return out
 
 
-def outcome_names(codes: np.ndarray) -> np.ndarray:
-    """Outcome strings (object array) of integer outcome codes."""
-    return np.asarray(OUTCOMES, dtype=object)[np.asarray(codes, dtype=np.int64)]
-
-
 __all__ = [
-    "COLLISION", "OUTCOMES", "RUNNING", "SUCCESS", "TIMEOUT", "FREE_GAP", "ego_observation",
+    "COLLISION", "OUTCOME_NAMES", "RUNNING", "SUCCESS", "TIMEOUT", "FREE_GAP", "ego_observation",
     "ego_observation_size", "outcome_names", "physics_step", "reset", "reset_worlds", "step",
 ]

@@ -207,12 +207,15 @@ def test_intervals_are_clipped_to_unit_interval_and_zero_rate_is_json_safe():
     json.dumps(e.to_dict(), allow_nan=False)
 
 
-def test_outcome_codes_agree_with_the_simulator():
-    from isgmt_train.sim.core import OUTCOMES as SIM_OUTCOMES
+def test_outcome_codes_round_trip_through_the_simulators_names():
+    from isgmt_train.sim.outcomes import OUTCOME_NAMES, outcome_names
 
-    for name, code in OUTCOME_CODES.items():
-        assert SIM_OUTCOMES[code] == name
+    codes = np.array([1, 3, 2, 2, 1], np.int8)
+    np.testing.assert_array_equal(outcome_codes(outcome_names(codes)), codes)
+    assert [OUTCOME_NAMES[OUTCOME_CODES[n]] for n in OUTCOMES] == list(OUTCOMES)
     np.testing.assert_array_equal(outcome_codes(["success", "timeout", "collision"]), [1, 3, 2])
+    with pytest.raises(InputError, match="running"):
+        outcome_codes(outcome_names(np.array([0, 1])))
 
 
 @pytest.mark.parametrize(

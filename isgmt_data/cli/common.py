@@ -43,11 +43,19 @@ def new_app(help_text: str) -> typer.Typer:
 
 
 def register_commands(package: str, modules: Sequence[str]) -> None:
-    """Import the command modules of ``package`` that exist (each decorates the shared app)."""
+    """Import the command modules of ``package`` (each decorates the shared app).
+
+    Raises
+    ------
+    ModuleNotFoundError
+        When a listed module does not exist: a command that silently vanished from the
+        CLI would be found by users, not by the test suite.
+    """
     for name in modules:
         full = f"{package}.{name}"
-        if importlib.util.find_spec(full) is not None:
-            importlib.import_module(full)
+        if importlib.util.find_spec(full) is None:
+            raise ModuleNotFoundError(f"{package}: command module {full!r} is listed but missing")
+        importlib.import_module(full)
 
 
 def run_app(app: typer.Typer, argv: Sequence[str] | None, prog_name: str) -> int:
