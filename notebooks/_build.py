@@ -95,8 +95,8 @@ estimate with plain Monte Carlo."""),
 import matplotlib.pyplot as plt
 import numpy as np
 
-from isgmt_train.ego.rollout import episode_runner, run_episodes
-from isgmt_train.evaluation import cross_entropy_search
+from isgmt_train.evaluation import cross_entropy_search, episode_runner, run_episodes
+from isgmt_train.sim.outcomes import COLLISION
 
 N = int(os.environ.get("ISGMT_NB_EPISODES", 1000))
 
@@ -109,7 +109,7 @@ grid = np.array([-1.0, 0.0, 1.0, 2.0, 3.0])
 rates = []
 for b in grid:
     _, outcome = run_episodes(always_fast, "t-intersection", np.full(N // 4, b), seed=0)
-    rates.append(np.mean(outcome == 2))  # 1 success, 2 collision, 3 timeout
+    rates.append(np.mean(outcome == COLLISION))
 plt.plot(grid, rates, "o-")
 plt.xlabel("social β (aggressive < 0 < cooperative)")
 plt.ylabel("collision rate");"""),
@@ -124,7 +124,7 @@ print(f"collision rate under p_nat: {est.collision.p:.4f} ± {est.collision.se:.
       f"(90% CI {est.collision.ci90[0]:.4f}–{est.collision.ci90[1]:.4f}), ESS {est.ess:.0f}")"""),
     ("code", """# plain Monte Carlo with the same number of final episodes, for comparison
 _, outcome = run_episodes(always_fast, "t-intersection", p_nat.sample(N, random_state=2), seed=2)
-p_mc = np.mean(outcome == 2)
+p_mc = np.mean(outcome == COLLISION)
 print(f"naive Monte Carlo: {p_mc:.4f} ± {np.sqrt(p_mc * (1 - p_mc) / N):.4f}")"""),
     ("md", """For this naive ego collisions are common (≈ 17 %), so the failure-conditioned β density
 is close to `p_nat` itself: the CE search barely moves and the IS estimate is no tighter

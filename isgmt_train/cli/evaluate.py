@@ -35,14 +35,11 @@ def evaluate(
     """Cross-entropy search for the ego's failures, then the unbiased IS estimate (SPEC §4)."""
     from isgmt_data.cli.common import progress
     from isgmt_data.density import load_density
-    from isgmt_data.errors import InputError
-    from isgmt_train.ego.evaluate import evaluate_policy, write_report
-    from isgmt_train.ego.train import load_policy
+    from isgmt_train.evaluation.evaluate import check_budget, evaluate_policy
+    from isgmt_train.evaluation.policy_files import load_policy
+    from isgmt_train.evaluation.report import write_report
 
-    for name, v, lo in (("--episodes", episodes, 2), ("--ce-episodes", ce_episodes, 2),
-                        ("--max-iter", max_iter, 0)):
-        if v < lo:
-            raise InputError(f"{name} must be >= {lo}, got {v}")
+    check_budget(episodes, ce_episodes, max_iter, names=("--episodes", "--ce-episodes", "--max-iter"))
     load_density(natural)  # fail on a bad spec before loading torch
     load_policy(ego)
     total = max_iter * ce_episodes + episodes

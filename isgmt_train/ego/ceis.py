@@ -30,13 +30,13 @@ import numpy as np
 from isgmt_data._atomic import write_text_atomic
 from isgmt_data.provenance import json_default
 from isgmt_train.ego.config import EgoTrainConfig
-from isgmt_train.ego.train import (
-    resolve_social,
-    save_policy,
-    sidecar_fields,
-    subseed,
-    train_model,
-)
+from isgmt_train.ego.schemes import TrainingDistribution
+from isgmt_train.ego.train import sidecar_fields, train_model
+from isgmt_train.evaluation.cross_entropy import cross_entropy_search
+from isgmt_train.evaluation.policy_files import resolve_social, save_policy
+from isgmt_train.evaluation.rollout import episode_runner, run_episodes
+from isgmt_train.evaluation.seeds import subseed
+from isgmt_train.sim.outcomes import SUCCESS
 
 __all__ = ["train_ceis"]
 
@@ -60,12 +60,10 @@ def _summary(est: Any) -> dict[str, Any]:
 def _learned(model: Any, config: EgoTrainConfig, proposal: Any, k: int, j: int,
              social: Any) -> float:
     """Raw success rate of ``model`` on ``check_episodes`` episodes with β ~ ``proposal``."""
-    from isgmt_train.ego.rollout import run_episodes
-
     betas = proposal.sample(config.check_episodes, random_state=subseed(config.seed, k, _CHECK_DRAWS, j))
     _, out = run_episodes(model, config.scenario, betas, subseed(config.seed, k, _CHECK_WORLDS, j),
                           social=social, sim_options=_sim_options(config))
-    return float(np.mean(out == 1))
+    return float(np.mean(out == SUCCESS))
 
 
 def _sim_options(config: EgoTrainConfig) -> dict[str, Any]:
@@ -98,8 +96,6 @@ def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | No
         learnability) and ``iter_<k>/ego.zip`` + ``.json`` for every round.
     """
     from isgmt_data.density import load_density
-    from isgmt_train.ego.rollout import episode_runner
-    from isgmt_train.evaluation import TrainingDistribution, cross_entropy_search
 
     social = resolve_social(config.social)
     p_nat = load_density(config.natural)
@@ -153,7 +149,7 @@ def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | No
                 success_rates.append(None)
         proposals.append(ce.proposal)
         keep.append(True)
-        success_rates.append(float(np.mean(ce.outcomes == 1)))
+        success_rates.append(float(np.mean(ce.outcomes == SUCCESS)))
 
         record = {
             "k": k,

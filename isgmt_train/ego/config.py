@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from isgmt_data.errors import InputError
-from isgmt_train.evaluation.proposals import SCHEMES
+from isgmt_train.ego.schemes import SCHEMES
 
 __all__ = ["EgoTrainConfig"]
 

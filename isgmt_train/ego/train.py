@@ -7,9 +7,6 @@ model, ``learn``, then an atomic save of ``ego.zip`` and its JSON sidecar (SPEC 
 
 from __future__ import annotations
 
-import io
-import json
-import os
 import random
 import time
 from collections.abc import Callable
@@ -19,66 +16,14 @@ from typing import Any
 
 import numpy as np
 
-from isgmt_data._atomic import atomic_path
-from isgmt_data.errors import InputError, MissingInputError
-from isgmt_data.provenance import json_default, package_version
+from isgmt_data.provenance import package_version
 from isgmt_train.ego.config import EgoTrainConfig
+from isgmt_train.evaluation.policy_files import SIDECAR_SCHEMA, resolve_social, save_policy
+from isgmt_train.sim.outcomes import OUTCOMES
 
-__all__ = [
-    "SIDECAR_SCHEMA",
-    "TrainResult",
-    "load_policy",
-    "resolve_social",
-    "save_policy",
-    "subseed",
-    "train_ego",
-    "train_model",
-]
-
-#: Version of the policy sidecar layout (``ego.json``).
-SIDECAR_SCHEMA = 1
+__all__ = ["TrainResult", "make_env", "sidecar_fields", "train_ego", "train_model", "with_overrides"]
 
 Progress = Callable[[int, int], None]
-
-
-def subseed(seed: int, *keys: int) -> int:
-    """A 31-bit seed derived from the run seed and integer keys (iteration, purpose).
-
-    31 bits because SB3 seeds numpy's legacy global generator, which takes < 2**32.
-    """
-    state = np.random.SeedSequence([int(seed), *map(int, keys)]).generate_state(1, np.uint32)
-    return int(state[0] >> np.uint32(1))
-
-
-def resolve_social(social: str | os.PathLike[str] | None) -> Any:
-    """The simulator's ``social`` argument for ``--social``.
-
-    ``"scripted"`` (or None) is the simulator's β-dependent scripted model. A path must
-    exist; loading it needs ``isgmt_train.social.load_social_policy``, which is not built
-    yet, so a path is refused with a message saying so.
-
-    Raises
-    ------
-    MissingInputError
-        The path does not exist.
-    InputError
-        A trained social policy was given (not supported yet).
-    """
-    if social is None or str(social).strip().lower() == "scripted":
-        return "scripted"
-    path = Path(social)
-    if not path.exists():
-        raise MissingInputError(
-            f"--social {social}: no such file; pass 'scripted' or the path of a trained social policy"
-        )
-    try:
-        from isgmt_train.social import load_social_policy  # type: ignore[attr-defined]
-    except ImportError:
-        raise InputError(
-            f"--social {social}: trained social policies are not built yet "
-            "('isgmt-train social' is pending); use --social scripted"
-        ) from None
-    return load_social_policy(path)
 
 
 class TrainResult:
@@ -119,7 +64,7 @@ def _callback(total: int, progress: Progress | None):
 
         def __init__(self) -> None:
             super().__init__()
-            self.outcomes = {"success": 0, "collision": 0, "timeout": 0}
+            self.outcomes = dict.fromkeys(OUTCOMES, 0)
             self.ret_sum = 0.0
             self.n_ep = 0
             self._start = 0
@@ -236,29 +181,6 @@ def _finite(v: float) -> float | None:
     return float(v) if np.isfinite(v) else None
 
 
-def save_policy(model: Any, path: str | os.PathLike[str], sidecar: dict[str, Any]) -> Path:
-    """Save ``model`` to ``path`` (``.zip``) and ``sidecar`` beside it (``.json``), atomically.
-
-    Both files are written to temporaries first and renamed only when both are complete,
-    so an interrupted save leaves any previous policy intact.
-
-    Returns
-    -------
-    Path
-        The ``.zip`` path.
-    """
-    path = Path(path)
-    if path.suffix != ".zip":
-        path = path.with_suffix(".zip")
-    buf = io.BytesIO()
-    model.save(buf)
-    text = json.dumps(sidecar, indent=2, default=json_default, allow_nan=False)
-    with atomic_path(path) as tmp_zip, atomic_path(path.with_suffix(".json")) as tmp_json:
-        tmp_zip.write_bytes(buf.getvalue())
-        tmp_json.write_text(text, encoding="utf-8")
-    return path
-
-
 def sidecar_fields(config: EgoTrainConfig, training: Any, result: TrainResult,
                    steps_total: int | None = None, **extra: Any) -> dict[str, Any]:
     """The policy sidecar (SPEC §5): scenario, training distribution, seed, steps, version."""
@@ -308,7 +230,7 @@ def train_ego(config: EgoTrainConfig, progress: Progress | None = None, *,
         The saved ``.zip``.
     """
     from isgmt_data.density import load_density
-    from isgmt_train.evaluation import make_training_distribution
+    from isgmt_train.ego.schemes import make_training_distribution
 
     social = resolve_social(config.social)
     p_nat = load_density(config.natural)
@@ -320,49 +242,6 @@ def train_ego(config: EgoTrainConfig, progress: Progress | None = None, *,
     result = train_model(config, training, progress=progress, social=social)
     return save_policy(result.model, Path(config.out_dir) / f"{name}.zip",
                        sidecar_fields(config, training, result))
-
-
-def load_policy(path: str | os.PathLike[str]) -> tuple[Any, dict[str, Any]]:
-    """Load an ego policy ``.zip`` and its sidecar.
-
-    Parameters
-    ----------
-    path : path-like
-        The ``.zip`` or a folder holding ``ego.zip``.
-
-    Returns
-    -------
-    (model, sidecar) : (stable_baselines3.PPO, dict)
-
-    Raises
-    ------
-    MissingInputError
-        No such file, or its ``.json`` sidecar is missing.
-    InputError
-        Not a readable SB3 policy, or a sidecar of a newer schema.
-    """
-    p = Path(path)
-    if p.is_dir():
-        p = p / "ego.zip"
-    if not p.is_file():
-        raise MissingInputError(f"ego policy {path} not found; train one with 'isgmt-train gep|gis|nep|ceis'")
-    side = p.with_suffix(".json")
-    if not side.is_file():
-        raise MissingInputError(f"ego policy {p} has no sidecar {side.name}; it was not saved by isgmt-train")
-    try:
-        meta = json.loads(side.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise InputError(f"sidecar {side}: not valid JSON ({exc})") from None
-    if not isinstance(meta, dict) or int(meta.get("schema", 0)) > SIDECAR_SCHEMA:
-        raise InputError(f"sidecar {side}: schema {meta.get('schema') if isinstance(meta, dict) else '?'} "
-                         f"is newer than this isgmt ({SIDECAR_SCHEMA}); upgrade isgmt to read it")
-    from stable_baselines3 import PPO
-
-    try:
-        model = PPO.load(p, device="cpu")
-    except Exception as exc:  # SB3 raises many kinds (zip, pickle, key) for a bad file
-        raise InputError(f"ego policy {p}: not a readable stable-baselines3 PPO file ({type(exc).__name__})") from None
-    return model, meta
 
 
 def with_overrides(config: EgoTrainConfig, **changes: Any) -> EgoTrainConfig:

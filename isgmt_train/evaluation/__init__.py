@@ -1,18 +1,33 @@
-"""Importance-sampling evaluation of ego policies and the training distributions of β.
+"""Evaluation of any ego policy: batched rollouts, the CE search, IS estimates, reports.
 
 - :mod:`~isgmt_train.evaluation.estimates` — log likelihood ratios (scenario-level and
   per-vehicle), :class:`ISEstimate` of the success / collision / timeout rates with
   standard errors, intervals, ESS, largest-weight share and Pareto-k̂, and
   :func:`summarize_over_seeds`.
 - :mod:`~isgmt_train.evaluation.cross_entropy` — :func:`cross_entropy_search`, the CE
-  proposal search of SPEC §4 with likelihood-ratio-weighted elite updates.
-- :mod:`~isgmt_train.evaluation.proposals` — :class:`TrainingDistribution` for GEP, GIS,
-  NEP and CEIS (a true mixture of CE proposals, balance-heuristic weights).
+  proposal search of SPEC §4 with likelihood-ratio-weighted elite updates, and
+  :func:`make_proposal`, its proposal family.
+- :mod:`~isgmt_train.evaluation.rollout` — :func:`run_episodes`, batched deterministic
+  rollouts of a policy, one world per β, and :func:`episode_runner`, the callable the CE
+  search wants.
+- :mod:`~isgmt_train.evaluation.evaluate` — :func:`evaluate_policy`, the SPEC §4
+  procedure on a policy file or object.
+- :mod:`~isgmt_train.evaluation.report` — :func:`write_report`: ``report.json``,
+  ``metrics.csv`` and the figures.
+- :mod:`~isgmt_train.evaluation.policy_files` — :func:`save_policy`, :func:`load_policy`
+  and :func:`resolve_social`: the one place policy files are written and read.
+- :mod:`~isgmt_train.evaluation.seeds` — :func:`subseed`, derived seeds.
 
-Pure array statistics: nothing here imports the simulator. See ``docs/evaluation.md``.
+Imports the simulator, never a training stage (``ego``, ``social``); torch and SB3 only
+when a policy file is read. See ``docs/evaluation.md``.
 """
 
-from isgmt_train.evaluation.cross_entropy import CEResult, cross_entropy_search, elite_mean
+from isgmt_train.evaluation.cross_entropy import (
+    CEResult,
+    cross_entropy_search,
+    elite_mean,
+    make_proposal,
+)
 from isgmt_train.evaluation.estimates import (
     OUTCOME_CODES,
     OUTCOMES,
@@ -29,31 +44,45 @@ from isgmt_train.evaluation.estimates import (
     summarize_over_seeds,
     wilson_interval,
 )
-from isgmt_train.evaluation.proposals import (
-    SCHEMES,
-    TrainingDistribution,
-    make_training_distribution,
+from isgmt_train.evaluation.evaluate import check_budget, evaluate_policy
+from isgmt_train.evaluation.policy_files import (
+    SIDECAR_SCHEMA,
+    load_policy,
+    resolve_social,
+    save_policy,
 )
+from isgmt_train.evaluation.report import METRIC_COLUMNS, write_report
+from isgmt_train.evaluation.rollout import episode_runner, policy_actor, run_episodes
+from isgmt_train.evaluation.seeds import subseed
 
 __all__ = [
+    "METRIC_COLUMNS",
     "OUTCOMES",
     "OUTCOME_CODES",
-    "SCHEMES",
+    "SIDECAR_SCHEMA",
     "CEResult",
     "ISEstimate",
     "RateEstimate",
-    "TrainingDistribution",
+    "check_budget",
     "cross_entropy_search",
     "effective_sample_size",
     "elite_mean",
+    "episode_runner",
     "estimate",
+    "evaluate_policy",
+    "load_policy",
     "log_weights",
     "log_weights_per_vehicle",
-    "make_training_distribution",
+    "make_proposal",
     "max_weight_share",
     "outcome_codes",
     "pareto_khat",
+    "policy_actor",
+    "resolve_social",
+    "run_episodes",
+    "save_policy",
     "self_normalized_mean",
+    "subseed",
     "summarize_over_seeds",
     "wilson_interval",
 ]

@@ -8,11 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from isgmt_data.errors import InputError, MissingInputError
+from isgmt_data.errors import InputError
 from isgmt_train.ego import ceis as ceis_mod
 from isgmt_train.ego.ceis import train_ceis
 from isgmt_train.ego.config import EgoTrainConfig
-from isgmt_train.ego.train import load_policy, resolve_social, train_ego
+from isgmt_train.ego.train import train_ego
+from isgmt_train.evaluation.policy_files import load_policy
 
 SIDECAR_FIELDS = {"scenario", "training_distribution", "seed", "steps", "package_version",
                   "wall_time_s", "scheme", "natural", "sim_options", "steps_per_s", "config"}
@@ -73,30 +74,6 @@ def test_interrupted_save_keeps_previous_policy(tiny_config, monkeypatch):
 def test_config_validation(kw, match):
     with pytest.raises(InputError, match=match):
         EgoTrainConfig(**kw)
-
-
-def test_resolve_social(tmp_path):
-    assert resolve_social("scripted") == "scripted"
-    with pytest.raises(MissingInputError):
-        resolve_social(tmp_path / "none.zip")
-    f = tmp_path / "social.zip"
-    f.write_bytes(b"x")
-    with pytest.raises(InputError, match="not built yet"):
-        resolve_social(f)
-
-
-def test_load_policy_errors(tmp_path):
-    with pytest.raises(MissingInputError, match="not found"):
-        load_policy(tmp_path / "ego.zip")
-    (tmp_path / "ego.zip").write_bytes(b"not a zip")
-    with pytest.raises(MissingInputError, match="sidecar"):
-        load_policy(tmp_path / "ego.zip")
-    (tmp_path / "ego.json").write_text('{"schema": 1}')
-    with pytest.raises(InputError, match="stable-baselines3"):
-        load_policy(tmp_path / "ego.zip")
-    (tmp_path / "ego.json").write_text('{"schema": 99}')
-    with pytest.raises(InputError, match="newer"):
-        load_policy(tmp_path / "ego.zip")
 
 
 def test_ceis_two_rounds(tiny_config):

@@ -8,8 +8,8 @@ from scipy import stats
 
 from isgmt_data.density import parse_spec
 from isgmt_data.errors import InputError
+from isgmt_train.ego.schemes import make_training_distribution
 from isgmt_train.ego.weighting import ImportanceWeightedReward
-from isgmt_train.evaluation import make_training_distribution
 from isgmt_train.sim.sb3 import make_sb3_env
 
 P_NAT = parse_spec("normal:1.5,0.5")

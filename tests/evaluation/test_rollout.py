@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from isgmt_data.errors import InputError
-from isgmt_train.ego import rollout
-from isgmt_train.ego.rollout import episode_runner, run_episodes
+from isgmt_train.evaluation import rollout
+from isgmt_train.evaluation.rollout import episode_runner, run_episodes
 from isgmt_train.sim import core
 
 

@@ -11,12 +11,8 @@ from scipy import stats
 
 from isgmt_data.density import Normal, TruncNormal, Uniform, parse_spec
 from isgmt_data.errors import InputError
-from isgmt_train.evaluation import (
-    SCHEMES,
-    TrainingDistribution,
-    cross_entropy_search,
-    make_training_distribution,
-)
+from isgmt_train.ego.schemes import SCHEMES, TrainingDistribution, make_training_distribution
+from isgmt_train.evaluation import cross_entropy_search
 
 P_NAT = Normal(1.5, 0.5)
 MUS = (-0.12, 2.14, 0.81)  # the paper's CE proposals on InD

@@ -32,6 +32,19 @@ def policy_actor(policy: Any) -> Actor:
 
     SB3 objects act deterministically (``predict(obs, deterministic=True)``), as in the
     authors' evaluation.
+
+    Parameters
+    ----------
+    policy : SB3 model, SB3 policy or callable ``obs (n, obs_dim) -> actions (n,)``
+
+    Returns
+    -------
+    callable ``obs (n, obs_dim) -> actions (n,)``
+
+    Raises
+    ------
+    InputError
+        ``policy`` is neither.
     """
     if hasattr(policy, "predict"):
         return lambda obs: np.asarray(policy.predict(obs, deterministic=True)[0]).reshape(-1)
@@ -82,7 +95,7 @@ def run_episodes(
     episode_reward : ndarray of shape (n,), float64
         Unweighted ego return of each episode.
     outcome : ndarray of shape (n,), int8
-        1 success, 2 collision, 3 timeout (``isgmt_train.sim.core``).
+        ``SUCCESS``, ``COLLISION`` or ``TIMEOUT`` (codes of :mod:`isgmt_train.sim.outcomes`).
     """
     b = np.asarray(betas, dtype=np.float64)
     if b.ndim != 1 or b.size == 0 or not np.isfinite(b).all():
@@ -144,6 +157,11 @@ def episode_runner(
         As in :func:`run_episodes`.
     on_batch : callable ``(n_episodes) -> None``, optional
         Called after each batch (progress bars).
+
+    Returns
+    -------
+    callable ``betas (n,) -> (episode_reward (n,), outcome (n,))``
+        Each call runs :func:`run_episodes` on the next ``n`` worlds of ``seed``.
     """
     offset = 0
 

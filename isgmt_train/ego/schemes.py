@@ -22,6 +22,11 @@ then β from that component. (The authors' "GMM" summed weighted normals instead
 is a single normal with the wrong mean and spread.) :meth:`TrainingDistribution.ppf`
 inverts the mixture CDF, which the simulator uses to draw β from each world's own
 random stream; both give draws from the same density.
+
+The weight reaches PPO through :class:`~isgmt_train.ego.weighting.ImportanceWeightedReward`
+(an SB3 wrapper, kept apart so that this module imports no torch). The CE proposals a
+CEIS mixture is built from come from the evaluation stage
+(:func:`~isgmt_train.evaluation.cross_entropy.make_proposal`).
 """
 
 from __future__ import annotations
