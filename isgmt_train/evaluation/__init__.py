@@ -85,4 +85,5 @@ __all__ = [
     "subseed",
     "summarize_over_seeds",
     "wilson_interval",
+    "write_report",
 ]
