@@ -19,7 +19,7 @@
 - :mod:`~isgmt_train.evaluation.seeds` — :func:`subseed`, derived seeds.
 
 Imports the simulator, never a training stage (``ego``, ``social``); torch and SB3 only
-when a policy file is read. See ``docs/evaluation.md``.
+when an SB3 policy is read or run. See ``docs/evaluation.md``.
 """
 
 from isgmt_train.evaluation.cross_entropy import (
