@@ -273,7 +273,7 @@ def _fill_cache(data_dir: Path, rid: int, q) -> None:
 
 def _generate(data_dir: Path, rid: int, n_tracks: int, frames: int) -> None:
     from isgmt_data.ingest import write_recording
-    from isgmt_data.ingest.sample import random_recording
+    from isgmt_data.synth.random_tracks import random_recording
 
     t0 = time.perf_counter()
     rec = random_recording(n_tracks, frames, recording_id=rid, seed=0, parked_fraction=0.05)

@@ -22,7 +22,8 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.special import logsumexp
 
-from isgmt_data.irl.estimator import MaxEntBetaEstimator, sample_decision_features
+from isgmt_data.irl.estimator import MaxEntBetaEstimator
+from isgmt_data.synth.decisions import sample_decision_features
 
 
 def scipy_loop(feats, lam: float, prior, bounds, vehicles) -> np.ndarray:

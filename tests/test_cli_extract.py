@@ -9,6 +9,7 @@ import pyarrow.parquet as pq
 import pytest
 
 import isgmt_data.synth
+import isgmt_data.synth.sample
 from isgmt_data.cli import run
 
 
@@ -96,7 +97,7 @@ def test_missing_root_is_exit_2(tmp_path, capsys):
 def test_sample_dataset_generated_once_into_the_cache(root, tmp_path, monkeypatch, capsys):
     # The real generator is exercised by the root fixture; here the copy makes the test fast.
     fake_generate, calls = _copy_of(root)
-    monkeypatch.setattr(isgmt_data.synth, "generate_dataset", fake_generate, raising=False)
+    monkeypatch.setattr(isgmt_data.synth.sample, "generate_dataset", fake_generate)
     assert run(["extract", "--lambda", "1"]) == 0
     err = capsys.readouterr().err
     sample = tmp_path / "cache" / "sample" / "inD-dataset-v1.1-heckstrasse"
@@ -116,7 +117,7 @@ def test_crash_during_sample_generation_leaves_nothing(root, tmp_path, monkeypat
         os.remove(out_root / "data" / "31_tracks.csv")
         raise RuntimeError("killed")
 
-    monkeypatch.setattr(isgmt_data.synth, "generate_dataset", crashing, raising=False)
+    monkeypatch.setattr(isgmt_data.synth.sample, "generate_dataset", crashing)
     with pytest.raises(RuntimeError):
         run(["extract", "--lambda", "1"])
     sample_dir = tmp_path / "cache" / "sample"

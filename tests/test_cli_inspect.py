@@ -9,7 +9,7 @@ import pytest
 
 from isgmt_data.cli import run
 from isgmt_data.ingest import write_recording
-from isgmt_data.ingest.sample import random_recording
+from isgmt_data.synth.random_tracks import random_recording
 
 HAND_META = (
     "recordingId,locationId,frameRate,speedLimit,weekday,startTime,duration,numTracks,"

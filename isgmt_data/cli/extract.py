@@ -79,7 +79,9 @@ def extract(
 
     from isgmt_data.cli.common import progress
     from isgmt_data.errors import InputError
-    from isgmt_data.irl.pipeline import extract_betas, sample_root, write_betas
+    from isgmt_data.irl.pipeline import extract_betas
+    from isgmt_data.irl.types import write_betas
+    from isgmt_data.synth.sample import sample_root
 
     if lam is not None and not lam > 0:
         raise InputError(f"--lambda must be > 0, got {lam}")

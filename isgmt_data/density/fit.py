@@ -20,10 +20,9 @@ import pandas as pd
 
 from isgmt_data.density.kde import GaussianKDE, se_weights
 from isgmt_data.errors import InputError, MissingInputError
-from isgmt_data.irl.types import BETA_TABLE_COLUMNS, BETA_TABLE_ROOT_KEY
+from isgmt_data.irl.types import BETA_TABLE_ROOT_KEY, read_betas_file
 
 __all__ = [
-    "BETA_COLUMNS",
     "Selection",
     "build_provenance",
     "find_truth",
@@ -34,12 +33,6 @@ __all__ = [
     "split_by_recording",
 ]
 
-#: Columns every β table must have (SPEC §5; defined with the table in ``irl.types``).
-BETA_COLUMNS: tuple[str, ...] = tuple(name for name, _ in BETA_TABLE_COLUMNS)
-
-#: Parquet key-value metadata key holding the dataset root (written by ``extract``).
-ROOT_METADATA_KEY = BETA_TABLE_ROOT_KEY
-
 
 def _sha256_file(path: Path) -> str:
     h = hashlib.sha256()
@@ -49,33 +42,20 @@ def _sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
-def _decode_metadata(raw: dict[bytes, bytes] | None) -> dict[str, Any]:
-    """Key-value metadata of a parquet file, minus pandas/arrow internals; JSON decoded."""
-    out: dict[str, Any] = {}
-    for k, v in (raw or {}).items():
-        key = k.decode("utf-8", "replace")
-        if key in ("pandas", "ARROW:schema") or key.startswith("ARROW:"):
-            continue
-        text = v.decode("utf-8", "replace")
-        try:
-            out[key] = json.loads(text)
-        except ValueError:
-            out[key] = text
-    return out
-
-
 def read_betas(paths: list[str | os.PathLike[str]]) -> tuple[pd.DataFrame, list[dict[str, Any]]]:
     """Read and pool β tables.
 
     Parameters
     ----------
     paths : list of path-like
-        ``betas.parquet`` files (at least one).
+        ``betas.parquet`` files (at least one), each read by
+        :func:`isgmt_data.irl.types.read_betas_file`.
 
     Returns
     -------
     table : pandas.DataFrame
-        All rows of all files, with the :data:`BETA_COLUMNS` (plus any others) and a
+        All rows of all files, with the SPEC §5 columns
+        (:data:`~isgmt_data.irl.types.BETA_TABLE_COLUMNS`, plus any others) and a
         column ``source`` (index of the file in ``paths``).
     inputs : list of dict
         Per file: ``path``, ``sha256`` of its bytes, ``rows``, ``metadata`` (its parquet
@@ -86,30 +66,15 @@ def read_betas(paths: list[str | os.PathLike[str]]) -> tuple[pd.DataFrame, list[
     MissingInputError
         A file does not exist.
     InputError
-        A file is not parquet, or lacks columns (the message names them and the file).
+        A file is not parquet, or lacks columns or has columns of another type (the
+        message names them and the file).
     """
-    import pyarrow.parquet as pq
-
     if not paths:
         raise InputError("no β table given; pass betas.parquet (written by 'isgmt-data extract')")
     frames, inputs = [], []
     for i, p in enumerate(paths):
         path = Path(p)
-        if not path.is_file():
-            raise MissingInputError(
-                f"β table {path} not found; run 'isgmt-data extract' first or pass the file"
-            )
-        try:
-            table = pq.read_table(path)
-        except Exception as exc:  # noqa: BLE001 — arrow raises several types for bad files
-            raise InputError(f"{path}: not a readable parquet β table ({exc})") from None
-        missing = [c for c in BETA_COLUMNS if c not in table.column_names]
-        if missing:
-            raise InputError(
-                f"{path}: missing column(s) {', '.join(missing)}; a β table needs "
-                f"{', '.join(BETA_COLUMNS)} (as written by 'isgmt-data extract')"
-            )
-        df = table.to_pandas()
+        df, metadata = read_betas_file(path)
         df["source"] = i
         frames.append(df)
         inputs.append(
@@ -117,7 +82,7 @@ def read_betas(paths: list[str | os.PathLike[str]]) -> tuple[pd.DataFrame, list[
                 "path": os.fspath(path.resolve()),
                 "sha256": _sha256_file(path),
                 "rows": int(len(df)),
-                "metadata": _decode_metadata(table.schema.metadata),
+                "metadata": metadata,
             }
         )
     return pd.concat(frames, ignore_index=True), inputs
@@ -408,7 +373,7 @@ def load_truth(path: str | os.PathLike[str]) -> dict[str, Any]:
 def find_truth(inputs: list[dict[str, Any]]) -> Path | None:
     """``<isgmt.root>/groundtruth/density.json`` of the first input that has one, else None."""
     for inp in inputs:
-        root = inp.get("metadata", {}).get(ROOT_METADATA_KEY)
+        root = inp.get("metadata", {}).get(BETA_TABLE_ROOT_KEY)
         if isinstance(root, str) and root:
             cand = Path(root) / "groundtruth" / "density.json"
             if cand.is_file():

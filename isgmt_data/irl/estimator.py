@@ -35,7 +35,7 @@ from isgmt_data.behaviour import BETA_MAX, BETA_MIN
 from isgmt_data.errors import InputError
 from isgmt_data.irl.types import DecisionFeatures
 
-__all__ = ["MaxEntBetaEstimator", "sample_decision_features", "R2_SPREAD_TOL"]
+__all__ = ["MaxEntBetaEstimator", "R2_SPREAD_TOL"]
 
 #: Two candidates whose R2 differ by less than this (absolute, reward units) count as
 #: equal: below it R2 carries no information about β (rounding noise of the features).
@@ -492,6 +492,7 @@ class MaxEntBetaEstimator:
 
     Examples
     --------
+    >>> from isgmt_data.synth import sample_decision_features
     >>> feats = sample_decision_features(np.array([0.0, 1.0, 2.0]), lam=10.0, seed=0)
     >>> est = MaxEntBetaEstimator(lam=10.0).fit(feats)
     >>> est.beta_.shape
@@ -732,77 +733,3 @@ class MaxEntBetaEstimator:
             "information_at": self.information_at,
             "lambda_method": self.lambda_method,
         }
-
-
-def sample_decision_features(
-    beta: np.ndarray,
-    lam: float,
-    *,
-    n_decisions: int | np.ndarray = 30,
-    n_candidates: int = 9,
-    min_candidates: int = 5,
-    seed: int = 0,
-) -> DecisionFeatures:
-    """Decision features drawn from the IRL's own choice model (for tests and benchmarks).
-
-    Each decision has between ``min_candidates`` and ``n_candidates`` candidate speed
-    profiles. A candidate's "aggressiveness" ``s`` in [0, 1] raises its R1 (own
-    progress over a 3 s horizon, ≈ 30 steps · c_v · Δv/v_ref) and lowers R2 (the
-    partner yields); a few fast candidates carry the shared collision cost. The observed
-    candidate is drawn with probability ∝ exp(λ(R1 + βR2)) (Gumbel-max) and moved to
-    column 0.
-
-    Parameters
-    ----------
-    beta : ndarray of shape (n_vehicles,)
-        True β of each vehicle.
-    lam : float
-        True rationality scale λ.
-    n_decisions : int or ndarray of shape (n_vehicles,), default 30
-        Decisions per vehicle.
-    n_candidates, min_candidates : int
-        Largest and smallest candidate set.
-    seed : int
-        Seed of :func:`numpy.random.default_rng`.
-
-    Returns
-    -------
-    DecisionFeatures
-        ``recording_id`` 0, ``track_id`` = vehicle index, class ``car``.
-    """
-    rng = np.random.default_rng(seed)
-    beta = np.asarray(beta, dtype=float)
-    n_veh = len(beta)
-    counts = np.broadcast_to(np.asarray(n_decisions, dtype=np.int64), (n_veh,))
-    vehicle = np.repeat(np.arange(n_veh, dtype=np.int64), counts)
-    n_dec, k = len(vehicle), n_candidates
-    s = np.sort(rng.uniform(0.0, 1.0, (n_dec, k)), axis=1)
-    gain_self = rng.uniform(0.4, 1.5, (n_dec, 1))  # R1 spread across candidates
-    gain_other = rng.uniform(0.1, 1.0, (n_dec, 1))  # R2 loss of the partner
-    r1 = gain_self * s + rng.normal(0.0, 0.05, (n_dec, k))
-    r2 = 1.0 - gain_other * s + rng.normal(0.0, 0.05, (n_dec, k))
-    crash = (s > 0.85) & (rng.uniform(size=(n_dec, k)) < 0.1)
-    r1 -= 3.0 * crash
-    r2 -= 3.0 * crash
-    n_valid = rng.integers(min_candidates, k + 1, n_dec)
-    # Keep the candidate set spread over [0, 1]: drop random columns, not the fast end.
-    order = np.argsort(rng.uniform(size=(n_dec, k)), axis=1)
-    valid = np.zeros((n_dec, k), bool)
-    np.put_along_axis(valid, order, np.arange(k)[None, :] < n_valid[:, None], axis=1)
-    util = np.where(valid, lam * (r1 + beta[vehicle][:, None] * r2), -np.inf)
-    choice = np.argmax(util + rng.gumbel(size=(n_dec, k)), axis=1)
-    rows = np.arange(n_dec)
-    for arr in (r1, r2, valid):
-        first = arr[:, 0].copy()
-        arr[:, 0] = arr[rows, choice]
-        arr[rows, choice] = first
-    return DecisionFeatures(
-        r1=r1,
-        r2=r2,
-        valid=valid,
-        vehicle=vehicle,
-        recording_id=np.zeros(n_veh, np.int64),
-        track_id=np.arange(n_veh, dtype=np.int64),
-        vehicle_class=np.array(["car"] * n_veh, dtype=object),
-        settings={"source": "sample_decision_features", "lam": lam, "seed": seed},
-    )

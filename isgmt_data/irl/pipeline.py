@@ -1,9 +1,9 @@
 """The IRL pipeline: dataset discovery → reader → vehicle selection → features → estimator.
 
 :func:`extract_betas` gives the betas table (SPEC §5) and its provenance;
-:func:`write_betas` writes it atomically as Parquet with the provenance in the file's
-key-value metadata (JSON values under ``isgmt.*`` keys, ``isgmt.root`` = the resolved
-dataset root, which ``fit-kde`` uses to find a synthetic dataset's ground truth).
+:func:`isgmt_data.irl.types.write_betas` writes it as ``betas.parquet`` (the provenance
+in the file's key-value metadata, ``isgmt.root`` = the resolved dataset root, which
+``fit-kde`` uses to find a synthetic dataset's ground truth).
 """
 
 from __future__ import annotations
@@ -17,25 +17,10 @@ from typing import Any
 import numpy as np
 
 from isgmt_data.errors import InputError
-from isgmt_data.irl.types import BETA_TABLE_COLUMNS, BETA_TABLE_EXTRA_COLUMNS
-from isgmt_data.provenance import json_default, package_version
+from isgmt_data.irl.types import BETAS_COLUMNS
+from isgmt_data.provenance import package_version
 
-__all__ = [
-    "BETAS_COLUMNS",
-    "extract_betas",
-    "write_betas",
-    "read_betas_metadata",
-    "sample_root",
-    "SAMPLE_PARAMS",
-]
-
-#: How the embedded synthetic sample dataset is generated (deterministic: fixed seed).
-SAMPLE_PARAMS: dict[str, Any] = {"n_recordings": 1, "duration_s": 900.0, "seed": 0}
-
-#: Columns of ``betas.parquet`` in order: SPEC §5, then the estimator's two flags.
-BETAS_COLUMNS: tuple[str, ...] = tuple(
-    name for name, _ in BETA_TABLE_COLUMNS + BETA_TABLE_EXTRA_COLUMNS
-)
+__all__ = ["extract_betas"]
 
 
 def _ranges(ids: Sequence[int]) -> str:
@@ -132,7 +117,8 @@ def extract_betas(
     Returns
     -------
     table : pandas.DataFrame
-        One row per selected road user, columns :data:`BETAS_COLUMNS` typed int64,
+        One row per selected road user, columns
+        :data:`~isgmt_data.irl.types.BETAS_COLUMNS` typed int64,
         float64, bool and string.
     provenance : dict
         Plain data: package version, dataset, location, root, recordings, ``lambda``
@@ -228,145 +214,3 @@ def extract_betas(
         },
     }
     return table, provenance
-
-
-def write_betas(table: Any, path: str | os.PathLike[str], provenance: dict[str, Any]) -> Path:
-    """Write the betas table atomically as Parquet with provenance metadata.
-
-    Parameters
-    ----------
-    table : pandas.DataFrame
-        As returned by :func:`extract_betas`.
-    path : path-like
-        Output file (its folder is created when missing).
-    provenance : dict
-        Plain-data provenance; each top-level key ``k`` is stored as ``isgmt.k`` with a
-        JSON value (``isgmt.root`` holds the resolved dataset root as a JSON string).
-
-    Returns
-    -------
-    Path
-        The written file.
-    """
-    import json
-
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    from isgmt_data._atomic import atomic_path
-
-    arrow_type = {"string": pa.string(), "int64": pa.int64(), "float64": pa.float64(), "bool": pa.bool_()}
-    schema = pa.schema(
-        [(name, arrow_type[t]) for name, t in BETA_TABLE_COLUMNS + BETA_TABLE_EXTRA_COLUMNS]
-    )
-    arrow = pa.Table.from_pandas(table[list(BETAS_COLUMNS)], schema=schema, preserve_index=False)
-    meta = {f"isgmt.{k}".encode(): json.dumps(v, default=json_default).encode() for k, v in provenance.items()}
-    arrow = arrow.replace_schema_metadata({**(arrow.schema.metadata or {}), **meta})
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        pq.write_table(arrow, tmp)
-    return path
-
-
-def read_betas_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The ``isgmt.*`` provenance of a betas file, keys without the prefix, JSON-decoded."""
-    import json
-
-    import pyarrow.parquet as pq
-
-    raw = pq.read_schema(path).metadata or {}
-    return {
-        k.decode()[len("isgmt.") :]: json.loads(v)
-        for k, v in raw.items()
-        if k.decode().startswith("isgmt.")
-    }
-
-
-def sample_root(
-    dataset: str,
-    location: str | int,
-    *,
-    cache_dir: str | os.PathLike[str] | None = None,
-    announce: Callable[[Path], None] | None = None,
-) -> tuple[Path, bool]:
-    """The embedded synthetic sample dataset of a location, generated on first use.
-
-    It lives in ``<cache>/sample/<dataset>-dataset-v1.1-<location>/`` (``<cache>`` =
-    ``$ISGMT_CACHE_DIR``, ``$XDG_CACHE_HOME/isgmt`` or ``~/.cache/isgmt``) and is made by
-    :func:`isgmt_data.synth.generate_dataset` with :data:`SAMPLE_PARAMS`. It is generated
-    into a temporary folder beside it and renamed into place, so an interrupted run never
-    leaves a half sample; a stamp file ``sample.json`` records the parameters, the
-    package version and the drivers' decision model, and a sample with another stamp is
-    generated again.
-
-    Parameters
-    ----------
-    dataset : str
-    location : str or int
-    cache_dir : path-like, optional
-        Cache root instead of the default.
-    announce : callable, optional
-        Called with the target folder just before a generation starts (it takes a while).
-
-    Returns
-    -------
-    (Path, bool)
-        The dataset root and whether it was generated by this call.
-    """
-    import json
-    import shutil
-    import tempfile
-
-    from isgmt_data.ingest import get_location, normalize_dataset
-    from isgmt_data.ingest.cache import cache_root
-    from isgmt_data.synth import generate_dataset
-
-    ds = normalize_dataset(dataset)
-    loc = get_location(ds, location)
-    base = Path(cache_dir) if cache_dir is not None else cache_root()
-    target = base / "sample" / f"{ds}-dataset-v1.1-{loc.slug}"
-    from isgmt_data.irl.features import FeatureConfig
-    from isgmt_data.synth import DEFAULT_LAMBDA
-
-    # the drivers' decision model is part of the stamp: a sample written by another
-    # model (same package version, changed defaults) would not match the IRL's features
-    model = {"features": FeatureConfig().settings(), "lambda": DEFAULT_LAMBDA}
-    stamp = {"isgmt_version": package_version(), "dataset": ds, "location": loc.slug,
-             **SAMPLE_PARAMS, "model": json.loads(json.dumps(model))}
-    stamp_file = target / "sample.json"
-    try:
-        if json.loads(stamp_file.read_text(encoding="utf-8")) == stamp:
-            return target, False
-    except (OSError, ValueError):
-        pass
-    target.parent.mkdir(parents=True, exist_ok=True)
-    if announce is not None:
-        announce(target)
-    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{target.name}-", dir=target.parent))
-    try:
-        # The generator writes the dataset folder itself; give it the final name inside tmp
-        # so that names derived from the folder (dataset, version) are the real ones.
-        built = Path(
-            generate_dataset(
-                tmp / target.name,
-                dataset=ds,
-                location=loc.slug,
-                n_recordings=SAMPLE_PARAMS["n_recordings"],
-                duration_s=SAMPLE_PARAMS["duration_s"],
-                seed=SAMPLE_PARAMS["seed"],
-            )
-        )
-        (built / "sample.json").write_text(json.dumps(stamp), encoding="utf-8")
-        if target.exists():  # stale sample (other stamp): move it away, then replace
-            old = Path(tempfile.mkdtemp(prefix=f".old-{target.name}-", dir=target.parent))
-            os.replace(target, old / "x")
-            shutil.rmtree(old, ignore_errors=True)
-        try:
-            os.replace(built, target)
-        except OSError:  # another process put a complete sample there first
-            if not stamp_file.is_file():
-                raise
-            return target, False
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return target, True

@@ -1,17 +1,44 @@
-"""The boundary type between IRL feature extraction and the β estimator.
+"""The IRL stage's two boundary types: decision features in, the β table (``betas.parquet``) out.
 
 A *decision* is one point along a vehicle's track where the driver picks one of a finite
 set of candidate speed profiles over a horizon. Decisions of all vehicles are stored flat
 (ragged per vehicle): row ``d`` belongs to vehicle ``vehicle[d]``. Candidate 0 of every
 decision is the chosen (observed) one.
+
+The β table (SPEC §5) has one home here: its columns and types
+(:data:`BETA_TABLE_COLUMNS`, :data:`BETA_TABLE_EXTRA_COLUMNS`), :func:`write_betas`
+(atomic Parquet with the provenance as ``isgmt.*`` key-value metadata),
+:func:`read_betas_file` (validated) and the metadata decoding
+(:func:`decode_betas_metadata`, :func:`read_betas_metadata`). ``extract`` writes it,
+``fit-kde`` reads it.
 """
 
 from __future__ import annotations
 
+import json
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from isgmt_data.errors import InputError, MissingInputError
+from isgmt_data.provenance import json_default
+
+__all__ = [
+    "BETAS_COLUMNS",
+    "BETA_TABLE_COLUMNS",
+    "BETA_TABLE_EXTRA_COLUMNS",
+    "BETA_TABLE_METADATA_PREFIX",
+    "BETA_TABLE_ROOT_KEY",
+    "DecisionFeatures",
+    "chosen_first",
+    "decode_betas_metadata",
+    "read_betas_file",
+    "read_betas_metadata",
+    "write_betas",
+]
 
 
 @dataclass(frozen=True)
@@ -96,8 +123,14 @@ BETA_TABLE_EXTRA_COLUMNS: tuple[tuple[str, str], ...] = (
     ("finite_root", "bool"),
     ("at_bound", "bool"),
 )
+#: Columns of ``betas.parquet`` in the order :func:`write_betas` writes them.
+BETAS_COLUMNS: tuple[str, ...] = tuple(
+    name for name, _ in BETA_TABLE_COLUMNS + BETA_TABLE_EXTRA_COLUMNS
+)
+#: Prefix of the key-value metadata keys that hold the provenance (``isgmt.lambda``, …).
+BETA_TABLE_METADATA_PREFIX = "isgmt."
 #: Parquet key-value metadata key holding the dataset root the table was extracted from.
-BETA_TABLE_ROOT_KEY = "isgmt.root"
+BETA_TABLE_ROOT_KEY = BETA_TABLE_METADATA_PREFIX + "root"
 
 
 def chosen_first(choice: np.ndarray, *columns: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -124,3 +157,199 @@ def chosen_first(choice: np.ndarray, *columns: np.ndarray) -> tuple[np.ndarray, 
         out.append(b)
     return tuple(out)
 
+
+
+def _arrow_type(name: str) -> Any:
+    import pyarrow as pa
+
+    return {"string": pa.string(), "int64": pa.int64(), "float64": pa.float64(), "bool": pa.bool_()}[name]
+
+
+def write_betas(table: Any, path: str | os.PathLike[str], provenance: dict[str, Any]) -> Path:
+    """Write a β table atomically as Parquet with provenance metadata.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        One row per vehicle with (at least) the :data:`BETAS_COLUMNS`, as returned by
+        :func:`~isgmt_data.irl.pipeline.extract_betas`; written in that column order
+        with the declared Arrow types.
+    path : path-like
+        Output file (its folder is created when missing). A failed write leaves the
+        previous file, if any, intact.
+    provenance : dict
+        Plain-data provenance; each top-level key ``k`` is stored as ``isgmt.k`` with a
+        JSON value (numpy values and paths converted by
+        :func:`isgmt_data.provenance.json_default`; ``isgmt.root`` holds the resolved
+        dataset root as a JSON string).
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from isgmt_data._atomic import atomic_path
+
+    schema = pa.schema(
+        [(name, _arrow_type(t)) for name, t in BETA_TABLE_COLUMNS + BETA_TABLE_EXTRA_COLUMNS]
+    )
+    arrow = pa.Table.from_pandas(table[list(BETAS_COLUMNS)], schema=schema, preserve_index=False)
+    meta = {
+        f"{BETA_TABLE_METADATA_PREFIX}{k}".encode(): json.dumps(v, default=json_default).encode()
+        for k, v in provenance.items()
+    }
+    arrow = arrow.replace_schema_metadata({**(arrow.schema.metadata or {}), **meta})
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        pq.write_table(arrow, tmp)
+    return path
+
+
+def decode_betas_metadata(raw: dict[bytes, bytes] | None) -> dict[str, Any]:
+    """Key-value metadata of a β table, minus pandas/Arrow internals, JSON-decoded.
+
+    Parameters
+    ----------
+    raw : dict of bytes to bytes, or None
+        ``pyarrow.Schema.metadata`` of the file.
+
+    Returns
+    -------
+    dict
+        Full keys (``isgmt.lambda``, …, and any other the writer added); each value
+        JSON-decoded where it is JSON, else the text (files written by other tools).
+    """
+    out: dict[str, Any] = {}
+    for k, v in (raw or {}).items():
+        key = k.decode("utf-8", "replace")
+        if key == "pandas" or key.startswith("ARROW:"):
+            continue
+        text = v.decode("utf-8", "replace")
+        try:
+            out[key] = json.loads(text)
+        except ValueError:
+            out[key] = text
+    return out
+
+
+def _checked_file(path: str | os.PathLike[str]) -> Path:
+    path = Path(path)
+    if not path.is_file():
+        raise MissingInputError(
+            f"β table {path} not found; run 'isgmt-data extract' first or pass the file"
+        )
+    return path
+
+
+def read_betas_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The ``isgmt.*`` provenance of a β table, keys without the prefix, JSON-decoded.
+
+    Parameters
+    ----------
+    path : path-like
+        A ``betas.parquet`` file (only its schema is read).
+
+    Returns
+    -------
+    dict
+        ``lambda``, ``recordings``, ``root``, ``irl``, … as :func:`write_betas` stored them.
+
+    Raises
+    ------
+    MissingInputError
+        The file does not exist.
+    InputError
+        The file is not Parquet.
+    """
+    import pyarrow.parquet as pq
+
+    path = _checked_file(path)
+    try:
+        raw = pq.read_schema(path).metadata
+    except Exception as exc:  # noqa: BLE001 — arrow raises several types for bad files
+        raise InputError(f"{path}: not a readable parquet β table ({exc})") from None
+    n = len(BETA_TABLE_METADATA_PREFIX)
+    return {
+        k[n:]: v
+        for k, v in decode_betas_metadata(raw).items()
+        if k.startswith(BETA_TABLE_METADATA_PREFIX)
+    }
+
+
+def _is_kind(arrow_type: Any, declared: str) -> bool:
+    """Whether a column's Arrow type holds values of the declared kind.
+
+    Any width of integer passes for ``int64``, integers for ``float64`` too, and any
+    string encoding for ``string``; an all-null column (Arrow type ``null``, e.g. an
+    empty table written from pandas) passes for every kind.
+    """
+    import pyarrow as pa
+
+    t = pa.types
+    if t.is_null(arrow_type):
+        return True
+    if t.is_dictionary(arrow_type):
+        arrow_type = arrow_type.value_type
+    if declared == "string":
+        # string_view exists from pyarrow 16 on
+        is_view = getattr(t, "is_string_view", lambda _: False)
+        return t.is_string(arrow_type) or t.is_large_string(arrow_type) or is_view(arrow_type)
+    if declared == "int64":
+        return t.is_integer(arrow_type)
+    if declared == "float64":
+        return t.is_floating(arrow_type) or t.is_integer(arrow_type)
+    return t.is_boolean(arrow_type)
+
+
+def read_betas_file(path: str | os.PathLike[str]) -> tuple[Any, dict[str, Any]]:
+    """Read one β table, refusing files without the SPEC §5 columns and types.
+
+    Parameters
+    ----------
+    path : path-like
+        A ``betas.parquet`` file (from :func:`write_betas`, or any Parquet file with the
+        :data:`BETA_TABLE_COLUMNS`).
+
+    Returns
+    -------
+    table : pandas.DataFrame
+        Every column of the file (the required ones plus any others), as stored.
+    metadata : dict
+        :func:`decode_betas_metadata` of the file.
+
+    Raises
+    ------
+    MissingInputError
+        The file does not exist.
+    InputError
+        Not Parquet; required columns missing (all named with the file) or holding
+        values of another kind (the column and its Arrow type named).
+    """
+    import pyarrow.parquet as pq
+
+    path = _checked_file(path)
+    try:
+        arrow = pq.read_table(path)
+    except Exception as exc:  # noqa: BLE001 — arrow raises several types for bad files
+        raise InputError(f"{path}: not a readable parquet β table ({exc})") from None
+    required = [name for name, _ in BETA_TABLE_COLUMNS]
+    missing = [c for c in required if c not in arrow.column_names]
+    if missing:
+        raise InputError(
+            f"{path}: missing column(s) {', '.join(missing)}; a β table needs "
+            f"{', '.join(required)} (as written by 'isgmt-data extract')"
+        )
+    wrong = [
+        f"{name} ({arrow.schema.field(name).type}, needs {declared})"
+        for name, declared in BETA_TABLE_COLUMNS
+        if not _is_kind(arrow.schema.field(name).type, declared)
+    ]
+    if wrong:
+        raise InputError(
+            f"{path}: column(s) of the wrong type: {', '.join(wrong)} "
+            "(as written by 'isgmt-data extract')"
+        )
+    return arrow.to_pandas(), decode_betas_metadata(arrow.schema.metadata)

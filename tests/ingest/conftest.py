@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from isgmt_data.ingest import write_recording
-from isgmt_data.ingest.sample import random_recording
+from isgmt_data.synth.random_tracks import random_recording
 
 
 @pytest.fixture(autouse=True)

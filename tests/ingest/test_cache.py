@@ -10,7 +10,7 @@ import pytest
 
 from isgmt_data.ingest import cache as C
 from isgmt_data.ingest import read_recording, reader, write_recording
-from isgmt_data.ingest.sample import random_recording
+from isgmt_data.synth.random_tracks import random_recording
 
 
 @pytest.fixture

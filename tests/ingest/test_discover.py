@@ -6,7 +6,7 @@ import pytest
 
 from isgmt_data.errors import InputError, MissingInputError
 from isgmt_data.ingest import discover_dataset, write_recording
-from isgmt_data.ingest.sample import random_recording
+from isgmt_data.synth.random_tracks import random_recording
 
 
 @pytest.fixture

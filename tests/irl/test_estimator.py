@@ -11,8 +11,9 @@ from scipy.optimize import minimize_scalar
 from scipy.special import logit, logsumexp
 
 from isgmt_data.errors import InputError
-from isgmt_data.irl.estimator import MaxEntBetaEstimator, sample_decision_features
+from isgmt_data.irl.estimator import MaxEntBetaEstimator
 from isgmt_data.irl.types import DecisionFeatures
+from isgmt_data.synth.decisions import sample_decision_features
 
 
 def _features(r1, r2, valid=None, vehicle=None, n_vehicles=None):

@@ -11,9 +11,10 @@ import pytest
 
 from isgmt_data.errors import InputError, MissingInputError
 from isgmt_data.ingest import Recording, read_recording, write_recording
-from isgmt_data.ingest.sample import random_recording
 from isgmt_data.irl.features import select_vehicles
-from isgmt_data.irl.pipeline import BETAS_COLUMNS, extract_betas, read_betas_metadata, write_betas
+from isgmt_data.irl.pipeline import extract_betas
+from isgmt_data.irl.types import BETAS_COLUMNS, read_betas_metadata, write_betas
+from isgmt_data.synth.random_tracks import random_recording
 
 
 def _only_pedestrians(rec: Recording) -> Recording:
@@ -161,23 +162,6 @@ def test_groundtruth_is_never_read(root, tmp_path):
     a, _ = extract_betas(root, "inD", "heckstrasse", lam=5.0)
     b, _ = extract_betas(copy, "inD", "heckstrasse", lam=5.0)
     assert a.equals(b)
-
-
-def test_sample_root_generates_once_and_regenerates_when_stale(tmp_path, monkeypatch):
-    from isgmt_data.irl import pipeline
-
-    monkeypatch.setitem(pipeline.SAMPLE_PARAMS, "duration_s", 40.0)  # small, real generator
-    announced = []
-    target, made = pipeline.sample_root("ind", "Heckstraße", cache_dir=tmp_path, announce=announced.append)
-    assert made and announced == [target]
-    assert target == tmp_path / "sample" / "inD-dataset-v1.1-heckstrasse"
-    assert (target / "data" / "30_tracks.csv").is_file() and (target / "groundtruth").is_dir()
-    first = (target / "data" / "30_tracks.csv").read_bytes()
-    assert pipeline.sample_root("inD", "heckstrasse", cache_dir=tmp_path) == (target, False)
-    monkeypatch.setitem(pipeline.SAMPLE_PARAMS, "seed", 1)
-    assert pipeline.sample_root("inD", "heckstrasse", cache_dir=tmp_path) == (target, True)
-    assert (target / "data" / "30_tracks.csv").read_bytes() != first
-    assert [p.name for p in (tmp_path / "sample").iterdir()] == [target.name]
 
 
 def test_empty_recording(tmp_path):

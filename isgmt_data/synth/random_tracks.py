@@ -1,8 +1,9 @@
 """Plausible random recordings in the levelX layout, for tests and benchmarks.
 
-These are *not* behavioural synthetic data (that is :mod:`isgmt_data.synth`, with
-ground-truth β); they are kinematically consistent tracks of arbitrary size: road users
-moving on arcs at near-constant speed, some parked, in a location's local frame.
+These are *not* behavioural synthetic data (that is
+:func:`~isgmt_data.synth.generate_dataset`, with ground-truth β); they are kinematically
+consistent tracks of arbitrary size: road users moving on arcs at near-constant speed,
+some parked, in a location's local frame.
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from isgmt_data.ingest.recording import Recording
+
+__all__ = ["random_recording"]
 
 
 def random_recording(
