@@ -26,6 +26,7 @@ from isgmt_data.ingest.errors import (
     TrackMismatchError,
     TruncatedFileError,
 )
+from isgmt_data.ingest.load import read_recording
 from isgmt_data.ingest.locations import (
     BACKGROUND_SCALE,
     DATASETS,
@@ -35,7 +36,6 @@ from isgmt_data.ingest.locations import (
     location_for_recording,
     normalize_dataset,
 )
-from isgmt_data.ingest.reader import read_recording
 from isgmt_data.ingest.recording import Recording
 from isgmt_data.ingest.schema import (
     RECORDING_META_COLUMNS,

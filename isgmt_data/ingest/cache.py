@@ -1,4 +1,7 @@
-"""Transparent Parquet cache of parsed, validated recordings.
+"""Parquet cache of parsed, validated recordings: where entries live, storing and loading them.
+
+:func:`isgmt_data.ingest.load.read_recording` reads through it; this module knows
+nothing of parsing.
 
 Layout: ``<cache root>/recordings/<source hash>/<key>/`` holding ``tracks.parquet``,
 ``tracks_meta.parquet`` and ``meta.json``. The source hash names the recording (absolute
@@ -18,7 +21,6 @@ The cache root is ``$ISGMT_CACHE_DIR`` when set, else ``$XDG_CACHE_HOME/isgmt`` 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import hashlib
 import json
 import os
@@ -142,7 +144,8 @@ def store_entry(parent: Path, key: str, rec: Recording) -> bool:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _remove_stale(parent: Path, keep: str) -> None:
+def remove_stale_entries(parent: Path, keep: str) -> None:
+    """Remove the recording's other entries and temporary folders of dead writers (best effort)."""
     now = time.time()
     with contextlib.suppress(OSError):
         for child in parent.iterdir():
@@ -153,26 +156,6 @@ def _remove_stale(parent: Path, keep: str) -> None:
                     if now - child.stat().st_mtime < _STALE_TMP_S:
                         continue  # probably a writer at work right now
             shutil.rmtree(child, ignore_errors=True)
-
-
-def cached_read(data_dir: Path, recording_id: int, *, background: bool = True) -> Recording:
-    """Read a recording through the cache (parse and store on a miss)."""
-    from isgmt_data.ingest.reader import parse_recording, read_background
-
-    parent, key = entry_paths(data_dir, recording_id)
-    rec = load_entry(parent / key)
-    if rec is None:
-        rec = parse_recording(data_dir, recording_id, background=background)
-        # A file changed while it was being parsed: the result matches neither version.
-        if entry_paths(data_dir, recording_id)[1] == key:
-            with contextlib.suppress(OSError):
-                store_entry(parent, key, rec)
-                _remove_stale(parent, key)
-        return rec
-    bg_path = recording_file(data_dir, recording_id, "background")
-    if background and bg_path.is_file():
-        rec = dataclasses.replace(rec, background=read_background(bg_path))
-    return rec
 
 
 def clear_cache() -> None:

@@ -1,10 +1,11 @@
-"""Read a levelX recording (three CSV files and the background PNG) fast and strictly.
+"""Parse a levelX recording (three CSV files and the background PNG) fast and strictly.
 
 Parsing uses ``pyarrow.csv`` with the declared column types (multi-threaded, no type
 inference for published columns, no per-row Python). When pyarrow refuses a file, a
 slower diagnosis pass (only on the error path) finds every offending line so the error
-names the file, column, line and trackId. Parsed recordings are cached as Parquet (see
-:mod:`isgmt_data.ingest.cache`).
+names the file, column, line and trackId. No cache here: the front door
+:func:`isgmt_data.ingest.load.read_recording` keeps parsed recordings as Parquet
+(:mod:`isgmt_data.ingest.cache`) and parses through this module on a miss.
 """
 
 from __future__ import annotations
@@ -380,45 +381,3 @@ def parse_recording(data_dir: Path, recording_id: int, *, background: bool = Tru
         file_recording_id=rid,
         source_dir=str(data_dir),
     )
-
-
-def read_recording(
-    data_dir: str | os.PathLike[str],
-    recording_id: int | None = None,
-    *,
-    cache: bool = True,
-    background: bool = True,
-) -> Recording:
-    """Read, validate and return one recording.
-
-    Parameters
-    ----------
-    data_dir : path-like
-        The dataset's ``data/`` folder, or a path to any file of the recording.
-    recording_id : int, optional
-        Recording id (``7`` for ``07_tracks.csv``); inferred from a file path, or when
-        the folder holds one recording.
-    cache : bool
-        Use the Parquet cache (:mod:`isgmt_data.ingest.cache`): load from it when the
-        source files are unchanged (size and mtime), else parse and store. ``False``
-        always parses the CSV files and leaves the cache alone.
-    background : bool
-        Load the background PNG (its absence is a warning either way).
-
-    Returns
-    -------
-    Recording
-
-    Raises
-    ------
-    MissingInputError
-        Folder or a required file absent.
-    RecordingFormatError
-        Any validation failure (see :mod:`isgmt_data.ingest.errors`).
-    """
-    folder, rid = resolve_recording(data_dir, recording_id)
-    if not cache:
-        return parse_recording(folder, rid, background=background)
-    from isgmt_data.ingest import cache as _cache
-
-    return _cache.cached_read(folder, rid, background=background)

@@ -12,8 +12,9 @@ import numpy as np
 from isgmt_data.errors import InputError
 from isgmt_data.ingest.discover import discover_dataset
 from isgmt_data.ingest.errors import RecordingFormatError
+from isgmt_data.ingest.load import read_recording
 from isgmt_data.ingest.locations import get_location
-from isgmt_data.ingest.reader import read_recording, resolve_recording
+from isgmt_data.ingest.reader import resolve_recording
 from isgmt_data.ingest.recording import Recording
 from isgmt_data.ingest.tracks import parked_mask, vehicle_mask
 

@@ -9,20 +9,20 @@ import numpy as np
 import pytest
 
 from isgmt_data.ingest import cache as C
-from isgmt_data.ingest import read_recording, reader, write_recording
+from isgmt_data.ingest import load, read_recording, write_recording
 from isgmt_data.synth.random_tracks import random_recording
 
 
 @pytest.fixture
 def count_parses(monkeypatch):
     calls = []
-    real = reader.parse_recording
+    real = load.parse_recording
 
     def counting(*a, **k):
         calls.append(a)
         return real(*a, **k)
 
-    monkeypatch.setattr(reader, "parse_recording", counting)
+    monkeypatch.setattr(load, "parse_recording", counting)
     return calls
 
 
