@@ -31,13 +31,14 @@ from isgmt_data.ingest.errors import (
     TruncatedFileError,
     listing,
 )
-from isgmt_data.ingest.recording import Recording, Source, build_recording
+from isgmt_data.ingest.recording import Recording, build_recording
 from isgmt_data.ingest.schema import (
     FILE_SUFFIXES,
     TRACKS_COLUMNS,
     TRACKS_META_COLUMNS,
     recording_file,
 )
+from isgmt_data.ingest.validation import Source
 
 _FILE_RE = re.compile(r"^(\d+)_(tracks|tracksMeta|recordingMeta|background)\.(csv|png)$")
 

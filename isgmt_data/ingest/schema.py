@@ -111,3 +111,10 @@ def recording_file(data_dir, recording_id: int, kind: str):
     from pathlib import Path
 
     return Path(data_dir) / f"{int(recording_id):02d}{FILE_SUFFIXES[kind]}"
+
+
+def to_numpy(col: pa.ChunkedArray | pa.Array):
+    """A table column as a numpy array, zero-copy for single-chunk numeric columns without nulls."""
+    if isinstance(col, pa.ChunkedArray):
+        col = col.chunk(0) if col.num_chunks == 1 else col.combine_chunks()
+    return col.to_numpy(zero_copy_only=False)

@@ -26,8 +26,8 @@ import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 
 from isgmt_data._atomic import atomic_path
-from isgmt_data.ingest.recording import Recording, _np
-from isgmt_data.ingest.schema import TRACKS_COLUMNS, TRACKS_META_COLUMNS, recording_file
+from isgmt_data.ingest.recording import Recording
+from isgmt_data.ingest.schema import TRACKS_COLUMNS, TRACKS_META_COLUMNS, recording_file, to_numpy
 
 
 def format_float(value: float) -> str:
@@ -61,7 +61,7 @@ def _text_column(col: pa.ChunkedArray, declared: bool, decimals: int | None) -> 
     arr = col.combine_chunks() if isinstance(col, pa.ChunkedArray) else col
     if pa.types.is_floating(arr.type):
         if declared and decimals is not None:
-            return _fixed_decimals(_np(arr).astype(np.float64, copy=False), decimals)
+            return _fixed_decimals(to_numpy(arr).astype(np.float64, copy=False), decimals)
         return arr.cast(pa.float64()).cast(pa.string())
     if pa.types.is_string(arr.type) or pa.types.is_large_string(arr.type):
         return arr.cast(pa.string())
