@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent / "density"))
+sys.path.insert(0, str(Path(__file__).parents[1] / "density"))
 from betas_factory import make_betas_table, write_betas, write_truth  # noqa: E402
 
 from isgmt_data.cli import run  # noqa: E402
