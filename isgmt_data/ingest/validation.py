@@ -1,9 +1,10 @@
-"""Validation of a recording's three raw tables, before a :class:`~isgmt_data.ingest.Recording` is assembled.
+"""Validation of a recording's three raw tables, before the ``Recording`` is assembled.
 
-:func:`validate_tables` runs the checks in a fixed order; each failing check raises its
-own :class:`~isgmt_data.ingest.errors.RecordingFormatError` subclass naming the file
-(or table), the column, the first few places and how many there are. Tables out of
-order are sorted (stably, with a warning), never refused. Every check is vectorised.
+:func:`validate_tables` runs the checks in a fixed order; the first failing check raises
+its own :class:`~isgmt_data.ingest.errors.RecordingFormatError` subclass naming the file
+(or table), the column, the first few offending places and how many there are. Rows out
+of trackId order are sorted (stably, with a warning) rather than refused. Every check is
+vectorised.
 """
 
 from __future__ import annotations
