@@ -24,8 +24,29 @@ def evaluate(
                                          "such as normal:1.5,0.5 (β units).", show_default=False)],
     episodes: Annotated[int, typer.Option(help="Episodes from the final CE proposal (N_s).")] = 5000,
     ce_episodes: Annotated[int, typer.Option(help="Episodes per CE iteration.")] = 1000,
-    max_iter: Annotated[int, typer.Option(help="At most this many CE iterations (stop earlier "
-                                          "when |Δμ| < 0.01).")] = 10,
+    max_iter: Annotated[int, typer.Option(help="Iteration cap of the CE search. It stops earlier "
+                                          "once the level reached the failure level and the "
+                                          "mean settled within its standard error (the "
+                                          "paper's rule: |Δμ| < 0.01).")] = 10,
+    sigma: Annotated[float, typer.Option(help="Fixed standard deviation of every Gaussian "
+                                         "proposal component (β units; the paper's 0.5).")] = 0.5,
+    rho: Annotated[float, typer.Option(help="Elite fraction: the level is the ρ-quantile of the "
+                                       "criticality from the top (the paper's rule: the ρ "
+                                       "lowest episode rewards).")] = 0.1,
+    family: Annotated[str, typer.Option(help="Proposal family: 'gaussian' (N(μ, σ²), the paper's) "
+                                        "or 'mixture' (Gaussians of the same σ fitted by "
+                                        "weighted EM, one per failure mode).")] = "gaussian",
+    components: Annotated[int, typer.Option(help="Components of the mixture family.")] = 2,
+    event: Annotated[str, typer.Option(help="CE target: 'failure' (collision or timeout), "
+                                       "'collision' or 'timeout'.")] = "failure",
+    alpha: Annotated[float, typer.Option(help="Weight of the defensive p_nat component of the "
+                                         "proposal; every weight is then ≤ 1/α. 0 turns it "
+                                         "off.")] = 0.1,
+    rule: Annotated[str, typer.Option(help="'multilevel' (SPEC §4: level = min(failure level, "
+                                      "ρ-quantile of the criticality), elite at or beyond it) "
+                                      "or 'paper' (elite = lowest ρ episode rewards, stop at "
+                                      "|Δμ| < 0.01). The paper's setup is --rule paper "
+                                      "--alpha 0.")] = "multilevel",
     seed: Annotated[int, typer.Option(help="Seed of every β draw and simulator world.")] = 0,
     mu0: Annotated[float | None, typer.Option(help="Initial CE mean (β units). Default: mean of "
                                               "--natural.")] = None,
@@ -35,25 +56,40 @@ def evaluate(
     """Cross-entropy search for the ego's failures, then the unbiased IS estimate (SPEC §4)."""
     from isgmt_data.cli.common import progress
     from isgmt_data.density import load_density
+    from isgmt_data.errors import InputError
+    from isgmt_train.evaluation.cross_entropy import EVENTS, FAMILIES, RULES
     from isgmt_train.evaluation.evaluate import check_budget, evaluate_policy
     from isgmt_train.evaluation.policy_files import load_policy
-    from isgmt_train.evaluation.report import write_report
+    from isgmt_train.evaluation.report import METRIC_ROWS, write_report
 
     check_budget(episodes, ce_episodes, max_iter, names=("--episodes", "--ce-episodes", "--max-iter"))
+    for name, value, allowed in (("--family", family, FAMILIES), ("--event", event, tuple(EVENTS)),
+                                 ("--rule", rule, RULES)):
+        if value not in allowed:
+            raise InputError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
+    if not 0 < rho < 1:
+        raise InputError(f"--rho must lie in (0, 1), got {rho}")
+    if not 0 <= alpha < 1:
+        raise InputError(f"--alpha must lie in [0, 1), got {alpha}")
+    if not sigma > 0:
+        raise InputError(f"--sigma must be > 0, got {sigma}")
     load_density(natural)  # fail on a bad spec before loading torch
     load_policy(ego)
     total = max_iter * ce_episodes + episodes
     with progress() as bar:
         task = bar.add_task("CE search", total=total)
 
-        def on_iter(k: int, mu: float, level: float) -> None:
-            bar.update(task, description=f"CE iteration {k + 1}: μ={mu:.3f}")
+        def on_iter(k: int, mu, level: float) -> None:
+            text = ", ".join(f"{m:.3f}" for m in (mu if isinstance(mu, tuple) else (mu,)))
+            bar.update(task, description=f"CE iteration {k + 1}: μ={text}")
 
         def on_ep(n: int) -> None:
             bar.advance(task, n)
 
         report, ce = evaluate_policy(ego, natural, episodes, ce_episodes, seed, mu0=mu0,
-                                     max_iter=max_iter, on_episodes=on_ep, on_iteration=on_iter)
+                                     sigma=sigma, rho=rho, max_iter=max_iter, family=family,
+                                     components=components, alpha=alpha, event=event, rule=rule,
+                                     on_episodes=on_ep, on_iteration=on_iter)
         bar.update(task, total=bar.tasks[0].completed, description="CE-IS evaluation")
     path = write_report(report, ce, out)
 
@@ -61,17 +97,26 @@ def evaluate(
     from rich.table import Table
 
     e = ce.estimate
+    mu_text = ", ".join(f"{m:.3f}" for m in (ce.mu if isinstance(ce.mu, tuple) else (ce.mu,)))
     t = Table(title=f"{report['scenario']} · {report['policy'].get('scheme') or '?'} policy · "
-              f"p_nat {report['p_nat']} · CE μ* {ce.mu:.3f} ({ce.n_iter} it.)")
-    for col in ("rate", "IS estimate", "SE", "90% CI", "95% CI", "rel. hw 90%", "raw", "events"):
+              f"p_nat {report['p_nat']} · CE μ* {mu_text} ({ce.n_iter} it., {ce.stop_reason})")
+    for col in ("rate", "IS estimate", "SE", "± (per ep.)", "90% CI", "95% CI", "rel. hw 90%",
+                "Pareto k̂", "raw", "events"):
         t.add_column(col, justify="right")
-    for label, r in (("SR", e.success_complement), ("CR", e.collision), ("TR", e.timeout)):
-        t.add_row(label, _fmt(r.p), _fmt(r.se), f"[{_fmt(r.ci90[0])}, {_fmt(r.ci90[1])}]",
-                  f"[{_fmt(r.ci95[0])}, {_fmt(r.ci95[1])}]", _fmt(r.rel_half_width90, 3),
-                  _fmt(r.raw, 3), str(r.n_events))
+    # the same rows and numbers as metrics.csv
+    for label, name, _how in METRIC_ROWS[:3]:
+        r = getattr(e, name)
+        t.add_row("SR (complement)" if label == "SR" else label, _fmt(r.p), _fmt(r.se), _fmt(r.sd),
+                  f"[{_fmt(r.ci90[0])}, {_fmt(r.ci90[1])}]", f"[{_fmt(r.ci95[0])}, {_fmt(r.ci95[1])}]",
+                  _fmt(r.rel_half_width90, 3), _fmt(r.pareto_k, 2), _fmt(r.raw, 3), str(r.n_events))
     t.caption = (f"ESS {e.ess:.0f} / {e.n_episodes} · max weight share {e.max_weight_share:.3f} · "
-                 f"Pareto k̂ {_fmt(e.pareto_k, 2)} · episodes {e.n_episodes} final, "
-                 f"{e.n_episodes_total} with CE · SR = covered mass − CR − TR "
-                 f"(direct {_fmt(e.success.p)} ± {_fmt(e.success.se)})")
-    Console().print(t)
+                 f"episodes {e.n_episodes} final, {e.n_episodes_total} with CE · SR (complement) "
+                 f"= covered p_nat mass − CR − TR; the direct estimate {_fmt(e.success.p)} ± "
+                 f"{_fmt(e.success.se)} (SE) differs by its larger sampling error: a failure-"
+                 "seeking proposal samples successes where their weights are large")
+    console = Console()
+    console.print(t)
+    console.print(ce.describe_stop())
+    for warning in e.warnings():
+        console.print(f"[bold red]warning:[/] {warning}")
     typer.echo(f"wrote {path} (+ metrics.csv, ce_mu.png, weights.png, estimates.png)")

@@ -147,7 +147,7 @@ def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | No
                 keep[j] = sr >= config.min_success
             else:
                 success_rates.append(None)
-        proposals.append(ce.proposal)
+        proposals.append(ce.fitted)  # the training mixture adds its own defensive part
         keep.append(True)
         success_rates.append(float(np.mean(ce.outcomes == SUCCESS)))
 

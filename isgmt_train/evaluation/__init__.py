@@ -4,12 +4,17 @@
   per-vehicle), :class:`ISEstimate` of the success / collision / timeout rates with
   standard errors, intervals, ESS, largest-weight share and Pareto-k̂, and
   :func:`summarize_over_seeds`.
-- :mod:`~isgmt_train.evaluation.cross_entropy` — :func:`cross_entropy_search`, the CE
-  proposal search of SPEC §4 with likelihood-ratio-weighted elite updates, and
-  :func:`make_proposal`, its proposal family.
-- :mod:`~isgmt_train.evaluation.rollout` — :func:`run_episodes`, batched deterministic
-  rollouts of a policy, one world per β, and :func:`episode_runner`, the callable the CE
-  search wants.
+- :mod:`~isgmt_train.evaluation.cross_entropy` — :func:`cross_entropy_search`, the
+  failure-targeted multilevel CE search of SPEC §4 (Gaussian or mixture family with a
+  defensive component; the paper's reward rule as an option),
+  :func:`repeat_cross_entropy_search` (many at once, for studies) and
+  :func:`make_proposal`, one Gaussian component.
+- :mod:`~isgmt_train.evaluation.rollout` — :func:`run_episode_records` /
+  :func:`run_episodes`, batched deterministic rollouts of a policy, one world per β;
+  :func:`criticality`, the CE score; :func:`episode_runner`, the callable the CE search
+  wants.
+- :mod:`~isgmt_train.evaluation.toys` — exact toy egos (threshold, logistic, two-sided)
+  with known failure probabilities, for the CE study.
 - :mod:`~isgmt_train.evaluation.evaluate` — :func:`evaluate_policy`, the SPEC §4
   procedure on a policy file or object.
 - :mod:`~isgmt_train.evaluation.report` — :func:`write_report`: ``report.json``,
@@ -23,12 +28,19 @@ when an SB3 policy is read or run. See ``docs/evaluation.md``.
 """
 
 from isgmt_train.evaluation.cross_entropy import (
+    EVENTS,
+    FAMILIES,
+    RULES,
+    STOP_REASONS,
     CEResult,
+    CEStudy,
     cross_entropy_search,
-    elite_mean,
     make_proposal,
+    repeat_cross_entropy_search,
 )
 from isgmt_train.evaluation.estimates import (
+    ESS_FRACTION_LIMIT,
+    KHAT_LIMIT,
     OUTCOME_CODES,
     OUTCOMES,
     ISEstimate,
@@ -51,22 +63,41 @@ from isgmt_train.evaluation.policy_files import (
     resolve_social,
     save_policy,
 )
-from isgmt_train.evaluation.report import METRIC_COLUMNS, write_report
-from isgmt_train.evaluation.rollout import episode_runner, policy_actor, run_episodes
+from isgmt_train.evaluation.report import METRIC_COLUMNS, METRIC_ROWS, write_report
+from isgmt_train.evaluation.rollout import (
+    FAILURE_LEVEL,
+    EpisodeRecords,
+    criticality,
+    episode_runner,
+    policy_actor,
+    run_episode_records,
+    run_episodes,
+)
 from isgmt_train.evaluation.seeds import subseed
 
 __all__ = [
+    "ESS_FRACTION_LIMIT",
+    "FAILURE_LEVEL",
+    "KHAT_LIMIT",
+    "METRIC_ROWS",
+    "EpisodeRecords",
+    "criticality",
+    "run_episode_records",
+    "EVENTS",
+    "FAMILIES",
     "METRIC_COLUMNS",
     "OUTCOMES",
     "OUTCOME_CODES",
+    "RULES",
     "SIDECAR_SCHEMA",
+    "STOP_REASONS",
     "CEResult",
+    "CEStudy",
     "ISEstimate",
     "RateEstimate",
     "check_budget",
     "cross_entropy_search",
     "effective_sample_size",
-    "elite_mean",
     "episode_runner",
     "estimate",
     "evaluate_policy",
@@ -78,6 +109,7 @@ __all__ = [
     "outcome_codes",
     "pareto_khat",
     "policy_actor",
+    "repeat_cross_entropy_search",
     "resolve_social",
     "run_episodes",
     "save_policy",

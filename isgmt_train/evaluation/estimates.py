@@ -37,6 +37,8 @@ from isgmt_data.errors import InputError
 from isgmt_train.sim.outcomes import OUTCOME_CODES, OUTCOMES
 
 __all__ = [
+    "ESS_FRACTION_LIMIT",
+    "KHAT_LIMIT",
     "OUTCOMES",
     "OUTCOME_CODES",
     "ISEstimate",
@@ -53,6 +55,11 @@ __all__ = [
     "wilson_interval",
 ]
 
+
+#: Pareto k̂ above which an interval is not to be trusted (PSIS).
+KHAT_LIMIT = 0.7
+#: ESS / n below which no interval of the sample is to be trusted.
+ESS_FRACTION_LIMIT = 0.01
 
 _Z90 = float(special.ndtri(0.95))  # two-sided 90 %: 1.6449
 _Z95 = float(special.ndtri(0.975))  # two-sided 95 %: 1.9600
@@ -392,6 +399,10 @@ class RateEstimate:
         weights it can exceed 1 by chance; the intervals are clipped.
     se : float
         Standard error ``std(w · 1, ddof=1) / √n``.
+    sd : float
+        Per-episode standard deviation ``std(w · 1, ddof=1)`` of the weighted indicator:
+        the paper's "±" (for ``w = 1`` the Bernoulli ``√(p(1−p))``), not an uncertainty of
+        ``p``.
     ci90, ci95 : (float, float)
         Normal intervals ``p ± z·se`` clipped to ``[0, 1]``.
     rel_half_width90 : float
@@ -410,6 +421,7 @@ class RateEstimate:
 
     p: float
     se: float
+    sd: float
     ci90: tuple[float, float]
     ci95: tuple[float, float]
     rel_half_width90: float
@@ -421,7 +433,7 @@ class RateEstimate:
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able dict; non-finite numbers become ``None``."""
         d = asdict(self)
-        for key in ("p", "se", "rel_half_width90", "raw", "pareto_k"):
+        for key in ("p", "se", "sd", "rel_half_width90", "raw", "pareto_k"):
             d[key] = _json_float(d[key])
         for key in ("ci90", "ci95", "raw_ci95"):
             d[key] = [_json_float(v) for v in d[key]]
@@ -458,6 +470,9 @@ class ISEstimate:
     n_episodes_total : int
         ``n_episodes`` plus the CE adaptation episodes spent finding the proposal: the
         cost to compare against naive Monte Carlo.
+
+    The reported rates are ``success_complement`` (SR), ``collision`` (CR) and ``timeout``
+    (TR); :meth:`warnings` says when their intervals are not to be trusted.
     """
 
     success: RateEstimate
@@ -476,6 +491,25 @@ class ISEstimate:
         if outcome not in OUTCOMES:
             raise InputError(f"unknown outcome {outcome!r}; expected one of {OUTCOMES}")
         return getattr(self, outcome)
+
+    def warnings(self) -> list[str]:
+        """Why the intervals of the reported rates are not to be trusted (empty: no reason).
+
+        A reported rate (SR as the complement, CR, TR) whose weights ``w · 1[outcome]``
+        have a Pareto k̂ above :data:`KHAT_LIMIT` (0.7): their variance is infinite or
+        nearly so, and the normal interval is too narrow. And the whole sample when
+        ``ESS / n`` is below :data:`ESS_FRACTION_LIMIT` (0.01): a few episodes decide it.
+        """
+        out = []
+        for label, r in (("SR (complement)", self.success_complement), ("CR", self.collision),
+                         ("TR", self.timeout)):
+            if r.pareto_k > KHAT_LIMIT:
+                out.append(f"{label}: Pareto k̂ = {r.pareto_k:.2f} > {KHAT_LIMIT}: its interval "
+                           "is not to be trusted")
+        if self.ess < ESS_FRACTION_LIMIT * self.n_episodes:
+            out.append(f"ESS {self.ess:.1f} of {self.n_episodes} episodes (< {ESS_FRACTION_LIMIT:.0%}): "
+                       "a few episodes decide every estimate; the intervals are not to be trusted")
+        return out
 
     @property
     def failure(self) -> float:
@@ -497,11 +531,17 @@ class ISEstimate:
             "mean_weight": _json_float(self.mean_weight),
             "n_episodes": int(self.n_episodes),
             "n_episodes_total": int(self.n_episodes_total),
+            "warnings": self.warnings(),
+            "trustworthy": not self.warnings(),
             "notes": (
                 "p: unbiased importance-sampling mean of w*1[outcome], w = p_nat/q (not "
-                "self-normalised); se = std(w*1, ddof=1)/sqrt(n); ci90/ci95 = p -+ z*se "
+                "self-normalised); se = std(w*1, ddof=1)/sqrt(n); sd = std(w*1, ddof=1), the "
+                "per-episode spread the paper's tables show as '±'; ci90/ci95 = p -+ z*se "
                 "clipped to [0, 1]; success_complement = covered_mass - p_collision - "
-                "p_timeout (unbiased too, precise under failure-seeking proposals); raw = "
+                "p_timeout, the reported success rate SR: unbiased too, and precise under "
+                "failure-seeking proposals, where the direct success estimate carries the "
+                "heavy weights of the success region; it differs from the direct one by "
+                "sampling error (and by p_nat mass outside the proposal's reach); raw = "
                 "unweighted rate under the proposal with a Wilson "
                 "95% interval; n_episodes_total includes cross-entropy adaptation episodes"
             ),
@@ -577,6 +617,7 @@ def estimate(
         return RateEstimate(
             p=pj,
             se=sj,
+            sd=sj * math.sqrt(n),
             ci90=_clip01(pj - _Z90 * sj, pj + _Z90 * sj),
             ci95=_clip01(pj - _Z95 * sj, pj + _Z95 * sj),
             rel_half_width90=float(rel),
@@ -627,10 +668,10 @@ def summarize_over_seeds(estimates: Sequence[ISEstimate]) -> dict[str, Any]:
     -------
     dict
         Per outcome (and ``success_complement``) ``{"mean", "std", "sem", "values",
-        "mean_se_within", "raw_mean"}``: the mean and
+        "mean_se_within", "mean_sd_within", "raw_mean"}``: the mean and
         sample std (ddof=1; 0 for one seed) across seeds of the IS estimates ``p``, the
-        standard error of that mean (``std/√n_seeds``), the per-seed values, and the
-        average within-run standard error. Also ``n_seeds``, the mean ESS, the summed
+        standard error of that mean (``std/√n_seeds``), the per-seed values, the
+        average within-run standard error and the average per-episode "±" (``sd``). Also ``n_seeds``, the mean ESS, the summed
         episode counts and ``spread``, a sentence saying what the ± is.
 
     Raises
@@ -649,6 +690,7 @@ def summarize_over_seeds(estimates: Sequence[ISEstimate]) -> dict[str, Any]:
     for name in (*OUTCOMES, "success_complement"):
         vals = np.array([getattr(e, name).p for e in ests])
         ses = np.array([getattr(e, name).se for e in ests])
+        sds = np.array([getattr(e, name).sd for e in ests])
         raws = np.array([getattr(e, name).raw for e in ests])
         std = float(vals.std(ddof=1)) if k > 1 else 0.0
         out[name] = {
@@ -657,6 +699,7 @@ def summarize_over_seeds(estimates: Sequence[ISEstimate]) -> dict[str, Any]:
             "sem": std / math.sqrt(k),
             "values": [float(v) for v in vals],
             "mean_se_within": float(ses.mean()),
+            "mean_sd_within": float(sds.mean()),
             "raw_mean": float(raws.mean()),
         }
     out["ess_mean"] = float(np.mean([e.ess for e in ests]))
@@ -664,7 +707,8 @@ def summarize_over_seeds(estimates: Sequence[ISEstimate]) -> dict[str, Any]:
     out["n_episodes_total"] = int(sum(e.n_episodes_total for e in ests))
     out["spread"] = (
         "mean ± std across seeds (ddof=1) of the per-seed IS estimates; not the "
-        "per-episode Bernoulli sqrt(p(1-p)) that the paper's tables report"
+        "per-episode Bernoulli sqrt(p(1-p)) that the paper's tables report (that one is "
+        "mean_sd_within); sem = std/sqrt(n_seeds) is the uncertainty of the mean"
     )
     return out
 

@@ -19,7 +19,7 @@ from isgmt_data.errors import InputError
 from isgmt_data.provenance import package_version
 from isgmt_train.evaluation.cross_entropy import CEResult, cross_entropy_search
 from isgmt_train.evaluation.policy_files import load_policy, resolve_social
-from isgmt_train.evaluation.rollout import episode_runner, policy_actor
+from isgmt_train.evaluation.rollout import FAILURE_LEVEL, episode_runner, policy_actor
 from isgmt_train.evaluation.seeds import subseed
 from isgmt_train.sim.vector_env import normalise_scenario
 
@@ -88,10 +88,14 @@ def evaluate_policy(
     sim_options: dict[str, Any] | None = None,
     mu0: float | None = None,
     sigma: float = 0.5,
+    rho: float = 0.1,
     max_iter: int = 10,
+    family: str = "gaussian",
+    components: int = 2,
+    alpha: float = 0.1,
+    event: str = "failure",
+    rule: str = "multilevel",
     tol: float = 0.01,
-    elite_frac: float = 0.1,
-    failure_level: float | None = None,
     on_episodes: Callable[[int], None] | None = None,
     on_iteration: Callable[[int, float, float], None] | None = None,
 ) -> tuple[dict[str, Any], CEResult]:
@@ -119,8 +123,9 @@ def evaluate_policy(
         fields (e.g. ``{"time_limit": 8.0}``, seconds).
     mu0 : float, optional
         Initial proposal mean (β units); default the mean of ``p_nat``.
-    sigma, max_iter, tol, elite_frac, failure_level
-        As in :func:`~isgmt_train.evaluation.cross_entropy.cross_entropy_search`.
+    sigma, rho, max_iter, family, components, alpha, event, rule, tol
+        As in :func:`~isgmt_train.evaluation.cross_entropy.cross_entropy_search`; the
+        criticality is :func:`~isgmt_train.evaluation.rollout.criticality` for ``event``.
     on_episodes : callable ``(n) -> None``, optional
         Called after each batch of ``n`` episodes.
     on_iteration : callable ``(k, mu, threshold) -> None``, optional
@@ -153,13 +158,15 @@ def evaluate_policy(
         torch.set_num_threads(1)
     social_model = resolve_social(meta.get("social", "scripted"))
     scenario = meta["scenario"]
-    run = episode_runner(model, scenario, subseed(seed, _WORLDS), social=social_model,
-                         sim_options=meta.get("sim_options") or {}, on_batch=on_episodes)
+    run = episode_runner(model, scenario, subseed(seed, _WORLDS), event=event,
+                         social=social_model, sim_options=meta.get("sim_options") or {},
+                         on_batch=on_episodes)
     start = float(p_nat.mean()) if mu0 is None else float(mu0)
     t0 = time.perf_counter()
-    ce = cross_entropy_search(run, p_nat, mu0=start, sigma=sigma, n_per_iter=ce_episodes,
-                              elite_frac=elite_frac, tol=tol, max_iter=max_iter, n_final=episodes,
-                              seed=subseed(seed, _CE_DRAWS), failure_level=failure_level,
+    ce = cross_entropy_search(run, p_nat, mu0=start, sigma=sigma, rho=rho, n_per_iter=ce_episodes,
+                              max_iter=max_iter, n_final=episodes, family=family,
+                              components=components, alpha=alpha, event=event, rule=rule,
+                              tol=tol, failure_level=FAILURE_LEVEL, seed=subseed(seed, _CE_DRAWS),
                               on_iteration=on_iteration)
     wall = time.perf_counter() - t0
     est = ce.estimate
@@ -175,14 +182,17 @@ def evaluate_policy(
         "p_nat": str(getattr(p_nat, "spec", type(p_nat).__name__)),
         "seed": int(seed),
         "settings": {"episodes": episodes, "ce_episodes": ce_episodes, "mu0": start,
-                     "sigma": sigma, "max_iter": max_iter, "tol": tol, "elite_frac": elite_frac,
-                     "failure_level": failure_level},
+                     **ce.settings},
         "rates": {
-            "success": est.success_complement.p, "collision": est.collision.p,
-            "timeout": est.timeout.p, "success_direct": est.success.p,
-            "note": "success = covered p_nat mass - collision - timeout (unbiased, precise under "
-                    "a failure-seeking proposal); success_direct = mean(w*1[success])",
+            "SR": est.success_complement.p, "CR": est.collision.p, "TR": est.timeout.p,
+            "SR_direct": est.success.p,
+            "note": "SR is the complement estimate, covered p_nat mass - CR - TR: unbiased, and "
+                    "precise under a failure-seeking proposal, which samples successes where "
+                    "their weights are large. SR_direct = mean(w*1[success]) is unbiased too; "
+                    "the two differ by sampling error (the direct one's is the larger).",
         },
+        "ce_stop": ce.describe_stop(),
+        "warnings": est.warnings(),
         "estimate": est.to_dict(),
         "ce": ce.to_dict(),
         "wall_time_s": round(wall, 3),

@@ -17,13 +17,14 @@ import numpy as np
 
 from isgmt_data._atomic import write_bytes_atomic, write_text_atomic
 from isgmt_data.provenance import json_default
-from isgmt_train.sim.outcomes import COLLISION, OUTCOME_NAMES, OUTCOMES, SUCCESS, TIMEOUT
+from isgmt_train.sim.outcomes import COLLISION, OUTCOME_NAMES, SUCCESS, TIMEOUT
 
-__all__ = ["METRIC_COLUMNS", "write_report"]
+__all__ = ["METRIC_COLUMNS", "METRIC_ROWS", "write_report"]
 
-#: Columns of ``metrics.csv`` (one row per outcome, plus ``success_complement``).
+#: Columns of ``metrics.csv``: one row per reported rate (SR, CR, TR), then the direct
+#: success estimate. ``sd`` is the per-episode "±" of the paper's tables.
 METRIC_COLUMNS = (
-    "outcome", "p", "se", "ci90_lo", "ci90_hi", "ci95_lo", "ci95_hi", "rel_half_width90",
+    "rate", "outcome", "estimator", "p", "se", "sd", "ci90_lo", "ci90_hi", "ci95_lo", "ci95_hi", "rel_half_width90",
     "raw", "raw_ci95_lo", "raw_ci95_hi", "n_events", "pareto_k", "ess", "max_weight_share",
     "n_episodes", "n_episodes_total",
 )
@@ -32,12 +33,23 @@ METRIC_COLUMNS = (
 _OUTCOME_COLOURS = {SUCCESS: "C2", COLLISION: "C3", TIMEOUT: "C1"}
 
 
+#: The rows of ``metrics.csv``: (rate label, ISEstimate field, estimator). SR is the
+#: complement, the number the console shows; the direct estimate follows, labelled.
+METRIC_ROWS = (
+    ("SR", "success_complement", "complement: covered p_nat mass - CR - TR"),
+    ("CR", "collision", "direct: mean(w*1[collision])"),
+    ("TR", "timeout", "direct: mean(w*1[timeout])"),
+    ("SR_direct", "success", "direct: mean(w*1[success])"),
+)
+
+
 def _metric_rows(est: Any) -> list[dict[str, Any]]:
     rows = []
-    for name in (*OUTCOMES, "success_complement"):
+    for label, name, how in METRIC_ROWS:
         r = getattr(est, name)
         rows.append({
-            "outcome": name, "p": r.p, "se": r.se, "ci90_lo": r.ci90[0], "ci90_hi": r.ci90[1],
+            "rate": label, "outcome": name, "estimator": how, "p": r.p, "se": r.se, "sd": r.sd,
+            "ci90_lo": r.ci90[0], "ci90_hi": r.ci90[1],
             "ci95_lo": r.ci95[0], "ci95_hi": r.ci95[1], "rel_half_width90": r.rel_half_width90,
             "raw": r.raw, "raw_ci95_lo": r.raw_ci95[0], "raw_ci95_hi": r.raw_ci95[1],
             "n_events": r.n_events, "pareto_k": r.pareto_k, "ess": est.ess,
@@ -63,8 +75,12 @@ def _figures(report: dict[str, Any], ce: Any) -> dict[str, bytes]:
     # CE μ path and the elite levels
     fig, ax = plt.subplots(figsize=(5.5, 3.5))
     it = np.arange(len(ce.mu_path))
-    ax.plot(it, ce.mu_path, "o-", color="C0", label="proposal mean μ")
-    ax.axhline(report["ce"]["mu_path"][0], color="0.6", ls=":", label="μ0")
+    means = np.array([np.atleast_1d(m) for m in ce.mu_path], dtype=np.float64)
+    alive = np.array(ce.weights_path) > 0
+    for k in range(means.shape[1]):
+        ax.plot(it, np.where(alive[:, k], means[:, k], np.nan), "o-", color=f"C{k}",
+                label="proposal mean μ" if means.shape[1] == 1 else f"component {k + 1} mean")
+    ax.axhline(float(means[0].mean()), color="0.6", ls=":", label="μ0")
     ax.set_xlabel("CE iteration")
     ax.set_ylabel("μ (β)")
     ax.set_ylim(-1.05, 3.05)
@@ -72,9 +88,12 @@ def _figures(report: dict[str, Any], ce: Any) -> dict[str, bytes]:
         ax2 = ax.twinx()
         ax2.plot(np.arange(1, len(ce.elite_thresholds) + 1), ce.elite_thresholds, "s--",
                  color="C3", ms=4, label="elite level γ")
-        ax2.set_ylabel("elite level γ (episode reward)", color="C3")
+        rule = ce.settings.get("rule", "multilevel")
+        ax2.set_ylabel("elite level γ (episode reward)" if rule == "paper" else
+                       "elite level γ (criticality)", color="C3")
     ax.legend(loc="best", fontsize=8)
-    ax.set_title(f"CE search: μ* = {ce.mu:.3f} ({'converged' if ce.converged else 'not converged'})")
+    mu_text = ", ".join(f"{m:.3f}" for m in np.atleast_1d(ce.mu))
+    ax.set_title(f"CE search: μ* = {mu_text} ({ce.stop_reason})")
     out["ce_mu.png"] = _png(fig)
     plt.close(fig)
 
@@ -98,7 +117,7 @@ def _figures(report: dict[str, Any], ce: Any) -> dict[str, bytes]:
 
     # estimates with 90 / 95 % intervals
     fig, ax = plt.subplots(figsize=(5.5, 3.5))
-    rates = [("SR", e.success_complement), ("CR", e.collision), ("TR", e.timeout)]
+    rates = [("SR (complement)", e.success_complement), ("CR", e.collision), ("TR", e.timeout)]
     for i, (_label, r) in enumerate(rates):
         ax.plot([i, i], r.ci95, color="C0", lw=2, alpha=0.4, label="95 % CI" if i == 0 else None)
         ax.plot([i, i], r.ci90, color="C0", lw=5, alpha=0.8, label="90 % CI" if i == 0 else None)

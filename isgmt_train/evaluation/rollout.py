@@ -1,8 +1,25 @@
 """Batched evaluation rollouts: one world per β, all stepped together, deterministic policy.
 
-:func:`run_episodes` is the ``run_episodes(betas) -> (episode_reward, outcome)`` callable
-that :func:`~isgmt_train.evaluation.cross_entropy.cross_entropy_search` wants, once the
-policy, scenario and seed are bound (:func:`episode_runner`). Episode ``i`` of a call
+:func:`run_episode_records` runs the episodes and measures, besides the return and the
+outcome, how close each came to failing: the smallest gap of the ego to any vehicle and
+the episode's length. :func:`criticality` turns that into the CE search's score, and
+:func:`episode_runner` binds policy, scenario and seed into the
+``run_episodes(betas) -> (criticality, outcome, episode_reward)`` callable that
+:func:`~isgmt_train.evaluation.cross_entropy.cross_entropy_search` wants. Everything is
+computed from the state arrays and infos the simulator already returns.
+
+The criticality of an episode (larger = closer to failure, events at ≥ 1):
+
+- collision closeness ``exp(−gap_min / GAP_SCALE)``, ``gap_min`` the smallest
+  clearance (centre distance − vehicle width, ≥ 0: two boxes cannot touch farther
+  apart than that side by side) [m] of the ego to any social vehicle over the episode,
+  ``GAP_SCALE`` = 5 m;
+- timeout closeness ``t_end / time_limit``: a success that needed nearly the whole time
+  limit nearly timed out;
+- ``event="failure"``: the larger of the two; ``"collision"`` / ``"timeout"``: that one;
+- episodes with the target outcome score :data:`FAILURE_LEVEL` (1), the outcome on top.
+
+Episode ``i`` of a call
 runs in world ``world_offset + i`` of the seeded simulator, so its traffic is fixed by
 (seed, global episode index) — the authors' "episode index as seed" — and does not depend
 on how many episodes are batched together.
@@ -11,18 +28,29 @@ on how many episodes are batched together.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from isgmt_data.behaviour import DT
 from isgmt_data.errors import InputError
 from isgmt_train.sim import core
 from isgmt_train.sim.config import SimConfig
+from isgmt_train.sim.outcomes import COLLISION, SUCCESS, TIMEOUT
 from isgmt_train.sim.scenarios import layout_for
 from isgmt_train.sim.state import EGO
 from isgmt_train.sim.vector_env import normalise_scenario
 
-__all__ = ["episode_runner", "policy_actor", "run_episodes"]
+__all__ = [
+    "FAILURE_LEVEL", "GAP_SCALE", "EpisodeRecords", "criticality", "ego_clearance",
+    "episode_runner", "policy_actor", "run_episode_records", "run_episodes",
+]
+
+#: Criticality of an episode with the target outcome (the CE search's failure level).
+FAILURE_LEVEL = 1.0
+#: Gap [m] over which the collision closeness falls by a factor e.
+GAP_SCALE = 5.0
 
 Actor = Callable[[np.ndarray], np.ndarray]
 
@@ -60,7 +88,60 @@ def _sim_config(scenario: str, sim_options: dict[str, Any] | None) -> SimConfig:
                                  beta_mode="scenario", **opts)
 
 
-def run_episodes(
+@dataclass(frozen=True)
+class EpisodeRecords:
+    """What a batch of evaluation episodes measured, one entry per episode.
+
+    Attributes
+    ----------
+    reward : ndarray of shape (n,), float64
+        Unweighted ego return.
+    outcome : ndarray of shape (n,), int8
+        ``SUCCESS``, ``COLLISION`` or ``TIMEOUT`` (codes of :mod:`isgmt_train.sim.outcomes`).
+    min_gap : ndarray of shape (n,), float64
+        Smallest clearance of the ego to any social vehicle over the episode [m] (centre
+        distance − vehicle width, clipped at 0; inf if no vehicle ever appeared).
+    duration : ndarray of shape (n,), float64
+        Episode length [s].
+    time_limit : float
+        The episode time limit [s].
+    """
+
+    reward: np.ndarray
+    outcome: np.ndarray
+    min_gap: np.ndarray
+    duration: np.ndarray
+    time_limit: float
+
+
+def criticality(records: EpisodeRecords, event: str = "failure") -> np.ndarray:
+    """The CE search's score of each episode: larger is closer to ``event``; events score 1.
+
+    Parameters
+    ----------
+    records : EpisodeRecords
+    event : {"failure", "collision", "timeout"}, default "failure"
+
+    Returns
+    -------
+    ndarray of shape (n,), float64
+        In [0, 1) for episodes without the event, :data:`FAILURE_LEVEL` for the others.
+    """
+    near_collision = np.exp(-records.min_gap / GAP_SCALE)
+    near_timeout = np.clip(records.duration / records.time_limit, 0.0, 1.0)
+    if event == "failure":
+        score, hit = np.maximum(near_collision, near_timeout), records.outcome != SUCCESS
+    elif event == "collision":
+        score, hit = near_collision, records.outcome == COLLISION
+    elif event == "timeout":
+        score, hit = near_timeout, records.outcome == TIMEOUT
+    else:
+        raise InputError(f"event must be 'failure', 'collision' or 'timeout', got {event!r}")
+    # a non-event that touched 1 (e.g. a success in the last step) stays just below the level
+    return np.where(hit, FAILURE_LEVEL, np.minimum(score, np.nextafter(FAILURE_LEVEL, 0.0)))
+
+
+def run_episode_records(
     policy: Any,
     scenario: str,
     betas: Any,
@@ -70,7 +151,7 @@ def run_episodes(
     social: Any = None,
     sim_options: dict[str, Any] | None = None,
     max_batch: int = 2048,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> EpisodeRecords:
     """Run one episode per β with a deterministic ego policy, all worlds stepped together.
 
     Parameters
@@ -92,10 +173,7 @@ def run_episodes(
 
     Returns
     -------
-    episode_reward : ndarray of shape (n,), float64
-        Unweighted ego return of each episode.
-    outcome : ndarray of shape (n,), int8
-        ``SUCCESS``, ``COLLISION`` or ``TIMEOUT`` (codes of :mod:`isgmt_train.sim.outcomes`).
+    EpisodeRecords
     """
     b = np.asarray(betas, dtype=np.float64)
     if b.ndim != 1 or b.size == 0 or not np.isfinite(b).all():
@@ -104,17 +182,40 @@ def run_episodes(
     social = None if social in (None, "scripted") else social
     cfg = _sim_config(scenario, sim_options)
     layout = layout_for(cfg)
-    reward = np.zeros(b.size)
-    outcome = np.zeros(b.size, np.int8)
-    for lo in range(0, b.size, max_batch):
-        hi = min(lo + max_batch, b.size)
-        r, o = _run_chunk(act, cfg, layout, b[lo:hi], seed, world_offset + lo, social)
-        reward[lo:hi], outcome[lo:hi] = r, o
-    return reward, outcome
+    parts = [_run_chunk(act, cfg, layout, b[lo:min(lo + max_batch, b.size)], seed, world_offset + lo,
+                        social) for lo in range(0, b.size, max_batch)]
+    reward, outcome, gap, steps = (np.concatenate(a) for a in zip(*parts, strict=True))
+    return EpisodeRecords(reward=reward, outcome=outcome, min_gap=gap, duration=steps * DT,
+                          time_limit=float(cfg.max_steps) * DT)
+
+
+def run_episodes(
+    policy: Any,
+    scenario: str,
+    betas: Any,
+    seed: int,
+    *,
+    world_offset: int = 0,
+    social: Any = None,
+    sim_options: dict[str, Any] | None = None,
+    max_batch: int = 2048,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Episode returns and outcomes of :func:`run_episode_records` (same parameters).
+
+    Returns
+    -------
+    episode_reward : ndarray of shape (n,), float64
+        Unweighted ego return of each episode.
+    outcome : ndarray of shape (n,), int8
+        ``SUCCESS``, ``COLLISION`` or ``TIMEOUT`` (codes of :mod:`isgmt_train.sim.outcomes`).
+    """
+    rec = run_episode_records(policy, scenario, betas, seed, world_offset=world_offset,
+                              social=social, sim_options=sim_options, max_batch=max_batch)
+    return rec.reward, rec.outcome
 
 
 def _run_chunk(act: Actor, cfg: SimConfig, layout, betas: np.ndarray, seed: int,
-               offset: int, social: Any) -> tuple[np.ndarray, np.ndarray]:
+               offset: int, social: Any) -> tuple[np.ndarray, ...]:
     n = betas.size
     st = core.reset(cfg, int(seed), n, world_offset=int(offset), layout=layout)
     beta = np.where(st.valid, betas[:, None], np.nan)
@@ -122,19 +223,44 @@ def _run_chunk(act: Actor, cfg: SimConfig, layout, betas: np.ndarray, seed: int,
     st = st.replace(world_beta=betas.copy(), beta=beta)
     ret = np.zeros(n)
     out = np.zeros(n, np.int8)
+    gap = np.full(n, np.inf)
+    steps = np.zeros(n)
     alive = np.arange(n)  # original index of each world still in `st`
+    width = float(cfg.vehicle_width)
     while alive.size:
+        gap[alive] = np.minimum(gap[alive], ego_clearance(st, width))
         s, r, term, trunc, info = core.step(st, act(core.ego_observation(st)), social)
         ret[alive] += r
+        gap[alive] = np.minimum(gap[alive], ego_clearance(s, width))
         ended = term | trunc
         if ended.any():
             out[alive[ended]] = info["outcome"][ended]
+            steps[alive[ended]] = s.t[ended]
             keep = ~ended
             alive = alive[keep]
             # drop finished worlds: no compute spent on them, and the policy sees only live ones
             s = s.take(np.flatnonzero(keep)) if alive.size else s
         st = s
-    return ret, out
+    return ret, out, gap, steps
+
+
+def ego_clearance(st: Any, width: float) -> np.ndarray:
+    """Clearance [m] of each world's ego to its nearest present social vehicle (inf: none).
+
+    Parameters
+    ----------
+    st : WorldState
+    width : float
+        Vehicle width [m]: centres closer than that always touch, so it is the zero.
+
+    Returns
+    -------
+    ndarray of shape (n_worlds,)
+        ``min over vehicles of (centre distance − width)``, clipped at 0.
+    """
+    d = np.hypot(st.x[:, 1:] - st.x[:, EGO:EGO + 1], st.y[:, 1:] - st.y[:, EGO:EGO + 1])
+    d = np.where(st.valid[:, 1:], np.maximum(d - width, 0.0), np.inf)
+    return d.min(axis=1) if d.shape[1] else np.full(d.shape[0], np.inf)
 
 
 def episode_runner(
@@ -142,10 +268,11 @@ def episode_runner(
     scenario: str,
     seed: int,
     *,
+    event: str = "failure",
     social: Any = None,
     sim_options: dict[str, Any] | None = None,
     on_batch: Callable[[int], None] | None = None,
-) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """A ``run_episodes(betas)`` closure for the CE search, with a running world offset.
 
     Successive calls use fresh worlds (offsets 0, n₁, n₁ + n₂, …), so the whole search is
@@ -154,25 +281,29 @@ def episode_runner(
     Parameters
     ----------
     policy, scenario, seed, social, sim_options
-        As in :func:`run_episodes`.
+        As in :func:`run_episode_records`.
+    event : {"failure", "collision", "timeout"}, default "failure"
+        The CE target the criticality measures closeness to (see :func:`criticality`).
     on_batch : callable ``(n_episodes) -> None``, optional
         Called after each batch (progress bars).
 
     Returns
     -------
-    callable ``betas (n,) -> (episode_reward (n,), outcome (n,))``
-        Each call runs :func:`run_episodes` on the next ``n`` worlds of ``seed``.
+    callable ``betas (n,) -> (criticality (n,), outcome (n,), episode_reward (n,))``
+        Each call runs the next ``n`` worlds of ``seed``; the reward serves the paper's rule.
     """
+    criticality(EpisodeRecords(np.zeros(1), np.ones(1, np.int8), np.zeros(1), np.zeros(1), 1.0),
+                event)  # refuses an unknown event now, not at the first batch
     offset = 0
 
-    def run(betas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def run(betas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         nonlocal offset
         b = np.asarray(betas, dtype=np.float64)
-        out = run_episodes(policy, scenario, b, seed, world_offset=offset, social=social,
-                           sim_options=sim_options)
+        rec = run_episode_records(policy, scenario, b, seed, world_offset=offset, social=social,
+                                  sim_options=sim_options)
         offset += b.size
         if on_batch is not None:
             on_batch(b.size)
-        return out
+        return criticality(rec, event), rec.outcome, rec.reward
 
     return run

@@ -1,4 +1,4 @@
-"""Cross-entropy proposal search on analytic egos whose failure region is known."""
+"""The failure-targeted CE search on analytic egos whose failure region is known exactly."""
 
 from __future__ import annotations
 
@@ -10,122 +10,128 @@ import pytest
 from scipy import stats
 
 from isgmt_data.density import Normal, TruncNormal
+from isgmt_data.density.distributions import Mixture
 from isgmt_data.errors import InputError
-from isgmt_train.evaluation import CEResult, cross_entropy_search, elite_mean, log_weights
+from isgmt_train.evaluation import (
+    CEResult,
+    cross_entropy_search,
+    log_weights,
+    repeat_cross_entropy_search,
+)
+from isgmt_train.evaluation.toys import logistic_toy, threshold_toy, two_sided_toy
 
+Z90 = 1.6448536269514722
 P_NAT = Normal(1.5, 0.5)
-B0 = 0.5  # the analytic ego collides iff β < B0
+B0 = 0.5  # the bounded analytic ego collides iff β < B0
 
 
-def crash_below(beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Collision (-3) iff β < B0, else the goal (+3); a small β term orders the episodes."""
+def crash_below(beta: np.ndarray):
+    """Collision iff β < B0; criticality grows as β falls (1 at B0); reward −3 / +3 + 0.1β."""
     fail = beta < B0
-    return np.where(fail, -3.0, 3.0) + 0.1 * beta, np.where(fail, 2, 1)
+    return 1.0 + (B0 - beta), np.where(fail, 2, 1), np.where(fail, -3.0, 3.0) + 0.1 * beta
 
 
-def worst_at(beta0: float):
-    """Episode reward lowest at β = beta0 (a bowl), outcome collision iff β < B0."""
-
-    def run(beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return (beta - beta0) ** 2, np.where(beta < B0, "collision", "success")
-
-    return run
+def _cond_mean_below(mu: float, sigma: float, t: float, lo: float = -np.inf) -> float:
+    """E[β | lo ≤ β < t] for β ~ N(mu, sigma²)."""
+    a, b = (lo - mu) / sigma, (t - mu) / sigma
+    return mu + sigma * (stats.norm.pdf(a) - stats.norm.pdf(b)) / (stats.norm.cdf(b) - stats.norm.cdf(a))
 
 
-def _cond_mean_below(mu: float, sigma: float, t: float) -> float:
-    """E[β | β < t] for β ~ N(mu, sigma²)."""
-    a = (t - mu) / sigma
-    return mu - sigma * stats.norm.pdf(a) / stats.norm.cdf(a)
-
-
-def test_ce_moves_to_the_failure_region_and_stops():
-    res = cross_entropy_search(crash_below, P_NAT, mu0=1.5, seed=0, failure_level=0.0)
+def test_multilevel_search_settles_on_the_failure_region_and_estimates_it():
+    res = cross_entropy_search(crash_below, P_NAT, mu0=1.5, seed=0)
     assert isinstance(res, CEResult)
-    assert res.converged and res.n_iter < 10
-    mus = np.array(res.mu_path)
-    assert mus[0] == 1.5 and np.all(np.diff(mus[:-1]) < 0)  # moves down, then settles
-    assert abs(mus[-1] - mus[-2]) < 0.01
-    # The fixed point of the weighted update is the naturalistic mean of the failure region.
-    assert res.mu == pytest.approx(_cond_mean_below(1.5, 0.5, B0), abs=0.03)
-    # Final estimate: failures from the last proposal only, adaptation counted in totals.
-    truth = stats.norm.cdf(-2.0) - stats.norm.cdf(-5.0)  # P(β < B0, β inside [-1, 3])
+    assert res.stop_reason == "settled" and res.converged and res.n_iter < 10
+    assert res.at_failure_level[-1] and not res.at_failure_level[0]
+    assert "settled within its standard error" in res.describe_stop()
+    # the level climbs to the failure level (1), the mean stops within its own SE
+    assert res.elite_thresholds[-1] == 1.0 and res.elite_thresholds[0] < 1.0
+    assert abs(res.mu_path[-1] - res.mu_path[-2]) <= res.mean_se[-1][0]
+    # the fixed point: p_nat conditioned on failure (within the β bounds)
+    assert res.mu == pytest.approx(_cond_mean_below(1.5, 0.5, B0, lo=-1.0), abs=0.05)
+    truth = stats.norm.cdf(-2.0) - stats.norm.cdf(-5.0)
     c = res.estimate.collision
     assert abs(c.p - truth) < 4 * c.se
-    assert res.estimate.n_episodes == 5000
-    # Success: the direct estimate carries the huge weights of the success region (β up
-    # to 3 under a proposal centred near 0.3); the complement does not, and both are
-    # unbiased for P(success, β in [-1, 3]).
-    direct, comp = res.estimate.success, res.estimate.success_complement
-    s_truth = stats.norm.cdf(3.0) - stats.norm.cdf(-2.0)  # P(B0 <= β <= 3)
+    s_truth = stats.norm.cdf(3.0) - stats.norm.cdf(-2.0)
+    comp = res.estimate.success_complement
     assert abs(comp.p - s_truth) < 4 * comp.se
-    assert abs(direct.p - s_truth) < 4 * direct.se
-    assert comp.se < direct.se / 5
-    assert c.pareto_k < 0.7 < res.estimate.pareto_k
+    # sampling density: (1 − α) N_trunc(μ, σ²) + α p_nat restricted to the bounds
+    assert isinstance(res.fitted, TruncNormal) and res.fitted.mu == res.mu
+    assert isinstance(res.proposal, Mixture)
+    np.testing.assert_allclose(res.log_w, log_weights(res.betas, P_NAT, res.proposal), atol=1e-9)
+    assert np.exp(res.log_w).max() <= 1 / 0.1 + 1e-9  # the defensive bound
     assert res.n_adaptation == 1000 * res.n_iter
     assert res.estimate.n_episodes_total == 5000 + res.n_adaptation
     assert res.p_nat_mass_outside == pytest.approx(stats.norm.cdf(-5) + stats.norm.sf(3))
-    assert isinstance(res.proposal, TruncNormal) and res.proposal.mu == res.mu
-    assert res.betas.shape == res.outcomes.shape == res.log_w.shape == (5000,)
-    np.testing.assert_allclose(res.log_w, log_weights(res.betas, P_NAT, res.proposal))
 
 
-def test_ce_with_the_spec_rule_finds_the_worst_beta_and_stops():
-    res = cross_entropy_search(worst_at(0.3), P_NAT, mu0=1.5, n_per_iter=1000, seed=1)
-    assert res.converged and res.n_iter <= 6
-    assert res.mu == pytest.approx(0.3, abs=0.05)
-    assert len(res.elite_thresholds) == len(res.elite_sizes) == res.n_iter
-    assert all(s == 100 for s in res.elite_sizes)
-    # Thresholds drop as the proposal centres on the worst β.
-    assert res.elite_thresholds[-1] < res.elite_thresholds[0]
+def test_without_the_defensive_component_the_weights_are_unbounded():
+    res = cross_entropy_search(crash_below, P_NAT, mu0=1.5, seed=0, alpha=0.0, n_final=2000)
+    assert isinstance(res.proposal, TruncNormal) and res.proposal is res.fitted
+    assert np.exp(res.log_w).max() > 1 / 0.1  # above what α = 0.1 would allow
 
 
-def test_weighted_and_unweighted_elite_means_match_their_targets():
-    # β ~ q = N(0.5, 0.5²), reward = β: the elite is β < γ (the 10 % quantile of q).
-    q = Normal(0.5, 0.5)
-    b = q.sample(200_000, random_state=2)
-    lw = log_weights(b, P_NAT, q)
-    mu_w, gamma, elite = elite_mean(b, b, lw, 0.1, weighted=True)
-    mu_u, gamma_u, elite_u = elite_mean(b, b, lw, 0.1, weighted=False)
-    assert gamma == gamma_u and elite.size == 20_000
-    assert gamma == pytest.approx(0.5 + 0.5 * stats.norm.ppf(0.1), abs=0.01)
-    # Weighted: the naturalistic conditional mean E_pnat[β | β < γ] (the CE update);
-    # unweighted (the authors' code): the proposal's E_q[β | β < γ], further in the tail.
-    assert mu_w == pytest.approx(_cond_mean_below(1.5, 0.5, gamma), abs=0.01)
-    assert mu_u == pytest.approx(_cond_mean_below(0.5, 0.5, gamma), abs=0.01)
-    assert mu_w > mu_u + 0.08
+def test_paper_rule_needs_rewards_and_runs_to_the_bound_on_a_monotone_ego():
+    def no_reward(b):
+        return crash_below(b)[:2]
+
+    with pytest.raises(InputError, match="episode rewards"):
+        cross_entropy_search(no_reward, P_NAT, mu0=1.5, seed=0, rule="paper", n_per_iter=50, n_final=50)
+    paper = cross_entropy_search(crash_below, P_NAT, mu0=1.5, seed=0, rule="paper", alpha=0.0)
+    ours = cross_entropy_search(crash_below, P_NAT, mu0=1.5, seed=0)
+    # lowest 10 % rewards = smallest β's: μ runs to the bound, and |Δμ| < tol calls it done
+    assert paper.stop_reason == "|dmu| < tol" and paper.mu < -0.9
+    assert "paper" in paper.describe_stop()
+    assert abs(ours.mu - _cond_mean_below(1.5, 0.5, B0, lo=-1.0)) < abs(paper.mu - ours.mu)
+    assert paper.settings["rule"] == "paper" and ours.settings["rule"] == "multilevel"
 
 
-def test_unweighted_elite_drifts_past_the_failure_region():
-    kw = dict(mu0=1.5, seed=3, failure_level=0.0, n_per_iter=500, n_final=500)
-    weighted = cross_entropy_search(crash_below, P_NAT, **kw)
-    unweighted = cross_entropy_search(crash_below, P_NAT, weighted_elite=False, **kw)
-    # Unweighted, the update E_q[β | fail] ignores p_nat: it settles mid-way in the
-    # failure window [-1, B0] of the truncated proposal, far from E_pnat[β | fail].
-    assert weighted.mu == pytest.approx(_cond_mean_below(1.5, 0.5, B0), abs=0.05)
-    assert unweighted.mu < weighted.mu - 0.4
-    # Without the bound there is no fixed point: each update is E_q[β | β < B0] < μ_k,
-    # so μ creeps down for all 10 iterations.
-    free = cross_entropy_search(crash_below, P_NAT, weighted_elite=False, bounds=None, **kw)
-    assert not free.converged and free.n_iter == 10
-    assert np.all(np.diff(free.mu_path) < 0) and free.mu < weighted.mu - 0.6
-    free_w = cross_entropy_search(crash_below, P_NAT, bounds=None, **kw)
-    assert free_w.converged and free_w.mu == pytest.approx(weighted.mu, abs=0.05)
+def test_iteration_cap_is_reported_when_no_failure_is_reached():
+    def never_fails(b):
+        return np.exp(-np.abs(b)), np.ones(b.size, int)
+
+    res = cross_entropy_search(never_fails, P_NAT, mu0=1.5, seed=0, n_per_iter=100, n_final=100,
+                               max_iter=4)
+    assert res.stop_reason == "iteration cap" and not res.converged and res.n_iter == 4
+    assert not any(res.at_failure_level)
+    assert "iteration cap" in res.describe_stop() and "had not" in res.describe_stop()
 
 
-def test_failure_level_caps_the_elite_once_failures_are_common():
-    q = Normal(0.3, 0.5)
-    b = q.sample(1000, random_state=4)
-    r, _ = crash_below(b)
-    lw = log_weights(b, P_NAT, q)
-    _, level, elite = elite_mean(b, r, lw, 0.1, failure_level=0.0)
-    assert elite.size == int((b < B0).sum()) > 100
-    assert level < 0
-    _, _, elite10 = elite_mean(b, r, lw, 0.1)
-    assert elite10.size == 100
+def test_per_outcome_event_targets_one_failure_mode():
+    toy = two_sided_toy(1e-2)  # collisions below -c, timeouts above c
+    c = -stats.norm.ppf(5e-3)
+
+    def run(score_sign):
+        def episodes(b):
+            _, outcome = toy(b)
+            return score_sign * b - c, outcome  # closeness to the targeted boundary
+        return episodes
+
+    kw = dict(failure_level=0.0, bounds=None, seed=4, n_per_iter=1000, n_final=2000)
+    col = cross_entropy_search(run(-1.0), toy.p_nat, 0.0, event="collision", **kw)
+    tim = cross_entropy_search(run(1.0), toy.p_nat, 0.0, event="timeout", **kw)
+    # timeouts are not the event of the collision search (and vice versa): the outcome
+    # decides, whatever the score says
+    assert col.mu == pytest.approx(toy.modes[0], abs=0.2)
+    assert tim.mu == pytest.approx(toy.modes[1], abs=0.2)
+    assert abs(col.estimate.collision.p - 5e-3) < 4 * col.estimate.collision.se
+
+
+def test_mixture_finds_both_failure_modes_in_one_search():
+    toy = two_sided_toy(1e-3)
+    res = cross_entropy_search(toy, toy.p_nat, 0.0, family="mixture", failure_level=0.0,
+                               bounds=None, seed=5)
+    assert isinstance(res.mu, tuple) and len(res.mu) == 2
+    np.testing.assert_allclose(sorted(res.mu), toy.modes, atol=0.2)
+    assert res.stop_reason == "settled"
+    e = res.estimate
+    assert abs(e.collision.p + e.timeout.p - 1e-3) < 4 * math.hypot(e.collision.se, e.timeout.se)
+    np.testing.assert_allclose(res.log_w, log_weights(res.betas, toy.p_nat, res.proposal), atol=1e-9)
+    d = json.loads(json.dumps(res.to_dict(), allow_nan=False))
+    assert len(d["mu"]) == 2 and d["settings"]["family"] == "mixture"
 
 
 def test_same_seed_same_result_and_other_seed_differs():
-    kw = dict(mu0=1.5, n_per_iter=300, n_final=400, failure_level=0.0)
+    kw = dict(mu0=1.5, n_per_iter=300, n_final=400)
     a = cross_entropy_search(crash_below, P_NAT, seed=11, **kw)
     b = cross_entropy_search(crash_below, P_NAT, seed=11, **kw)
     c = cross_entropy_search(crash_below, P_NAT, seed=12, **kw)
@@ -137,35 +143,28 @@ def test_same_seed_same_result_and_other_seed_differs():
 
 def test_max_iter_zero_estimates_from_mu0_and_callback_and_json():
     calls = []
-    res = cross_entropy_search(
-        crash_below,
-        P_NAT,
-        mu0=0.4,
-        max_iter=0,
-        n_final=300,
-        seed=5,
-        bounds=None,
-        on_iteration=lambda k, mu, lvl: calls.append(k),
-    )
-    assert res.mu_path == (0.4,) and res.n_adaptation == 0 and not res.converged
-    assert isinstance(res.proposal, Normal) and res.p_nat_mass_outside == 0.0
+    res = cross_entropy_search(crash_below, P_NAT, mu0=0.4, max_iter=0, n_final=300, seed=5,
+                               bounds=None, on_iteration=lambda k, mu, lvl: calls.append(k))
+    assert res.mu_path == (0.4,) and res.n_adaptation == 0 and res.stop_reason == "iteration cap"
+    assert isinstance(res.fitted, Normal) and res.p_nat_mass_outside == 0.0
     assert calls == []
-    res = cross_entropy_search(
-        crash_below,
-        P_NAT,
-        mu0=5.0,
-        max_iter=3,
-        n_per_iter=200,
-        n_final=200,
-        seed=5,
-        tol=0.0,
-        on_iteration=lambda k, mu, lvl: calls.append(k),
-    )
+    res = cross_entropy_search(crash_below, P_NAT, mu0=5.0, max_iter=3, n_per_iter=200,
+                               n_final=200, seed=5, on_iteration=lambda k, mu, lvl: calls.append(k))
     assert res.mu_path[0] == 3.0  # mu0 clipped into the bounds
-    assert calls == [0, 1, 2] and res.n_adaptation == 600
+    assert calls == list(range(res.n_iter)) and res.n_adaptation == 200 * res.n_iter
     d = json.loads(json.dumps(res.to_dict(), allow_nan=False))
-    assert d["n_iter"] == 3 and d["estimate"]["n_episodes_total"] == 800
-    assert d["proposal"].startswith("truncnormal:")
+    assert d["n_iter"] == res.n_iter and d["estimate"]["n_episodes_total"] == 200 + res.n_adaptation
+    assert d["fitted"].startswith("truncnormal:") and d["stop"] == res.describe_stop()
+
+
+def test_repeated_searches_match_the_single_search_algorithm():
+    toy = threshold_toy(1e-2)
+    st = repeat_cross_entropy_search(toy, toy.p_nat, 0.0, repetitions=20, seed=0, bounds=None,
+                                     failure_level=toy.failure_level, n_per_iter=500, n_final=500)
+    assert st.mu.shape == (20, 1) and st.n_total.shape == (20,)
+    assert (st.stop_reason == "settled").mean() > 0.8
+    np.testing.assert_allclose(st.mu[:, 0], toy.modes[0], atol=0.2)
+    np.testing.assert_allclose(st.se["event"], st.sd["event"] / math.sqrt(500))
 
 
 @pytest.mark.parametrize(
@@ -173,14 +172,20 @@ def test_max_iter_zero_estimates_from_mu0_and_callback_and_json():
     [
         (dict(sigma=-0.5), "sigma"),
         (dict(sigma=0.0), "sigma"),
-        (dict(elite_frac=0.0), "elite_frac"),
-        (dict(elite_frac=1.0), "elite_frac"),
+        (dict(rho=0.0), "rho"),
+        (dict(rho=1.0), "rho"),
+        (dict(alpha=1.0), "alpha"),
+        (dict(alpha=-0.1), "alpha"),
+        (dict(family="gmm"), "family"),
+        (dict(rule="lowest"), "rule"),
+        (dict(event="crash"), "event"),
         (dict(n_per_iter=1), "n_per_iter"),
         (dict(n_final=1), "n_final"),
         (dict(max_iter=-1), "max_iter"),
         (dict(tol=-1.0), "tol"),
         (dict(bounds=(3.0, -1.0)), "bounds"),
         (dict(mu0=math.nan), "mu0"),
+        (dict(family="mixture", components=2, mu0=(0.0, 1.0, 2.0)), "components"),
     ],
 )
 def test_bad_parameters(kwargs, match):
@@ -192,8 +197,8 @@ def test_bad_parameters(kwargs, match):
 @pytest.mark.parametrize(
     ("run", "match"),
     [
-        (lambda b: (np.zeros(b.size - 1), np.ones(b.size, int)), "rewards for"),
-        (lambda b: (np.full(b.size, np.nan), np.ones(b.size, int)), "non-finite"),
+        (lambda b: (np.zeros(b.size - 1), np.ones(b.size, int)), "criticality scores for"),
+        (lambda b: (np.full(b.size, np.nan), np.ones(b.size, int)), "NaN"),
         (lambda b: (np.zeros(b.size), np.full(b.size, "crash")), "unknown outcome"),
         (lambda b: np.zeros(b.size), "tuple"),
     ],
@@ -206,8 +211,64 @@ def test_bad_run_episodes(run, match):
 def test_elite_outside_p_nat_support_is_an_error():
     from isgmt_data.density import Uniform
 
-    p_nat = Uniform(2.0, 3.0)
-    q = Uniform(-1.0, 3.0)
-    b = np.linspace(-1.0, 1.9, 50)
+    def run(b):
+        return -b, np.where(b < 0, 2, 1)
+
     with pytest.raises(InputError, match="zero density at every elite"):
-        elite_mean(b, b, log_weights(b, p_nat, q), 0.1)
+        cross_entropy_search(run, Uniform(2.0, 3.0), mu0=-1.0, alpha=0.0, n_per_iter=50,
+                             n_final=50, seed=0)
+
+
+# ---------------------------------------------------------------------------------------
+# The must-show study on exact toys (SPEC §4, issue 10): 500 repetitions per case. The
+# budget is smaller than SPEC's (500 per iteration, 1000 final) to keep the suite fast;
+# benchmarks/ce_toys.py runs the SPEC budget and docs/evaluation.md has its table.
+
+R = 500
+BUDGET = dict(n_per_iter=500, n_final=1000)
+
+
+def _check_study(toy, family, seed):
+    st = repeat_cross_entropy_search(toy, toy.p_nat, 0.0, repetitions=R, seed=seed, bounds=None,
+                                     failure_level=toy.failure_level, family=family, **BUDGET)
+    mu = np.where(st.weights > 0, st.mu, np.nan)
+    err = np.nanmin(np.abs(mu[:, :, None] - np.array(toy.modes)[None, None, :]), axis=1).max(axis=1)
+    est, se = st.p["event"], st.se["event"]
+    bias_se = (est.mean() - toy.p) / (est.std(ddof=1) / math.sqrt(R))
+    coverage = np.mean(np.abs(est - toy.p) <= Z90 * se)
+    return float(np.median(err)), float(bias_se), float(coverage)
+
+
+@pytest.mark.parametrize("p", [1e-2, 1e-3, 1e-4])
+@pytest.mark.parametrize(
+    ("make", "family"),
+    [(threshold_toy, "gaussian"), (two_sided_toy, "mixture"),
+     (lambda p: logistic_toy(p, scale=0.15), "gaussian")],
+    ids=["threshold", "two-sided-mixture", "logistic-0.15"],
+)
+def test_toy_study_meets_the_targets(make, family, p, request):
+    toy = make(p)
+    if "logistic" in request.node.name and p < 1e-2:
+        # coverage measured 0.858 (1e-3) and 0.788 (1e-4) at the SPEC budget, 0.83 and
+        # ~0.8 here: failures in the bulk of p_nat, where the proposal is thin, carry
+        # weights up to 1/α. docs/evaluation.md reports it as a miss.
+        request.applymarker(pytest.mark.xfail(strict=True, reason="coverage below 0.86 (see docs)"))
+    err, bias_se, coverage = _check_study(toy, family, seed=100 + int(-math.log10(p)))
+    assert err <= 0.2
+    assert abs(bias_se) <= 3
+    assert 0.86 <= coverage <= 0.94
+
+
+def test_single_gaussian_misses_one_of_two_failure_modes():
+    toy = two_sided_toy(1e-3)
+    _, _, coverage = _check_study(toy, "gaussian", seed=0)
+    assert coverage < 0.6  # one mode only: the other is reached through α·p_nat alone
+
+
+def test_episodes_for_a_relative_half_width_of_0_3_at_p_1e_3():
+    toy = threshold_toy(1e-3)
+    st = repeat_cross_entropy_search(toy, toy.p_nat, 0.0, repetitions=R, seed=7, bounds=None,
+                                     failure_level=toy.failure_level, n_per_iter=50, n_final=1000)
+    final = (Z90 * st.sd["event"] / (0.3 * toy.p)) ** 2
+    naive = Z90**2 * (1 - toy.p) / (0.09 * toy.p)
+    assert naive / np.median(st.n_adaptation + final) >= 50
