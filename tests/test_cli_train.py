@@ -10,7 +10,7 @@ import pytest
 from isgmt_train.cli import run
 
 NAT = "normal:1.5,0.5"
-RATE_FIELDS = {"p", "se", "ci90", "ci95", "rel_half_width90", "raw", "raw_ci95", "n_events"}
+RATE_FIELDS = {"p", "se", "sd", "ci90", "ci95", "rel_half_width90", "raw", "raw_ci95", "n_events"}
 
 
 @pytest.fixture(autouse=True)
@@ -35,6 +35,9 @@ def _one_error_line(capsys) -> str:
     (["evaluate", "--natural", NAT], "--ego"),
     (["evaluate", "--ego", "no/such/ego.zip", "--natural", NAT], "not found"),
     (["evaluate", "--ego", "x.zip", "--natural", NAT, "--episodes", "1"], "--episodes"),
+    (["evaluate", "--ego", "x.zip", "--natural", NAT, "--family", "gmm"], "--family"),
+    (["evaluate", "--ego", "x.zip", "--natural", NAT, "--alpha", "1"], "--alpha"),
+    (["evaluate", "--ego", "x.zip", "--natural", NAT, "--rule", "lowest"], "--rule"),
 ])
 def test_bad_input_exits_2_with_one_line(argv, match, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -82,8 +85,12 @@ def test_gep_train_then_evaluate(tmp_path, capsys):
     for f in ("metrics.csv", "ce_mu.png", "weights.png", "estimates.png"):
         assert (tmp_path / "ev" / f).stat().st_size > 0
     rows = list(csv.DictReader((tmp_path / "ev" / "metrics.csv").open()))
-    assert [r["outcome"] for r in rows] == ["success", "collision", "timeout", "success_complement"]
+    assert [r["rate"] for r in rows] == ["SR", "CR", "TR", "SR_direct"]
+    assert [r["outcome"] for r in rows] == ["success_complement", "collision", "timeout", "success"]
     assert float(rows[1]["p"]) == pytest.approx(est["collision"]["p"])
+    # the console's SR is metrics.csv's SR, labelled as the complement
+    assert f"{float(rows[0]['p']):.4g}" in printed and "SR (compl.)" in printed
+    assert "CE stopped" in printed or "CE hit the iteration cap" in printed
     assert (tmp_path / "ev" / "ce_mu.png").read_bytes()[:4] == b"\x89PNG"
 
     # same seed → same β draws and the same estimates

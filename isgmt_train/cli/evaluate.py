@@ -10,6 +10,13 @@ import typer
 from isgmt_train.cli._app import app
 
 
+def _g(v: float | None) -> str:
+    """Four significant digits (rates span 1 down to 1e-5)."""
+    import math
+
+    return "–" if v is None or not math.isfinite(v) else f"{v:.4g}"
+
+
 def _fmt(v: float | None, digits: int = 4) -> str:
     import math
 
@@ -93,27 +100,26 @@ def evaluate(
         bar.update(task, total=bar.tasks[0].completed, description="CE-IS evaluation")
     path = write_report(report, ce, out)
 
+    from rich import box
     from rich.console import Console
     from rich.table import Table
 
     e = ce.estimate
     mu_text = ", ".join(f"{m:.3f}" for m in (ce.mu if isinstance(ce.mu, tuple) else (ce.mu,)))
     t = Table(title=f"{report['scenario']} · {report['policy'].get('scheme') or '?'} policy · "
-              f"p_nat {report['p_nat']} · CE μ* {mu_text} ({ce.n_iter} it., {ce.stop_reason})")
-    for col in ("rate", "IS estimate", "SE", "± (per ep.)", "90% CI", "95% CI", "rel. hw 90%",
-                "Pareto k̂", "raw", "events"):
-        t.add_column(col, justify="right")
-    # the same rows and numbers as metrics.csv
+              f"p_nat {report['p_nat']} · CE μ* {mu_text}", box=box.SIMPLE_HEAD, padding=(0, 1))
+    for col in ("rate", "IS p̂", "SE", "± per ep.", "90% CI", "k̂", "events"):
+        t.add_column(col, justify="right", no_wrap=True)
+    # the same rows and numbers as metrics.csv (95 % CI, raw rates, relative half-width: there)
     for label, name, _how in METRIC_ROWS[:3]:
         r = getattr(e, name)
-        t.add_row("SR (complement)" if label == "SR" else label, _fmt(r.p), _fmt(r.se), _fmt(r.sd),
-                  f"[{_fmt(r.ci90[0])}, {_fmt(r.ci90[1])}]", f"[{_fmt(r.ci95[0])}, {_fmt(r.ci95[1])}]",
-                  _fmt(r.rel_half_width90, 3), _fmt(r.pareto_k, 2), _fmt(r.raw, 3), str(r.n_events))
-    t.caption = (f"ESS {e.ess:.0f} / {e.n_episodes} · max weight share {e.max_weight_share:.3f} · "
-                 f"episodes {e.n_episodes} final, {e.n_episodes_total} with CE · SR (complement) "
-                 f"= covered p_nat mass − CR − TR; the direct estimate {_fmt(e.success.p)} ± "
-                 f"{_fmt(e.success.se)} (SE) differs by its larger sampling error: a failure-"
-                 "seeking proposal samples successes where their weights are large")
+        t.add_row("SR (compl.)" if label == "SR" else label, _g(r.p), _g(r.se), _g(r.sd),
+                  f"{_g(r.ci90[0])}–{_g(r.ci90[1])}", _fmt(r.pareto_k, 2), str(r.n_events))
+    t.caption = (f"k̂: Pareto k̂ of the rate's weights · ESS {e.ess:.0f} / {e.n_episodes} · max weight share {e.max_weight_share:.3f} · "
+                 f"episodes {e.n_episodes} final, {e.n_episodes_total} with CE. SR (compl.) is "
+                 f"the complement, covered p_nat mass − CR − TR; the direct estimate "
+                 f"{_g(e.success.p)} (SE {_g(e.success.se)}) differs by its larger sampling "
+                 "error: a failure-seeking proposal samples successes where their weights are large.")
     console = Console()
     console.print(t)
     console.print(ce.describe_stop())

@@ -184,9 +184,9 @@ def evaluate_policy(
         "settings": {"episodes": episodes, "ce_episodes": ce_episodes, "mu0": start,
                      **ce.settings},
         "rates": {
-            "SR": est.success_complement.p, "CR": est.collision.p, "TR": est.timeout.p,
-            "SR_direct": est.success.p,
-            "note": "SR is the complement estimate, covered p_nat mass - CR - TR: unbiased, and "
+            "success_complement": est.success_complement.p, "collision": est.collision.p,
+            "timeout": est.timeout.p, "success_direct": est.success.p,
+            "note": "SR = success_complement, the complement estimate, covered p_nat mass - CR - TR: unbiased, and "
                     "precise under a failure-seeking proposal, which samples successes where "
                     "their weights are large. SR_direct = mean(w*1[success]) is unbiased too; "
                     "the two differ by sampling error (the direct one's is the larger).",

@@ -1,8 +1,8 @@
 """Batched evaluation rollouts: one world per β, all stepped together, deterministic policy.
 
 :func:`run_episode_records` runs the episodes and measures, besides the return and the
-outcome, how close each came to failing: the smallest gap of the ego to any vehicle and
-the episode's length. :func:`criticality` turns that into the CE search's score, and
+outcome, how close each came to failing: the smallest clearance and time-to-collision of
+the ego to any vehicle, and the episode's length. :func:`criticality` turns that into the CE search's score, and
 :func:`episode_runner` binds policy, scenario and seed into the
 ``run_episodes(betas) -> (criticality, outcome, episode_reward)`` callable that
 :func:`~isgmt_train.evaluation.cross_entropy.cross_entropy_search` wants. Everything is
@@ -10,10 +10,12 @@ computed from the state arrays and infos the simulator already returns.
 
 The criticality of an episode (larger = closer to failure, events at ≥ 1):
 
-- collision closeness ``exp(−gap_min / GAP_SCALE)``, ``gap_min`` the smallest
-  clearance (centre distance − vehicle width, ≥ 0: two boxes cannot touch farther
-  apart than that side by side) [m] of the ego to any social vehicle over the episode,
-  ``GAP_SCALE`` = 5 m;
+- collision closeness ``exp(−ttc_min / TTC_SCALE)``, ``ttc_min`` the smallest
+  time-to-collision [s] of the ego with any social vehicle over the episode: the
+  clearance (centre distance − vehicle width, ≥ 0) over the rate at which that same
+  vehicle closes it, per policy step; ``TTC_SCALE`` = 1.5 s. (The clearance alone
+  does not rank episodes: nearly every episode passes a vehicle in the next lane
+  ~1.7 m away, see ``docs/evaluation.md``.)
 - timeout closeness ``t_end / time_limit``: a success that needed nearly the whole time
   limit nearly timed out;
 - ``event="failure"``: the larger of the two; ``"collision"`` / ``"timeout"``: that one;
@@ -43,14 +45,14 @@ from isgmt_train.sim.state import EGO
 from isgmt_train.sim.vector_env import normalise_scenario
 
 __all__ = [
-    "FAILURE_LEVEL", "GAP_SCALE", "EpisodeRecords", "criticality", "ego_clearance",
+    "FAILURE_LEVEL", "TTC_SCALE", "EpisodeRecords", "criticality", "ego_clearance",
     "episode_runner", "policy_actor", "run_episode_records", "run_episodes",
 ]
 
 #: Criticality of an episode with the target outcome (the CE search's failure level).
 FAILURE_LEVEL = 1.0
-#: Gap [m] over which the collision closeness falls by a factor e.
-GAP_SCALE = 5.0
+#: Time-to-collision [s] over which the collision closeness falls by a factor e.
+TTC_SCALE = 1.5
 
 Actor = Callable[[np.ndarray], np.ndarray]
 
@@ -101,6 +103,9 @@ class EpisodeRecords:
     min_gap : ndarray of shape (n,), float64
         Smallest clearance of the ego to any social vehicle over the episode [m] (centre
         distance − vehicle width, clipped at 0; inf if no vehicle ever appeared).
+    min_ttc : ndarray of shape (n,), float64
+        Smallest time-to-collision over the episode [s]: a vehicle's clearance over the
+        rate it closed since the previous policy step (inf if none ever closed in).
     duration : ndarray of shape (n,), float64
         Episode length [s].
     time_limit : float
@@ -110,6 +115,7 @@ class EpisodeRecords:
     reward: np.ndarray
     outcome: np.ndarray
     min_gap: np.ndarray
+    min_ttc: np.ndarray
     duration: np.ndarray
     time_limit: float
 
@@ -127,7 +133,7 @@ def criticality(records: EpisodeRecords, event: str = "failure") -> np.ndarray:
     ndarray of shape (n,), float64
         In [0, 1) for episodes without the event, :data:`FAILURE_LEVEL` for the others.
     """
-    near_collision = np.exp(-records.min_gap / GAP_SCALE)
+    near_collision = np.exp(-records.min_ttc / TTC_SCALE)
     near_timeout = np.clip(records.duration / records.time_limit, 0.0, 1.0)
     if event == "failure":
         score, hit = np.maximum(near_collision, near_timeout), records.outcome != SUCCESS
@@ -184,9 +190,9 @@ def run_episode_records(
     layout = layout_for(cfg)
     parts = [_run_chunk(act, cfg, layout, b[lo:min(lo + max_batch, b.size)], seed, world_offset + lo,
                         social) for lo in range(0, b.size, max_batch)]
-    reward, outcome, gap, steps = (np.concatenate(a) for a in zip(*parts, strict=True))
-    return EpisodeRecords(reward=reward, outcome=outcome, min_gap=gap, duration=steps * DT,
-                          time_limit=float(cfg.max_steps) * DT)
+    reward, outcome, gap, ttc, steps = (np.concatenate(a) for a in zip(*parts, strict=True))
+    return EpisodeRecords(reward=reward, outcome=outcome, min_gap=gap, min_ttc=ttc,
+                          duration=steps * DT, time_limit=float(cfg.max_steps) * DT)
 
 
 def run_episodes(
@@ -224,14 +230,24 @@ def _run_chunk(act: Actor, cfg: SimConfig, layout, betas: np.ndarray, seed: int,
     ret = np.zeros(n)
     out = np.zeros(n, np.int8)
     gap = np.full(n, np.inf)
+    ttc = np.full(n, np.inf)
     steps = np.zeros(n)
     alive = np.arange(n)  # original index of each world still in `st`
     width = float(cfg.vehicle_width)
+    dt = DT * cfg.action_repeat  # [s] per policy step
+    d_prev, id_prev = _clearances(st, width)
+    gap = np.minimum(gap, d_prev.min(axis=1, initial=np.inf))
     while alive.size:
-        gap[alive] = np.minimum(gap[alive], ego_clearance(st, width))
         s, r, term, trunc, info = core.step(st, act(core.ego_observation(st)), social)
         ret[alive] += r
-        gap[alive] = np.minimum(gap[alive], ego_clearance(s, width))
+        d, ids = _clearances(s, width)
+        gap[alive] = np.minimum(gap[alive], d.min(axis=1, initial=np.inf))
+        # closing rate of the same vehicle (a refilled slot holds a new vehicle id)
+        same = (ids == id_prev) & (ids >= 0)
+        with np.errstate(invalid="ignore"):
+            closing = np.where(same, (d_prev - d) / dt, 0.0)
+        t = np.where(closing > 1e-9, d / np.where(closing > 1e-9, closing, 1.0), np.inf)
+        ttc[alive] = np.minimum(ttc[alive], t.min(axis=1, initial=np.inf))
         ended = term | trunc
         if ended.any():
             out[alive[ended]] = info["outcome"][ended]
@@ -239,9 +255,18 @@ def _run_chunk(act: Actor, cfg: SimConfig, layout, betas: np.ndarray, seed: int,
             keep = ~ended
             alive = alive[keep]
             # drop finished worlds: no compute spent on them, and the policy sees only live ones
-            s = s.take(np.flatnonzero(keep)) if alive.size else s
-        st = s
-    return ret, out, gap, steps
+            if alive.size:
+                s, d, ids = s.take(np.flatnonzero(keep)), d[keep], ids[keep]
+        st, d_prev, id_prev = s, d, ids
+    return ret, out, gap, ttc, steps
+
+
+def _clearances(st: Any, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """Clearance [m] of the ego to each social slot (inf: empty) and the slot's vehicle id."""
+    d = np.hypot(st.x[:, 1:] - st.x[:, EGO:EGO + 1], st.y[:, 1:] - st.y[:, EGO:EGO + 1])
+    present = st.valid[:, 1:]
+    return (np.where(present, np.maximum(d - width, 0.0), np.inf),
+            np.where(present, st.vehicle_id[:, 1:], -1))
 
 
 def ego_clearance(st: Any, width: float) -> np.ndarray:
@@ -258,9 +283,7 @@ def ego_clearance(st: Any, width: float) -> np.ndarray:
     ndarray of shape (n_worlds,)
         ``min over vehicles of (centre distance − width)``, clipped at 0.
     """
-    d = np.hypot(st.x[:, 1:] - st.x[:, EGO:EGO + 1], st.y[:, 1:] - st.y[:, EGO:EGO + 1])
-    d = np.where(st.valid[:, 1:], np.maximum(d - width, 0.0), np.inf)
-    return d.min(axis=1) if d.shape[1] else np.full(d.shape[0], np.inf)
+    return _clearances(st, width)[0].min(axis=1, initial=np.inf)
 
 
 def episode_runner(
@@ -292,8 +315,8 @@ def episode_runner(
     callable ``betas (n,) -> (criticality (n,), outcome (n,), episode_reward (n,))``
         Each call runs the next ``n`` worlds of ``seed``; the reward serves the paper's rule.
     """
-    criticality(EpisodeRecords(np.zeros(1), np.ones(1, np.int8), np.zeros(1), np.zeros(1), 1.0),
-                event)  # refuses an unknown event now, not at the first batch
+    one = np.zeros(1)
+    criticality(EpisodeRecords(one, np.ones(1, np.int8), one, one, one, 1.0), event)  # refuses an unknown event now, not at the first batch
     offset = 0
 
     def run(betas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -286,3 +286,45 @@ def test_self_normalized_mean_of_a_bounded_quantity():
     assert self_normalized_mean(f, lw + 123.0)[0] == pytest.approx(m)
     with pytest.raises(InputError):
         self_normalized_mean(f[:-1], lw)
+
+
+def test_per_episode_sd_is_the_papers_plus_minus():
+    rng = np.random.default_rng(3)
+    codes = rng.choice([1, 2, 3], size=4000, p=[0.8, 0.15, 0.05])
+    e = estimate(codes, np.zeros(codes.size))  # plain Monte Carlo: w = 1
+    for name, p in (("collision", 0.15), ("timeout", 0.05)):
+        r = e.rate(name)
+        assert r.sd == pytest.approx(r.se * math.sqrt(codes.size))
+        # for w = 1 it is the Bernoulli sqrt(p(1-p)) the paper's tables show as "±"
+        assert r.sd == pytest.approx(math.sqrt(r.p * (1 - r.p)), rel=1e-3)
+        assert r.sd == pytest.approx(math.sqrt(p * (1 - p)), rel=0.05)
+    assert e.to_dict()["collision"]["sd"] == pytest.approx(e.collision.sd)
+
+
+def test_warnings_flag_heavy_tails_and_a_tiny_ess():
+    rng = np.random.default_rng(4)
+    n = 5000
+    codes = np.where(rng.random(n) < 0.3, 2, 1)
+    calm = estimate(codes, np.zeros(n))
+    assert calm.warnings() == [] and calm.to_dict()["trustworthy"] is True
+    # generalised-Pareto weights of shape 1.2 on the collisions: infinite variance
+    lw = np.where(codes == 2, np.log(stats.genpareto(1.2).rvs(n, random_state=5) + 1e-3), 0.0)
+    heavy = estimate(codes, lw)
+    assert heavy.collision.pareto_k > 0.7
+    w = heavy.warnings()
+    assert any(s.startswith("CR: Pareto") for s in w)
+    d = heavy.to_dict()
+    assert d["warnings"] == w and d["trustworthy"] is False
+    # one weight dominating: ESS/n < 1 %
+    lw = np.zeros(n)
+    lw[0] = 30.0
+    tiny = estimate(codes, lw)
+    assert tiny.ess < 0.01 * n and any(s.startswith("ESS") for s in tiny.warnings())
+
+
+def test_summary_over_seeds_keeps_the_per_episode_plus_minus():
+    ests = [estimate(np.where(np.random.default_rng(s).random(500) < 0.2, 2, 1), np.zeros(500))
+            for s in range(3)]
+    out = summarize_over_seeds(ests)
+    assert out["collision"]["mean_sd_within"] == pytest.approx(np.mean([e.collision.sd for e in ests]))
+    assert "mean_sd_within" in out["spread"]

@@ -61,6 +61,9 @@ def test_report_fields_and_counts(go_run):
     for name in OUTCOMES:
         assert est[name]["n_events"] == int(np.sum(ce.outcomes == OUTCOME_CODES[name]))
     assert report["rates"]["collision"] == est["collision"]["p"] > 0  # the reckless ego crashes
+    assert report["rates"]["success_complement"] == est["success_complement"]["p"]
+    assert report["ce_stop"] == ce.describe_stop() and report["warnings"] == est["warnings"]
+    assert {"sigma", "rho", "max_iter", "family", "alpha", "event", "rule"} <= set(report["settings"])
     json.dumps(report, allow_nan=False)  # JSON-able as it stands
 
 
@@ -99,8 +102,13 @@ def test_write_report_files(go_run, tmp_path):
     assert all((tmp_path / "out" / f).stat().st_size > 0 for f in doc["files"])
     rows = list(csv.DictReader((tmp_path / "out" / "metrics.csv").open()))
     assert tuple(rows[0]) == METRIC_COLUMNS
-    assert [r["outcome"] for r in rows] == [*OUTCOMES, "success_complement"]
-    assert int(rows[OUTCOMES.index("collision")]["n_events"]) == doc["estimate"]["collision"]["n_events"]
+    # SR first: the complement, the number the console shows, labelled as such
+    assert [r["rate"] for r in rows] == ["SR", "CR", "TR", "SR_direct"]
+    assert [r["outcome"] for r in rows] == ["success_complement", "collision", "timeout", "success"]
+    assert rows[0]["estimator"].startswith("complement")
+    assert float(rows[0]["p"]) == doc["estimate"]["success_complement"]["p"]
+    assert float(rows[1]["sd"]) == pytest.approx(doc["estimate"]["collision"]["sd"])
+    assert int(rows[1]["n_events"]) == doc["estimate"]["collision"]["n_events"]
 
 
 def _never(obs):

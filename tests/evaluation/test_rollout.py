@@ -74,3 +74,43 @@ def test_runner_uses_fresh_worlds_each_call():
 def test_bad_betas(bad):
     with pytest.raises(InputError):
         run_episodes(fast, "t-intersection", bad, seed=0)
+
+
+def test_criticality_puts_the_target_outcome_on_top():
+    from isgmt_train.evaluation.rollout import FAILURE_LEVEL, EpisodeRecords, criticality
+
+    rec = EpisodeRecords(reward=np.zeros(4), outcome=np.array([1, 2, 3, 1], np.int8),
+                         min_gap=np.array([0.5, 0.0, 20.0, 40.0]),
+                         min_ttc=np.array([0.15, 0.0, 6.0, np.inf]),
+                         duration=np.array([5.0, 3.0, 10.0, 9.99]), time_limit=10.0)
+    fail = criticality(rec)
+    assert fail[1] == fail[2] == FAILURE_LEVEL and (fail[[0, 3]] < FAILURE_LEVEL).all()
+    # a near miss (TTC 0.15 s) scores high; a success just inside the limit is close too
+    assert fail[0] == pytest.approx(np.exp(-0.15 / 1.5))
+    assert fail[3] == pytest.approx(0.999)
+    col = criticality(rec, "collision")
+    assert col[1] == FAILURE_LEVEL and col[2] == pytest.approx(np.exp(-4.0))  # a timeout is no event
+    assert col[3] == 0.0  # no vehicle ever closed in
+    tim = criticality(rec, "timeout")
+    assert tim[2] == FAILURE_LEVEL and tim[1] == pytest.approx(0.3)
+    with pytest.raises(InputError, match="event"):
+        criticality(rec, "crash")
+
+
+def test_episode_records_and_the_ce_runner_agree_with_run_episodes():
+    from isgmt_train.evaluation.rollout import criticality, run_episode_records
+
+    b = np.linspace(-1, 3, 30)
+    opts = {"time_limit": 8.0}
+    rec = run_episode_records(fast, "t-intersection", b, seed=3, sim_options=opts)
+    r, o = run_episodes(fast, "t-intersection", b, seed=3, sim_options=opts)
+    np.testing.assert_array_equal(rec.outcome, o)
+    np.testing.assert_allclose(rec.reward, r)
+    assert rec.time_limit == 8.0 and (rec.duration <= 8.0 + 1e-9).all() and (rec.duration > 0).all()
+    assert (rec.min_gap >= 0).all() and (rec.min_ttc >= 0).all()
+    # the always-fast ego closes in on someone in most episodes
+    assert np.isfinite(rec.min_ttc).mean() > 0.5
+    score, outcome, reward = episode_runner(fast, "t-intersection", seed=3, sim_options=opts)(b)
+    np.testing.assert_array_equal(outcome, o)
+    np.testing.assert_allclose(score, criticality(rec))
+    np.testing.assert_allclose(reward, r)
