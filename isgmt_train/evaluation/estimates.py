@@ -31,7 +31,7 @@ from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
-from scipy import special
+from scipy import special, stats
 
 from isgmt_data.errors import InputError
 from isgmt_train.sim.outcomes import OUTCOME_CODES, OUTCOMES
@@ -667,10 +667,11 @@ def summarize_over_seeds(estimates: Sequence[ISEstimate]) -> dict[str, Any]:
     Returns
     -------
     dict
-        Per outcome (and ``success_complement``) ``{"mean", "std", "sem", "values",
+        Per outcome (and ``success_complement``) ``{"mean", "std", "sem", "ci90_of_mean", "values",
         "mean_se_within", "mean_sd_within", "raw_mean"}``: the mean and
         sample std (ddof=1; 0 for one seed) across seeds of the IS estimates ``p``, the
-        standard error of that mean (``std/√n_seeds``), the per-seed values, the
+        standard error of that mean (``std/√n_seeds``), its Student-t 90 % interval (None
+        for one seed), the per-seed values, the
         average within-run standard error and the average per-episode "±" (``sd``). Also ``n_seeds``, the mean ESS, the summed
         episode counts and ``spread``, a sentence saying what the ± is.
 
@@ -693,10 +694,14 @@ def summarize_over_seeds(estimates: Sequence[ISEstimate]) -> dict[str, Any]:
         sds = np.array([getattr(e, name).sd for e in ests])
         raws = np.array([getattr(e, name).raw for e in ests])
         std = float(vals.std(ddof=1)) if k > 1 else 0.0
+        sem = std / math.sqrt(k)
+        t90 = float(stats.t.ppf(0.95, k - 1)) if k > 1 else math.nan
         out[name] = {
             "mean": float(vals.mean()),
             "std": std,
-            "sem": std / math.sqrt(k),
+            "sem": sem,
+            "ci90_of_mean": [float(vals.mean() - t90 * sem), float(vals.mean() + t90 * sem)]
+            if k > 1 else None,
             "values": [float(v) for v in vals],
             "mean_se_within": float(ses.mean()),
             "mean_sd_within": float(sds.mean()),

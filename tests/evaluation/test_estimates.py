@@ -327,4 +327,7 @@ def test_summary_over_seeds_keeps_the_per_episode_plus_minus():
             for s in range(3)]
     out = summarize_over_seeds(ests)
     assert out["collision"]["mean_sd_within"] == pytest.approx(np.mean([e.collision.sd for e in ests]))
+    lo, hi = out["collision"]["ci90_of_mean"]
+    half = stats.t.ppf(0.95, 2) * out["collision"]["sem"]
+    assert (hi - lo) / 2 == pytest.approx(half) and lo < out["collision"]["mean"] < hi
     assert "mean_sd_within" in out["spread"]
