@@ -83,7 +83,9 @@ def _figures(report: dict[str, Any], ce: Any) -> dict[str, bytes]:
     ax.axhline(float(means[0].mean()), color="0.6", ls=":", label="μ0")
     ax.set_xlabel("CE iteration")
     ax.set_ylabel("μ (β)")
-    ax.set_ylim(-1.05, 3.05)
+    if ce.bounds is not None:
+        pad = 0.0125 * (ce.bounds[1] - ce.bounds[0])
+        ax.set_ylim(ce.bounds[0] - pad, ce.bounds[1] + pad)
     if ce.elite_thresholds:
         ax2 = ax.twinx()
         ax2.plot(np.arange(1, len(ce.elite_thresholds) + 1), ce.elite_thresholds, "s--",
