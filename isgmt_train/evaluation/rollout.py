@@ -1,8 +1,27 @@
 """Batched evaluation rollouts: one world per β, all stepped together, deterministic policy.
 
-:func:`run_episodes` is the ``run_episodes(betas) -> (episode_reward, outcome)`` callable
-that :func:`~isgmt_train.evaluation.cross_entropy.cross_entropy_search` wants, once the
-policy, scenario and seed are bound (:func:`episode_runner`). Episode ``i`` of a call
+:func:`run_episode_records` runs the episodes and measures, besides the return and the
+outcome, how close each came to failing: the smallest clearance and time-to-collision of
+the ego to any vehicle, and the episode's length. :func:`criticality` turns that into the CE search's score, and
+:func:`episode_runner` binds policy, scenario and seed into the
+``run_episodes(betas) -> (criticality, outcome, episode_reward)`` callable that
+:func:`~isgmt_train.evaluation.cross_entropy.cross_entropy_search` wants. Everything is
+computed from the state arrays and infos the simulator already returns.
+
+The criticality of an episode (larger = closer to failure, events at ≥ 1):
+
+- collision closeness ``exp(−ttc_min / TTC_SCALE)``, ``ttc_min`` the smallest
+  time-to-collision [s] of the ego with any social vehicle over the episode: the
+  clearance (centre distance − vehicle width, ≥ 0) over the rate at which that same
+  vehicle closes it, per policy step; ``TTC_SCALE`` = 1.5 s. (The clearance alone
+  does not rank episodes: nearly every episode passes a vehicle in the next lane
+  ~1.7 m away, see ``docs/evaluation.md``.)
+- timeout closeness ``t_end / time_limit``: a success that needed nearly the whole time
+  limit nearly timed out;
+- ``event="failure"``: the larger of the two; ``"collision"`` / ``"timeout"``: that one;
+- episodes with the target outcome score :data:`FAILURE_LEVEL` (1), the outcome on top.
+
+Episode ``i`` of a call
 runs in world ``world_offset + i`` of the seeded simulator, so its traffic is fixed by
 (seed, global episode index) — the authors' "episode index as seed" — and does not depend
 on how many episodes are batched together.
@@ -11,18 +30,29 @@ on how many episodes are batched together.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from isgmt_data.behaviour import DT
 from isgmt_data.errors import InputError
 from isgmt_train.sim import core
 from isgmt_train.sim.config import SimConfig
+from isgmt_train.sim.outcomes import COLLISION, SUCCESS, TIMEOUT
 from isgmt_train.sim.scenarios import layout_for
 from isgmt_train.sim.state import EGO
 from isgmt_train.sim.vector_env import normalise_scenario
 
-__all__ = ["episode_runner", "policy_actor", "run_episodes"]
+__all__ = [
+    "FAILURE_LEVEL", "TTC_SCALE", "EpisodeRecords", "criticality", "ego_clearance",
+    "episode_runner", "policy_actor", "run_episode_records", "run_episodes",
+]
+
+#: Criticality of an episode with the target outcome (the CE search's failure level).
+FAILURE_LEVEL = 1.0
+#: Time-to-collision [s] over which the collision closeness falls by a factor e.
+TTC_SCALE = 1.5
 
 Actor = Callable[[np.ndarray], np.ndarray]
 
@@ -60,7 +90,64 @@ def _sim_config(scenario: str, sim_options: dict[str, Any] | None) -> SimConfig:
                                  beta_mode="scenario", **opts)
 
 
-def run_episodes(
+@dataclass(frozen=True)
+class EpisodeRecords:
+    """What a batch of evaluation episodes measured, one entry per episode.
+
+    Attributes
+    ----------
+    reward : ndarray of shape (n,), float64
+        Unweighted ego return.
+    outcome : ndarray of shape (n,), int8
+        ``SUCCESS``, ``COLLISION`` or ``TIMEOUT`` (codes of :mod:`isgmt_train.sim.outcomes`).
+    min_gap : ndarray of shape (n,), float64
+        Smallest clearance of the ego to any social vehicle over the episode [m] (centre
+        distance − vehicle width, clipped at 0; inf if no vehicle ever appeared).
+    min_ttc : ndarray of shape (n,), float64
+        Smallest time-to-collision over the episode [s]: a vehicle's clearance over the
+        rate it closed since the previous policy step (inf if none ever closed in).
+    duration : ndarray of shape (n,), float64
+        Episode length [s].
+    time_limit : float
+        The episode time limit [s].
+    """
+
+    reward: np.ndarray
+    outcome: np.ndarray
+    min_gap: np.ndarray
+    min_ttc: np.ndarray
+    duration: np.ndarray
+    time_limit: float
+
+
+def criticality(records: EpisodeRecords, event: str = "failure") -> np.ndarray:
+    """The CE search's score of each episode: larger is closer to ``event``; events score 1.
+
+    Parameters
+    ----------
+    records : EpisodeRecords
+    event : {"failure", "collision", "timeout"}, default "failure"
+
+    Returns
+    -------
+    ndarray of shape (n,), float64
+        In [0, 1) for episodes without the event, :data:`FAILURE_LEVEL` for the others.
+    """
+    near_collision = np.exp(-records.min_ttc / TTC_SCALE)
+    near_timeout = np.clip(records.duration / records.time_limit, 0.0, 1.0)
+    if event == "failure":
+        score, hit = np.maximum(near_collision, near_timeout), records.outcome != SUCCESS
+    elif event == "collision":
+        score, hit = near_collision, records.outcome == COLLISION
+    elif event == "timeout":
+        score, hit = near_timeout, records.outcome == TIMEOUT
+    else:
+        raise InputError(f"event must be 'failure', 'collision' or 'timeout', got {event!r}")
+    # a non-event that touched 1 (e.g. a success in the last step) stays just below the level
+    return np.where(hit, FAILURE_LEVEL, np.minimum(score, np.nextafter(FAILURE_LEVEL, 0.0)))
+
+
+def run_episode_records(
     policy: Any,
     scenario: str,
     betas: Any,
@@ -70,7 +157,7 @@ def run_episodes(
     social: Any = None,
     sim_options: dict[str, Any] | None = None,
     max_batch: int = 2048,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> EpisodeRecords:
     """Run one episode per β with a deterministic ego policy, all worlds stepped together.
 
     Parameters
@@ -92,10 +179,7 @@ def run_episodes(
 
     Returns
     -------
-    episode_reward : ndarray of shape (n,), float64
-        Unweighted ego return of each episode.
-    outcome : ndarray of shape (n,), int8
-        ``SUCCESS``, ``COLLISION`` or ``TIMEOUT`` (codes of :mod:`isgmt_train.sim.outcomes`).
+    EpisodeRecords
     """
     b = np.asarray(betas, dtype=np.float64)
     if b.ndim != 1 or b.size == 0 or not np.isfinite(b).all():
@@ -104,17 +188,40 @@ def run_episodes(
     social = None if social in (None, "scripted") else social
     cfg = _sim_config(scenario, sim_options)
     layout = layout_for(cfg)
-    reward = np.zeros(b.size)
-    outcome = np.zeros(b.size, np.int8)
-    for lo in range(0, b.size, max_batch):
-        hi = min(lo + max_batch, b.size)
-        r, o = _run_chunk(act, cfg, layout, b[lo:hi], seed, world_offset + lo, social)
-        reward[lo:hi], outcome[lo:hi] = r, o
-    return reward, outcome
+    parts = [_run_chunk(act, cfg, layout, b[lo:min(lo + max_batch, b.size)], seed, world_offset + lo,
+                        social) for lo in range(0, b.size, max_batch)]
+    reward, outcome, gap, ttc, steps = (np.concatenate(a) for a in zip(*parts, strict=True))
+    return EpisodeRecords(reward=reward, outcome=outcome, min_gap=gap, min_ttc=ttc,
+                          duration=steps * DT, time_limit=float(cfg.max_steps) * DT)
+
+
+def run_episodes(
+    policy: Any,
+    scenario: str,
+    betas: Any,
+    seed: int,
+    *,
+    world_offset: int = 0,
+    social: Any = None,
+    sim_options: dict[str, Any] | None = None,
+    max_batch: int = 2048,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Episode returns and outcomes of :func:`run_episode_records` (same parameters).
+
+    Returns
+    -------
+    episode_reward : ndarray of shape (n,), float64
+        Unweighted ego return of each episode.
+    outcome : ndarray of shape (n,), int8
+        ``SUCCESS``, ``COLLISION`` or ``TIMEOUT`` (codes of :mod:`isgmt_train.sim.outcomes`).
+    """
+    rec = run_episode_records(policy, scenario, betas, seed, world_offset=world_offset,
+                              social=social, sim_options=sim_options, max_batch=max_batch)
+    return rec.reward, rec.outcome
 
 
 def _run_chunk(act: Actor, cfg: SimConfig, layout, betas: np.ndarray, seed: int,
-               offset: int, social: Any) -> tuple[np.ndarray, np.ndarray]:
+               offset: int, social: Any) -> tuple[np.ndarray, ...]:
     n = betas.size
     st = core.reset(cfg, int(seed), n, world_offset=int(offset), layout=layout)
     beta = np.where(st.valid, betas[:, None], np.nan)
@@ -122,19 +229,61 @@ def _run_chunk(act: Actor, cfg: SimConfig, layout, betas: np.ndarray, seed: int,
     st = st.replace(world_beta=betas.copy(), beta=beta)
     ret = np.zeros(n)
     out = np.zeros(n, np.int8)
+    gap = np.full(n, np.inf)
+    ttc = np.full(n, np.inf)
+    steps = np.zeros(n)
     alive = np.arange(n)  # original index of each world still in `st`
+    width = float(cfg.vehicle_width)
+    dt = DT * cfg.action_repeat  # [s] per policy step
+    d_prev, id_prev = _clearances(st, width)
+    gap = np.minimum(gap, d_prev.min(axis=1, initial=np.inf))
     while alive.size:
         s, r, term, trunc, info = core.step(st, act(core.ego_observation(st)), social)
         ret[alive] += r
+        d, ids = _clearances(s, width)
+        gap[alive] = np.minimum(gap[alive], d.min(axis=1, initial=np.inf))
+        # closing rate of the same vehicle (a refilled slot holds a new vehicle id)
+        same = (ids == id_prev) & (ids >= 0)
+        with np.errstate(invalid="ignore"):
+            closing = np.where(same, (d_prev - d) / dt, 0.0)
+        t = np.where(closing > 1e-9, d / np.where(closing > 1e-9, closing, 1.0), np.inf)
+        ttc[alive] = np.minimum(ttc[alive], t.min(axis=1, initial=np.inf))
         ended = term | trunc
         if ended.any():
             out[alive[ended]] = info["outcome"][ended]
+            steps[alive[ended]] = s.t[ended]
             keep = ~ended
             alive = alive[keep]
             # drop finished worlds: no compute spent on them, and the policy sees only live ones
-            s = s.take(np.flatnonzero(keep)) if alive.size else s
-        st = s
-    return ret, out
+            if alive.size:
+                s, d, ids = s.take(np.flatnonzero(keep)), d[keep], ids[keep]
+        st, d_prev, id_prev = s, d, ids
+    return ret, out, gap, ttc, steps
+
+
+def _clearances(st: Any, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """Clearance [m] of the ego to each social slot (inf: empty) and the slot's vehicle id."""
+    d = np.hypot(st.x[:, 1:] - st.x[:, EGO:EGO + 1], st.y[:, 1:] - st.y[:, EGO:EGO + 1])
+    present = st.valid[:, 1:]
+    return (np.where(present, np.maximum(d - width, 0.0), np.inf),
+            np.where(present, st.vehicle_id[:, 1:], -1))
+
+
+def ego_clearance(st: Any, width: float) -> np.ndarray:
+    """Clearance [m] of each world's ego to its nearest present social vehicle (inf: none).
+
+    Parameters
+    ----------
+    st : WorldState
+    width : float
+        Vehicle width [m]: centres closer than that always touch, so it is the zero.
+
+    Returns
+    -------
+    ndarray of shape (n_worlds,)
+        ``min over vehicles of (centre distance − width)``, clipped at 0.
+    """
+    return _clearances(st, width)[0].min(axis=1, initial=np.inf)
 
 
 def episode_runner(
@@ -142,10 +291,11 @@ def episode_runner(
     scenario: str,
     seed: int,
     *,
+    event: str = "failure",
     social: Any = None,
     sim_options: dict[str, Any] | None = None,
     on_batch: Callable[[int], None] | None = None,
-) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """A ``run_episodes(betas)`` closure for the CE search, with a running world offset.
 
     Successive calls use fresh worlds (offsets 0, n₁, n₁ + n₂, …), so the whole search is
@@ -154,25 +304,29 @@ def episode_runner(
     Parameters
     ----------
     policy, scenario, seed, social, sim_options
-        As in :func:`run_episodes`.
+        As in :func:`run_episode_records`.
+    event : {"failure", "collision", "timeout"}, default "failure"
+        The CE target the criticality measures closeness to (see :func:`criticality`).
     on_batch : callable ``(n_episodes) -> None``, optional
         Called after each batch (progress bars).
 
     Returns
     -------
-    callable ``betas (n,) -> (episode_reward (n,), outcome (n,))``
-        Each call runs :func:`run_episodes` on the next ``n`` worlds of ``seed``.
+    callable ``betas (n,) -> (criticality (n,), outcome (n,), episode_reward (n,))``
+        Each call runs the next ``n`` worlds of ``seed``; the reward serves the paper's rule.
     """
+    one = np.zeros(1)
+    criticality(EpisodeRecords(one, np.ones(1, np.int8), one, one, one, 1.0), event)  # refuses an unknown event now, not at the first batch
     offset = 0
 
-    def run(betas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def run(betas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         nonlocal offset
         b = np.asarray(betas, dtype=np.float64)
-        out = run_episodes(policy, scenario, b, seed, world_offset=offset, social=social,
-                           sim_options=sim_options)
+        rec = run_episode_records(policy, scenario, b, seed, world_offset=offset, social=social,
+                                  sim_options=sim_options)
         offset += b.size
         if on_batch is not None:
             on_batch(b.size)
-        return out
+        return criticality(rec, event), rec.outcome, rec.reward
 
     return run
