@@ -1,25 +1,38 @@
 """CEIS: IS-guided meta training of the ego policy (Algorithm 1 of the paper, ego part).
 
+Three naturalistic densities, as in the paper's data split (each defaults to
+``config.natural``): ``p_train`` (``natural_train``) in the training weights,
+``p_eval`` (``natural_eval``) in the CE searches that build the mixture, and ``p_test``
+(``natural``) in every estimate that is reported.
+
+0. ``p_0``: unless given, a short NEP pre-training (``config.pretrain_steps``, part of
+   round 1's budget) gives an initial policy ``π_0``; a CE search for its failures from
+   the mean of ``p_eval`` gives ``μ*_0`` and ``p_0 = N(μ*_0, σ²)`` (the paper's CEIS k = 1
+   rows train on such a Gaussian). ``p_0`` is not part of any later mixture (Algorithm 1:
+   ``p_k`` is built from ``μ*_1 … μ*_k``).
+
 For ``k = 1 … K``:
 
-1. train the ego on ``p_{k-1}`` with rewards weighted by ``p_nat / p_{k-1}`` (``p_0`` is
-   ``p_nat`` unless given, so round 1 is NEP-like, every weight 1);
-2. cross-entropy evaluation of ``π_k`` from ``μ_{k-1}`` → ``μ*_k`` and the proposal
-   ``q_k = N(μ*_k, σ²)`` (truncated to [−1, 3]), with its IS estimate of ``π_k``;
-3. learnability check: every earlier proposal ``q_j`` (j < k, already trained on) is run
-   with ``π_k``; if its raw success rate is below ``min_success`` the ego could not learn
-   those scenarios and ``q_j`` is dropped from then on (the paper's filter). ``q_k`` itself
-   has not been trained on yet and always stays;
-4. ``p_k`` = equal-weight mixture of the kept ``q_1 … q_k`` (the whole mixture's density
-   in the weights; optional defensive ``α · p_nat``).
+1. train the ego on ``p_{k-1}`` with rewards weighted by ``p_train / p_{k-1}``; every
+   ``p_k`` (``p_0`` too) carries a defensive ``α·p_train`` component, so every weight is
+   ≤ 1/α. Each round has its own learning-rate schedule from ``config.learning_rate``;
+2. CE search for ``π_k``'s failures from ``μ_{k-1}`` under ``p_eval`` → ``μ*_k`` and
+   ``q_k``; its ``N_s`` final episodes, reweighted to ``p_test``, give the round's
+   estimate;
+3. learnability: every kept earlier proposal ``q_j`` (j < k, already trained on) is run
+   with ``π_k``; a raw success rate below ``min_success`` is one unlearnable round, a
+   higher one resets the count, and ``q_j`` leaves the mixture after ``drop_after``
+   unlearnable rounds in a row. ``q_k`` has not been trained on yet and stays;
+4. ``p_k`` = equal-weight mixture of the kept ``q_1 … q_k`` plus ``α·p_train``.
 
-The output policy is ``π_K`` (trained on ``p_{K-1}``); training warm-starts from
-``π_{k-1}`` by default. Every stage draws from a seed derived from ``(seed, k, purpose)``.
+The output policy is ``π_K``; training warm-starts from ``π_{k-1}`` (round 1 from
+``π_0``) by default. Every stage draws from a seed derived from ``(seed, k, purpose)``.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -27,23 +40,57 @@ from typing import Any
 
 import numpy as np
 
-from isgmt_data._atomic import write_text_atomic
+from isgmt_data._atomic import write_bytes_atomic, write_text_atomic
 from isgmt_data.provenance import json_default
 from isgmt_train.ego.config import EgoTrainConfig
-from isgmt_train.ego.schemes import TrainingDistribution
-from isgmt_train.ego.train import sidecar_fields, train_model
+from isgmt_train.ego.schemes import TrainingDistribution, summarize_log_weights
+from isgmt_train.ego.train import TrainResult, sidecar_fields, train_model
 from isgmt_train.evaluation.cross_entropy import cross_entropy_search
+from isgmt_train.evaluation.estimates import estimate
 from isgmt_train.evaluation.policy_files import resolve_social, save_policy
 from isgmt_train.evaluation.rollout import episode_runner, run_episodes
 from isgmt_train.evaluation.seeds import subseed
 from isgmt_train.sim.outcomes import SUCCESS
 
-__all__ = ["train_ceis"]
+__all__ = ["natural_densities", "train_ceis"]
 
 # purposes of derived seeds
-_TRAIN, _CE_DRAWS, _CE_WORLDS, _CHECK_DRAWS, _CHECK_WORLDS = range(5)
+_TRAIN, _CE_DRAWS, _CE_WORLDS, _CHECK_DRAWS, _CHECK_WORLDS, _ESS = range(6)
 
 Event = Callable[[str, int, int], None]
+
+
+def natural_densities(config: EgoTrainConfig) -> dict[str, Any]:
+    """The three naturalistic densities of a CEIS run and where each comes from.
+
+    Parameters
+    ----------
+    config : EgoTrainConfig
+        ``natural`` (test), ``natural_train``, ``natural_eval`` (None: ``natural``).
+
+    Returns
+    -------
+    dict
+        ``"train"``, ``"eval"``, ``"test"``: loaded densities; ``"specs"``: their
+        sources; ``"shared"``: True when ``natural`` drives all three.
+    """
+    from isgmt_data.density import load_density
+
+    specs = {"train": config.natural_train or config.natural,
+             "eval": config.natural_eval or config.natural, "test": config.natural}
+    loaded: dict[str, Any] = {}
+    out: dict[str, Any] = {}
+    for role, spec in specs.items():
+        if spec not in loaded:  # one object per source, so "shared" needs no reweighting
+            loaded[spec] = load_density(spec)
+        out[role] = loaded[spec]
+    out["specs"] = specs
+    out["shared"] = config.natural_train is None and config.natural_eval is None
+    return out
+
+
+def _rate(r: Any) -> dict[str, Any]:
+    return {"p": r.p, "se": r.se, "ci90": list(r.ci90), "ci95": list(r.ci95)}
 
 
 def _summary(est: Any) -> dict[str, Any]:
@@ -54,7 +101,35 @@ def _summary(est: Any) -> dict[str, Any]:
         "timeout": est.timeout.p,
         "collision_se": est.collision.se,
         "ess": est.ess,
+        "n_episodes": est.n_episodes,
+        "rates": {"SR": _rate(est.success_complement), "CR": _rate(est.collision),
+                  "TR": _rate(est.timeout)},
     }
+
+
+def _covered(p: Any, bounds: Any) -> float:
+    """``P(β ∈ bounds)`` under ``p`` (1 without bounds or a cdf)."""
+    if bounds is None or not hasattr(p, "cdf"):
+        return 1.0
+    c = np.asarray(p.cdf(np.asarray(bounds, np.float64)), np.float64)
+    mass = float(c[1] - c[0])
+    return mass if 0.0 < mass <= 1.0 else 1.0
+
+
+def _test_estimate(ce: Any, nat: dict[str, Any]) -> Any:
+    """The round's estimate under ``p_test``: the CE's final episodes, reweighted.
+
+    ``ce.log_w = log p_eval − log q``; the same episodes weigh ``p_test/q`` as
+    ``ce.log_w + log p_test − log p_eval`` (no new episodes are needed).
+    """
+    if nat["test"] is nat["eval"]:
+        return ce.estimate
+    b = ce.betas
+    with np.errstate(divide="ignore"):
+        lw = (ce.log_w + np.asarray(nat["test"].logpdf(b), np.float64)
+              - np.asarray(nat["eval"].logpdf(b), np.float64))
+    return estimate(ce.outcomes, lw, n_adaptation=ce.n_adaptation,
+                    covered_mass=_covered(nat["test"], ce.bounds))
 
 
 def _learned(model: Any, config: EgoTrainConfig, proposal: Any, k: int, j: int,
@@ -72,6 +147,31 @@ def _sim_options(config: EgoTrainConfig) -> dict[str, Any]:
     return opts
 
 
+def _ce(model: Any, config: EgoTrainConfig, p_eval: Any, mu: Any, k: int, social: Any) -> Any:
+    run = episode_runner(model, config.scenario, subseed(config.seed, k, _CE_WORLDS),
+                         social=social, sim_options=_sim_options(config))
+    return cross_entropy_search(run, p_eval, mu0=mu, n_per_iter=config.ce_episodes,
+                                max_iter=config.ce_max_iter, n_final=config.ce_final_episodes,
+                                sigma=config.ce_sigma, alpha=config.defensive,
+                                seed=subseed(config.seed, k, _CE_DRAWS))
+
+
+def _train_record(res: TrainResult, training: TrainingDistribution, config: EgoTrainConfig,
+                  k: int) -> dict[str, Any]:
+    return {
+        "trained_on": training.describe(),
+        "trained_on_ess_fraction": training.ess_fraction(seed=subseed(config.seed, k, _ESS)),
+        "train_steps": res.steps,
+        "train_wall_s": round(res.wall_s, 3),
+        "train_steps_per_s": res.steps_per_s,
+        "train_outcomes": res.outcomes,
+        "train_mean_return": res.mean_return if math.isfinite(res.mean_return) else None,
+        "train_weights": summarize_log_weights(res.log_weights),
+        "learning_rate_first_update": res.learning_rates[0] if res.learning_rates else None,
+        "learning_rate_last_update": res.learning_rates[-1] if res.learning_rates else None,
+    }
+
+
 def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | None = None,
                *, p0: Any = None, on_event: Event | None = None) -> Path:
     """Run Algorithm 1 for ``config.iterations`` rounds; save every ``π_k`` and the final one.
@@ -79,93 +179,140 @@ def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | No
     Parameters
     ----------
     config : EgoTrainConfig
-        ``timesteps`` per round; ``iterations`` = K; ``ce_*``, ``min_success``,
-        ``check_episodes``, ``defensive``, ``warm_start`` as documented there.
+        ``timesteps`` per round (round 1 includes the NEP pre-training); ``iterations`` =
+        K; ``natural``, ``natural_train``, ``natural_eval``; ``ce_*``, ``pretrain_timesteps``,
+        ``min_success``, ``drop_after``, ``check_episodes``, ``defensive``, ``warm_start``.
     progress : callable ``(done_steps, total_steps) -> None``, optional
-        Training progress over all rounds.
+        Training progress over all rounds (``total_steps = K · timesteps``).
     p0 : Density or spec, optional
-        ``p_0`` (default ``p_nat``). ``μ_0`` is its mean.
+        ``p_0``, the first training distribution; skips the pre-training and its CE
+        search. ``μ_0`` is then its mean. Default: the CE Gaussian of ``π_0``.
     on_event : callable ``(stage, k, K) -> None``, optional
-        Called when a stage starts: ``"train"``, ``"ce"``, ``"check"``.
+        Called when a stage starts: ``"pretrain"`` and ``"ce"`` with k = 0, then
+        ``"train"``, ``"ce"``, ``"check"`` for each round.
 
     Returns
     -------
     Path
         ``<out_dir>/ego.zip`` (``π_K``). Beside it: ``ego.json`` (sidecar with the CEIS
-        history), ``ceis.json`` (per round: training distribution, CE μ path, estimate,
-        learnability) and ``iter_<k>/ego.zip`` + ``.json`` for every round.
+        history), ``ceis.json`` (the densities, ``p_0``, and per round: training
+        distribution and its weights, learning rates, CE μ path, estimate under
+        ``p_test``, learnability with reasons), ``ceis.png``, ``training.png`` and
+        ``iter_<k>/ego.zip`` + ``.json`` for every round.
     """
     from isgmt_data.density import load_density
 
     social = resolve_social(config.social)
-    p_nat = load_density(config.natural)
-    start = load_density(p0) if p0 is not None else p_nat
+    nat = natural_densities(config)
+    p_train_nat, p_eval = nat["train"], nat["eval"]
     out = Path(config.out_dir)
     K = config.iterations
     total = K * config.timesteps
-    training = TrainingDistribution.ceis(p_nat, [start])
-    mu = float(start.mean())
+    steps_done = 0
+    model = None
+    curve: list[dict[str, Any]] = []
+    t_start = time.perf_counter()
+
+    def prog_from(base: int) -> Callable[[int, int], None]:
+        def prog(done: int, _tot: int) -> None:
+            if progress is not None:
+                progress(base + done, total)
+        return prog
+
+    def add_curve(res: TrainResult, k: int, base: int) -> None:
+        curve.extend({**pt, "steps": base + pt["steps"], "k": k} for pt in res.curve)
+
+    if p0 is None:
+        if on_event is not None:
+            on_event("pretrain", 0, K)
+        pre = min(config.pretrain_steps, config.timesteps)
+        nep = TrainingDistribution.nep(p_train_nat)
+        res0 = train_model(config, nep, seed=subseed(config.seed, 0, _TRAIN), progress=prog_from(0),
+                           social=social, timesteps=pre)
+        model = res0.model
+        add_curve(res0, 0, 0)
+        steps_done += res0.steps
+        if on_event is not None:
+            on_event("ce", 0, K)
+        ce0 = _ce(model, config, p_eval, float(p_eval.mean()), 0, social)
+        start = ce0.fitted
+        mu: Any = ce0.mu
+        p0_doc: dict[str, Any] = {
+            "source": "CE search against a NEP pre-training (pi_0), under p_eval",
+            "spec": str(getattr(start, "spec", start)), "mu_star_0": ce0.mu,
+            "pretrain_steps": res0.steps, "pretrain": _train_record(res0, nep, config, 0),
+            "ce": ce0.to_dict(), "estimate": _summary(_test_estimate(ce0, nat)),
+            "in_later_mixtures": False,
+        }
+    else:
+        start = load_density(p0)
+        mu = float(start.mean())
+        p0_doc = {"source": "given (--p0)", "spec": str(getattr(start, "spec", p0)),
+                  "pretrain_steps": 0, "in_later_mixtures": False}
+
+    training = TrainingDistribution.ceis(p_train_nat, [start], defensive=config.defensive,
+                                         sigma=config.ce_sigma)
     proposals: list[Any] = []
     keep: list[bool] = []
+    strikes: list[int] = []
     history: list[dict[str, Any]] = []
-    model = None
-    steps_done = 0
-    t_start = time.perf_counter()
 
     for k in range(1, K + 1):
         if on_event is not None:
             on_event("train", k, K)
+        # round 1 with a pre-training: the rest of its budget
+        steps_k = max(config.timesteps - steps_done, 1) if k == 1 else config.timesteps
         base = steps_done
-
-        def prog(done: int, _tot: int, base=base) -> None:
-            if progress is not None:
-                progress(base + done, total)
-
         res = train_model(config, training, seed=subseed(config.seed, k, _TRAIN),
-                          model=model if config.warm_start else None, progress=prog,
-                          social=social)
+                          model=model if config.warm_start else None, progress=prog_from(base),
+                          social=social, timesteps=steps_k)
         model = res.model
+        add_curve(res, k, base)
         steps_done += res.steps
 
         if on_event is not None:
             on_event("ce", k, K)
-        run = episode_runner(model, config.scenario, subseed(config.seed, k, _CE_WORLDS),
-                             social=social, sim_options=_sim_options(config))
-        ce = cross_entropy_search(run, p_nat, mu0=mu, n_per_iter=config.ce_episodes,
-                                  max_iter=config.ce_max_iter, n_final=config.ce_final_episodes,
-                                  seed=subseed(config.seed, k, _CE_DRAWS))
+        ce = _ce(model, config, p_eval, mu, k, social)
         mu = ce.mu
 
         if on_event is not None:
             on_event("check", k, K)
         # proposals already in p_{k-1} were trained on: did the ego learn them?
         success_rates: list[float | None] = []
+        checks: list[dict[str, Any]] = []
         for j, q in enumerate(proposals):
-            if keep[j]:
-                sr = _learned(model, config, q, k, j, social)
-                success_rates.append(sr)
-                keep[j] = sr >= config.min_success
-            else:
+            if not keep[j]:
                 success_rates.append(None)
+                continue
+            sr = _learned(model, config, q, k, j, social)
+            success_rates.append(sr)
+            strikes[j] = strikes[j] + 1 if sr < config.min_success else 0
+            if strikes[j] >= config.drop_after:
+                keep[j] = False
+                reason = (f"raw success {sr:.3f} < min_success {config.min_success:g} in "
+                          f"{strikes[j]} rounds in a row (drop_after {config.drop_after})")
+            elif strikes[j]:
+                reason = (f"raw success {sr:.3f} < min_success {config.min_success:g}: "
+                          f"unlearnable round {strikes[j]} of {config.drop_after}, kept")
+            else:
+                reason = f"raw success {sr:.3f} >= min_success {config.min_success:g}: learnable"
+            checks.append({"proposal": j + 1, "spec": str(getattr(q, "spec", q)),
+                           "raw_success": sr, "unlearnable_rounds": strikes[j],
+                           "kept": keep[j], "reason": reason})
         proposals.append(ce.fitted)  # the training mixture adds its own defensive part
         keep.append(True)
+        strikes.append(0)
         success_rates.append(float(np.mean(ce.outcomes == SUCCESS)))
 
-        record = {
-            "k": k,
-            "trained_on": training.describe(),
-            "train_steps": res.steps,
-            "train_wall_s": round(res.wall_s, 3),
-            "train_steps_per_s": res.steps_per_s,
-            "train_outcomes": res.outcomes,
-            "ce": ce.to_dict(),
-            "mu_star": mu,
-            "estimate": _summary(ce.estimate),
-            "proposal_raw_success": success_rates,
-            "learnable": list(keep),
-        }
-        training = TrainingDistribution.ceis(p_nat, proposals, learnable=keep,
-                                             defensive=config.defensive)
+        record = {"k": k, **_train_record(res, training, config, k), "ce": ce.to_dict(),
+                  "mu_star": mu, "proposal": str(getattr(ce.fitted, "spec", ce.fitted)),
+                  "estimate": _summary(_test_estimate(ce, nat)),
+                  "proposal_raw_success": success_rates, "learnable": list(keep),
+                  "learnability": checks}
+        if not nat["shared"]:
+            record["estimate_eval"] = _summary(ce.estimate)
+        training = TrainingDistribution.ceis(p_train_nat, proposals, learnable=keep,
+                                             defensive=config.defensive, sigma=config.ce_sigma)
         record["next_training_distribution"] = training.describe()
         history.append(record)
         sidecar = sidecar_fields(config, record_training(record), res, steps_total=steps_done,
@@ -177,8 +324,19 @@ def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | No
                                 ceis_iterations=K, ceis_history=[_brief(h) for h in history])
     final_side["wall_time_s"] = round(wall, 3)
     path = save_policy(model, out / "ego.zip", final_side)
-    doc = {"config": config.to_dict(), "p0": getattr(start, "spec", str(p0)),
-           "natural": config.natural, "wall_time_s": round(wall, 3), "iterations": history}
+    doc = {"config": config.to_dict(), "p0": p0_doc,
+           "densities": {**nat["specs"], "shared": nat["shared"],
+                         "note": ("--natural drives the training weights, the CE searches and the "
+                                  "estimates (no --natural-train / --natural-eval given)")
+                         if nat["shared"] else
+                         "training weights: train; CE searches: eval; every estimate: test"},
+           "natural": config.natural, "steps_total": steps_done, "wall_time_s": round(wall, 3),
+           "iterations": history}
+    from isgmt_train.ego.plots import ceis_figure, training_figure
+
+    drawn = [("p_0", start)] + [(f"q_{k}", q) for k, q in enumerate(proposals, start=1)]
+    write_bytes_atomic(out / "ceis.png", ceis_figure(doc, nat["test"], drawn))
+    write_bytes_atomic(out / "training.png", training_figure(curve, title=f"CEIS {config.scenario}"))
     write_text_atomic(out / "ceis.json", json.dumps(doc, indent=2, default=json_default,
                                                     allow_nan=False) + "\n")
     return path
@@ -201,4 +359,5 @@ def record_training(record: dict[str, Any]) -> _Described:
 
 def _brief(h: dict[str, Any]) -> dict[str, Any]:
     return {"k": h["k"], "trained_on": h["trained_on"]["p_train"], "mu_star": h["mu_star"],
-            "estimate": h["estimate"], "learnable": h["learnable"]}
+            "estimate": {k: v for k, v in h["estimate"].items() if k != "rates"},
+            "learnable": h["learnable"]}

@@ -30,15 +30,25 @@ class EgoTrainConfig:
     """Simulator scenario: ``t-intersection`` or ``roundabout``."""
 
     natural: str = "normal:1.5,0.5"
-    """Naturalistic β density: a ``kde.pkl`` path or a spec such as ``normal:1.5,0.5``."""
+    """Naturalistic β density: a ``kde.pkl`` path or a spec such as ``normal:1.5,0.5``.
+    The test density of CEIS's estimates; it also drives training weights and the CE
+    searches unless ``natural_train`` / ``natural_eval`` are given."""
+
+    natural_train: str | None = None
+    """Density in the training weights ``p_nat/p_train`` (and of the NEP pre-training):
+    the paper's KDE of the training recordings. None: ``natural``."""
+
+    natural_eval: str | None = None
+    """Density of CEIS's intermediate CE searches (the proposals its mixture is built
+    from): the KDE of the evaluation recordings. None: ``natural``."""
 
     social: str = "scripted"
     """Social policy: ``scripted`` (the simulator's β-dependent model) or a policy path
     (trained social policies are not built yet, see ``train.resolve_social``)."""
 
-    timesteps: int = 200_000
-    """Env steps of PPO training (summed over worlds; one step = 0.1 s simulated).
-    For CEIS: per iteration."""
+    timesteps: int = 10_000_000
+    """Env steps of PPO training (summed over worlds; one step = 0.1 s simulated), the
+    paper's 1e7 per policy. For CEIS: per round (round 1 includes the NEP pre-training)."""
 
     n_envs: int = 64
     """Batched simulator worlds stepped together (SB3 ``num_envs``)."""
@@ -47,7 +57,8 @@ class EgoTrainConfig:
     """Seeds torch, numpy, the simulator worlds and every β draw of the run."""
 
     learning_rate: float = 3e-4
-    """Adam step size (linearly decayed to 0 over the run when ``lr_decay``)."""
+    """Adam step size (linearly decayed to 0 over each training call when ``lr_decay``:
+    every CEIS round starts again at this rate)."""
 
     lr_decay: bool = True
     """Linear decay of the learning rate (as in the authors' code)."""
@@ -88,24 +99,38 @@ class EgoTrainConfig:
     time_limit: float = 50.0
     """Episode time limit [s] (the simulator's default, as in the authors' code)."""
 
-    iterations: int = 1
-    """CEIS only: K, the number of train → CE-evaluate rounds of Algorithm 1."""
+    iterations: int = 3
+    """CEIS only: K, the number of train → CE-evaluate rounds of Algorithm 1 (the paper's 3)."""
 
     ce_episodes: int = 1000
-    """CEIS only: episodes per CE iteration during the evaluation step."""
+    """CEIS only: episodes per CE iteration during the evaluation step (the paper's 1000)."""
 
-    ce_final_episodes: int = 1000
-    """CEIS only: episodes from the final CE proposal (the learnability check)."""
+    ce_final_episodes: int = 5000
+    """CEIS only: episodes from each round's final CE proposal, N_s (the paper's 5000):
+    the round's estimate."""
+
+    ce_sigma: float = 0.5
+    """CEIS only: fixed standard deviation of the CE Gaussians (β units, the paper's 0.5)."""
+
+    pretrain_timesteps: int | None = None
+    """CEIS only: env steps of the NEP pre-training whose CE search gives ``p_0`` (when no
+    ``p0`` is given). They are part of round 1's ``timesteps``, not added to them.
+    None: ``timesteps // 10``."""
 
     ce_max_iter: int = 10
     """CEIS only: at most this many CE iterations per evaluation."""
 
     min_success: float = 0.05
-    """CEIS only: a proposal is 'unlearnable' (filtered from p_k) when the policy trained
-    on it succeeds in fewer than this fraction of its episodes (raw rate)."""
+    """CEIS only: a proposal is 'unlearnable' in a round when the policy trained on it
+    succeeds in fewer than this fraction of its episodes (raw rate)."""
 
-    defensive: float = 0.0
-    """CEIS only: weight of a defensive p_nat component in p_k (bounds weights by 1/α)."""
+    drop_after: int = 2
+    """CEIS only: m, a proposal leaves p_k after it was unlearnable in this many rounds in
+    a row ("after a few iterations" in the paper); a learnable round resets the count."""
+
+    defensive: float = 0.1
+    """CEIS only: α, the weight of the defensive p_nat component, in the training mixture
+    p_k and in the CE proposals: every weight is ≤ 1/α. 0 turns it off."""
 
     warm_start: bool = True
     """CEIS only: iteration k continues training the policy of iteration k-1 (on p_{k-1})
@@ -129,15 +154,19 @@ class EgoTrainConfig:
         object.__setattr__(self, "net_arch", tuple(int(v) for v in self.net_arch))
         for name in ("timesteps", "n_envs", "n_steps", "batch_size", "n_epochs",
                      "torch_threads", "iterations", "ce_episodes", "ce_final_episodes",
-                     "check_episodes"):
+                     "check_episodes", "drop_after"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise InputError(f"{name} must be an integer >= 1, got {v!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise InputError(f"seed must be an integer >= 0, got {self.seed!r}")
+        pre = self.pretrain_timesteps
+        if pre is not None and (isinstance(pre, bool) or not isinstance(pre, int)
+                                or not 1 <= pre < self.timesteps):
+            raise InputError(f"pretrain_timesteps must be an integer in [1, timesteps), got {pre!r}")
         if self.ce_max_iter < 0:
             raise InputError(f"ce_max_iter must be >= 0, got {self.ce_max_iter}")
-        for name in ("learning_rate", "clip_range", "time_limit"):
+        for name in ("learning_rate", "clip_range", "time_limit", "ce_sigma"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InputError(f"{name} must be a finite number > 0, got {v!r}")
@@ -147,6 +176,14 @@ class EgoTrainConfig:
                 raise InputError(f"{name} must lie in [0, 1], got {v!r}")
         if not 0.0 <= self.defensive < 1.0:
             raise InputError(f"defensive must lie in [0, 1), got {self.defensive!r}")
+
+    @property
+    def pretrain_steps(self) -> int:
+        """Env steps of CEIS's NEP pre-training (``pretrain_timesteps`` or a tenth of a
+        round, at least 1)."""
+        if self.pretrain_timesteps is not None:
+            return self.pretrain_timesteps
+        return max(1, self.timesteps // 10)
 
     @property
     def rollout_size(self) -> int:

@@ -43,7 +43,7 @@ from isgmt_data.errors import InputError
 from isgmt_train.evaluation.cross_entropy import make_proposal
 from isgmt_train.evaluation.estimates import log_weights, log_weights_per_vehicle
 
-__all__ = ["SCHEMES", "TrainingDistribution", "make_training_distribution"]
+__all__ = ["SCHEMES", "TrainingDistribution", "make_training_distribution", "summarize_log_weights"]
 
 #: The training schemes, as named on the command line.
 SCHEMES: tuple[str, ...] = ("gep", "gis", "nep", "ceis")
@@ -372,6 +372,29 @@ class TrainingDistribution:
         lw = lw[np.isfinite(lw)]
         return float(np.exp(lw.min())), float(np.exp(lw.max()))
 
+    def ess_fraction(self, n: int = 20_000, seed: Any = 0) -> float:
+        """ESS / n of the weights ``p_nat/p_train`` under draws from ``p_train`` itself.
+
+        ``(Σw)² / (n Σw²)`` over ``n`` Monte Carlo draws β ~ ``p_train``: 1 when every weight
+        is equal (GEP, NEP, or ``p_train = p_nat``), small when a few β carry the objective.
+        With a defensive component α it is at least about α (every w ≤ 1/α and E w = 1).
+
+        Parameters
+        ----------
+        n : int, default 20000
+            Draws.
+        seed : int, Generator or None
+            Seed of the draws.
+
+        Returns
+        -------
+        float
+        """
+        if not self.weighted:
+            return 1.0
+        lw = self.log_weight(self.sample(int(n), random_state=seed))
+        return summarize_log_weights(lw)["ess_fraction"]
+
     def describe(self) -> dict[str, Any]:
         """Plain dict for policy sidecars and reports (JSON-able)."""
         comps = []
@@ -440,3 +463,27 @@ def make_training_distribution(
     if name == "nep":
         return TrainingDistribution.nep(p_nat)
     return TrainingDistribution.ceis(p_nat, proposals, learnable, defensive, sigma, bounds)
+
+
+def summarize_log_weights(log_w: Any) -> dict[str, Any]:
+    """Range and effective sample size of importance weights given as logs.
+
+    Parameters
+    ----------
+    log_w : array-like of shape (n,)
+        ``log p_nat(β) − log p_train(β)`` of n episodes drawn from ``p_train``
+        (``-inf`` for a weight 0).
+
+    Returns
+    -------
+    dict
+        ``n``; ``min``, ``max`` (the weights, None when n = 0); ``ess`` =
+        ``(Σw)²/Σw²`` and ``ess_fraction`` = ESS / n (1 when every weight is equal).
+    """
+    lw = np.asarray(log_w, dtype=np.float64).reshape(-1)
+    if lw.size == 0 or not np.isfinite(lw).any():
+        return {"n": int(lw.size), "min": None, "max": None, "ess": None, "ess_fraction": None}
+    w = np.exp(lw - lw.max())  # scaled: ESS does not depend on the scale
+    ess = float(w.sum() ** 2 / np.square(w).sum())
+    return {"n": int(lw.size), "min": float(np.exp(lw.min())), "max": float(np.exp(lw.max())),
+            "ess": ess, "ess_fraction": ess / lw.size}

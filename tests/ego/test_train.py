@@ -38,8 +38,9 @@ def test_gis_train_saves_policy_and_sidecar(tiny_config):
     model, meta2 = load_policy(path.parent)  # a folder works too
     assert meta2 == meta
     assert model.num_timesteps == meta["steps"]
-    # no temporaries left behind
-    assert sorted(p.name for p in path.parent.iterdir()) == ["ego.json", "ego.zip"]
+    # no temporaries left behind; the learning curve beside the policy
+    assert sorted(p.name for p in path.parent.iterdir()) == ["ego.json", "ego.zip", "training.png"]
+    assert (path.parent / "training.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_same_seed_same_policy_other_seed_differs(tiny_config, tmp_path):
@@ -64,48 +65,125 @@ def test_interrupted_save_keeps_previous_policy(tiny_config, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         train_ego(EgoTrainConfig(**{**cfg.to_dict(), "seed": 9}))
     assert (path.read_bytes(), path.with_suffix(".json").read_bytes()) == before
-    assert sorted(p.name for p in path.parent.iterdir()) == ["ego.json", "ego.zip"]
+    assert sorted(p.name for p in path.parent.iterdir()) == ["ego.json", "ego.zip", "training.png"]
 
 
 @pytest.mark.parametrize("kw, match", [
     ({"scheme": "xyz"}, "scheme"), ({"timesteps": 0}, "timesteps"), ({"gamma": 1.5}, "gamma"),
-    ({"seed": -1}, "seed"), ({"defensive": 1.0}, "defensive"),
+    ({"seed": -1}, "seed"), ({"defensive": 1.0}, "defensive"), ({"drop_after": 0}, "drop_after"),
+    ({"timesteps": 100, "pretrain_timesteps": 100}, "pretrain_timesteps"),
 ])
 def test_config_validation(kw, match):
     with pytest.raises(InputError, match=match):
         EgoTrainConfig(**kw)
 
 
-def test_ceis_two_rounds(tiny_config):
-    cfg = tiny_config(scheme="ceis", iterations=2, min_success=0.0)  # keep every proposal
+def test_paper_defaults():
+    cfg = EgoTrainConfig()
+    assert (cfg.timesteps, cfg.iterations, cfg.ce_episodes, cfg.ce_final_episodes) == (
+        10_000_000, 3, 1000, 5000)
+    assert (cfg.defensive, cfg.drop_after, cfg.pretrain_steps) == (0.1, 2, 1_000_000)
+
+
+def test_ceis_p0_from_a_nep_pretraining(tiny_config):
+    cfg = tiny_config(scheme="ceis", iterations=2, min_success=0.0, timesteps=512,
+                      pretrain_timesteps=256)
     stages = []
     path = train_ceis(cfg, on_event=lambda s, k, K: stages.append((s, k)))
-    assert stages == [("train", 1), ("ce", 1), ("check", 1), ("train", 2), ("ce", 2), ("check", 2)]
+    assert stages == [("pretrain", 0), ("ce", 0), ("train", 1), ("ce", 1), ("check", 1),
+                      ("train", 2), ("ce", 2), ("check", 2)]
     out = path.parent
     assert (out / "iter_1" / "ego.zip").is_file() and (out / "iter_2" / "ego.json").is_file()
+    for f in ("ceis.png", "training.png"):
+        assert (out / f).read_bytes()[:4] == b"\x89PNG"
     doc = json.loads((out / "ceis.json").read_text())
-    it = doc["iterations"]
+    p0, it = doc["p0"], doc["iterations"]
     assert [h["k"] for h in it] == [1, 2]
-    # round 1 trains on p_0 = p_nat (weights 1), round 2 on N(μ*_1, 0.5²)
-    assert it[0]["trained_on"]["components"][0]["spec"] == "normal:1.5,0.5"
-    assert it[0]["trained_on"]["weight_max"] == pytest.approx(1.0)
+    # p_0 = N(μ*_0, σ²) of the pre-trained policy, plus the defensive α·p_nat
+    assert p0["pretrain_steps"] == 256 and p0["in_later_mixtures"] is False
+    comps = it[0]["trained_on"]["components"]
+    assert comps[0]["mu"] == pytest.approx(p0["mu_star_0"]) and comps[0]["sigma"] == 0.5
+    assert comps[1]["role"] == "defensive" and comps[1]["weight"] == pytest.approx(0.1)
+    assert it[0]["ce"]["mu_path"][0] == pytest.approx(p0["mu_star_0"])  # μ_0 = μ*_0
+    # the pre-training is part of round 1's budget: K · timesteps in all
+    assert p0["pretrain_steps"] + it[0]["train_steps"] == 512
+    meta = json.loads((out / "ego.json").read_text())
+    assert meta["steps"] == doc["steps_total"] == 2 * 512
     mu1 = it[0]["mu_star"]
     assert it[1]["trained_on"]["components"][0]["mu"] == pytest.approx(mu1)
     assert it[1]["ce"]["mu_path"][0] == pytest.approx(mu1)  # CE starts from μ_{k-1}
-    assert len(it[1]["next_training_distribution"]["components"]) == 2
+    # p_2 = q_1, q_2 and the defensive part; p_0 is not in it
+    nxt = it[1]["next_training_distribution"]["components"]
+    assert len(nxt) == 3 and nxt[-1]["role"] == "defensive"
+    assert doc["densities"]["shared"] is True and "drives" in doc["densities"]["note"]
     for h in it:
-        assert set(h["estimate"]) >= {"success", "collision", "timeout"}
-    meta = json.loads((out / "ego.json").read_text())
+        assert set(h["estimate"]) >= {"success", "collision", "timeout", "rates"}
+        lo, hi = h["estimate"]["rates"]["CR"]["ci90"]
+        assert lo <= h["estimate"]["collision"] <= hi
     assert meta["scheme"] == "ceis" and meta["ceis_iterations"] == 2
-    assert meta["steps"] >= 2 * cfg.timesteps
     assert len(meta["ceis_history"]) == 2
 
 
-def test_ceis_drops_unlearned_proposals(tiny_config, monkeypatch):
+def test_ceis_training_weights_bounded_by_the_defensive_part(tiny_config):
+    cfg = tiny_config(scheme="ceis", iterations=1, timesteps=512, ce_max_iter=1)
+    path = train_ceis(cfg, p0="normal:-0.8,0.3")  # far from p_nat = N(1.5, 0.5²)
+    h = json.loads((path.parent / "ceis.json").read_text())["iterations"][0]
+    td, tw = h["trained_on"], h["train_weights"]
+    assert td["weight_bound"] == pytest.approx(10.0)
+    assert td["weight_max"] <= 10.0 + 1e-9
+    assert tw["n"] > 0 and tw["max"] <= 10.0 + 1e-9 and 0 < tw["ess_fraction"] <= 1
+    # without the defensive part the same p_0 gives weights beyond 1e4
+    from isgmt_data.density import load_density
+    from isgmt_train.ego.schemes import TrainingDistribution
+
+    bare = TrainingDistribution.ceis(load_density(cfg.natural), [load_density("normal:-0.8,0.3")])
+    assert bare.weight_range()[1] > 1e4
+    # ESS/n under p_0 draws: about α with the defensive part, far below without it
+    assert 0.05 < h["trained_on_ess_fraction"] <= 1 and bare.ess_fraction() < 0.01
+
+
+def test_each_round_restarts_the_learning_rate(tiny_config):
+    lr = 1e-3
+    cfg = tiny_config(scheme="ceis", iterations=3, timesteps=512, n_steps=16, ce_max_iter=1,
+                      learning_rate=lr, min_success=0.0)
+    path = train_ceis(cfg, p0=cfg.natural)
+    it = json.loads((path.parent / "ceis.json").read_text())["iterations"]
+    # the optimizer's rate at the first update of rounds 1-3: one rollout into each round
+    first = [h["learning_rate_first_update"] for h in it]
+    expected = lr * (1 - cfg.rollout_size / cfg.timesteps)
+    assert first == pytest.approx([expected] * 3)  # not lr/k
+    assert all(h["learning_rate_last_update"] < 0.3 * lr for h in it)  # decayed within the round
+
+
+def test_ceis_drops_a_proposal_after_m_unlearnable_rounds(tiny_config, monkeypatch):
     monkeypatch.setattr(ceis_mod, "_learned", lambda *a, **k: 0.0)  # the ego never learns
     cfg = tiny_config(scheme="ceis", iterations=3, timesteps=256, ce_max_iter=1)
-    train_ceis(cfg)
+    train_ceis(cfg, p0=cfg.natural)
+    it = json.loads((Path(cfg.out_dir) / "ceis.json").read_text())["iterations"]
+    # m = 2: q_1 is unlearnable in rounds 2 and 3, dropped after round 3
+    assert [h["learnable"] for h in it] == [[True], [True, True], [False, True, True]]
+    assert it[1]["learnability"][0]["unlearnable_rounds"] == 1 and it[1]["learnability"][0]["kept"]
+    why = it[2]["learnability"][0]
+    assert not why["kept"] and "2 rounds in a row" in why["reason"]
+    last = it[-1]["next_training_distribution"]
+    assert last["dropped"] == [0] and len(last["components"]) == 3  # q_2, q_3, defensive
+
+
+def test_a_learnable_round_resets_the_count(tiny_config, monkeypatch):
+    # round 2: q_1; round 3: q_1, q_2; round 4: q_1, q_2, q_3
+    rates = iter([0.0, 0.5, 0.0, 0.0, 0.0, 0.5])
+    monkeypatch.setattr(ceis_mod, "_learned", lambda *a, **k: next(rates))
+    cfg = tiny_config(scheme="ceis", iterations=4, timesteps=256, ce_max_iter=1)
+    train_ceis(cfg, p0=cfg.natural)
+    it = json.loads((Path(cfg.out_dir) / "ceis.json").read_text())["iterations"]
+    assert [[c["unlearnable_rounds"] for c in h["learnability"]] for h in it] == [
+        [], [1], [0, 1], [1, 2, 0]]
+    assert it[-1]["learnable"] == [True, False, True, True]
+
+
+def test_drop_after_one_is_the_old_filter(tiny_config, monkeypatch):
+    monkeypatch.setattr(ceis_mod, "_learned", lambda *a, **k: 0.0)
+    cfg = tiny_config(scheme="ceis", iterations=3, timesteps=256, ce_max_iter=1, drop_after=1)
+    train_ceis(cfg, p0=cfg.natural)
     it = json.loads((Path(cfg.out_dir) / "ceis.json").read_text())["iterations"]
     assert [h["learnable"] for h in it] == [[True], [False, True], [False, False, True]]
-    last = it[-1]["next_training_distribution"]
-    assert last["dropped"] == [0, 1] and len(last["components"]) == 1
