@@ -21,7 +21,8 @@ SocialOpt = Annotated[
                  "policies (a PATH) are not built yet and are refused."),
 ]
 TimestepsOpt = Annotated[int, typer.Option(help="PPO env steps (0.1 s of simulated time each, "
-                                           "summed over worlds); CEIS: per iteration.")]
+                                           "summed over worlds), the paper's 1e7 per policy; "
+                                           "CEIS: per round.")]
 SeedOpt = Annotated[int, typer.Option(help="Seed of torch, numpy, the simulator and every β draw.")]
 OutOpt = Annotated[Path | None, typer.Option("--out", "-o", help="Output folder (ego.zip + ego.json). "
                                              "Default: runs/<scheme>-<scenario>-s<seed>.")]
@@ -29,8 +30,7 @@ EnvsOpt = Annotated[int, typer.Option(help="Simulator worlds stepped together.")
 
 
 def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int, seed: int,
-           out: Path | None, n_envs: int, iterations: int = 1, ce_episodes: int = 1000,
-           ce_final_episodes: int = 1000, p0: str | None = None) -> None:
+           out: Path | None, n_envs: int, **ceis: object) -> None:
     from isgmt_data.cli.common import progress
     from isgmt_data.density import load_density
     from isgmt_train.ego.config import EgoTrainConfig
@@ -39,17 +39,17 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
 
     # cheap checks first: a bad spec or path fails before torch is imported
     scenario = normalise_scenario(scenario)
-    load_density(natural)
-    if p0 is not None:
-        load_density(p0)
+    p0 = ceis.pop("p0", None)
+    for spec in (natural, p0, ceis.get("natural_train"), ceis.get("natural_eval")):
+        if spec is not None:
+            load_density(spec)
     resolve_social(social)
-    cfg = EgoTrainConfig(scheme=scheme, scenario=scenario, natural=natural, social=social,
-                         timesteps=timesteps, n_envs=n_envs, seed=seed, iterations=iterations,
-                         ce_episodes=ce_episodes, ce_final_episodes=ce_final_episodes)
     out_dir = out if out is not None else Path("runs") / f"{scheme}-{scenario}-s{seed}"
-    cfg = EgoTrainConfig(**{**cfg.to_dict(), "out_dir": str(out_dir)})
+    cfg = EgoTrainConfig(scheme=scheme, scenario=scenario, natural=natural, social=social,
+                         timesteps=timesteps, n_envs=n_envs, seed=seed, out_dir=str(out_dir),
+                         **ceis)
 
-    total = timesteps * (iterations if scheme == "ceis" else 1)
+    total = timesteps * (cfg.iterations if scheme == "ceis" else 1)
     with progress() as bar:
         task = bar.add_task(f"{scheme.upper()} training", total=total)
 
@@ -60,7 +60,8 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
             from isgmt_train.ego.ceis import train_ceis
 
             def event(stage: str, k: int, K: int) -> None:
-                names = {"train": "training", "ce": "CE evaluation", "check": "learnability check"}
+                names = {"pretrain": "NEP pre-training (initial policy for p_0)",
+                         "train": "training", "ce": "CE evaluation", "check": "learnability check"}
                 bar.update(task, description=f"CEIS k={k}/{K}: {names[stage]}")
 
             path = train_ceis(cfg, prog, p0=p0, on_event=event)
@@ -72,20 +73,37 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
 
     meta = json.loads(path.with_suffix(".json").read_text(encoding="utf-8"))
     rate = meta.get("steps_per_s")
-    typer.echo(f"wrote {path} (+ {path.with_suffix('.json').name}): {meta['steps']} steps, "
-               f"{meta['wall_time_s']:.1f} s" + (f", {rate:,.0f} env steps/s training" if rate else ""))
+    typer.echo(f"wrote {path} (+ {path.with_suffix('.json').name}, training.png): {meta['steps']} "
+               f"steps, {meta['wall_time_s']:.1f} s"
+               + (f", {rate:,.0f} env steps/s training" if rate else ""))
     if scheme == "ceis":
-        for h in meta.get("ceis_history", []):
-            e = h["estimate"]
-            typer.echo(f"  k={h['k']}: trained on {h['trained_on']}; CE mu*={h['mu_star']:.3f}; "
-                       f"SR {e['success']:.3f} CR {e['collision']:.3f} TR {e['timeout']:.3f}")
+        doc = json.loads((path.parent / "ceis.json").read_text(encoding="utf-8"))
+        dens = doc["densities"]
+        typer.echo(f"  densities: train {dens['train']}, eval {dens['eval']}, test {dens['test']}"
+                   + (" (--natural drives all three)" if dens["shared"] else ""))
+        p0d = doc["p0"]
+        typer.echo(f"  p_0 = {p0d['spec']} ({p0d['source']}"
+                   + (f", {p0d['pretrain_steps']} steps of round 1" if p0d["pretrain_steps"] else "")
+                   + ")")
+        for h in doc["iterations"]:
+            r, tw = h["estimate"]["rates"], h["train_weights"]
+            ci = "; ".join(f"{n} {r[n]['p']:.3f} [{r[n]['ci90'][0]:.3f}, {r[n]['ci90'][1]:.3f}]"
+                           for n in ("SR", "CR", "TR"))
+            w = (f"weights {tw['min']:.3g}–{tw['max']:.3g}, ESS/n {tw['ess_fraction']:.2f}"
+                 if tw["n"] else "no episode ended")
+            dropped = [c["proposal"] for c in h["learnability"] if not c["kept"]]
+            typer.echo(f"  k={h['k']}: trained on {h['trained_on']['p_train']} ({w}); "
+                       f"CE mu*={h['mu_star'] if isinstance(h['mu_star'], list) else round(h['mu_star'], 3)}"
+                       f" ({h['ce']['stop_reason']}); {ci} (90% CI, test density)"
+                       + (f"; dropped q_{dropped}" if dropped else ""))
+        typer.echo(f"  figures: {path.parent / 'ceis.png'}, {path.parent / 'training.png'}")
 
 
 def _single_round_command(scheme: str, doc: str) -> None:
     """Register ``isgmt-train <scheme>``: the schemes without rounds share one signature."""
 
     def command(natural: NaturalOpt, scenario: ScenarioOpt = "t-intersection",
-                social: SocialOpt = "scripted", timesteps: TimestepsOpt = 200_000,
+                social: SocialOpt = "scripted", timesteps: TimestepsOpt = 10_000_000,
                 seed: SeedOpt = 0, out: OutOpt = None, n_envs: EnvsOpt = 64) -> None:
         _train(scheme, natural, scenario, social, timesteps, seed, out, n_envs)
 
@@ -107,17 +125,43 @@ def ceis(
     natural: NaturalOpt,
     scenario: ScenarioOpt = "t-intersection",
     social: SocialOpt = "scripted",
-    timesteps: TimestepsOpt = 200_000,
+    timesteps: TimestepsOpt = 10_000_000,
     iterations: Annotated[int, typer.Option(help="K: rounds of train → CE evaluation → new mixture.")] = 3,
     seed: SeedOpt = 0,
     out: OutOpt = None,
     n_envs: EnvsOpt = 64,
+    natural_train: Annotated[str | None, typer.Option(
+        help="Density of the training weights p_nat/p_train and of the NEP pre-training (the "
+             "KDE of the training recordings, 'isgmt-data fit-kde --split'). Default: "
+             "--natural.")] = None,
+    natural_eval: Annotated[str | None, typer.Option(
+        help="Density of the CE searches that build the training mixture (the KDE of the "
+             "evaluation recordings). Default: --natural. --natural itself is the test "
+             "density of every reported estimate.")] = None,
     ce_episodes: Annotated[int, typer.Option(help="Episodes per CE iteration in each evaluation.")] = 1000,
     ce_final_episodes: Annotated[int, typer.Option(
-        help="Episodes from each round's final CE proposal (its estimate and learnability).")] = 1000,
+        help="N_s: episodes from each round's final CE proposal (its estimate).")] = 5000,
+    ce_max_iter: Annotated[int, typer.Option(help="Iteration cap of each CE search.")] = 10,
     p0: Annotated[str | None, typer.Option(
-        help="p_0, the first training distribution (spec or kde.pkl). Default: --natural.")] = None,
+        help="p_0, the first training distribution (spec or kde.pkl). Default: N(μ*_0, σ²), the "
+             "CE proposal of a short NEP pre-training (--pretrain-timesteps, part of round 1).")] = None,
+    pretrain_timesteps: Annotated[int | None, typer.Option(
+        help="Env steps of the NEP pre-training that gives p_0, taken from round 1's "
+             "--timesteps. Default: a tenth of --timesteps.")] = None,
+    defensive: Annotated[float, typer.Option(
+        help="α: weight of the defensive p_nat component in every training mixture and CE "
+             "proposal; every training weight is then ≤ 1/α.")] = 0.1,
+    drop_after: Annotated[int, typer.Option(
+        help="m: a proposal leaves the mixture after m unlearnable rounds in a row.")] = 2,
+    min_success: Annotated[float, typer.Option(
+        help="A proposal is unlearnable in a round when the policy's raw success on it is "
+             "below this.")] = 0.05,
+    check_episodes: Annotated[int, typer.Option(
+        help="Episodes per earlier proposal in the learnability check.")] = 200,
 ) -> None:
     """CEIS (Algorithm 1): K rounds of weighted training on the mixture of CE proposals."""
-    _train("ceis", natural, scenario, social, timesteps, seed, out, n_envs, iterations,
-           ce_episodes, ce_final_episodes, p0)
+    _train("ceis", natural, scenario, social, timesteps, seed, out, n_envs, iterations=iterations,
+           ce_episodes=ce_episodes, ce_final_episodes=ce_final_episodes, ce_max_iter=ce_max_iter,
+           p0=p0, pretrain_timesteps=pretrain_timesteps, defensive=defensive,
+           drop_after=drop_after, min_success=min_success, check_episodes=check_episodes,
+           natural_train=natural_train, natural_eval=natural_eval)

@@ -98,8 +98,36 @@ def _fig_bytes(plt: Any, fig: Any) -> bytes:
         plt.close(fig)
 
 
+def _pooled(curve: Sequence[dict[str, Any]], n_points: int = 100) -> list[dict[str, Any]]:
+    """Pool consecutive rollouts (within a round) until each point holds about 1/n_points
+    of the episodes: one rollout of a short run holds a handful, too few for a rate."""
+    total = sum(int(c["episodes"]) for c in curve)
+    target = max(1, total // n_points)
+    out: list[dict[str, Any]] = []
+    acc: dict[str, Any] = {}
+    for i, c in enumerate(curve):  # one entry per rollout, not per episode
+        n = int(c["episodes"])
+        if not acc:
+            acc = {"n": 0, "ret": 0.0, **dict.fromkeys(OUTCOMES, 0.0)}
+        if n:
+            acc["n"] += n
+            acc["ret"] += c["mean_return"] * n
+            for o in OUTCOMES:
+                acc[o] += c[o] * n
+        last = i + 1 == len(curve) or curve[i + 1].get("k") != c.get("k")
+        if acc["n"] >= target or last:
+            m = acc["n"]
+            out.append({"steps": c["steps"], "k": c.get("k"), "episodes": m,
+                        "mean_return": acc["ret"] / m if m else math.nan,
+                        **{o: acc[o] / m if m else math.nan for o in OUTCOMES}})
+            acc = {}
+    return out
+
+
 def training_figure(curve: Sequence[dict[str, Any]], title: str = "training") -> bytes:
-    """``training.png``: mean raw ego return and outcome rates of the episodes per rollout.
+    """``training.png``: mean raw ego return and outcome rates of the episodes against steps.
+
+    Rollouts are pooled so that each point holds about 1 % of the episodes.
 
     Parameters
     ----------
@@ -115,6 +143,7 @@ def training_figure(curve: Sequence[dict[str, Any]], title: str = "training") ->
         PNG.
     """
     plt = _pyplot()
+    curve = _pooled(curve)
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(6.5, 5.0), sharex=True)
     steps = np.array([c["steps"] for c in curve], dtype=np.float64)
     ret = np.array([c["mean_return"] for c in curve], dtype=np.float64)

@@ -31,6 +31,9 @@ def _one_error_line(capsys) -> str:
     (["gis", "--natural", "gauss:1,2"], "not a density spec"),
     (["nep", "--natural", "missing/kde.pkl"], "not found"),
     (["ceis", "--natural", NAT, "--scenario", "highway"], "unknown scenario"),
+    (["ceis", "--natural", NAT, "--natural-eval", "gauss:1,2"], "not a density spec"),
+    (["ceis", "--natural", NAT, "--natural-train", "missing/kde-train.pkl"], "not found"),
+    (["ceis", "--natural", NAT, "--drop-after", "0"], "drop_after"),
     (["gep", "--natural", NAT, "--social", "no/such/social.zip"], "no such file"),
     (["evaluate", "--natural", NAT], "--ego"),
     (["evaluate", "--ego", "no/such/ego.zip", "--natural", NAT], "not found"),
@@ -96,3 +99,38 @@ def test_gep_train_then_evaluate(tmp_path, capsys):
     # same seed → same β draws and the same estimates
     rep2 = evaluate(tmp_path / "ev2")
     assert rep2["estimate"] == rep["estimate"] and rep2["ce"]["mu_path"] == rep["ce"]["mu_path"]
+
+
+def test_ceis_with_a_data_split(tmp_path, capsys):
+    out = tmp_path / "ceis"
+    argv = ["ceis", "--natural", NAT, "--natural-train", "normal:1.4,0.5",
+            "--natural-eval", "normal:1.6,0.5", "--timesteps", "512", "--n-envs", "8",
+            "--iterations", "2", "--pretrain-timesteps", "256", "--ce-episodes", "20",
+            "--ce-final-episodes", "30", "--ce-max-iter", "1", "--check-episodes", "10",
+            "--seed", "2", "--out", str(out)]
+    assert run(argv) == 0
+    printed = capsys.readouterr().out
+    assert "p_0 = truncnormal:" in printed and "k=2:" in printed and "90% CI" in printed
+    assert "drives all three" not in printed
+    doc = json.loads((out / "ceis.json").read_text())
+    assert doc["densities"] == {"train": "normal:1.4,0.5", "eval": "normal:1.6,0.5", "test": NAT,
+                                "shared": False, "note": doc["densities"]["note"]}
+    h = doc["iterations"][0]
+    # training weights use p_train, the CE searches p_eval, the reported estimates p_test
+    assert h["trained_on"]["p_nat"] == "normal:1.4,0.5"
+    assert h["ce"]["settings"]["alpha"] == 0.1
+    assert h["estimate"] != h["estimate_eval"]
+    for f in ("ego.zip", "ego.json", "ceis.png", "training.png"):
+        assert (out / f).stat().st_size > 0
+
+
+def test_ceis_defaults_are_the_papers():
+    import typer.main
+
+    from isgmt_train.cli._app import app
+
+    cmd = typer.main.get_command(app).commands["ceis"]
+    defaults = {p.name: p.default for p in cmd.params}
+    assert defaults["timesteps"] == 10_000_000 and defaults["iterations"] == 3
+    assert defaults["ce_episodes"] == 1000 and defaults["ce_final_episodes"] == 5000
+    assert defaults["defensive"] == 0.1 and defaults["drop_after"] == 2
