@@ -83,7 +83,22 @@ def fit_kde(
             help="Fraction of whole recordings (0..1, seeded) kept apart as the test density."
         ),
     ] = None,
-    seed: Annotated[int, typer.Option(help="Seed of the --holdout-fraction draw.")] = 0,
+    split_parts: Annotated[
+        str | None,
+        typer.Option(
+            "--split",
+            help="Parts to split the recordings into, e.g. train,eval,test: one KDE each on "
+            "disjoint recordings, written as kde-train.pkl, kde-eval.pkl, kde-test.pkl "
+            "(for isgmt-train ceis --natural-train / --natural-eval / --natural)."
+        ),
+    ] = None,
+    split_fractions: Annotated[
+        str | None,
+        typer.Option(
+            help="Share of the recordings per --split part, e.g. 0.6,0.2,0.2 (default: equal)."
+        ),
+    ] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the --holdout-fraction and --split draws.")] = 0,
     truth: Annotated[
         Path | None,
         typer.Option(
@@ -101,7 +116,8 @@ def fit_kde(
 
     Non-identifiable and non-converged β are left out unless --keep-all; the counts are
     printed. With a holdout option, the held-out recordings get their own density
-    (kde-test.pkl), as the paper keeps the ego's test data apart.
+    (kde-test.pkl), as the paper keeps the ego's test data apart; --split train,eval,test
+    writes one density per part on disjoint recordings (kde-train/-eval/-test.pkl).
     """
     from isgmt_data.density import artifact
     from isgmt_data.density import fit as fitlib
@@ -117,6 +133,20 @@ def fit_kde(
         raise InputError(f"--weights must be none or se, got {weights!r}")
     if holdout_recordings is not None and holdout_fraction is not None:
         raise InputError("give either --holdout-recordings or --holdout-fraction, not both")
+    if split_parts is not None and (
+        holdout_recordings is not None or holdout_fraction is not None
+    ):
+        raise InputError("give either --split or a --holdout option, not both")
+    if split_fractions is not None and split_parts is None:
+        raise InputError("--split-fractions needs --split")
+    fractions = None
+    if split_fractions is not None:
+        try:
+            fractions = [float(t) for t in split_fractions.split(",")]
+        except ValueError:
+            raise InputError(
+                f"--split-fractions must be comma-separated numbers, got {split_fractions!r}"
+            ) from None
 
     table, inputs = fitlib.read_betas(paths)
     selection = fitlib.select_betas(table, keep_all=keep_all, support=sup)
@@ -130,7 +160,12 @@ def fit_kde(
 
     parts: list[tuple[str, Path, object]] = []
     split = None
-    if holdout_recordings is not None or holdout_fraction is not None:
+    if split_parts is not None:
+        rows_by_part, split = fitlib.split_into_parts(
+            selection.table, split_parts.split(","), fractions, seed
+        )
+        parts = [(part, _derived(out, f"-{part}"), rows) for part, rows in rows_by_part.items()]
+    elif holdout_recordings is not None or holdout_fraction is not None:
         ids = _parse_ids(holdout_recordings) if holdout_recordings is not None else None
         train, test, split = fitlib.split_by_recording(selection.table, ids, holdout_fraction, seed)
         parts = [("train", out, train), ("test", _derived(out, "-test"), test)]
@@ -169,7 +204,12 @@ def fit_kde(
     main_kde = None
     for part, (kde, target, _rows, prov) in fitted.items():
         stats = artifact.describe(kde)
-        label = {"all": "density", "train": "training density", "test": "test density"}[part]
+        label = {
+            "all": "density",
+            "train": "training density",
+            "eval": "evaluation density",
+            "test": "test density",
+        }[part]
         recs = ",".join(map(str, prov["recordings"]))
         typer.echo(
             f"{label}: n = {kde.samples_.size} (recordings {recs}), bandwidth {kde.bandwidth_:.4f} "
@@ -188,7 +228,10 @@ def fit_kde(
             )
     if grid_json is not None:
         for part, (kde, _target, _rows, prov) in fitted.items():
-            gpath = grid_json if part in ("all", "train") else _derived(grid_json, "-test")
+            if split is not None and "parts" in split:  # --split: every part gets its suffix
+                gpath = _derived(grid_json, f"-{part}")
+            else:
+                gpath = grid_json if part in ("all", "train") else _derived(grid_json, "-test")
             artifact.export_grid(
                 kde, gpath, location=prov["location"], dataset=prov["dataset"], part=part
             )

@@ -30,7 +30,9 @@ __all__ = [
     "load_truth",
     "read_betas",
     "select_betas",
+    "SPLIT_PARTS",
     "split_by_recording",
+    "split_into_parts",
 ]
 
 
@@ -251,6 +253,88 @@ def split_by_recording(
     return train.reset_index(drop=True), test.reset_index(drop=True), info
 
 
+#: Parts of the paper's data split, in the order ``--split`` names them.
+SPLIT_PARTS: tuple[str, ...] = ("train", "eval", "test")
+
+
+def split_into_parts(
+    table: pd.DataFrame,
+    parts: list[str],
+    fractions: list[float] | None = None,
+    seed: int = 0,
+) -> tuple[dict[str, pd.DataFrame], dict[str, Any]]:
+    """Split the rows into disjoint parts by whole recordings (the paper's train/eval/test).
+
+    The recordings are shuffled with ``numpy.random.default_rng(seed)`` and dealt out in
+    the order of ``parts``: part i gets ``fractions[i]`` of the recordings (largest
+    remainder rounding; a part rounded to none takes one from the largest part), so no
+    recording is in two parts.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        Selected β rows.
+    parts : list of str
+        Distinct names among ``"train"``, ``"eval"``, ``"test"`` (at least 2).
+    fractions : list of float, optional
+        Share of the recordings per part, positive, normalised here. Default: equal
+        shares.
+    seed : int, default=0
+
+    Returns
+    -------
+    rows : dict of str to pandas.DataFrame
+        The rows of each part.
+    info : dict
+        ``by``, ``parts``, ``fractions``, ``seed`` and ``<part>_recordings`` (lists of
+        "dataset/location/id") for every part.
+
+    Raises
+    ------
+    InputError
+        Unknown or repeated parts, bad fractions, fewer recordings than parts.
+    """
+    parts = [str(p).strip().lower() for p in parts]
+    unknown = [p for p in parts if p not in SPLIT_PARTS]
+    if unknown or len(set(parts)) != len(parts) or len(parts) < 2:
+        raise InputError(
+            f"--split must name 2 or 3 distinct parts among {','.join(SPLIT_PARTS)}, "
+            f"got {','.join(parts)}"
+        )
+    frac = np.ones(len(parts)) if fractions is None else np.asarray(fractions, dtype=np.float64)
+    if frac.shape != (len(parts),) or not np.isfinite(frac).all() or (frac <= 0).any():
+        raise InputError(
+            f"--split-fractions needs {len(parts)} positive numbers, one per part, got "
+            f"{list(fractions or [])}"
+        )
+    frac = frac / frac.sum()
+    keys = _recording_keys(table)
+    all_keys = np.array(sorted(keys.unique()), dtype=object)
+    n = len(all_keys)
+    if n < len(parts):
+        raise InputError(
+            f"a split into {len(parts)} parts by recording needs at least {len(parts)} "
+            f"recordings, the input has {n}"
+        )
+    # largest remainder, then a recording for every part from the largest one
+    share = frac * n
+    counts = np.floor(share).astype(int)
+    counts[np.argsort(-(share - counts), kind="stable")[: n - counts.sum()]] += 1
+    while (counts == 0).any():  # at most len(parts) - 1 moves
+        counts[np.argmax(counts)] -= 1
+        counts[np.argmin(counts)] += 1
+    order = np.random.default_rng(seed).permutation(all_keys)
+    ends = np.cumsum(counts)
+    rows: dict[str, pd.DataFrame] = {}
+    info: dict[str, Any] = {"by": "recording", "parts": parts,
+                            "fractions": [float(f) for f in frac], "seed": seed}
+    for part, lo, hi in zip(parts, ends - counts, ends, strict=True):
+        chosen = sorted(order[lo:hi].tolist())
+        rows[part] = table.loc[keys.isin(chosen).to_numpy()].reset_index(drop=True)
+        info[f"{part}_recordings"] = chosen
+    return rows, info
+
+
 def fit_betas(
     table: pd.DataFrame,
     bandwidth: str | float = "scott",
@@ -315,8 +399,8 @@ def build_provenance(
     settings : dict
         Fit settings (bandwidth method, support, boundary, weights, keep_all).
     split : dict, optional
-        From :func:`split_by_recording`.
-    part : {"all", "train", "test"}
+        From :func:`split_by_recording` or :func:`split_into_parts`.
+    part : {"all", "train", "eval", "test"}
     """
     rec = pd.to_numeric(table["recordingId"], errors="coerce").dropna().astype(int)
     return {

@@ -120,6 +120,29 @@ def test_holdout_fraction_is_seeded(workdir):
     np.testing.assert_array_equal(ta.samples_, tb.samples_)
 
 
+def test_split_train_eval_test_writes_three_disjoint_kdes(workdir, capsys):
+    write_betas(
+        workdir / "betas.parquet", make_betas_table(500, recordings=tuple(range(10)), seed=7)
+    )
+    args = ["fit-kde", "--split", "train,eval,test", "--split-fractions", "0.6,0.2,0.2"]
+    assert run([*args, "--grid-json", "g.json"]) == 0
+    kdes = {p: load_kde(f"kde-{p}.pkl") for p in ("train", "eval", "test")}
+    assert not Path("kde.pkl").exists()
+    recs = {p: set(k.provenance_["recordings"]) for p, k in kdes.items()}
+    assert [len(recs[p]) for p in ("train", "eval", "test")] == [6, 2, 2]
+    assert not (recs["train"] & recs["eval"] or recs["train"] & recs["test"]
+                or recs["eval"] & recs["test"])
+    assert {k.provenance_["part"] for k in kdes.values()} == {"train", "eval", "test"}
+    assert kdes["eval"].provenance_["split"]["test_recordings"] == sorted(
+        f"inD/heckstrasse/{r}" for r in recs["test"])
+    assert all(Path(f"g-{p}.json").exists() for p in ("train", "eval", "test"))
+    out = capsys.readouterr().out
+    assert "training density" in out and "evaluation density" in out and "test density" in out
+    # the same seed, the same recordings
+    assert run([*args, "-o", "b.pkl"]) == 0
+    np.testing.assert_array_equal(load_kde("b-eval.pkl").samples_, kdes["eval"].samples_)
+
+
 def test_explicit_truth_and_cv(workdir, capsys):
     truth = write_truth(workdir / "gt")
     write_betas(workdir / "betas.parquet", make_betas_table(300, seed=5))
@@ -139,6 +162,10 @@ def test_explicit_truth_and_cv(workdir, capsys):
         (["--weights", "magic"], "ok", "--weights"),
         (["--holdout-recordings", "31", "--holdout-fraction", "0.5"], "ok", "not both"),
         (["--holdout-recordings", "99"], "ok", "not in the input"),
+        (["--split", "train,eval,test", "--holdout-fraction", "0.5"], "ok", "not both"),
+        (["--split", "train,dev"], "ok", "distinct parts"),
+        (["--split-fractions", "0.5,0.5"], "ok", "needs --split"),
+        (["--split", "train,eval,test", "--split-fractions", "a,b,c"], "ok", "comma-separated"),
         (["--truth", "missing.json"], "ok", "missing.json"),
         ([], "nocols", "missing column(s) beta_se"),
         ([], "allnan", "no usable β"),

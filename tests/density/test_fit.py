@@ -107,6 +107,31 @@ def test_split_by_fraction_is_seeded_and_disjoint():
         fitlib.split_by_recording(df[df.recordingId == 0], holdout_fraction=0.5)
 
 
+def test_split_into_three_parts_is_disjoint_seeded_and_complete():
+    df = make_betas_table(500, recordings=tuple(range(10)), seed=6)
+    rows, info = fitlib.split_into_parts(df, ["train", "eval", "test"], [0.6, 0.2, 0.2], seed=1)
+    recs = {p: set(rows[p]["recordingId"]) for p in ("train", "eval", "test")}
+    assert [len(recs[p]) for p in ("train", "eval", "test")] == [6, 2, 2]
+    assert not (recs["train"] & recs["eval"] or recs["train"] & recs["test"]
+                or recs["eval"] & recs["test"])
+    assert sum(len(r) for r in rows.values()) == 500
+    assert info["parts"] == ["train", "eval", "test"] and len(info["eval_recordings"]) == 2
+    again, _ = fitlib.split_into_parts(df, ["train", "eval", "test"], [0.6, 0.2, 0.2], seed=1)
+    assert all(rows[p].equals(again[p]) for p in rows)
+    other, _ = fitlib.split_into_parts(df, ["train", "eval", "test"], [0.6, 0.2, 0.2], seed=2)
+    assert set(other["test"]["recordingId"]) != recs["test"]
+    # equal shares by default; every part gets a recording even when a share rounds to 0
+    rows3, _ = fitlib.split_into_parts(df[df.recordingId < 3], ["train", "eval", "test"],
+                                       [0.9, 0.05, 0.05])
+    assert all(rows3[p]["recordingId"].nunique() == 1 for p in rows3)
+    with pytest.raises(InputError, match="at least 3 recordings"):
+        fitlib.split_into_parts(df[df.recordingId < 2], ["train", "eval", "test"])
+    with pytest.raises(InputError, match="distinct parts"):
+        fitlib.split_into_parts(df, ["train", "train"])
+    with pytest.raises(InputError, match="positive numbers"):
+        fitlib.split_into_parts(df, ["train", "test"], [1.0, 0.0])
+
+
 def test_se_weights_fit_refits_bandwidth_with_weights():
     df = fitlib.select_betas(make_betas_table(300, seed=6), support=(-1, 3)).table
     plain = fitlib.fit_betas(df, support=(-1, 3))
