@@ -89,7 +89,7 @@ def fit_kde(
             "--split",
             help="Parts to split the recordings into, e.g. train,eval,test: one KDE each on "
             "disjoint recordings, written as kde-train.pkl, kde-eval.pkl, kde-test.pkl "
-            "(for isgmt-train ceis --natural-train / --natural-eval / --natural)."
+            "(for isgmt-train ceis --natural-train / --natural-eval / --natural).",
         ),
     ] = None,
     split_fractions: Annotated[
@@ -98,7 +98,9 @@ def fit_kde(
             help="Share of the recordings per --split part, e.g. 0.6,0.2,0.2 (default: equal)."
         ),
     ] = None,
-    seed: Annotated[int, typer.Option(help="Seed of the --holdout-fraction and --split draws.")] = 0,
+    seed: Annotated[
+        int, typer.Option(help="Seed of the --holdout-fraction and --split draws.")
+    ] = 0,
     truth: Annotated[
         Path | None,
         typer.Option(
@@ -133,9 +135,7 @@ def fit_kde(
         raise InputError(f"--weights must be none or se, got {weights!r}")
     if holdout_recordings is not None and holdout_fraction is not None:
         raise InputError("give either --holdout-recordings or --holdout-fraction, not both")
-    if split_parts is not None and (
-        holdout_recordings is not None or holdout_fraction is not None
-    ):
+    if split_parts is not None and (holdout_recordings is not None or holdout_fraction is not None):
         raise InputError("give either --split or a --holdout option, not both")
     if split_fractions is not None and split_parts is None:
         raise InputError("--split-fractions needs --split")

@@ -326,8 +326,12 @@ def split_into_parts(
     order = np.random.default_rng(seed).permutation(all_keys)
     ends = np.cumsum(counts)
     rows: dict[str, pd.DataFrame] = {}
-    info: dict[str, Any] = {"by": "recording", "parts": parts,
-                            "fractions": [float(f) for f in frac], "seed": seed}
+    info: dict[str, Any] = {
+        "by": "recording",
+        "parts": parts,
+        "fractions": [float(f) for f in frac],
+        "seed": seed,
+    }
     for part, lo, hi in zip(parts, ends - counts, ends, strict=True):
         chosen = sorted(order[lo:hi].tolist())
         rows[part] = table.loc[keys.isin(chosen).to_numpy()].reset_index(drop=True)
