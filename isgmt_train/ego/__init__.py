@@ -8,7 +8,10 @@
   that multiplies each world's ego reward by ``p_nat(β)/p_train(β)`` (eq. 4).
 - :mod:`~isgmt_train.ego.train` — :func:`train_ego` (one PPO run, saved as ``.zip`` plus
   JSON sidecar through :func:`isgmt_train.evaluation.save_policy`).
-- :mod:`~isgmt_train.ego.ceis` — :func:`train_ceis`, Algorithm 1 of the paper.
+- :mod:`~isgmt_train.ego.ceis` — :func:`train_ceis`, Algorithm 1 of the paper (p_0 from a
+  NEP pre-training, a learning-rate schedule per round, defensive training weights, the
+  m-round learnability filter, the train / eval / test densities).
+- :mod:`~isgmt_train.ego.plots` — ``ceis.png`` and ``training.png``.
 
 Rollouts, the CE search and policy files belong to :mod:`isgmt_train.evaluation`, which
 this stage uses. torch and SB3 are imported lazily: ``import isgmt_train.ego`` is cheap.
