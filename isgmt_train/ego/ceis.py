@@ -260,8 +260,9 @@ def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | No
     for k in range(1, K + 1):
         if on_event is not None:
             on_event("train", k, K)
-        # round 1 with a pre-training: the rest of its budget
-        steps_k = max(config.timesteps - steps_done, 1) if k == 1 else config.timesteps
+        # round 1 continues π_0: the rest of its budget (from scratch: a whole round)
+        steps_k = (max(config.timesteps - steps_done, 1) if k == 1 and config.warm_start
+                   else config.timesteps)
         base = steps_done
         res = train_model(config, training, seed=subseed(config.seed, k, _TRAIN),
                           model=model if config.warm_start else None, progress=prog_from(base),
