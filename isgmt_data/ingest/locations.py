@@ -13,6 +13,14 @@ import unicodedata
 from dataclasses import dataclass, field
 
 from isgmt_data.errors import InputError
+from isgmt_data.shapes import (
+    CAMPUS,
+    FOUR_WAY,
+    HIGHWAY_RAMP,
+    ROUNDABOUT,
+    T_INTERSECTION,
+    normalize_shape,
+)
 
 #: Canonical spelling of each supported dataset name.
 DATASETS: tuple[str, ...] = ("inD", "rounD", "uniD", "exiD")
@@ -89,7 +97,9 @@ class Location:
     recording_ids : tuple of int or None
         Recording ids recorded here, ``None`` when not known.
     shape : str
-        ``"4-way"``, ``"T"``, ``"roundabout"``, ``"campus"`` or ``"highway ramp"``.
+        The road layout, one of :data:`isgmt_data.shapes.SHAPES` (``"t-intersection"``,
+        ``"4-way"``, ``"roundabout"``, ``"campus"``, ``"highway ramp"``); an alias such
+        as ``"T"`` is normalised on construction.
     ortho_px_to_meter : float or None
         Size of one pixel of the full-size ortho image [m/px].
     centre_xy : tuple of float or None
@@ -123,6 +133,7 @@ class Location:
     _keys: frozenset[str] = field(default=frozenset(), repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "shape", normalize_shape(self.shape))
         names = (self.name, self.slug, self.city and f"{self.name} {self.city}", *self.aliases)
         keys = {_fold(n) for n in names if n}
         if self.paper_name:
@@ -156,18 +167,18 @@ _LOCATIONS: tuple[Location, ...] = (
     # inD: four intersections in Aachen; orthoPxToMeter from the recordingMeta files.
     Location(
         dataset="inD", location_id=1, name="Bendplatz", slug="bendplatz",
-        recording_ids=_r(7, 17), shape="4-way", ortho_px_to_meter=0.0081464,
+        recording_ids=_r(7, 17), shape=FOUR_WAY, ortho_px_to_meter=0.0081464,
         centre_xy=(55.7, -32.8), speed_limit=_KMH50, city="Aachen",
         notes="recordings 11-17 have a construction-site map",
     ),
     Location(
         dataset="inD", location_id=2, name="Frankenburg", slug="frankenburg",
-        recording_ids=_r(18, 29), shape="4-way", ortho_px_to_meter=0.0081464,
+        recording_ids=_r(18, 29), shape=FOUR_WAY, ortho_px_to_meter=0.0081464,
         centre_xy=(47.4, -28.8), speed_limit=_KMH50, city="Aachen",
     ),
     Location(
         dataset="inD", location_id=3, name="Heckstraße", slug="heckstrasse",
-        aliases=("t-intersection-1", "t1"), recording_ids=_r(30, 32), shape="T",
+        aliases=("t-intersection-1", "t1"), recording_ids=_r(30, 32), shape=T_INTERSECTION,
         ortho_px_to_meter=0.0081464, centre_xy=(40.1, -25.4),
         utm_origin=(300127.0, 5629091.0), speed_limit=_KMH50, city="Aachen",
         paper_name="T-intersection #1",
@@ -175,7 +186,7 @@ _LOCATIONS: tuple[Location, ...] = (
     Location(
         dataset="inD", location_id=4, name="Neuköllner Straße", slug="neukoellner",
         aliases=("aseag", "neukoellner strasse", "neuköllner str", "t-intersection-2", "t2"),
-        recording_ids=_r(0, 6), shape="T", ortho_px_to_meter=0.0127,
+        recording_ids=_r(0, 6), shape=T_INTERSECTION, ortho_px_to_meter=0.0127,
         centre_xy=(143.3, -57.9), utm_origin=(297630.0, 5629917.0), speed_limit=_KMH50,
         city="Aachen", paper_name="T-intersection #2",
         notes="called 'aseag' in the official maps (the bus depot beside it)",
@@ -183,19 +194,19 @@ _LOCATIONS: tuple[Location, ...] = (
     # rounD: three roundabouts.
     Location(
         dataset="rounD", location_id=0, name="Neuweiler", slug="neuweiler",
-        aliases=("roundabout-1", "r1"), recording_ids=_r(2, 23), shape="roundabout",
+        aliases=("roundabout-1", "r1"), recording_ids=_r(2, 23), shape=ROUNDABOUT,
         ortho_px_to_meter=0.01014, centre_xy=(81.0, -46.9),
         utm_origin=(301221.0, 5641501.0), city="Aachen", paper_name="Roundabout #1",
         notes="outer radius ≈ 25 m, inner radius ≈ 15.6 m; orthoPxToMeter approximate",
     ),
     Location(
         dataset="rounD", location_id=1, name="Kackertstraße", slug="kackertstrasse",
-        recording_ids=(0,), shape="roundabout", ortho_px_to_meter=0.0148,
+        recording_ids=(0,), shape=ROUNDABOUT, ortho_px_to_meter=0.0148,
         centre_xy=(115.5, -70.6), city="Aachen", notes="orthoPxToMeter approximate",
     ),
     Location(
         dataset="rounD", location_id=2, name="Thiergarten", slug="thiergarten",
-        aliases=("roundabout-2", "r2", "alsdorf"), recording_ids=(1,), shape="roundabout",
+        aliases=("roundabout-2", "r2", "alsdorf"), recording_ids=(1,), shape=ROUNDABOUT,
         ortho_px_to_meter=0.0136, centre_xy=(137.8, -61.1),
         utm_origin=(296310.0, 5639852.0), city="Alsdorf", paper_name="Roundabout #2",
         notes="orthoPxToMeter approximate",
@@ -204,13 +215,13 @@ _LOCATIONS: tuple[Location, ...] = (
     # numbers for them, so nothing is guessed: the recordingMeta files carry the numbers.
     Location(
         dataset="uniD", location_id=0, name="RWTH campus", slug="campus",
-        aliases=("unid", "university"), shape="campus", city="Aachen",
+        aliases=("unid", "university"), shape=CAMPUS, city="Aachen",
         notes="numbers read from the recordingMeta files",
     ),
     *(
         Location(
             dataset="exiD", location_id=i, name=f"exiD location {i}", slug=f"exid-{i}",
-            shape="highway ramp", notes="numbers read from the recordingMeta files",
+            shape=HIGHWAY_RAMP, notes="numbers read from the recordingMeta files",
         )
         for i in range(7)
     ),

@@ -165,7 +165,6 @@ class RoundaboutSpec:
 class _Site:
     slug: str
     dataset: str
-    kind: str
     image_size: tuple[int, int]
     spec: IntersectionSpec | RoundaboutSpec
     note: str
@@ -179,7 +178,6 @@ _SITES: dict[str, _Site] = {
         _Site(
             "heckstrasse",
             "inD",
-            "t-intersection",
             (1100, 700),
             IntersectionSpec({"W": 180.0, "E": 0.0, "S": 270.0}, ("W", "E")),
             "main road west-east, the stem joins from the south",
@@ -187,7 +185,6 @@ _SITES: dict[str, _Site] = {
         _Site(
             "neukoellner",
             "inD",
-            "t-intersection",
             (1300, 760),
             IntersectionSpec({"W": 185.0, "E": 5.0, "N": 100.0}, ("W", "E")),
             "main road west-east (tilted 5 deg), the stem joins from the north",
@@ -195,7 +192,6 @@ _SITES: dict[str, _Site] = {
         _Site(
             "bendplatz",
             "inD",
-            "4-way",
             (1100, 700),
             IntersectionSpec({"E": 0.0, "N": 95.0, "W": 180.0, "S": 275.0}, ("W", "E")),
             "main road west-east, minor road north-south crossing at 95 deg",
@@ -203,7 +199,6 @@ _SITES: dict[str, _Site] = {
         _Site(
             "frankenburg",
             "inD",
-            "4-way",
             (1000, 620),
             IntersectionSpec({"E": 10.0, "N": 90.0, "W": 190.0, "S": 270.0}, ("N", "S")),
             "main road north-south, minor road crossing at 80 deg",
@@ -211,7 +206,6 @@ _SITES: dict[str, _Site] = {
         _Site(
             "neuweiler",
             "rounD",
-            "roundabout",
             (1600, 926),
             RoundaboutSpec({"E": 0.0, "N": 90.0, "W": 180.0, "S": 270.0}),
             "four arms at right angles",
@@ -219,7 +213,6 @@ _SITES: dict[str, _Site] = {
         _Site(
             "kackertstrasse",
             "rounD",
-            "roundabout",
             (1560, 954),
             RoundaboutSpec(
                 {"E": 10.0, "N": 100.0, "W": 190.0, "S": 280.0},
@@ -234,7 +227,6 @@ _SITES: dict[str, _Site] = {
         _Site(
             "thiergarten",
             "rounD",
-            "roundabout",
             (2026, 898),
             RoundaboutSpec(
                 {"E": 15.0, "N": 100.0, "W": 195.0, "S": 285.0},
@@ -431,7 +423,7 @@ def _build(site: _Site) -> Scene:
         min(box[3], float(pts[:, 1].max()) + pad),
     )
     desc = (
-        f"{loc.name} ({site.dataset} location {loc.location_id}), {site.kind}: {site.note}. "
+        f"{loc.name} ({site.dataset} location {loc.location_id}), {loc.shape}: {site.note}. "
         "Plausible made-up geometry (lane width 3.5 m, circular turns, right-hand traffic); "
         "only the metadata (ids, orthoPxToMeter, UTM origin, centre) is the real site's."
     )
@@ -439,7 +431,7 @@ def _build(site: _Site) -> Scene:
         name=site.slug,
         dataset=site.dataset,
         location_id=loc.location_id,
-        kind=site.kind,
+        kind=loc.shape,
         lane_width=w,
         speed_limit=float(limit),
         centre=(float(centre[0]), float(centre[1])),

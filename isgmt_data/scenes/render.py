@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from isgmt_data.scenes.scene import Scene
+from isgmt_data.shapes import T_INTERSECTION
 
 _ASPHALT = np.array([96.0, 96.0, 100.0])
 _GRASS = np.array([86.0, 122.0, 64.0])
@@ -262,7 +263,7 @@ def write_scene_figures(out_dir, names=None) -> list:
     for n in names or list_scenes():
         sc = get_scene(n)
         ego = None
-        if sc.kind == "t-intersection":
+        if sc.kind == T_INTERSECTION:
             ego = next(r.name for r in sc.routes.values() if not r.priority and r.turn == "left")
         path = Path(out_dir) / f"{sc.name}.png"
         save_scene_figure(sc, path, highlight=ego)

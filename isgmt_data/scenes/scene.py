@@ -170,7 +170,9 @@ class Scene:
     dataset : {"inD", "rounD"}
     location_id : int
         ``locationId`` of the dataset's recordingMeta.
-    kind : {"t-intersection", "roundabout", "4-way"}
+    kind : str
+        Road layout, a shape of :mod:`isgmt_data.shapes` (``"t-intersection"``,
+        ``"roundabout"``, ``"4-way"``): the ingest registry's ``Location.shape``.
     lane_width : float
         Lane width [m].
     speed_limit : float

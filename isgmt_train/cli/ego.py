@@ -35,7 +35,7 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
     from isgmt_data.density import load_density
     from isgmt_train.ego.config import EgoTrainConfig
     from isgmt_train.ego.train import resolve_social
-    from isgmt_train.sim.vector_env import normalise_scenario
+    from isgmt_train.sim.config import normalise_scenario
 
     # cheap checks first: a bad spec or path fails before torch is imported
     scenario = normalise_scenario(scenario)

@@ -17,10 +17,9 @@ import numpy as np
 
 from isgmt_data.errors import InputError
 from isgmt_train.sim import core
-from isgmt_train.sim.config import SimConfig
+from isgmt_train.sim.config import SimConfig, normalise_scenario
 from isgmt_train.sim.scenarios import layout_for
 from isgmt_train.sim.state import EGO
-from isgmt_train.sim.vector_env import normalise_scenario
 
 __all__ = ["episode_runner", "policy_actor", "run_episodes"]
 

@@ -13,9 +13,33 @@ from typing import Any
 
 from isgmt_data.behaviour import DT
 from isgmt_data.errors import InputError
+from isgmt_data.shapes import ROUNDABOUT, T_INTERSECTION, normalize_shape
 
-#: Scenario names and the scene (location) each is built from by default.
-SCENARIOS: dict[str, str] = {"t-intersection": "heckstrasse", "roundabout": "neuweiler"}
+#: The simulator's scenarios (shapes of :mod:`isgmt_data.shapes`) and the scene
+#: (location) each is built from by default.
+SCENARIOS: dict[str, str] = {T_INTERSECTION: "heckstrasse", ROUNDABOUT: "neuweiler"}
+
+
+def normalise_scenario(name: str) -> str:
+    """Canonical scenario name from any spelling of :func:`isgmt_data.shapes.normalize_shape`.
+
+    Parameters
+    ----------
+    name : str
+        e.g. ``"t-intersection"``, ``"T"``, ``"T_intersection"``, ``"intersection"``,
+        ``"Roundabout"``.
+
+    Returns
+    -------
+    str
+        A key of :data:`SCENARIOS` (``"t-intersection"`` or ``"roundabout"``).
+
+    Raises
+    ------
+    InputError
+        When the name is no scenario of the simulator.
+    """
+    return normalize_shape(name, tuple(SCENARIOS), what="scenario")
 
 BetaSource = float | str | Callable[[Any, int], Any]
 
@@ -27,7 +51,9 @@ class SimConfig:
     Attributes
     ----------
     scenario : str
-        ``"t-intersection"`` or ``"roundabout"``.
+        ``"t-intersection"`` or ``"roundabout"``; any spelling that
+        :func:`normalise_scenario` accepts (``"T"``, ``"intersection"``, …) is stored
+        as the canonical name.
     scene : str or None
         Location whose geometry is used (``isgmt_data.scenes.get_scene``); ``None`` takes
         the scenario's default (``heckstrasse`` / ``neuweiler``).
@@ -87,7 +113,7 @@ class SimConfig:
         per physics step (v_max = the top ego speed).
     """
 
-    scenario: str = "t-intersection"
+    scenario: str = T_INTERSECTION
     scene: str | None = None
     ego_route: str | None = None
     social_routes: tuple[str, ...] | None = None
@@ -122,10 +148,10 @@ class SimConfig:
     speed_reward: float = 0.05
 
     def __post_init__(self) -> None:
-        if self.scenario not in SCENARIOS:
-            raise InputError(
-                f"SimConfig: unknown scenario {self.scenario!r}; use one of {sorted(SCENARIOS)}"
-            )
+        try:
+            object.__setattr__(self, "scenario", normalise_scenario(self.scenario))
+        except InputError as exc:
+            raise InputError(f"SimConfig: {exc}") from None
         if self.beta_mode not in ("scenario", "vehicle"):
             raise InputError(
                 f"SimConfig: beta_mode must be 'scenario' or 'vehicle', got {self.beta_mode!r}"

@@ -130,7 +130,5 @@ def make_multiagent_env(scenario: str = "t-intersection", num_envs: int = 64, se
                         beta: Any = "uniform:-1,3", beta_mode: str = "vehicle",
                         ego_policy: int | Callable = 1, **config: Any) -> MultiAgentSocialEnv:
     """A :class:`MultiAgentSocialEnv` (β per vehicle from ``U(−1, 3)`` by default)."""
-    from isgmt_train.sim.vector_env import normalise_scenario
-
-    cfg = SimConfig.from_kwargs(scenario=normalise_scenario(scenario), beta=beta, beta_mode=beta_mode, **config)
+    cfg = SimConfig.from_kwargs(scenario=scenario, beta=beta, beta_mode=beta_mode, **config)
     return MultiAgentSocialEnv(cfg, num_envs, seed=seed, ego_policy=ego_policy)

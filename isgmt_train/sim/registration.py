@@ -1,12 +1,23 @@
-"""Registers ``isgmt/TIntersection-v0`` and ``isgmt/Roundabout-v0`` (one world each)."""
+"""Registers one gymnasium id per scenario, one world each.
+
+``isgmt/TIntersection-v0`` and ``isgmt/Roundabout-v0``: the scenario name of
+:data:`~isgmt_train.sim.config.SCENARIOS` in CamelCase.
+"""
 
 from __future__ import annotations
 
 import gymnasium as gym
 
-_IDS = {"isgmt/TIntersection-v0": "t-intersection", "isgmt/Roundabout-v0": "roundabout"}
+from isgmt_train.sim.config import SCENARIOS
 
-for _id, _scenario in _IDS.items():
+
+def env_id(scenario: str) -> str:
+    """The gymnasium id of a scenario (``"t-intersection"`` -> ``"isgmt/TIntersection-v0"``)."""
+    return "isgmt/" + "".join(part[:1].upper() + part[1:] for part in scenario.split("-")) + "-v0"
+
+
+for _scenario in SCENARIOS:
+    _id = env_id(_scenario)
     if _id not in gym.registry:
         gym.register(
             id=_id,

@@ -105,9 +105,7 @@ def rollout_gif(scenario: str, path: str | Path, seed: int = 0, steps: int = 200
     """
     from isgmt_train.sim import core
     from isgmt_train.sim.config import SimConfig
-    from isgmt_train.sim.vector_env import normalise_scenario
-
-    cfg = SimConfig.from_kwargs(scenario=normalise_scenario(scenario), **config)
+    cfg = SimConfig.from_kwargs(scenario=scenario, **config)
     st = core.reset(cfg, seed, 1)
     frames = [render_frame(st, background=background)]
     for k in range(steps):

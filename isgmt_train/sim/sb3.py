@@ -20,7 +20,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from isgmt_train.sim.config import SimConfig
 from isgmt_train.sim.scenarios import Layout
-from isgmt_train.sim.vector_env import BatchedEpisodes, normalise_scenario, observation_space
+from isgmt_train.sim.vector_env import BatchedEpisodes, observation_space
 
 
 class Sb3VecEnv(VecEnv):
@@ -113,6 +113,6 @@ def make_sb3_env(scenario: str = "t-intersection", num_envs: int = 256, seed: in
                  beta: Any = 1.0, social: Any = "scripted", beta_mode: str = "scenario",
                  *, world_offset: int = 0, **config: Any) -> Sb3VecEnv:
     """An :class:`Sb3VecEnv` (same arguments as ``make_vector_env``)."""
-    cfg = SimConfig.from_kwargs(scenario=normalise_scenario(scenario), beta=beta,
+    cfg = SimConfig.from_kwargs(scenario=scenario, beta=beta,
                                 beta_mode=beta_mode, **config)
     return Sb3VecEnv(cfg, num_envs, seed=seed, social=social, world_offset=world_offset)

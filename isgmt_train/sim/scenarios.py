@@ -21,6 +21,8 @@ import numpy as np
 from isgmt_data.behaviour import RewardParams
 from isgmt_data.errors import InputError
 from isgmt_data.scenes.geometry import PathTable
+from isgmt_data.shapes import T_INTERSECTION
+from isgmt_train.sim.config import normalise_scenario
 
 #: Most shared segments / conflict zones one ordered route pair can have.
 MAX_SHARED = 2
@@ -202,7 +204,7 @@ def default_routes(scene, scenario: str) -> tuple[str, tuple[str, ...]]:
     """
     routes = scene.routes
     names = sorted(routes)
-    if scenario == "t-intersection":
+    if normalise_scenario(scenario) == T_INTERSECTION:
         ego = [n for n in names if not routes[n].priority and routes[n].turn == "left"]
         social = tuple(n for n in names if routes[n].priority and routes[n].turn == "straight")
     else:

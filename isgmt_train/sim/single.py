@@ -14,7 +14,7 @@ import numpy as np
 
 from isgmt_train.sim import core
 from isgmt_train.sim.config import SimConfig
-from isgmt_train.sim.vector_env import normalise_scenario, observation_space
+from isgmt_train.sim.vector_env import observation_space
 
 
 class IsgmtEnv(gym.Env):
@@ -33,7 +33,7 @@ class IsgmtEnv(gym.Env):
 
     def __init__(self, scenario: str = "t-intersection", render_mode: str | None = None,
                  social: Any = "scripted", **config: Any) -> None:
-        self.config = SimConfig.from_kwargs(scenario=normalise_scenario(scenario), **config)
+        self.config = SimConfig.from_kwargs(scenario=scenario, **config)
         self.render_mode = render_mode
         self.social = None if social in (None, "scripted") else social
         self.observation_space = observation_space(self.config)

@@ -31,20 +31,6 @@ from isgmt_train.sim.config import SimConfig
 from isgmt_train.sim.scenarios import Layout, layout_for
 from isgmt_train.sim.state import WorldState
 
-_SCENARIO_ALIASES = {
-    "t-intersection": "t-intersection", "tintersection": "t-intersection",
-    "intersection": "t-intersection", "t_intersection": "t-intersection",
-    "roundabout": "roundabout",
-}
-
-
-def normalise_scenario(name: str) -> str:
-    """Canonical scenario name (``"t-intersection"`` or ``"roundabout"``)."""
-    key = str(name).strip().lower()
-    if key not in _SCENARIO_ALIASES:
-        raise InputError(f"unknown scenario {name!r}; use 't-intersection' or 'roundabout'")
-    return _SCENARIO_ALIASES[key]
-
 
 def observation_space(config: SimConfig) -> gym.spaces.Box:
     """Box of one world's ego observation (float32, see ``core.ego_observation``)."""
@@ -200,6 +186,7 @@ def make_vector_env(
     Parameters
     ----------
     scenario : {"t-intersection", "roundabout"}
+        Or any spelling :func:`~isgmt_train.sim.config.normalise_scenario` accepts.
     num_envs : int
         Worlds stepped together.
     seed : int, optional
@@ -217,7 +204,7 @@ def make_vector_env(
     **config
         Any other :class:`SimConfig` field (misspelled keys are refused).
     """
-    cfg = SimConfig.from_kwargs(scenario=normalise_scenario(scenario), beta=beta,
+    cfg = SimConfig.from_kwargs(scenario=scenario, beta=beta,
                                 beta_mode=beta_mode, **config)
     return IsgmtVectorEnv(cfg, num_envs, seed=seed, social=social, world_offset=world_offset,
                           render_mode=render_mode)
