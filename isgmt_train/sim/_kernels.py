@@ -158,7 +158,7 @@ def _time_to_cover(d, v, v_des, a):  # pragma: no cover
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi, conf, yields,
-              multi, half, gap_base, gap_slope, relief, max_brake, commit_decel, commit_min,
+              multi, half, beta_min, gap_base, gap_slope, relief, max_brake, commit_decel, commit_min,
               commit_slope, stop_margin, out):  # pragma: no cover
     """β-dependent gap acceptance: distance to the stop line each social vehicle keeps (in place).
 
@@ -179,11 +179,14 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
         Whether a route has a partner with more than one conflict zone.
     half : float
         Half the vehicle length [m].
+    beta_min : float
+        Lower end of the β support (``behaviour.BETA_MIN``), the origin of the margins.
     gap_base, gap_slope, relief : float
-        Margin τ(β) = gap_base + gap_slope·(β + 1) [s] and its reduction with right of way.
+        Margin τ(β) = gap_base + gap_slope·(β − beta_min) [s] and its reduction with
+        right of way.
     max_brake, commit_decel, commit_min, commit_slope : float
         Braking limit; the deceleration that judges whether another vehicle can still
-        stop; the own give-way braking commit_min + commit_slope·(β + 1) [m/s²].
+        stop; the own give-way braking commit_min + commit_slope·(β − beta_min) [m/s²].
     stop_margin : float
         Distance kept to the zone entry [m].
     out : ndarray of shape (n_worlds, n_vehicles), float64
@@ -235,12 +238,12 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
             ri = route[w, i]
             b_i = beta[w, i]
             b_i = b_i if b_i == b_i else 0.0
-            brake = min(max(commit_min + commit_slope * (b_i + 1.0), commit_min), max_brake)
+            brake = min(max(commit_min + commit_slope * (b_i - beta_min), commit_min), max_brake)
             si = _F32(s[w, i])
             vi = _F32(v[w, i])
             vd = _F32(v_des[w, i])
             ai = _F32(accel[w, i])
-            tau = _F32(gap_base + gap_slope * (b_i + 1.0))
+            tau = _F32(gap_base + gap_slope * (b_i - beta_min))
             stop_i = _F32(v[w, i] * v[w, i] / (2.0 * brake))
             row = np.uint64(ri * n_routes)
             best = np.inf

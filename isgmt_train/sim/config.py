@@ -6,12 +6,13 @@ config has no ``dt`` field, so the simulator and the behaviour model cannot disa
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any
 
-from isgmt_data.behaviour import DT
+from isgmt_data.behaviour import C_COL, C_EXIT, C_V, DT, RewardParams
 from isgmt_data.errors import InputError
 from isgmt_data.shapes import ROUNDABOUT, T_INTERSECTION, normalize_shape
 
@@ -40,6 +41,7 @@ def normalise_scenario(name: str) -> str:
         When the name is no scenario of the simulator.
     """
     return normalize_shape(name, tuple(SCENARIOS), what="scenario")
+
 
 BetaSource = float | str | Callable[[Any, int], Any]
 
@@ -106,11 +108,24 @@ class SimConfig:
         beyond it reuse the pool cyclically.
     gap_base, gap_slope, priority_relief : float
         Scripted social model [s]: a vehicle accepts a gap in a conflict zone of at
-        least ``gap_base + gap_slope·(β + 1)`` seconds; a vehicle with right of way uses
+        least ``gap_base + gap_slope·(β − β_min)`` seconds (β_min =
+        :data:`isgmt_data.behaviour.BETA_MIN` = −1); a vehicle with right of way uses
         that margin minus ``priority_relief`` (negative: it forces its way).
-    collision_reward, goal_reward, speed_reward : float
-        Ego reward: on collision, on reaching the goal, and ``speed_reward·|v|/v_max``
-        per physics step (v_max = the top ego speed).
+    stop_margin : float
+        Scripted social model: distance a yielding vehicle keeps to the zone entry [m].
+    commit_decel : float
+        Scripted social model: the deceleration [m/s²] by which a vehicle judges whether
+        another one can still stop before a zone (if not, that one is committed).
+    commit_decel_min, commit_decel_slope : float
+        Scripted social model: a vehicle gives way only if it can stop braking at
+        ``commit_decel_min + commit_decel_slope·(β − β_min)`` [m/s²] (capped at
+        ``max_brake``; the slope in m/s² per unit of β); otherwise it goes.
+    speed_reward, goal_reward, collision_reward : float
+        Ego reward per physics step, the behaviour model's ``r1`` (SPEC §3,
+        :func:`isgmt_data.behaviour.r1` with ``v_ref`` = v_max, the top ego speed):
+        ``speed_reward·v/v_max + goal_reward·1[goal] + collision_reward·1[collision]``.
+        Defaults are the behaviour model's ``C_V``, ``C_EXIT`` and ``−C_COL``; see
+        :attr:`ego_reward_params`.
     """
 
     scenario: str = T_INTERSECTION
@@ -143,9 +158,13 @@ class SimConfig:
     gap_base: float = 0.5
     gap_slope: float = 0.75
     priority_relief: float = 1.5
-    collision_reward: float = -3.0
-    goal_reward: float = 3.0
-    speed_reward: float = 0.05
+    stop_margin: float = 1.0
+    commit_decel: float = 4.0
+    commit_decel_min: float = 2.0
+    commit_decel_slope: float = 1.5
+    speed_reward: float = C_V
+    goal_reward: float = C_EXIT
+    collision_reward: float = -C_COL
 
     def __post_init__(self) -> None:
         try:
@@ -169,14 +188,20 @@ class SimConfig:
         positive = (
             "time_limit", "idm_time_headway", "idm_accel", "idm_decel", "idm_delta",
             "max_brake", "vehicle_length", "vehicle_width", "obs_range", "deadlock_time",
+            "commit_decel", "commit_decel_min",
         )
         for name in positive:
             if not getattr(self, name) > 0:
                 raise InputError(f"SimConfig.{name} must be > 0, got {getattr(self, name)}")
         for name in ("idm_s0", "spawn_rate", "spawn_clearance", "initial_gap_mean", "gap_slope",
-                     "priority_relief"):
+                     "priority_relief", "stop_margin", "commit_decel_slope", "speed_reward",
+                     "goal_reward"):
             if not getattr(self, name) >= 0:
                 raise InputError(f"SimConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if not self.collision_reward <= 0:
+            raise InputError(
+                f"SimConfig.collision_reward is a cost and must be <= 0, got {self.collision_reward}"
+            )
         if not 0 <= self.speed_jitter < 1:
             raise InputError(f"SimConfig.speed_jitter must be in [0, 1), got {self.speed_jitter}")
         if not (isinstance(self.n_social, int) and 0 <= self.n_social <= 64):
@@ -217,6 +242,16 @@ class SimConfig:
     def v_max(self) -> float:
         """Top ego speed [m/s], the normaliser of the ego's speed reward."""
         return self.ego_speeds[-1]
+
+    @functools.cached_property
+    def ego_reward_params(self) -> RewardParams:
+        """The ego's reward as behaviour-model parameters (``v_ref`` = :attr:`v_max`).
+
+        The ego reward is :func:`isgmt_data.behaviour.r1` with these (computed once per
+        config).
+        """
+        return RewardParams(v_ref=self.v_max, c_v=self.speed_reward, c_exit=self.goal_reward,
+                            c_col=-self.collision_reward)
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> SimConfig:

@@ -7,8 +7,9 @@ state holds every array, the config and the compiled layout are static. One call
 steps of ``DT``); worlds whose episode ended are *not* reset here (see
 :func:`reset_worlds`; the vector envs do it).
 
-Outcome codes (``info["outcome"]``): 0 running, 1 success (the ego reached the end of its
-route), 2 collision (contact of the ego, or the deadlock rule), 3 timeout.
+Outcome codes (``info["outcome"]``) are those of :mod:`isgmt_train.sim.outcomes`:
+success (the ego reached the end of its route), collision (contact of the ego, or the
+deadlock rule), timeout (the time limit), running otherwise.
 """
 
 from __future__ import annotations
@@ -17,25 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from isgmt_data.behaviour import DT, step_reward
+from isgmt_data.behaviour import DT, r1, step_reward
 from isgmt_data.errors import InputError
 from isgmt_train.sim import _kernels, _random
 from isgmt_train.sim.config import SimConfig
-from isgmt_train.sim.dynamics import (
-    FREE_GAP,
-    attach_trig,
-    heading_trig,
-    poses,
-    poses_trig,
-)
-from isgmt_train.sim.outcomes import (
-    COLLISION,
-    OUTCOME_NAMES,
-    RUNNING,
-    SUCCESS,
-    TIMEOUT,
-    outcome_names,
-)
+from isgmt_train.sim.dynamics import attach_trig, heading_trig, poses, poses_trig
+from isgmt_train.sim.outcomes import COLLISION, SUCCESS, TIMEOUT
 from isgmt_train.sim.scenarios import Layout, layout_for
 from isgmt_train.sim.social import ScriptedSocial, SocialCommand, command_from_actions
 from isgmt_train.sim.state import EGO, WorldState
@@ -448,7 +436,8 @@ def step(state: WorldState, ego_action, social_action=None):
     state : WorldState
         Not reset where an episode ended (the caller decides; see :func:`reset_worlds`).
     reward : ndarray of shape (n_worlds,), float32
-        Ego reward summed over the physics steps.
+        Ego reward summed over the physics steps: the behaviour model's
+        :func:`~isgmt_data.behaviour.r1` with ``config.ego_reward_params`` per step.
     terminated, truncated : ndarray of shape (n_worlds,), bool
         Ego collision / goal (terminated) and time limit (truncated, never both).
     info : dict of str to ndarray
@@ -464,6 +453,7 @@ def step(state: WorldState, ego_action, social_action=None):
     speeds = np.asarray(cfg.ego_speeds)
     ego_v_des = speeds.take(a.astype(np.int64), mode="clip")  # clipped to [0, len - 1]
     n_w = state.n_worlds
+    ego_reward = cfg.ego_reward_params
     reward = np.zeros(n_w)
     done = np.zeros(n_w, bool)
     outcome = np.zeros(n_w, np.int8)
@@ -481,8 +471,7 @@ def step(state: WorldState, ego_action, social_action=None):
         live = ~done
         col = (ev["ego_collision"] | ev["deadlock"]) & live
         goal = ev["goal"] & live
-        r = cfg.speed_reward * ev["ego_speed"] / cfg.v_max
-        r = r + cfg.goal_reward * goal + cfg.collision_reward * col
+        r = r1(ev["ego_speed"], goal, col, ego_reward)  # the behaviour model's, v_ref = v_max
         reward += np.where(live, r, 0.0)
         outcome = np.where(col, COLLISION, np.where(goal, SUCCESS, outcome)).astype(np.int8)
         if not acc:  # first physics step of the policy step: nothing finished yet
@@ -577,6 +566,5 @@ def ego_observation(state: WorldState) -> np.ndarray:
 
 
 __all__ = [
-    "COLLISION", "OUTCOME_NAMES", "RUNNING", "SUCCESS", "TIMEOUT", "FREE_GAP", "ego_observation",
-    "ego_observation_size", "outcome_names", "physics_step", "reset", "reset_worlds", "step",
+    "ego_observation", "ego_observation_size", "physics_step", "reset", "reset_worlds", "step",
 ]

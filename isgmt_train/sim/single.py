@@ -14,6 +14,7 @@ import numpy as np
 
 from isgmt_train.sim import core
 from isgmt_train.sim.config import SimConfig
+from isgmt_train.sim.outcomes import outcome_names
 from isgmt_train.sim.vector_env import observation_space
 
 
@@ -56,7 +57,7 @@ class IsgmtEnv(gym.Env):
         """One policy step: ``(obs, reward, terminated, truncated, info)``."""
         st, r, te, tr, info = core.step(self.state, np.asarray([int(action)]), self.social)
         self.state = st
-        out = {"outcome": str(core.outcome_names(info["outcome"])[0]),
+        out = {"outcome": str(outcome_names(info["outcome"])[0]),
                "beta": float(st.world_beta[0])}
         return core.ego_observation(st)[0], float(r[0]), bool(te[0]), bool(tr[0]), out
 

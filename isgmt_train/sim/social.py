@@ -10,10 +10,13 @@ same signature.
 The scripted model (default) is IDM with β-dependent gap acceptance at conflict zones
 (crossings and merges): a vehicle goes when the time windows in which it and another
 vehicle occupy the zone are separated by at least a margin ``τ(β) = gap_base +
-gap_slope·(β + 1)``; a vehicle with the right of way only gives way to a vehicle that
-is already committed (inside the zone or unable to stop) or would arrive first, with the
-margin reduced by ``priority_relief``. How hard a driver brakes to give way also grows
-with β (below that, it treats the zone as committed and goes). So low β forces its way
+gap_slope·(β − β_min)`` (β_min = :data:`isgmt_data.behaviour.BETA_MIN`); a vehicle
+with the right of way only gives way to a vehicle that is already committed (inside the
+zone or unable to stop) or would arrive first, with the margin reduced by
+``priority_relief``. How hard a driver brakes to give way also grows with β
+(``commit_decel_min + commit_decel_slope·(β − β_min)``; if it cannot stop braking that
+hard, it treats the zone as committed and goes). Every constant is a
+:class:`~isgmt_train.sim.config.SimConfig` field. So low β forces its way
 (small, even negative, margins; little braking) and high β yields early and generously.
 """
 
@@ -24,17 +27,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from isgmt_data.behaviour import BETA_MIN
 from isgmt_train.sim import _kernels
 from isgmt_train.sim.state import WorldState
-
-#: Distance a yielding vehicle keeps to the zone entry [m].
-STOP_MARGIN = 1.0
-#: Deceleration used to judge whether another vehicle can still stop before a zone [m/s²].
-COMMIT_DECEL = 4.0
-#: A social vehicle's own braking for giving way: COMMIT_DECEL_MIN + SLOPE·(β + 1) [m/s²],
-#: capped at ``max_brake``.
-COMMIT_DECEL_MIN = 2.0
-COMMIT_DECEL_SLOPE = 1.5
 
 
 class SocialCommand(NamedTuple):
@@ -83,7 +78,9 @@ class ScriptedSocial:
     """β-dependent gap acceptance and yielding on top of IDM (the baseline social model).
 
     Stateless: parameters come from the state's config (``gap_base``, ``gap_slope``,
-    ``priority_relief``) and per-vehicle arrays (``beta``, ``v_des``, ``idm_a``).
+    ``priority_relief``, ``stop_margin``, ``commit_decel``, ``commit_decel_min``,
+    ``commit_decel_slope``, ``max_brake``) and per-vehicle arrays (``beta``, ``v_des``,
+    ``idm_a``).
     """
 
     def __call__(self, state: WorldState) -> SocialCommand:
@@ -109,8 +106,9 @@ class ScriptedSocial:
             state.valid, state.route, state.s, state.v, state.v_des, state.idm_a, state.beta,
             lay.n_routes, flat["last_zone_lo"], flat["last_zone_hi"], tab["conf"], tab["conf_yields"],
             tab["conf_multi"],
-            0.5 * cfg.vehicle_length, cfg.gap_base, cfg.gap_slope, cfg.priority_relief, cfg.max_brake,
-            COMMIT_DECEL, COMMIT_DECEL_MIN, COMMIT_DECEL_SLOPE, STOP_MARGIN, out,
+            0.5 * cfg.vehicle_length, BETA_MIN, cfg.gap_base, cfg.gap_slope, cfg.priority_relief,
+            cfg.max_brake, cfg.commit_decel, cfg.commit_decel_min, cfg.commit_decel_slope,
+            cfg.stop_margin, out,
         )
         return out
 

@@ -28,6 +28,7 @@ from gymnasium.vector.utils import batch_space
 from isgmt_data.errors import InputError
 from isgmt_train.sim import core
 from isgmt_train.sim.config import SimConfig
+from isgmt_train.sim.outcomes import outcome_names
 from isgmt_train.sim.scenarios import Layout, layout_for
 from isgmt_train.sim.state import WorldState
 
@@ -80,7 +81,7 @@ class BatchedEpisodes:
             final_obs = np.zeros((self.num_envs, core.ego_observation_size(self.config)), np.float32)
             final_obs[idx] = core.ego_observation(st.take(idx))  # only the finished worlds
             ended = {
-                "outcome": core.outcome_names(info["outcome"]),
+                "outcome": outcome_names(info["outcome"]),
                 "beta": st.world_beta.copy(),
                 "episode_return": self._ret.copy(),
                 "episode_length": self._len.copy(),

@@ -7,11 +7,13 @@ import numpy as np
 import pytest
 
 import isgmt_train  # noqa: F401  (registers the environments)
+from isgmt_data import behaviour as bm
 from isgmt_data.behaviour import RewardParams, step_reward
 from isgmt_data.errors import InputError
 from isgmt_train.sim import core, make_vector_env
 from isgmt_train.sim.config import SimConfig
 from isgmt_train.sim.multiagent import AGENT_OBS_DIM, make_multiagent_env
+from isgmt_train.sim.outcomes import COLLISION, SUCCESS, TIMEOUT
 
 
 def _first_outcomes(cfg, n_worlds, action, seed=0):
@@ -30,14 +32,14 @@ def _first_outcomes(cfg, n_worlds, action, seed=0):
 @pytest.mark.parametrize("scenario", ["t-intersection", "roundabout"])
 def test_goal_without_traffic_and_timeout_when_waiting(scenario):
     free = SimConfig(scenario=scenario, n_social=0)
-    assert (_first_outcomes(free, 4, action=2) == core.SUCCESS).all()
+    assert (_first_outcomes(free, 4, action=2) == SUCCESS).all()
     short = SimConfig(scenario=scenario, time_limit=3.0)
     st = core.reset(short, 0, 4)
     for k in range(short.max_steps):
         st, r, te, tr, info = core.step(st, np.zeros(4, int))
         assert not te.any()
         assert tr.all() == (k == short.max_steps - 1)
-    assert (info["outcome"] == core.TIMEOUT).all()
+    assert (info["outcome"] == TIMEOUT).all()
 
 
 def test_rewards_goal_and_speed_terms():
@@ -50,9 +52,39 @@ def test_rewards_goal_and_speed_terms():
         steps += 1
         if te[0] or tr[0]:
             break
-    assert info["outcome"][0] == core.SUCCESS
+    assert info["outcome"][0] == SUCCESS
     # +3 at the goal and at most 0.05 per step from the speed term
     assert cfg.goal_reward < total <= cfg.goal_reward + cfg.speed_reward * steps + 1e-6
+
+
+@pytest.mark.parametrize("scenario", ["t-intersection", "roundabout"])
+def test_ego_reward_is_the_behaviour_models_r1(scenario):
+    default = SimConfig(scenario=scenario)
+    assert default.ego_reward_params == RewardParams(v_ref=default.v_max, c_v=bm.C_V,
+                                                     c_exit=bm.C_EXIT, c_col=bm.C_COL)
+    cfg = SimConfig(scenario=scenario, speed_reward=0.2, goal_reward=5.0, collision_reward=-7.0,
+                    beta=-1.0, time_limit=30.0)
+    st = core.reset(cfg, 3, 64)
+    rng = np.random.default_rng(3)
+    seen = set()
+    for _ in range(cfg.max_steps):
+        st, r, te, tr, info = core.step(st, rng.integers(1, 3, 64))
+        code = info["outcome"]
+        expect = bm.r1(st.v[:, 0], code == SUCCESS, code == COLLISION,
+                       RewardParams(v_ref=cfg.v_max, c_v=0.2, c_exit=5.0, c_col=7.0))
+        np.testing.assert_array_equal(r, expect.astype(np.float32))
+        seen |= set(code[te].tolist())
+        st = core.reset_worlds(st, te | tr)
+    assert {SUCCESS, COLLISION} <= seen  # both end terms were exercised
+
+
+@pytest.mark.parametrize("bad", [{"commit_decel": 0.0}, {"commit_decel_min": -1.0},
+                                 {"commit_decel_slope": -0.5}, {"stop_margin": -1.0},
+                                 {"collision_reward": 3.0}, {"goal_reward": -1.0},
+                                 {"speed_reward": -0.05}])
+def test_config_refuses_bad_social_and_reward_constants(bad):
+    with pytest.raises(InputError, match=next(iter(bad))):
+        SimConfig(**bad)
 
 
 def test_deadlock_in_conflict_zone_counts_as_collision():
@@ -68,7 +100,7 @@ def test_deadlock_in_conflict_zone_counts_as_collision():
         if te[0] or tr[0]:
             outcome = info["outcome"][0]
             break
-    assert outcome == core.COLLISION and info["deadlock"][0]
+    assert outcome == COLLISION and info["deadlock"][0]
     assert steps_stopped == pytest.approx(cfg.deadlock_time / cfg.dt, abs=1)
 
 
@@ -78,7 +110,7 @@ def test_naive_fast_ego_collides_more_against_aggressive_traffic(scenario):
     rates = []
     for beta in (-1.0, 3.0):
         out = _first_outcomes(SimConfig(scenario=scenario, beta=beta), n, action=2, seed=11)
-        rates.append(np.mean(out == core.COLLISION))
+        rates.append(np.mean(out == COLLISION))
     aggressive, cooperative = rates
     # one-sided two-proportion test: the difference must exceed 3 standard errors
     se = np.sqrt(aggressive * (1 - aggressive) / n + cooperative * (1 - cooperative) / n)

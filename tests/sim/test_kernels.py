@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from isgmt_data.behaviour import BETA_MIN
 from isgmt_train.sim import core, social
 from isgmt_train.sim.config import SimConfig
 from isgmt_train.sim.dynamics import FREE_GAP, leaders
@@ -12,9 +13,9 @@ from isgmt_train.sim.dynamics import FREE_GAP, leaders
 f32 = np.float32
 
 
-def _states(scenario, n_worlds=16, steps=120, every=20, seed=8):
+def _states(scenario, n_worlds=16, steps=120, every=20, seed=8, **options):
     """Mid-episode states of a short rollout (both β modes mixed: per-vehicle βs)."""
-    cfg = SimConfig.from_kwargs(scenario=scenario, beta="uniform:-1,3", beta_mode="vehicle")
+    cfg = SimConfig.from_kwargs(scenario=scenario, beta="uniform:-1,3", beta_mode="vehicle", **options)
     st = core.reset(cfg, seed=seed, n_worlds=n_worlds)
     rng = np.random.default_rng(seed)
     for k in range(1, steps + 1):
@@ -70,9 +71,9 @@ def _stop_gaps_reference(st):
             if not (st.valid[w, i] and st.s[w, i] + 0.5 * cfg.vehicle_length < last_lo[ri]):
                 continue
             beta = 0.0 if np.isnan(st.beta[w, i]) else st.beta[w, i]
-            brake = min(max(social.COMMIT_DECEL_MIN + social.COMMIT_DECEL_SLOPE * (beta + 1.0),
-                            social.COMMIT_DECEL_MIN), cfg.max_brake)
-            tau = f32(cfg.gap_base + cfg.gap_slope * (beta + 1.0))
+            brake = min(max(cfg.commit_decel_min + cfg.commit_decel_slope * (beta - BETA_MIN),
+                            cfg.commit_decel_min), cfg.max_brake)
+            tau = f32(cfg.gap_base + cfg.gap_slope * (beta - BETA_MIN))
             stop_i = f32(st.v[w, i] ** 2 / (2.0 * brake))
             si, vi, vd, ai = (f32(q[w, i]) for q in (st.s, st.v, st.v_des, st.idm_a))
             for j in range(st.n_vehicles):
@@ -80,7 +81,7 @@ def _stop_gaps_reference(st):
                 if j == i or not st.valid[w, j] or not st.s[w, j] - 0.5 * cfg.vehicle_length < last_hi[rj]:
                     continue
                 sj, vq = f32(st.s[w, j]), f32(max(st.v[w, j], 0.1))
-                stop_j = f32(st.v[w, j] ** 2 / (2.0 * social.COMMIT_DECEL))
+                stop_j = f32(st.v[w, j] ** 2 / (2.0 * cfg.commit_decel))
                 for k in range(lay.conf_ok.shape[2]):
                     if not lay.conf_ok[ri, rj, k]:
                         continue
@@ -95,14 +96,20 @@ def _stop_gaps_reference(st):
                     yields = lay.conf_a_yields[ri, rj, k]
                     margin = tau if yields else tau - f32(cfg.priority_relief)
                     if a_j < c_i + margin and a_i < c_j + margin and (yields or commit_j or a_j <= a_i):
-                        out[w, i] = min(out[w, i], float(d_in_i - f32(social.STOP_MARGIN)))
+                        out[w, i] = min(out[w, i], float(d_in_i - f32(cfg.stop_margin)))
     return np.maximum(out, 0.0)
 
 
+#: Scripted-model constants other than the defaults: the kernel must read them from the config.
+_OTHER_SOCIAL = {"stop_margin": 2.5, "commit_decel": 3.0, "commit_decel_min": 1.0,
+                 "commit_decel_slope": 2.5, "gap_base": 0.8, "gap_slope": 0.5, "priority_relief": 1.0}
+
+
+@pytest.mark.parametrize("options", [{}, _OTHER_SOCIAL], ids=["defaults", "other-constants"])
 @pytest.mark.parametrize("scenario", ["roundabout", "t-intersection"])
-def test_leader_and_gap_acceptance_kernels_match_pairwise_references(scenario):
+def test_leader_and_gap_acceptance_kernels_match_pairwise_references(scenario, options):
     n_follow = n_wait = 0
-    for st in _states(scenario):
+    for st in _states(scenario, **options):
         gap, v_lead = leaders(st, st.config.vehicle_length)
         ref_gap, ref_v = _leaders_reference(st, st.config.vehicle_length)
         np.testing.assert_array_equal(gap, ref_gap)
