@@ -72,8 +72,7 @@ def vector_env_run(scenario: str, **options) -> dict:
             for name in infos["outcome"][infos["_outcome"]]:
                 counts[str(name)] = counts.get(str(name), 0) + 1
     st = env.state
-    for name in st.array_fields():  # the final state as well
-        h.update(name.encode())
+    for name in st.array_fields():  # the final state as well (values in field order: names may change)
         _feed(h, getattr(st, name))
     return {"hash": h.hexdigest(), "outcomes": dict(sorted(counts.items()))}
 
