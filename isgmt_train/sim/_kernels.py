@@ -480,19 +480,28 @@ def ego_observation(valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, stand
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def idm(v, v_des, gap, v_lead, s0, T, a, b, delta):  # pragma: no cover
-    """Intelligent Driver Model acceleration [m/s²] of one vehicle (see ``dynamics.idm_acceleration``)."""
+def idm(v, v_des, gap, v_lead, accel, decel, s0, time_headway, delta):  # pragma: no cover
+    """Intelligent Driver Model acceleration [m/s²] of one vehicle.
+
+    The scalar form of :func:`isgmt_data.idm.idm_acceleration` (the project's one IDM, with
+    its default ``stop_time`` 0.5 s and gap floor ``GAP_FLOOR`` 0.1 m), held bit-identical
+    to it by ``tests/sim/test_dynamics.py``.
+    """
     dv = v - v_lead
-    s_star = s0 + max(0.0, v * T + v * dv / (2.0 * np.sqrt(a * b)))
+    s_star = s0 + max(0.0, v * time_headway + v * dv / (2.0 * np.sqrt(accel * decel)))
     ratio = v / max(v_des, 1e-3)
-    if delta == 4.0:  # a float power is much slower than two squares
+    # the powers the numpy IDM squares out (a float power is much slower than squares,
+    # and pow(r, 2.0) is not always r·r to the last bit)
+    if delta == 4.0:
         ratio = ratio * ratio
+        ratio = ratio * ratio
+    elif delta == 2.0:
         ratio = ratio * ratio
     else:
         ratio = ratio**delta
     free = 1.0 - ratio if v_des > 0.0 else -v / 0.5
     q = s_star / max(gap, 0.1)
-    return a * (min(free, 1.0) - q * q)
+    return accel * (min(free, 1.0) - q * q)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -521,10 +530,10 @@ def pose(tx, ty, n_grid, inv_ds, r, s):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def idm_array(v, v_des, gap, v_lead, s0, T, a, b, delta, out):  # pragma: no cover
+def idm_array(v, v_des, gap, v_lead, accel, decel, s0, time_headway, delta, out):  # pragma: no cover
     """:func:`idm` over 1-d arrays of one length (``out`` in place)."""
     for n in range(v.shape[0]):
-        out[n] = idm(v[n], v_des[n], gap[n], v_lead[n], s0[n], T[n], a[n], b[n], delta)
+        out[n] = idm(v[n], v_des[n], gap[n], v_lead[n], accel[n], decel[n], s0[n], time_headway[n], delta)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -543,7 +552,7 @@ def poses_array(route, s, tx, ty, tyaw, tc, ts, n_grid, inv_ds, x, y, yaw, cos_y
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, s0, T, a, b, delta, dt,
+def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, accel, decel, s0, time_headway, delta, dt,
             max_brake, lengths, n_routes, share, share_multi, length, width, tx, ty, tyaw, tc, ts,
             n_grid, inv_ds, zone_lo, zone_hi, standing, standing_speed, deadlock_time, beta,
             s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out, exited, hit,
@@ -563,8 +572,8 @@ def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, s0, T, a, 
     ego_v_des : ndarray of shape (n_worlds,)
     stop_gap : ndarray of shape (n_worlds, n_vehicles)
         Distance to a virtual stop line [m]; used only when ``has_stop``.
-    s0, T, a, b : ndarray of shape (n_worlds, n_vehicles)
-        Per-vehicle IDM parameters [m], [s], [m/s²], [m/s²]; ``delta`` the exponent.
+    accel, decel, s0, time_headway : ndarray of shape (n_worlds, n_vehicles)
+        Per-vehicle IDM parameters [m/s²], [m/s²], [m], [s]; ``delta`` the exponent.
     dt, max_brake : float
         Time step [s] and braking limit [m/s²].
     lengths : ndarray of shape (R,)
@@ -618,7 +627,7 @@ def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, s0, T, a, 
                 g, vl = gap[0, i], v_lead[0, i]
                 if has_stop and stop_gap[w, i] < g:
                     g, vl = stop_gap[w, i], 0.0
-                acc = idm(v[w, i], vd, g, vl, s0[w, i], T[w, i], a[w, i], b[w, i], delta)
+                acc = idm(v[w, i], vd, g, vl, accel[w, i], decel[w, i], s0[w, i], time_headway[w, i], delta)
                 sn, vn = integrate(s[w, i], v[w, i], acc, dt, max_brake)
             r = route[w, i]
             exited[w, i] = valid[w, i] and sn >= lengths[r]

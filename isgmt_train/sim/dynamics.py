@@ -17,8 +17,12 @@ from isgmt_train.sim.scenarios import Layout
 FREE_GAP = _kernels.FREE_GAP
 
 
-def idm_acceleration(v, v_des, gap, v_lead, s0, T, a, b, delta: float = 4.0):
-    """Intelligent Driver Model acceleration [m/s²] (Treiber et al. 2000).
+def idm_acceleration(v, v_des, gap, v_lead, *, accel, decel, s0, time_headway, delta: float = 4.0):
+    """Intelligent Driver Model acceleration [m/s²] (Treiber et al. 2000), as the simulator computes it.
+
+    The compiled kernel of the step (:func:`isgmt_train.sim._kernels.idm`) over arrays:
+    bit-identical to :func:`isgmt_data.idm.idm_acceleration` with the same arguments
+    (held so by a parity test), with the same parameter names.
 
     Parameters
     ----------
@@ -28,9 +32,12 @@ def idm_acceleration(v, v_des, gap, v_lead, s0, T, a, b, delta: float = 4.0):
         Bumper-to-bumper distance to the leader [m] (``FREE_GAP`` when free).
     v_lead : ndarray
         Leader speed [m/s].
-    s0, T, a, b : ndarray or float
-        Jam gap [m], time headway [s], maximum acceleration and comfortable
-        deceleration [m/s²].
+    accel, decel : ndarray or float
+        Maximum acceleration and comfortable deceleration [m/s²].
+    s0 : ndarray or float
+        Jam gap [m].
+    time_headway : ndarray or float
+        Desired time headway [s].
     delta : float
         Acceleration exponent.
 
@@ -39,20 +46,30 @@ def idm_acceleration(v, v_des, gap, v_lead, s0, T, a, b, delta: float = 4.0):
     ndarray of the broadcast shape
         Acceleration [m/s²]; a vehicle with desired speed 0 brakes towards standstill.
     """
-    args = np.broadcast_arrays(*(np.asarray(q, np.float64) for q in (v, v_des, gap, v_lead, s0, T, a, b)))
+    args = np.broadcast_arrays(*(np.asarray(q, np.float64)
+                                 for q in (v, v_des, gap, v_lead, accel, decel, s0, time_headway)))
     flat = [np.ascontiguousarray(q).reshape(-1) for q in args]
     out = np.empty(flat[0].shape)
     _kernels.idm_array(*flat, float(delta), out)
     return out.reshape(args[0].shape)
 
 
-def idm_inverse_desired_speed(v, acc, a, delta: float = 4.0):
+def idm_inverse_desired_speed(v, acc, *, accel, delta: float = 4.0):
     """Inverse dynamics for a free vehicle: the desired speed [m/s] giving acceleration ``acc``.
 
     Useful to recover policy actions from logged free-flow states (IRL); undefined
-    (returns ``inf``) when ``acc >= a``.
+    (returns ``inf``) when ``acc >= accel``.
+
+    Parameters
+    ----------
+    v, acc : array-like
+        Speed [m/s] and acceleration [m/s²] of a free vehicle.
+    accel : float
+        IDM maximum acceleration [m/s²].
+    delta : float
+        Acceleration exponent.
     """
-    ratio = 1.0 - np.asarray(acc) / a
+    ratio = 1.0 - np.asarray(acc) / accel
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(ratio > 0, v / ratio ** (1.0 / delta), np.inf)
 

@@ -80,7 +80,7 @@ class ScriptedSocial:
     Stateless: parameters come from the state's config (``gap_base``, ``gap_slope``,
     ``priority_relief``, ``stop_margin``, ``commit_decel``, ``commit_decel_min``,
     ``commit_decel_slope``, ``max_brake``) and per-vehicle arrays (``beta``, ``v_des``,
-    ``idm_a``).
+    ``idm_accel``).
     """
 
     def __call__(self, state: WorldState) -> SocialCommand:
@@ -103,7 +103,7 @@ class ScriptedSocial:
         tab, flat = lay.stacked, lay.flat
         out = np.empty(state.s.shape)
         _kernels.stop_gaps(
-            state.valid, state.route, state.s, state.v, state.v_des, state.idm_a, state.beta,
+            state.valid, state.route, state.s, state.v, state.v_des, state.idm_accel, state.beta,
             lay.n_routes, flat["last_zone_lo"], flat["last_zone_hi"], tab["conf"], tab["conf_yields"],
             tab["conf_multi"],
             0.5 * cfg.vehicle_length, BETA_MIN, cfg.gap_base, cfg.gap_slope, cfg.priority_relief,

@@ -47,9 +47,9 @@ class WorldState:
         the ego: set by its action each step).
     beta : ndarray of shape (n_worlds, n_vehicles), float64
         Social aggressiveness β (NaN in the ego slot and in empty slots).
-    idm_s0, idm_T, idm_a, idm_b : ndarray of shape (n_worlds, n_vehicles), float64
-        Per-vehicle IDM jam gap [m], time headway [s], acceleration and comfortable
-        deceleration [m/s²].
+    idm_s0, idm_time_headway, idm_accel, idm_decel : ndarray of shape (n_worlds, n_vehicles), float64
+        Per-vehicle IDM jam gap [m], desired time headway [s], maximum acceleration and
+        comfortable deceleration [m/s²] (the names of :mod:`isgmt_data.idm`, prefixed).
     vehicle_id : ndarray of shape (n_worlds, n_vehicles), int64
         Spawn counter of the vehicle within its episode (-1: empty; 0: the ego).
     standing : ndarray of shape (n_worlds,), float64
@@ -82,9 +82,9 @@ class WorldState:
     v_des: np.ndarray
     beta: np.ndarray
     idm_s0: np.ndarray
-    idm_T: np.ndarray
-    idm_a: np.ndarray
-    idm_b: np.ndarray
+    idm_time_headway: np.ndarray
+    idm_accel: np.ndarray
+    idm_decel: np.ndarray
     vehicle_id: np.ndarray
     standing: np.ndarray
     t: np.ndarray

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from isgmt_data import idm as np_idm
 from isgmt_train.sim import core
 from isgmt_train.sim.collision import collisions, obb_overlap
 from isgmt_train.sim.dynamics import FREE_GAP, idm_acceleration, idm_inverse_desired_speed, leaders
@@ -59,15 +61,40 @@ def test_idm_follower_converges_to_equilibrium_gap(quiet_config, cross_layout):
     assert abs(gap - s_eq) < 0.3, (gap, s_eq)
 
 
+IDM = {"accel": 3.0, "decel": 2.0, "s0": 3.0, "time_headway": 1.5}
+
+
 def test_idm_acceleration_limits_and_inverse():
     # free road, standing: full acceleration a; at desired speed: zero
-    assert np.isclose(idm_acceleration(0.0, 10.0, FREE_GAP, 0.0, 3.0, 1.5, 3.0, 2.0), 3.0, atol=1e-6)
-    assert abs(idm_acceleration(10.0, 10.0, FREE_GAP, 10.0, 3.0, 1.5, 3.0, 2.0)) < 1e-6
+    assert np.isclose(idm_acceleration(0.0, 10.0, FREE_GAP, 0.0, **IDM), 3.0, atol=1e-6)
+    assert abs(idm_acceleration(10.0, 10.0, FREE_GAP, 10.0, **IDM)) < 1e-6
     # closing in on a standing leader brakes harder than b
-    assert idm_acceleration(10.0, 10.0, 10.0, 0.0, 3.0, 1.5, 3.0, 2.0) < -2.0
+    assert idm_acceleration(10.0, 10.0, 10.0, 0.0, **IDM) < -2.0
     v, vd = np.array([3.0, 5.0]), np.array([8.0, 9.0])
-    acc = idm_acceleration(v, vd, FREE_GAP, v, 3.0, 1.5, 3.0, 2.0)
-    assert np.allclose(idm_inverse_desired_speed(v, acc, 3.0), vd, rtol=1e-4)
+    acc = idm_acceleration(v, vd, FREE_GAP, v, **IDM)
+    assert np.allclose(idm_inverse_desired_speed(v, acc, accel=IDM["accel"]), vd, rtol=1e-4)
+
+
+@pytest.mark.parametrize("delta", [4.0, 2.0, 3.5])
+def test_simulator_idm_is_bit_identical_to_the_numpy_idm(delta):
+    """The compiled kernel the step uses against ``isgmt_data.idm`` (the project's one IDM)."""
+    rng = np.random.default_rng(11)
+    n = 200_000
+    v = rng.uniform(0.0, 20.0, n)
+    v[rng.random(n) < 0.05] = 0.0
+    v_des = rng.choice([0.0, 4.5, 9.0, 13.9], n) * rng.uniform(0.9, 1.1, n)
+    v_des[rng.random(n) < 0.1] = 0.0  # stop law
+    v_des[rng.random(n) < 0.02] = 1e-4  # below the 1e-3 floor of the ratio
+    gap = np.exp(rng.uniform(np.log(1e-4), np.log(200.0), n))  # tiny gaps: below the floor
+    gap[rng.random(n) < 0.1] = FREE_GAP
+    gap[rng.random(n) < 0.02] = 0.0
+    v_lead = np.where(rng.random(n) < 0.3, 0.0, rng.uniform(0.0, 20.0, n))
+    params = {"accel": rng.uniform(0.5, 4.0, n), "decel": rng.uniform(0.5, 4.0, n),
+              "s0": rng.uniform(0.0, 5.0, n), "time_headway": rng.uniform(0.3, 3.0, n)}
+    kernel = idm_acceleration(v, v_des, gap, v_lead, delta=delta, **params)
+    numpy = np_idm.idm_acceleration(v, v_des, gap, v_lead, delta=delta, **params)
+    np.testing.assert_array_equal(kernel, numpy)
+    assert np.isfinite(kernel).all() and (kernel[v_des == 0.0] <= 0.0).all()
 
 
 def test_leader_across_shared_lane(cross_layout, quiet_config):

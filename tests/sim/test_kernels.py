@@ -75,7 +75,7 @@ def _stop_gaps_reference(st):
                             cfg.commit_decel_min), cfg.max_brake)
             tau = f32(cfg.gap_base + cfg.gap_slope * (beta - BETA_MIN))
             stop_i = f32(st.v[w, i] ** 2 / (2.0 * brake))
-            si, vi, vd, ai = (f32(q[w, i]) for q in (st.s, st.v, st.v_des, st.idm_a))
+            si, vi, vd, ai = (f32(q[w, i]) for q in (st.s, st.v, st.v_des, st.idm_accel))
             for j in range(st.n_vehicles):
                 rj = st.route[w, j]
                 if j == i or not st.valid[w, j] or not st.s[w, j] - 0.5 * cfg.vehicle_length < last_hi[rj]:
