@@ -6,21 +6,60 @@ branchy scalar code: cheap when compiled, and expensive as whole-batch numpy, wh
 every branch becomes a mask and every mask a pass over all pairs of all worlds. Each
 kernel loops over worlds (independent of each other, so nothing depends on how worlds
 are batched) and over the vehicles of a world inside. The kernels are single-threaded
-on purpose (see ``docs/simulator.md``, Speed: numba's threads lost more on the shared
-box, and against torch in PPO, than they gained); ``nogil`` lets callers run
-independent envs in threads.
+(``docs/simulator.md``, Speed, says why); ``nogil`` lets callers run independent envs
+in threads.
 
-Arithmetic follows the numpy formulation it replaced operation by operation: pair
-quantities in float32 where the layout tables are float32 (the ``np.float32(...)``
-casts are what numpy's promotion did implicitly), everything else in float64, IEEE
-division (``error_model="numpy"``), no fast-math and no fused multiply-adds. Fixed-seed
-rollouts are bit-identical to those of the numpy code (positions, speeds, occupancy,
-rewards, episode ends, observations).
+Arithmetic: pair quantities in float32 where the layout tables are float32 (the
+``np.float32(...)`` casts), everything else in float64, IEEE division
+(``error_model="numpy"``), no fast-math and no fused multiply-adds, so fixed-seed rollouts
+are reproducible to the last bit.
 
 Conventions: vehicle arrays are ``(n_worlds, n_vehicles)``, slot 0 the ego; route-pair
 tables are indexed by ``a·R + b`` and stacked over the shared segment / conflict zone
 ``k`` (``Layout.stacked``: ``(MAX_SHARED or MAX_CONFLICTS, R·R, 4)``, NaN where a pair
 has no segment / zone ``k``). Units: m, s, m/s, m/s², rad.
+
+Argument groups
+---------------
+The step kernels take their inputs and outputs as plain tuples (numba passes a tuple of
+arrays as cheaply as the arrays), so that a signature says what a kernel reads and
+writes. The layout's tables are built once per layout (``Layout.kernel_tables``):
+
+``path``
+    ``(x, y, yaw, cos_yaw, sin_yaw, n_grid, inv_ds)``: the path table as flat 1-d arrays
+    of shape (R·n_grid,), index ``r·n_grid + i`` (position [m], heading [rad] and its
+    cos / sin at grid point ``i`` of route ``r``), the points per route and 1 / grid step
+    [1/m].
+``routes``
+    ``(lengths, zone_lo, zone_hi)``: route lengths [m], shape (R,), and each route's
+    conflict zones [m], shape (R, n_zones), NaN padded.
+``lanes``
+    ``(n_routes, share, share_multi)``: the shared lane segments of each ordered route
+    pair, ``Layout.stacked["share"]`` (MAX_SHARED, R·R, 4) float32 as ``(a0, a1, b0,
+    b1)`` (where the segment starts / ends on route a, the follower's, and on b), and
+    whether a route has a partner with more than one segment, (R,) bool.
+``zones``
+    ``(n_routes, last_zone_lo, last_zone_hi, conf, conf_yields, conf_multi)``: start / end
+    of each route's last conflict zone [m], (R,) (-inf: none); conflict zone ``k`` of each
+    ordered pair, (MAX_CONFLICTS, R·R, 4) float32 as ``(alo, ahi, blo, bhi)``; whether a
+    gives way to b there, (MAX_CONFLICTS, R·R) bool; whether a route has a partner with
+    more than one zone, (R,) bool.
+``entries``
+    ``(entry_xy, entry_count, entry_routes, v_desired)``: spawn entry points [m] (E, 2),
+    routes per entry (E,), their indices (E, max) padded with -1, and every route's free
+    speed [m/s] (R,).
+
+Per call (built by the callers in ``core`` and ``social``):
+
+``moved``
+    ``(s, v, x, y, yaw, cos_yaw, sin_yaw, v_des)``, each (n_worlds, n_vehicles) float64:
+    arc length [m], speed [m/s], position [m], heading [rad] and its cos / sin, desired
+    speed [m/s] after the physics step. Written by :func:`advance`, then updated in place
+    by :func:`settle` (removed slots, arrivals).
+``observation``
+    ``(n_neighbours, obs_range, v_max, half, max_steps, deadlock_time, bound)``: K, the
+    observation's distance scale and range [m], speed scale [m/s], half the vehicle
+    length [m], time limit [steps], deadlock time [s] and clip bound of every entry.
 
 All kernels are compiled on first use and cached on disk (``cache=True``), so only the
 first process after an install pays the compile time.
@@ -40,28 +79,27 @@ _F32 = np.float32
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt, s32, gs, wo, gap, v_lead):  # pragma: no cover
-    """Leaders of the vehicles of world ``w`` (in place; rows are indexed, not sliced:
-    a view per world costs as much as the world's work).
+def world_leaders(w, vehicles, n_routes, share, multi, length, scratch, wo, gap, v_lead):  # pragma: no cover
+    """Leaders of the vehicles of world ``w`` (in place; the 2-d arrays and a row index
+    are passed, not a view of the row).
 
     Parameters
     ----------
     w : int
         Row of the inputs.
-    valid, route, s, v : ndarray of shape (n_worlds, n_vehicles)
+    vehicles : tuple ``(valid, route, s, v)`` of ndarray of shape (n_worlds, n_vehicles)
         Occupancy, route, arc length [m] and speed [m/s].
     n_routes : int
         R.
     share : ndarray of shape (MAX_SHARED · R·R · 4,), float32
-        ``Layout.stacked["share"]`` flattened: shared lane segment ``k`` of each ordered
-        route pair, where it starts / ends on route a (the follower's) and on b [m]; NaN
-        where the pair has no segment ``k``.
+        The ``lanes`` table (module docstring) flattened; NaN where a pair has no
+        segment ``k``.
     multi : ndarray of shape (R,), bool
         Whether a route has a partner with more than one shared segment.
     length : float
         Vehicle length [m].
-    idx, rt, s32, gs : ndarray of shape (n_vehicles,)
-        Scratch (int64, uint64, float32, float32).
+    scratch : tuple ``(idx, rt, s32, gs)`` of ndarray of shape (n_vehicles,)
+        int64, uint64, float32, float32.
     wo : int
         Row of the outputs.
     gap, v_lead : ndarray of shape (n_rows, n_vehicles), float64
@@ -73,9 +111,11 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
     ``j`` leads ``i`` on segment ``k`` when ``j`` is on it, ``i`` has not passed its end,
     and ``j``'s position mapped onto ``i``'s route is ahead of ``i``; the gap is computed
     in float32 like the tables. Among equal gaps the last candidate in (segment, slot)
-    order wins. The test is branch-free over the present vehicles (NaN entries fail every
-    comparison), which beats skipping unrelated pairs with a branch the CPU cannot predict.
+    order wins. The test runs without a branch over the present vehicles (NaN entries
+    fail every comparison): whether a pair is related is unpredictable for the CPU.
     """
+    valid, route, s, v = vehicles
+    idx, rt, s32, gs = scratch
     L = _F32(length)
     big = _F32(FREE_GAP)
     m = 0
@@ -88,7 +128,7 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
         s32[m] = _F32(s[w, i])
         m += valid[w, i]
     # unsigned flat offsets into the (k, pair, 4) table: numba checks every signed index
-    # for wrap-around, which costs more than the comparisons of the test itself
+    # for wrap-around
     rr4 = np.uint64(n_routes * n_routes * 4)
     n_k = np.uint64(share.shape[0]) // rr4
     four, one, two, three = np.uint64(4), np.uint64(1), np.uint64(2), np.uint64(3)
@@ -98,8 +138,7 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
         best = big
         bj = 0
         # segment 0 in three passes: each candidate's gap (``big`` if it is none), their
-        # minimum, the last slot at the minimum; the one loop's compare-and-select chain
-        # through ``best`` was slower than the three (same result: the last slot wins ties)
+        # minimum, the last slot at the minimum (so the last slot wins ties)
         for b in range(m):
             q = (row + rt[b]) * four
             sj = s32[b]
@@ -113,8 +152,8 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
         for b in range(m):  # at best == big any slot may be taken: the result reads as no leader
             bj = b if gs[b] == best else bj
         # segments k >= 1: few pairs have one (the roundabout: 4 of 144), so a branch on
-        # the table's NaN (which would fail the test anyway) skips the others; the
-        # (segment, slot) order of the candidates, and so the tie rule, is unchanged
+        # the table's NaN (which would fail the test anyway) skips the others; candidates
+        # stay in (segment, slot) order, and so the tie rule holds
         for k in range(one, n_k if multi[rt[a]] else one):
             base = k * rr4
             for b in range(m):
@@ -135,14 +174,19 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def leaders(valid, route, s, v, n_routes, share, multi, length, gap, v_lead):  # pragma: no cover
-    """:func:`world_leaders` of every world; arrays of shape (n_worlds, n_vehicles)."""
-    n_v = valid.shape[1]
-    idx, rt, s32 = np.empty(n_v, np.int64), np.empty(n_v, np.uint64), np.empty(n_v, np.float32)
-    gs = np.empty(n_v, np.float32)
+def leaders(vehicles, lanes, length, gap, v_lead):  # pragma: no cover
+    """:func:`world_leaders` of every world.
+
+    ``vehicles`` = ``(valid, route, s, v)`` and the outputs ``gap``, ``v_lead`` of shape
+    (n_worlds, n_vehicles); ``lanes`` the layout's table (module docstring).
+    """
+    n_routes, share, multi = lanes
+    n_w, n_v = vehicles[0].shape
+    scratch = (np.empty(n_v, np.int64), np.empty(n_v, np.uint64), np.empty(n_v, np.float32),
+               np.empty(n_v, np.float32))
     flat = share.reshape(-1)
-    for w in range(valid.shape[0]):
-        world_leaders(w, valid, route, s, v, n_routes, flat, multi, length, idx, rt, s32, gs, w, gap, v_lead)
+    for w in range(n_w):
+        world_leaders(w, vehicles, n_routes, flat, multi, length, scratch, w, gap, v_lead)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -157,38 +201,26 @@ def _time_to_cover(d, v, v_des, a):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi, conf, yields,
-              multi, half, beta_min, gap_base, gap_slope, relief, max_brake, commit_decel, commit_min,
-              commit_slope, stop_margin, out):  # pragma: no cover
+def stop_gaps(vehicles, zones, params, out):  # pragma: no cover
     """β-dependent gap acceptance: distance to the stop line each social vehicle keeps (in place).
 
     Parameters
     ----------
-    valid, route, s, v, v_des, accel, beta : ndarray of shape (n_worlds, n_vehicles)
-        Occupancy, route, arc length [m], speed and desired speed [m/s], IDM maximum
-        acceleration [m/s²] and β (NaN reads as 0).
-    n_routes : int
-    last_lo, last_hi : ndarray of shape (R,), float64
-        Start / end of each route's last conflict zone [m] (-inf: none).
-    conf : ndarray of shape (MAX_CONFLICTS, R·R, 4), float32
-        Conflict zone ``k`` of each ordered route pair: its interval on route a (the
-        deciding vehicle's) and on b [m]; NaN where the pair has no zone ``k``.
-    yields : ndarray of shape (MAX_CONFLICTS, R·R), bool
-        Whether a gives way to b in the zone.
-    multi : ndarray of shape (R,), bool
-        Whether a route has a partner with more than one conflict zone.
-    half : float
-        Half the vehicle length [m].
-    beta_min : float
-        Lower end of the β support (``behaviour.BETA_MIN``), the origin of the margins.
-    gap_base, gap_slope, relief : float
-        Margin τ(β) = gap_base + gap_slope·(β − beta_min) [s] and its reduction with
-        right of way.
-    max_brake, commit_decel, commit_min, commit_slope : float
-        Braking limit; the deceleration that judges whether another vehicle can still
-        stop; the own give-way braking commit_min + commit_slope·(β − beta_min) [m/s²].
-    stop_margin : float
-        Distance kept to the zone entry [m].
+    vehicles : tuple of ndarray of shape (n_worlds, n_vehicles)
+        ``(valid, route, s, v, v_des, accel, beta)``: occupancy, route, arc length [m],
+        speed and desired speed [m/s], IDM maximum acceleration [m/s²] and β (NaN reads
+        as 0).
+    zones : tuple
+        The layout's conflict zones (``zones`` in the module docstring).
+    params : tuple of float
+        ``(half, beta_min, gap_base, gap_slope, relief, max_brake, commit_decel,
+        commit_min, commit_slope, stop_margin)``: half the vehicle length [m]; the lower
+        end of the β support (``behaviour.BETA_MIN``), origin of the β terms; margin
+        τ(β) = gap_base + gap_slope·(β − beta_min) [s] and its reduction with right of
+        way [s]; the braking limit [m/s²]; the deceleration that judges whether another
+        vehicle can still stop [m/s²]; the own give-way braking commit_min +
+        commit_slope·(β − beta_min) [m/s²]; the distance kept to the zone entry [m]
+        (``SimConfig`` documents each).
     out : ndarray of shape (n_worlds, n_vehicles), float64
         Output: distance from the front bumper to the stop line [m] (inf: go), >= 0.
 
@@ -198,6 +230,10 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
     (any vehicle that has not cleared all of its zones) when their occupancy windows of
     a shared zone are closer than the margin; pair quantities in float32 like the tables.
     """
+    valid, route, s, v, v_des, accel, beta = vehicles
+    n_routes, last_lo, last_hi, conf, yields, multi = zones
+    (half, beta_min, gap_base, gap_slope, relief, max_brake, commit_decel, commit_min, commit_slope,
+     stop_margin) = params
     n_w, n_v = valid.shape
     h = _F32(half)
     rel = _F32(relief)
@@ -247,8 +283,8 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
             stop_i = _F32(v[w, i] * v[w, i] / (2.0 * brake))
             row = np.uint64(ri * n_routes)
             best = np.inf
-            # first the pairs still undecided (no branch: the CPU cannot predict them),
-            # then the timing test on those only
+            # first the pairs still undecided (listed without a branch: the CPU cannot
+            # predict them), then the timing test on those only
             n_live = 0
             for b in range(m):
                 q = (row + rt[b]) * four
@@ -309,16 +345,16 @@ def boxes_overlap(dx, dy, ca, sa, cb, sb, hl, hw, out):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def world_collisions(w, valid, wv, x, y, cos_yaw, sin_yaw, length, width, idx, hit, hit_ego, we):  # pragma: no cover
+def world_collisions(w, valid, wv, boxes, length, width, idx, hit, hit_ego, we):  # pragma: no cover
     """Contacts between the present vehicles of world ``w`` (in place).
 
     Parameters
     ----------
     w : int
-        Row of ``x``, ``y``, ``cos_yaw``, ``sin_yaw`` and ``hit``.
+        Row of ``boxes`` and ``hit``.
     valid : ndarray of shape (n_rows, n_vehicles), bool
         Present vehicles, row ``wv``.
-    x, y, cos_yaw, sin_yaw : ndarray of shape (n_worlds, n_vehicles), float64
+    boxes : tuple ``(x, y, cos_yaw, sin_yaw)`` of ndarray of shape (n_worlds, n_vehicles)
         Box centres [m] and cos / sin of the headings.
     length, width : float
         Box size [m].
@@ -333,6 +369,7 @@ def world_collisions(w, valid, wv, x, y, cos_yaw, sin_yaw, length, width, idx, h
     A bounding-circle test (centres closer than the box diagonal) before the separating
     axis test; boxes within 1 mm count as apart.
     """
+    x, y, cos_yaw, sin_yaw = boxes
     reach = length * length + width * width
     hl, hw = 0.5 * length, 0.5 * width
     m = 0
@@ -357,11 +394,11 @@ def world_collisions(w, valid, wv, x, y, cos_yaw, sin_yaw, length, width, idx, h
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def collisions(valid, x, y, cos_yaw, sin_yaw, length, width, hit, hit_ego):  # pragma: no cover
+def collisions(valid, boxes, length, width, hit, hit_ego):  # pragma: no cover
     """:func:`world_collisions` of every world; arrays of shape (n_worlds, n_vehicles)."""
     idx = np.empty(valid.shape[1], np.int64)
     for w in range(valid.shape[0]):
-        world_collisions(w, valid, w, x, y, cos_yaw, sin_yaw, length, width, idx, hit, hit_ego, w)
+        world_collisions(w, valid, w, boxes, length, width, idx, hit, hit_ego, w)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -386,10 +423,12 @@ def next_zone_array(zone_lo, zone_hi, route, s, half, out):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def world_ego_observation(w, valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, standing, t, lengths,
-                          zone_lo, zone_hi, n_neighbours, obs_range, v_max, half, max_steps,
-                          deadlock_time, bound, near_d, near_j, out):  # pragma: no cover
+def world_ego_observation(w, world, ego, routes, observation, near_d, near_j, out):  # pragma: no cover
     """Row ``w`` of :func:`ego_observation` (``near_d``, ``near_j``: scratch of length >= K)."""
+    valid, route, s, v, x, y, cos_yaw, sin_yaw = world
+    ego_v_des, standing, t = ego
+    lengths, zone_lo, zone_hi = routes
+    n_neighbours, obs_range, v_max, half, max_steps, deadlock_time, bound = observation
     n_v = valid.shape[1]
     K = n_neighbours
     R = obs_range
@@ -440,38 +479,27 @@ def world_ego_observation(w, valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_d
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def ego_observation(valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, standing, t, lengths,
-                    zone_lo, zone_hi, n_neighbours, obs_range, v_max, half, max_steps,
-                    deadlock_time, bound, out):  # pragma: no cover
+def ego_observation(world, ego, routes, observation, out):  # pragma: no cover
     """The ego observation of every world (``core.ego_observation`` documents the layout).
 
     Parameters
     ----------
-    valid, route, s, v, x, y, cos_yaw, sin_yaw : ndarray of shape (n_worlds, n_vehicles)
-        Occupancy, route, arc length [m], speed [m/s], position [m], cos / sin of the
-        heading.
-    ego_v_des, standing : ndarray of shape (n_worlds,), float64
-        Ego desired speed [m/s], time standing in a zone [s].
-    t : ndarray of shape (n_worlds,), int
-        Physics steps of the episode so far.
-    lengths : ndarray of shape (R,), float64
-        Route lengths [m].
-    zone_lo, zone_hi : ndarray of shape (R, n_zones), float64
-        Each route's conflict zones [m] (``Layout.zone_lo``; NaN padding reads as no zone).
-    n_neighbours : int
-        K, the social vehicles reported (nearest first).
-    obs_range, v_max, half, max_steps, deadlock_time, bound : float
-        Distance scale and range [m], speed scale [m/s], half vehicle length [m], time
-        limit [steps], deadlock time [s], clip bound of every entry.
+    world : tuple of ndarray of shape (n_worlds, n_vehicles)
+        ``(valid, route, s, v, x, y, cos_yaw, sin_yaw)``: occupancy, route, arc length
+        [m], speed [m/s], position [m], cos / sin of the heading.
+    ego : tuple of ndarray of shape (n_worlds,)
+        ``(ego_v_des, standing, t)``: the ego's desired speed [m/s], time standing in a
+        zone [s] (float64) and the physics steps of the episode so far (int).
+    routes, observation : tuple
+        The layout's route table and the observation's scales (module docstring).
     out : ndarray of shape (n_worlds, 8 + 7·K), float32
         Output (zeroed here).
     """
+    n_neighbours = observation[0]
     near_d = np.empty(max(n_neighbours, 1))
     near_j = np.empty(max(n_neighbours, 1), np.int64)
-    for w in range(valid.shape[0]):
-        world_ego_observation(w, valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, standing, t,
-                              lengths, zone_lo, zone_hi, n_neighbours, obs_range, v_max, half,
-                              max_steps, deadlock_time, bound, near_d, near_j, out)
+    for w in range(world[0].shape[0]):
+        world_ego_observation(w, world, ego, routes, observation, near_d, near_j, out)
 
 
 # ---------------------------------------------------------------------------------------
@@ -514,12 +542,13 @@ def integrate(s, v, acc, dt, max_brake):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def pose(tx, ty, n_grid, inv_ds, r, s):  # pragma: no cover
+def pose(path, r, s):  # pragma: no cover
     """Position [m] at arc length ``s`` [m] on route ``r`` and the grid index of its heading.
 
-    Linear interpolation between the path table's grid points (flat tables, index
-    ``r·n_grid + i``); the heading is the grid point's below.
+    Linear interpolation between the grid points of the ``path`` table (module
+    docstring); the heading is the grid point's below.
     """
+    tx, ty, n_grid, inv_ds = path[0], path[1], path[5], path[6]
     u = min(max(s * inv_ds, 0.0), n_grid - 1.000001)
     i = np.int64(u)
     f = u - i
@@ -544,19 +573,20 @@ def integrate_array(s, v, acc, dt, max_brake, s_out, v_out):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def poses_array(route, s, tx, ty, tyaw, tc, ts, n_grid, inv_ds, x, y, yaw, cos_yaw, sin_yaw):  # pragma: no cover
-    """:func:`pose` over 1-d arrays, with the heading and its cos / sin from the tables (in place)."""
+def poses_array(route, s, path, out):  # pragma: no cover
+    """:func:`pose` over 1-d arrays, with the heading and its cos / sin from the tables.
+
+    ``out`` = ``(x, y, yaw, cos_yaw, sin_yaw)`` of the shape of ``s``, written in place.
+    """
+    x, y, yaw, cos_yaw, sin_yaw = out
+    tyaw, tc, ts = path[2], path[3], path[4]
     for n in range(s.shape[0]):
-        x[n], y[n], idx = pose(tx, ty, n_grid, inv_ds, route[n], s[n])
+        x[n], y[n], idx = pose(path, route[n], s[n])
         yaw[n], cos_yaw[n], sin_yaw[n] = tyaw[idx], tc[idx], ts[idx]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, accel, decel, s0, time_headway, delta, dt,
-            max_brake, lengths, n_routes, share, share_multi, length, width, tx, ty, tyaw, tc, ts,
-            n_grid, inv_ds, zone_lo, zone_hi, standing, standing_speed, deadlock_time, beta,
-            s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out, exited, hit,
-            standing_out, ego_collision, goal, deadlock, beta_social):  # pragma: no cover
+def advance(before, idm_params, command, lanes, path, routes, params, moved, events):  # pragma: no cover
     """One physics step of every world (outputs in place).
 
     Per world: leaders (:func:`world_leaders`), IDM towards the desired speed under the
@@ -565,61 +595,56 @@ def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, accel, dec
 
     Parameters
     ----------
-    valid, route, s, v : ndarray of shape (n_worlds, n_vehicles)
-        Occupancy, route, arc length [m] and speed [m/s] before the step.
-    v_des : ndarray of shape (n_worlds, n_vehicles)
-        Commanded desired speeds [m/s] (the ego column is replaced by ``ego_v_des``).
-    ego_v_des : ndarray of shape (n_worlds,)
-    stop_gap : ndarray of shape (n_worlds, n_vehicles)
-        Distance to a virtual stop line [m]; used only when ``has_stop``.
-    accel, decel, s0, time_headway : ndarray of shape (n_worlds, n_vehicles)
-        Per-vehicle IDM parameters [m/s²], [m/s²], [m], [s]; ``delta`` the exponent.
-    dt, max_brake : float
-        Time step [s] and braking limit [m/s²].
-    lengths : ndarray of shape (R,)
-        Route lengths [m].
-    n_routes, share, share_multi : see :func:`world_leaders`.
-    length, width : float
-        Vehicle box [m].
-    tx, ty, tyaw, tc, ts : ndarray of shape (R·n_grid,)
-        Flat path tables: position [m], heading [rad] and its cos / sin.
-    n_grid : int
-    inv_ds : float
-        1 / grid step [1/m].
-    zone_lo, zone_hi : ndarray of shape (R, n_zones)
-        Each route's conflict zones [m] (NaN padding).
-    standing : ndarray of shape (n_worlds,)
-        Time the ego has stood inside a zone [s].
-    standing_speed, deadlock_time : float
-        Speed below which the ego stands [m/s]; standing time that is a deadlock [s].
-    beta : ndarray of shape (n_worlds, n_vehicles)
-        β of the vehicles (NaN in empty slots).
-    s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out : ndarray of shape (n_worlds, n_vehicles)
-        Outputs. Empty slots keep their arc length and get speed 0; ``s_out`` is
-        clipped to the route length.
-    exited, hit : ndarray of shape (n_worlds, n_vehicles), bool
-        Outputs: present vehicles that reached the end of their route; vehicles still
-        present (and the ego) in contact with another.
-    standing_out : ndarray of shape (n_worlds,)
-        Output: the ego's standing time after the step [s].
-    ego_collision, goal, deadlock : ndarray of shape (n_worlds,), bool
-        Outputs: the ego touches a vehicle; it reached its route's end without touching;
-        it stood in a zone for ``deadlock_time`` (neither of the other two).
-    beta_social : ndarray of shape (n_worlds, n_vehicles - 1)
-        Output: ``beta`` of the social slots with NaN read as 0 (what the social reward
-        takes; here, while the row is in cache, instead of a numpy pass).
+    before : tuple
+        The state before the step: ``(valid, route, s, v, beta)`` of shape (n_worlds,
+        n_vehicles) (occupancy, route, arc length [m], speed [m/s], β with NaN in empty
+        slots) and ``standing`` (n_worlds,), the time the ego has stood inside a zone [s].
+    idm_params : tuple of ndarray of shape (n_worlds, n_vehicles)
+        Per-vehicle IDM ``(accel, decel, s0, time_headway)`` [m/s²], [m/s²], [m], [s].
+    command : tuple
+        ``(v_des, ego_v_des, stop_gap, has_stop)``: commanded desired speeds [m/s]
+        (n_worlds, n_vehicles), whose ego column is replaced by ``ego_v_des``
+        (n_worlds,); the distance to a virtual stop line [m] (n_worlds, n_vehicles),
+        used only when ``has_stop``.
+    lanes, path, routes : tuple
+        The layout's tables (module docstring).
+    params : tuple of float
+        ``(delta, dt, max_brake, length, width, standing_speed, deadlock_time)``: IDM
+        exponent, time step [s], braking limit [m/s²], vehicle box [m], the speed below
+        which the ego stands [m/s] and the standing time that is a deadlock [s].
+    moved : tuple
+        Output, ``moved`` of the module docstring. Empty slots keep their arc length and
+        get speed 0; ``s`` is clipped to the route length.
+    events : tuple
+        Outputs ``(exited, hit, standing, ego_collision, goal, deadlock, beta_social)``:
+        present vehicles that reached the end of their route and vehicles still present
+        (and the ego) in contact with another, (n_worlds, n_vehicles) bool; the ego's
+        standing time after the step [s], whether it touches a vehicle, reached its
+        route's end without touching, or stood in a zone for ``deadlock_time`` (neither
+        of the other two), (n_worlds,); ``beta`` of the social slots with NaN read as 0
+        (what the social reward takes), (n_worlds, n_vehicles - 1).
     """
+    valid, route, s, v, beta, standing = before
+    accel, decel, s0, time_headway = idm_params
+    v_des, ego_v_des, stop_gap, has_stop = command
+    n_routes, share, share_multi = lanes
+    tyaw, tc, ts = path[2], path[3], path[4]
+    lengths, zone_lo, zone_hi = routes
+    delta, dt, max_brake, length, width, standing_speed, deadlock_time = params
+    s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out = moved
+    exited, hit, standing_out, ego_collision, goal, deadlock, beta_social = events
     n_w, n_v = valid.shape
     half = 0.5 * length
-    idx, rt, s32 = np.empty(n_v, np.int64), np.empty(n_v, np.uint64), np.empty(n_v, np.float32)
+    scratch = (np.empty(n_v, np.int64), np.empty(n_v, np.uint64), np.empty(n_v, np.float32),
+               np.empty(n_v, np.float32))
     share_flat = share.reshape(-1)
-    gs = np.empty(n_v, np.float32)
     gap, v_lead = np.empty((1, n_v)), np.empty((1, n_v))
     present = np.empty((1, n_v), np.bool_)
     hit_ego = np.empty((1, n_v), np.bool_)
+    vehicles = (valid, route, s, v)
+    boxes = (x, y, cos_yaw, sin_yaw)
     for w in range(n_w):
-        world_leaders(w, valid, route, s, v, n_routes, share_flat, share_multi, length, idx, rt, s32, gs, 0, gap,
-                      v_lead)
+        world_leaders(w, vehicles, n_routes, share_flat, share_multi, length, scratch, 0, gap, v_lead)
         for i in range(n_v):
             vd = ego_v_des[w] if i == 0 else v_des[w, i]
             sn, vn = s[w, i], 0.0  # empty slots stay where they are
@@ -633,13 +658,13 @@ def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, accel, dec
             exited[w, i] = valid[w, i] and sn >= lengths[r]
             present[0, i] = i == 0 or (valid[w, i] and not exited[w, i])
             sn = min(sn, lengths[r])
-            x[w, i], y[w, i], k = pose(tx, ty, n_grid, inv_ds, r, sn)
+            x[w, i], y[w, i], k = pose(path, r, sn)
             yaw[w, i], cos_yaw[w, i], sin_yaw[w, i] = tyaw[k], tc[k], ts[k]
             s_out[w, i], v_out[w, i], v_des_out[w, i] = sn, vn, vd
             if i > 0:
                 bt = beta[w, i]
                 beta_social[w, i - 1] = bt if bt == bt else 0.0
-        world_collisions(w, present, 0, x, y, cos_yaw, sin_yaw, length, width, idx, hit, hit_ego, 0)
+        world_collisions(w, present, 0, boxes, length, width, scratch[0], hit, hit_ego, 0)
         inside = False
         r = route[w, 0]
         for z in range(zone_lo.shape[1]):  # NaN padding compares False
@@ -652,49 +677,40 @@ def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, accel, dec
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def settle(valid, exited, hit, route, beta, vehicle_id, n_spawned, key, counter, do_spawn,
-           p_arrival, entry_xy, entry_count, entry_routes, v_desired, clearance, length, s0,
-           decel, jitter, per_vehicle, world_beta, beta_pool, tx, ty, tyaw, tc, ts, n_grid,
-           valid_out, route_out, beta_out, vid_out, n_spawned_out, counter_out,
-           s, v, v_des, x, y, yaw, cos_yaw, sin_yaw, observe, t, standing, lengths, zone_lo,
-           zone_hi, n_neighbours, obs_range, v_max, max_steps, deadlock_time, bound,
+def settle(before, events, spawn, entries, path, after, moved, observe, clock, routes, observation,
            obs):  # pragma: no cover
     """Remove the vehicles that left or collided, then spawn arrivals (outputs in place).
 
     Parameters
     ----------
-    valid, exited, hit : ndarray of shape (n_worlds, n_vehicles), bool
-        Occupancy before the step, route ends and contacts of this step.
-    route, beta, vehicle_id : ndarray of shape (n_worlds, n_vehicles)
-    n_spawned, key, counter : ndarray of shape (n_worlds,)
-        Vehicles spawned this episode, random stream and draw counter.
-    do_spawn : bool
-        Whether spawning is on (arrival rate > 0, social slots and entries exist); the
-        counter advances by one only then.
-    p_arrival : float
-        Arrival probability per entry and step.
-    entry_xy, entry_count, entry_routes : ndarray
-        Entry points [m] (E, 2), routes per entry (E,), route indices (E, max), -1 padded.
-    v_desired : ndarray of shape (R,)
-        Free speed of each route [m/s].
-    clearance, length, s0, decel, jitter : float
-        Free distance an arrival needs at its entry [m]; vehicle length [m]; IDM jam gap
-        [m] and comfortable deceleration [m/s²] (the entry speed lets it stop behind the
-        nearest vehicle); relative desired-speed jitter.
-    per_vehicle : bool
-        β per vehicle from ``beta_pool`` (spawn order) instead of ``world_beta``.
-    tx, ty, tyaw, tc, ts, n_grid : flat path tables (see :func:`advance`).
-    valid_out, route_out, beta_out, vid_out, n_spawned_out, counter_out : ndarray
-        Outputs.
-    s, v, v_des, x, y, yaw, cos_yaw, sin_yaw : ndarray of shape (n_worlds, n_vehicles)
-        This step's new arrays (from :func:`advance`): ``v_des`` is zeroed in removed
-        slots, and spawned slots are filled, in place.
+    before : tuple
+        The state before the step: ``(valid, route, beta, vehicle_id)`` of shape
+        (n_worlds, n_vehicles); ``(n_spawned, key, counter, world_beta)`` of shape
+        (n_worlds,): vehicles spawned this episode, random stream, draw counter, the
+        episode's β; ``beta_pool`` (n_worlds, P), the per-vehicle βs in spawn order.
+    events : tuple ``(exited, hit)`` of ndarray of shape (n_worlds, n_vehicles), bool
+        Route ends and contacts of this step (from :func:`advance`).
+    spawn : tuple
+        ``(do_spawn, p_arrival, clearance, length, s0, decel, jitter, per_vehicle)``:
+        whether spawning is on (arrival rate > 0, social slots and entries exist; the
+        counter advances by one only then); the arrival probability per entry and step;
+        the free distance an arrival needs at its entry [m]; the vehicle length [m]; the
+        IDM jam gap [m] and comfortable deceleration [m/s²] (the entry speed lets it
+        stop behind the nearest vehicle); the relative desired-speed jitter; whether β
+        comes per vehicle from ``beta_pool`` (spawn order) instead of ``world_beta``.
+    entries, path : tuple
+        The layout's tables (module docstring).
+    after : tuple
+        Outputs ``(valid, route, beta, vehicle_id, n_spawned, counter)`` of the new state.
+    moved : tuple
+        This step's ``moved`` arrays (from :func:`advance`): ``v_des`` is zeroed in
+        removed slots, and spawned slots are filled, in place.
     observe : bool
         Also write the ego observation of the new state into ``obs``.
-    t, standing : ndarray of shape (n_worlds,)
+    clock : tuple ``(t, standing)`` of ndarray of shape (n_worlds,)
         The new state's step count and ego standing time [s].
-    lengths, zone_lo, zone_hi, n_neighbours, obs_range, v_max, max_steps, deadlock_time, bound
-        As :func:`ego_observation`.
+    routes, observation : tuple
+        The layout's route table and the observation's scales (module docstring).
     obs : ndarray of shape (n_worlds, 8 + 7·K), float32
         Output when ``observe``.
 
@@ -705,12 +721,22 @@ def settle(valid, exited, hit, route, beta, vehicle_id, n_spawned, key, counter,
     every present vehicle (before this step's arrivals) farther than ``clearance`` from
     its entry; the k-th arrival of a world takes the world's k-th free slot.
     """
+    valid, route, beta, vehicle_id, n_spawned, key, counter, world_beta, beta_pool = before
+    exited, hit = events
+    do_spawn, p_arrival, clearance, length, s0, decel, jitter, per_vehicle = spawn
+    entry_xy, entry_count, entry_routes, v_desired = entries
+    tx, ty, tyaw, tc, ts, n_grid = path[0], path[1], path[2], path[3], path[4], path[5]
+    valid_out, route_out, beta_out, vid_out, n_spawned_out, counter_out = after
+    s, v, x, y, yaw, cos_yaw, sin_yaw, v_des = moved
+    t, standing = clock
+    n_neighbours = observation[0]
     n_w, n_v = valid.shape
     E = entry_count.shape[0]
     P = beta_pool.shape[1]
     near_d = np.empty(max(n_neighbours, 1))
     near_j = np.empty(max(n_neighbours, 1), np.int64)
-    ego_v_des = v_des[:, 0]
+    world = (valid_out, route_out, s, v, x, y, cos_yaw, sin_yaw)
+    ego = (v_des[:, 0], standing, t)
     for w in range(n_w):
         for i in range(n_v):
             keep = i == 0 or (valid[w, i] and not exited[w, i] and not hit[w, i])
@@ -763,8 +789,5 @@ def settle(valid, exited, hit, route, beta, vehicle_id, n_spawned, key, counter,
             rank += 1
             n_new += 1
         n_spawned_out[w] = n_spawned[w] + n_new
-        if observe:  # the world's data are in cache now; a separate pass costs twice as much
-            world_ego_observation(w, valid_out, route_out, s, v, x, y, cos_yaw, sin_yaw, ego_v_des,
-                                  standing, t, lengths, zone_lo, zone_hi, n_neighbours, obs_range,
-                                  v_max, 0.5 * length, max_steps, deadlock_time, bound, near_d, near_j,
-                                  obs)
+        if observe:  # here, while the world's arrays are in cache
+            world_ego_observation(w, world, ego, routes, observation, near_d, near_j, obs)

@@ -59,7 +59,6 @@ def collisions(valid, x, y, yaw, length: float, width: float, trig=None):
     cy, sy = (np.cos(yaw), np.sin(yaw)) if trig is None else trig
     hit = np.empty(np.shape(x), bool)
     hit_ego = np.empty(np.shape(x), bool)
-    _kernels.collisions(np.asarray(valid, bool), np.asarray(x, np.float64), np.asarray(y, np.float64),
-                        np.asarray(cy, np.float64), np.asarray(sy, np.float64), float(length),
-                        float(width), hit, hit_ego)
+    boxes = tuple(np.asarray(a, np.float64) for a in (x, y, cy, sy))
+    _kernels.collisions(np.asarray(valid, bool), boxes, float(length), float(width), hit, hit_ego)
     return hit, hit_ego

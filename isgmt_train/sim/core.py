@@ -318,23 +318,21 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     n_w, n_v = shape
     f64 = lambda a, shp: np.ascontiguousarray(np.broadcast_to(np.asarray(a, np.float64), shp))  # noqa: E731
     has_stop = command.stop_gap is not None
-    tx, ty, tyaw, n_grid, ds = lay.flat_path
-    tc, ts = lay.flat_trig
-    stacked = lay.stacked
-    s, v, x, y, yaw, cy, sy, v_des = (np.empty(shape) for _ in range(8))
+    tables = lay.kernel_tables
+    moved = s, v, x, y, yaw, cy, sy, v_des = tuple(np.empty(shape) for _ in range(8))
     exited, hit = np.empty(shape, bool), np.empty(shape, bool)
     standing = np.empty(n_w)
     ego_col, goal, deadlock = (np.empty(n_w, bool) for _ in range(3))
     b_soc = np.empty((n_w, n_v - 1))  # β of the social slots, NaN (empty) read as 0
     _kernels.advance(
-        state.valid, state.route, state.s, state.v, f64(command.v_des, shape), f64(ego_v_des, (n_w,)),
-        f64(command.stop_gap, shape) if has_stop else state.s, has_stop,
-        state.idm_accel, state.idm_decel, state.idm_s0, state.idm_time_headway, float(cfg.idm_delta), DT,
-        cfg.max_brake,
-        lay.lengths, lay.n_routes, stacked["share"], stacked["share_multi"], L, cfg.vehicle_width,
-        tx, ty, tyaw, tc, ts, n_grid, 1.0 / ds, lay.zone_lo, lay.zone_hi, state.standing,
-        STANDING_SPEED, cfg.deadlock_time, state.beta,
-        s, v, x, y, yaw, cy, sy, v_des, exited, hit, standing, ego_col, goal, deadlock, b_soc,
+        (state.valid, state.route, state.s, state.v, state.beta, state.standing),
+        (state.idm_accel, state.idm_decel, state.idm_s0, state.idm_time_headway),
+        (f64(command.v_des, shape), f64(ego_v_des, (n_w,)),
+         f64(command.stop_gap, shape) if has_stop else state.s, has_stop),
+        tables.lanes, tables.path, tables.routes,
+        tuple(float(q) for q in (cfg.idm_delta, DT, cfg.max_brake, L, cfg.vehicle_width, STANDING_SPEED,
+                                 cfg.deadlock_time)),
+        moved, (exited, hit, standing, ego_col, goal, deadlock, b_soc),
     )
 
     soc_valid = state.valid[:, 1:]
@@ -356,16 +354,14 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     counter = np.empty_like(state.counter)
     t_new = state.t + 1
     obs = np.empty((n_w, ego_observation_size(cfg)), np.float32) if observe else np.empty((1, 1), np.float32)
+    spawn = (do_spawn, float(1.0 - np.exp(-cfg.spawn_rate * DT)), float(cfg.spawn_clearance), float(L),
+             float(cfg.idm_s0), float(cfg.idm_decel), float(cfg.speed_jitter), cfg.beta_mode == "vehicle")
     _kernels.settle(
-        state.valid, exited, hit, state.route, state.beta, state.vehicle_id, state.n_spawned,
-        state.key, state.counter, do_spawn, float(1.0 - np.exp(-cfg.spawn_rate * DT)),
-        lay.entry_xy, lay.entry_count, lay.entry_routes, lay.v_desired, cfg.spawn_clearance, L,
-        cfg.idm_s0, cfg.idm_decel, cfg.speed_jitter, cfg.beta_mode == "vehicle", state.world_beta,
-        state.beta_pool, tx, ty, tyaw, tc, ts, n_grid,
-        valid, route, beta, vid, n_spawned, counter, s, v, v_des, x, y, yaw, cy, sy,
-        observe, t_new, standing, lay.lengths, lay.zone_lo, lay.zone_hi,
-        min(cfg.n_neighbours, n_v - 1), cfg.obs_range, cfg.v_max, float(cfg.max_steps),
-        cfg.deadlock_time, OBS_BOUND, obs,
+        (state.valid, state.route, state.beta, state.vehicle_id, state.n_spawned, state.key,
+         state.counter, state.world_beta, state.beta_pool),
+        (exited, hit), spawn, tables.entries, tables.path,
+        (valid, route, beta, vid, n_spawned, counter), moved,
+        observe, (t_new, standing), tables.routes, _observation_params(cfg, n_v), obs,
     )
     new = state.replace(
         valid=valid, route=route, s=s, v=v, x=x, y=y, yaw=yaw, v_des=v_des, beta=beta,
@@ -554,16 +550,21 @@ def ego_observation(state: WorldState) -> np.ndarray:
     memo = state.__dict__.pop("_ego_obs", None)  # from the step that made the state
     if memo is not None:
         return memo
-    cfg, lay = state.config, state.layout
+    cfg = state.config
     cos_all, sin_all = heading_trig(state)
     out = np.empty((state.n_worlds, ego_observation_size(cfg)), np.float32)
     _kernels.ego_observation(
-        state.valid, state.route, state.s, state.v, state.x, state.y, cos_all, sin_all,
-        state.v_des[:, EGO], state.standing, state.t, lay.lengths, lay.zone_lo, lay.zone_hi,
-        min(cfg.n_neighbours, state.n_vehicles - 1), cfg.obs_range, cfg.v_max,
-        0.5 * cfg.vehicle_length, float(cfg.max_steps), cfg.deadlock_time, OBS_BOUND, out,
+        (state.valid, state.route, state.s, state.v, state.x, state.y, cos_all, sin_all),
+        (state.v_des[:, EGO], state.standing, state.t), state.layout.kernel_tables.routes,
+        _observation_params(cfg, state.n_vehicles), out,
     )
     return out
+
+
+def _observation_params(cfg: SimConfig, n_vehicles: int) -> tuple:
+    """The ``observation`` argument of the kernels (:mod:`isgmt_train.sim._kernels`)."""
+    return (min(cfg.n_neighbours, n_vehicles - 1), float(cfg.obs_range), float(cfg.v_max),
+            0.5 * cfg.vehicle_length, float(cfg.max_steps), float(cfg.deadlock_time), OBS_BOUND)
 
 
 __all__ = [

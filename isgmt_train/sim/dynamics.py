@@ -97,12 +97,10 @@ def leaders(state, length: float):
     v_lead : ndarray of shape (n_worlds, n_vehicles)
         Leader speed [m/s] (own speed if none).
     """
-    lay = state.layout
-    tab = lay.stacked
     gap = np.empty(state.s.shape)
     v_lead = np.empty(state.s.shape)
-    _kernels.leaders(state.valid, state.route, state.s, state.v, lay.n_routes, tab["share"],
-                     tab["share_multi"], float(length), gap, v_lead)
+    _kernels.leaders((state.valid, state.route, state.s, state.v), state.layout.kernel_tables.lanes,
+                     float(length), gap, v_lead)
     return gap, v_lead
 
 
@@ -153,11 +151,9 @@ def poses_trig(layout: Layout, route, s):
         Position [m], heading [rad] and its cosine / sine.
     """
     route, s = np.broadcast_arrays(np.asarray(route, np.int64), np.asarray(s, np.float64))
-    tx, ty, tyaw, n_grid, ds = layout.flat_path
-    tc, ts = layout.flat_trig
-    out = [np.empty(s.size) for _ in range(5)]
+    out = tuple(np.empty(s.size) for _ in range(5))
     _kernels.poses_array(np.ascontiguousarray(route).reshape(-1), np.ascontiguousarray(s).reshape(-1),
-                         tx, ty, tyaw, tc, ts, n_grid, 1.0 / ds, *out)
+                         layout.kernel_tables.path, out)
     return tuple(q.reshape(s.shape) for q in out)
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -29,6 +30,19 @@ MAX_SHARED = 2
 MAX_CONFLICTS = 2
 #: Grid step of the path lookup table [m].
 TABLE_DS = 0.25
+
+
+class KernelTables(NamedTuple):
+    """A layout's tables grouped as the compiled kernels take them (plain tuples each).
+
+    The layout of every tuple is documented once, in :mod:`isgmt_train.sim._kernels`.
+    """
+
+    path: tuple
+    routes: tuple
+    lanes: tuple
+    zones: tuple
+    entries: tuple
 
 
 @dataclass(frozen=True)
@@ -174,6 +188,22 @@ class Layout:
         """
         yaw = self.flat_path[2]
         return np.cos(yaw), np.sin(yaw)
+
+    @functools.cached_property
+    def kernel_tables(self) -> KernelTables:
+        """The tables the step kernels read, built once (``path``, ``routes``, ``lanes``,
+        ``zones``, ``entries``; see :mod:`isgmt_train.sim._kernels`)."""
+        tx, ty, tyaw, n_grid, ds = self.flat_path
+        tc, ts = self.flat_trig
+        st, f = self.stacked, self.flat
+        return KernelTables(
+            path=(tx, ty, tyaw, tc, ts, n_grid, 1.0 / ds),
+            routes=(self.lengths, self.zone_lo, self.zone_hi),
+            lanes=(self.n_routes, st["share"], st["share_multi"]),
+            zones=(self.n_routes, f["last_zone_lo"], f["last_zone_hi"], st["conf"], st["conf_yields"],
+                   st["conf_multi"]),
+            entries=(self.entry_xy, self.entry_count, self.entry_routes, self.v_desired),
+        )
 
     @functools.cached_property
     def reward_params(self) -> RewardParams:

@@ -99,17 +99,13 @@ class ScriptedSocial:
         -------
         ndarray of shape (n_worlds, n_vehicles)
         """
-        cfg, lay = state.config, state.layout
-        tab, flat = lay.stacked, lay.flat
+        cfg = state.config
         out = np.empty(state.s.shape)
-        _kernels.stop_gaps(
-            state.valid, state.route, state.s, state.v, state.v_des, state.idm_accel, state.beta,
-            lay.n_routes, flat["last_zone_lo"], flat["last_zone_hi"], tab["conf"], tab["conf_yields"],
-            tab["conf_multi"],
-            0.5 * cfg.vehicle_length, BETA_MIN, cfg.gap_base, cfg.gap_slope, cfg.priority_relief,
-            cfg.max_brake, cfg.commit_decel, cfg.commit_decel_min, cfg.commit_decel_slope,
-            cfg.stop_margin, out,
-        )
+        vehicles = (state.valid, state.route, state.s, state.v, state.v_des, state.idm_accel, state.beta)
+        params = (0.5 * cfg.vehicle_length, BETA_MIN, cfg.gap_base, cfg.gap_slope, cfg.priority_relief,
+                  cfg.max_brake, cfg.commit_decel, cfg.commit_decel_min, cfg.commit_decel_slope,
+                  cfg.stop_margin)
+        _kernels.stop_gaps(vehicles, state.layout.kernel_tables.zones, tuple(map(float, params)), out)
         return out
 
 
