@@ -518,8 +518,7 @@ def idm(v, v_des, gap, v_lead, accel, decel, s0, time_headway, delta):  # pragma
     dv = v - v_lead
     s_star = s0 + max(0.0, v * time_headway + v * dv / (2.0 * np.sqrt(accel * decel)))
     ratio = v / max(v_des, 1e-3)
-    # the powers the numpy IDM squares out (a float power is much slower than squares,
-    # and pow(r, 2.0) is not always r·r to the last bit)
+    # squared out like the numpy IDM (pow(r, 2.0) is not always r·r to the last bit)
     if delta == 4.0:
         ratio = ratio * ratio
         ratio = ratio * ratio
