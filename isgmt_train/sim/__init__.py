@@ -6,7 +6,7 @@ the one-world ``gymnasium.Env`` and the multi-agent view are thin faces of that 
 See ``docs/simulator.md``.
 """
 
-from isgmt_train.sim.config import SCENARIOS, SimConfig
+from isgmt_train.sim.config import SCENARIOS, SimConfig, normalise_scenario
 from isgmt_train.sim.core import ego_observation, reset, reset_worlds, step
 from isgmt_train.sim.multiagent import MultiAgentSocialEnv, agent_observations, make_multiagent_env
 from isgmt_train.sim.outcomes import OUTCOME_NAMES, OUTCOMES
@@ -19,7 +19,7 @@ __all__ = [
     "OUTCOME_NAMES", "OUTCOMES", "SCENARIOS", "IsgmtVectorEnv", "Layout", "MultiAgentSocialEnv", "ScriptedSocial",
     "SimConfig", "SocialCommand", "WorldState", "agent_observations", "build_layout",
     "command_from_actions", "ego_observation", "layout_for", "make_multiagent_env",
-    "make_vector_env", "reset", "reset_worlds", "step",
+    "make_vector_env", "normalise_scenario", "reset", "reset_worlds", "step",
 ]
 
 

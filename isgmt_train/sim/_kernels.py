@@ -23,7 +23,9 @@ Argument groups
 ---------------
 The step kernels take their inputs and outputs as plain tuples (numba passes a tuple of
 arrays as cheaply as the arrays), so that a signature says what a kernel reads and
-writes. The layout's tables are built once per layout (``Layout.kernel_tables``):
+writes; they unpack them on entry, and the per-world helpers they inline (``world_*``,
+:func:`pose`) take the arrays one by one (a tuple handed on into the inner loops
+compiles to slower code). The layout's tables are built once per layout (``Layout.kernel_tables``):
 
 ``path``
     ``(x, y, yaw, cos_yaw, sin_yaw, n_grid, inv_ds)``: the path table as flat 1-d arrays
@@ -79,7 +81,8 @@ _F32 = np.float32
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def world_leaders(w, vehicles, n_routes, share, multi, length, scratch, wo, gap, v_lead):  # pragma: no cover
+def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt, s32, gs, wo, gap,
+                  v_lead):  # pragma: no cover
     """Leaders of the vehicles of world ``w`` (in place; the 2-d arrays and a row index
     are passed, not a view of the row).
 
@@ -87,7 +90,7 @@ def world_leaders(w, vehicles, n_routes, share, multi, length, scratch, wo, gap,
     ----------
     w : int
         Row of the inputs.
-    vehicles : tuple ``(valid, route, s, v)`` of ndarray of shape (n_worlds, n_vehicles)
+    valid, route, s, v : ndarray of shape (n_worlds, n_vehicles)
         Occupancy, route, arc length [m] and speed [m/s].
     n_routes : int
         R.
@@ -98,8 +101,8 @@ def world_leaders(w, vehicles, n_routes, share, multi, length, scratch, wo, gap,
         Whether a route has a partner with more than one shared segment.
     length : float
         Vehicle length [m].
-    scratch : tuple ``(idx, rt, s32, gs)`` of ndarray of shape (n_vehicles,)
-        int64, uint64, float32, float32.
+    idx, rt, s32, gs : ndarray of shape (n_vehicles,)
+        Scratch (int64, uint64, float32, float32).
     wo : int
         Row of the outputs.
     gap, v_lead : ndarray of shape (n_rows, n_vehicles), float64
@@ -114,8 +117,6 @@ def world_leaders(w, vehicles, n_routes, share, multi, length, scratch, wo, gap,
     order wins. The test runs without a branch over the present vehicles (NaN entries
     fail every comparison): whether a pair is related is unpredictable for the CPU.
     """
-    valid, route, s, v = vehicles
-    idx, rt, s32, gs = scratch
     L = _F32(length)
     big = _F32(FREE_GAP)
     m = 0
@@ -180,13 +181,14 @@ def leaders(vehicles, lanes, length, gap, v_lead):  # pragma: no cover
     ``vehicles`` = ``(valid, route, s, v)`` and the outputs ``gap``, ``v_lead`` of shape
     (n_worlds, n_vehicles); ``lanes`` the layout's table (module docstring).
     """
+    valid, route, s, v = vehicles
     n_routes, share, multi = lanes
-    n_w, n_v = vehicles[0].shape
-    scratch = (np.empty(n_v, np.int64), np.empty(n_v, np.uint64), np.empty(n_v, np.float32),
-               np.empty(n_v, np.float32))
+    n_w, n_v = valid.shape
+    idx, rt, s32, gs = np.empty(n_v, np.int64), np.empty(n_v, np.uint64), np.empty(n_v, np.float32), np.empty(
+        n_v, np.float32)
     flat = share.reshape(-1)
     for w in range(n_w):
-        world_leaders(w, vehicles, n_routes, flat, multi, length, scratch, w, gap, v_lead)
+        world_leaders(w, valid, route, s, v, n_routes, flat, multi, length, idx, rt, s32, gs, w, gap, v_lead)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -345,16 +347,16 @@ def boxes_overlap(dx, dy, ca, sa, cb, sb, hl, hw, out):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def world_collisions(w, valid, wv, boxes, length, width, idx, hit, hit_ego, we):  # pragma: no cover
+def world_collisions(w, valid, wv, x, y, cos_yaw, sin_yaw, length, width, idx, hit, hit_ego, we):  # pragma: no cover
     """Contacts between the present vehicles of world ``w`` (in place).
 
     Parameters
     ----------
     w : int
-        Row of ``boxes`` and ``hit``.
+        Row of ``x``, ``y``, ``cos_yaw``, ``sin_yaw`` and ``hit``.
     valid : ndarray of shape (n_rows, n_vehicles), bool
         Present vehicles, row ``wv``.
-    boxes : tuple ``(x, y, cos_yaw, sin_yaw)`` of ndarray of shape (n_worlds, n_vehicles)
+    x, y, cos_yaw, sin_yaw : ndarray of shape (n_worlds, n_vehicles), float64
         Box centres [m] and cos / sin of the headings.
     length, width : float
         Box size [m].
@@ -369,7 +371,6 @@ def world_collisions(w, valid, wv, boxes, length, width, idx, hit, hit_ego, we):
     A bounding-circle test (centres closer than the box diagonal) before the separating
     axis test; boxes within 1 mm count as apart.
     """
-    x, y, cos_yaw, sin_yaw = boxes
     reach = length * length + width * width
     hl, hw = 0.5 * length, 0.5 * width
     m = 0
@@ -396,9 +397,10 @@ def world_collisions(w, valid, wv, boxes, length, width, idx, hit, hit_ego, we):
 @njit(cache=True, nogil=True, error_model="numpy")
 def collisions(valid, boxes, length, width, hit, hit_ego):  # pragma: no cover
     """:func:`world_collisions` of every world; arrays of shape (n_worlds, n_vehicles)."""
+    x, y, cos_yaw, sin_yaw = boxes
     idx = np.empty(valid.shape[1], np.int64)
     for w in range(valid.shape[0]):
-        world_collisions(w, valid, w, boxes, length, width, idx, hit, hit_ego, w)
+        world_collisions(w, valid, w, x, y, cos_yaw, sin_yaw, length, width, idx, hit, hit_ego, w)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -423,12 +425,11 @@ def next_zone_array(zone_lo, zone_hi, route, s, half, out):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def world_ego_observation(w, world, ego, routes, observation, near_d, near_j, out):  # pragma: no cover
-    """Row ``w`` of :func:`ego_observation` (``near_d``, ``near_j``: scratch of length >= K)."""
-    valid, route, s, v, x, y, cos_yaw, sin_yaw = world
-    ego_v_des, standing, t = ego
-    lengths, zone_lo, zone_hi = routes
-    n_neighbours, obs_range, v_max, half, max_steps, deadlock_time, bound = observation
+def world_ego_observation(w, valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, standing, t, lengths,
+                          zone_lo, zone_hi, n_neighbours, obs_range, v_max, half, max_steps,
+                          deadlock_time, bound, near_d, near_j, out):  # pragma: no cover
+    """Row ``w`` of :func:`ego_observation`, its groups unpacked (``near_d``, ``near_j``:
+    scratch of length >= K)."""
     n_v = valid.shape[1]
     K = n_neighbours
     R = obs_range
@@ -495,11 +496,16 @@ def ego_observation(world, ego, routes, observation, out):  # pragma: no cover
     out : ndarray of shape (n_worlds, 8 + 7·K), float32
         Output (zeroed here).
     """
-    n_neighbours = observation[0]
+    valid, route, s, v, x, y, cos_yaw, sin_yaw = world
+    ego_v_des, standing, t = ego
+    lengths, zone_lo, zone_hi = routes
+    n_neighbours, obs_range, v_max, half, max_steps, deadlock_time, bound = observation
     near_d = np.empty(max(n_neighbours, 1))
     near_j = np.empty(max(n_neighbours, 1), np.int64)
-    for w in range(world[0].shape[0]):
-        world_ego_observation(w, world, ego, routes, observation, near_d, near_j, out)
+    for w in range(valid.shape[0]):
+        world_ego_observation(w, valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, standing, t,
+                              lengths, zone_lo, zone_hi, n_neighbours, obs_range, v_max, half,
+                              max_steps, deadlock_time, bound, near_d, near_j, out)
 
 
 # ---------------------------------------------------------------------------------------
@@ -541,13 +547,13 @@ def integrate(s, v, acc, dt, max_brake):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def pose(path, r, s):  # pragma: no cover
+def pose(tx, ty, n_grid, inv_ds, r, s):  # pragma: no cover
     """Position [m] at arc length ``s`` [m] on route ``r`` and the grid index of its heading.
 
     Linear interpolation between the grid points of the ``path`` table (module
-    docstring); the heading is the grid point's below.
+    docstring: ``tx``, ``ty``, ``n_grid``, ``inv_ds``); the heading is the grid point's
+    below.
     """
-    tx, ty, n_grid, inv_ds = path[0], path[1], path[5], path[6]
     u = min(max(s * inv_ds, 0.0), n_grid - 1.000001)
     i = np.int64(u)
     f = u - i
@@ -578,9 +584,9 @@ def poses_array(route, s, path, out):  # pragma: no cover
     ``out`` = ``(x, y, yaw, cos_yaw, sin_yaw)`` of the shape of ``s``, written in place.
     """
     x, y, yaw, cos_yaw, sin_yaw = out
-    tyaw, tc, ts = path[2], path[3], path[4]
+    tx, ty, tyaw, tc, ts, n_grid, inv_ds = path
     for n in range(s.shape[0]):
-        x[n], y[n], idx = pose(path, route[n], s[n])
+        x[n], y[n], idx = pose(tx, ty, n_grid, inv_ds, route[n], s[n])
         yaw[n], cos_yaw[n], sin_yaw[n] = tyaw[idx], tc[idx], ts[idx]
 
 
@@ -627,23 +633,22 @@ def advance(before, idm_params, command, lanes, path, routes, params, moved, eve
     accel, decel, s0, time_headway = idm_params
     v_des, ego_v_des, stop_gap, has_stop = command
     n_routes, share, share_multi = lanes
-    tyaw, tc, ts = path[2], path[3], path[4]
+    tx, ty, tyaw, tc, ts, n_grid, inv_ds = path
     lengths, zone_lo, zone_hi = routes
     delta, dt, max_brake, length, width, standing_speed, deadlock_time = params
     s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out = moved
     exited, hit, standing_out, ego_collision, goal, deadlock, beta_social = events
     n_w, n_v = valid.shape
     half = 0.5 * length
-    scratch = (np.empty(n_v, np.int64), np.empty(n_v, np.uint64), np.empty(n_v, np.float32),
-               np.empty(n_v, np.float32))
+    idx, rt, s32 = np.empty(n_v, np.int64), np.empty(n_v, np.uint64), np.empty(n_v, np.float32)
+    gs = np.empty(n_v, np.float32)
     share_flat = share.reshape(-1)
     gap, v_lead = np.empty((1, n_v)), np.empty((1, n_v))
     present = np.empty((1, n_v), np.bool_)
     hit_ego = np.empty((1, n_v), np.bool_)
-    vehicles = (valid, route, s, v)
-    boxes = (x, y, cos_yaw, sin_yaw)
     for w in range(n_w):
-        world_leaders(w, vehicles, n_routes, share_flat, share_multi, length, scratch, 0, gap, v_lead)
+        world_leaders(w, valid, route, s, v, n_routes, share_flat, share_multi, length, idx, rt, s32, gs, 0, gap,
+                      v_lead)
         for i in range(n_v):
             vd = ego_v_des[w] if i == 0 else v_des[w, i]
             sn, vn = s[w, i], 0.0  # empty slots stay where they are
@@ -657,13 +662,13 @@ def advance(before, idm_params, command, lanes, path, routes, params, moved, eve
             exited[w, i] = valid[w, i] and sn >= lengths[r]
             present[0, i] = i == 0 or (valid[w, i] and not exited[w, i])
             sn = min(sn, lengths[r])
-            x[w, i], y[w, i], k = pose(path, r, sn)
+            x[w, i], y[w, i], k = pose(tx, ty, n_grid, inv_ds, r, sn)
             yaw[w, i], cos_yaw[w, i], sin_yaw[w, i] = tyaw[k], tc[k], ts[k]
             s_out[w, i], v_out[w, i], v_des_out[w, i] = sn, vn, vd
             if i > 0:
                 bt = beta[w, i]
                 beta_social[w, i - 1] = bt if bt == bt else 0.0
-        world_collisions(w, present, 0, boxes, length, width, scratch[0], hit, hit_ego, 0)
+        world_collisions(w, present, 0, x, y, cos_yaw, sin_yaw, length, width, idx, hit, hit_ego, 0)
         inside = False
         r = route[w, 0]
         for z in range(zone_lo.shape[1]):  # NaN padding compares False
@@ -724,18 +729,18 @@ def settle(before, events, spawn, entries, path, after, moved, observe, clock, r
     exited, hit = events
     do_spawn, p_arrival, clearance, length, s0, decel, jitter, per_vehicle = spawn
     entry_xy, entry_count, entry_routes, v_desired = entries
-    tx, ty, tyaw, tc, ts, n_grid = path[0], path[1], path[2], path[3], path[4], path[5]
+    tx, ty, tyaw, tc, ts, n_grid, _ = path
     valid_out, route_out, beta_out, vid_out, n_spawned_out, counter_out = after
     s, v, x, y, yaw, cos_yaw, sin_yaw, v_des = moved
     t, standing = clock
-    n_neighbours = observation[0]
+    lengths, zone_lo, zone_hi = routes
+    n_neighbours, obs_range, v_max, half, max_steps, deadlock_time, bound = observation
     n_w, n_v = valid.shape
     E = entry_count.shape[0]
     P = beta_pool.shape[1]
     near_d = np.empty(max(n_neighbours, 1))
     near_j = np.empty(max(n_neighbours, 1), np.int64)
-    world = (valid_out, route_out, s, v, x, y, cos_yaw, sin_yaw)
-    ego = (v_des[:, 0], standing, t)
+    ego_v_des = v_des[:, 0]
     for w in range(n_w):
         for i in range(n_v):
             keep = i == 0 or (valid[w, i] and not exited[w, i] and not hit[w, i])
@@ -789,4 +794,6 @@ def settle(before, events, spawn, entries, path, after, moved, observe, clock, r
             n_new += 1
         n_spawned_out[w] = n_spawned[w] + n_new
         if observe:  # here, while the world's arrays are in cache
-            world_ego_observation(w, world, ego, routes, observation, near_d, near_j, obs)
+            world_ego_observation(w, valid_out, route_out, s, v, x, y, cos_yaw, sin_yaw, ego_v_des,
+                                  standing, t, lengths, zone_lo, zone_hi, n_neighbours, obs_range,
+                                  v_max, half, max_steps, deadlock_time, bound, near_d, near_j, obs)
