@@ -14,7 +14,7 @@ deadlock rule), timeout (the time limit), running otherwise.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -94,6 +94,37 @@ def _beta_source(config: SimConfig) -> _BetaSource:
         hit = (config, _BetaSource(config.beta))
         _BETA_CACHE[id(config)] = hit
     return hit[1]
+
+
+class _KernelParams(NamedTuple):
+    """The scalar argument groups of the step kernels for one config and layout."""
+
+    advance: tuple
+    spawn: tuple
+    observation: tuple
+
+
+_PARAMS_CACHE: dict[tuple[int, int], tuple[Any, Any, _KernelParams]] = {}
+
+
+def _kernel_params(config: SimConfig, layout: Layout) -> _KernelParams:
+    """The kernels' ``params``, ``spawn`` and ``observation`` tuples (built once per config)."""
+    key = (id(config), id(layout))
+    hit = _PARAMS_CACHE.get(key)
+    if hit is None or hit[0] is not config or hit[1] is not layout:
+        cfg, n_v = config, 1 + config.n_social
+        do_spawn = bool(n_v >= 2 and len(layout.entry_count) > 0 and cfg.spawn_rate > 0)
+        params = _KernelParams(
+            advance=tuple(float(q) for q in (cfg.idm_delta, DT, cfg.max_brake, cfg.vehicle_length,
+                                             cfg.vehicle_width, STANDING_SPEED, cfg.deadlock_time)),
+            spawn=(do_spawn, float(1.0 - np.exp(-cfg.spawn_rate * DT)), float(cfg.spawn_clearance),
+                   float(cfg.vehicle_length), float(cfg.idm_s0), float(cfg.idm_decel), float(cfg.speed_jitter),
+                   cfg.beta_mode == "vehicle"),
+            observation=_observation_params(cfg, n_v),
+        )
+        hit = (config, layout, params)
+        _PARAMS_CACHE[key] = hit
+    return hit[2]
 
 
 # ---------------------------------------------------------------------------------------
@@ -313,12 +344,12 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
         this step (before despawn), ``social_present`` (n_worlds, n_social), ``ego_speed``.
     """
     cfg, lay = state.config, state.layout
-    L = cfg.vehicle_length
     shape = state.s.shape
     n_w, n_v = shape
     f64 = lambda a, shp: np.ascontiguousarray(np.broadcast_to(np.asarray(a, np.float64), shp))  # noqa: E731
     has_stop = command.stop_gap is not None
     tables = lay.kernel_tables
+    params = _kernel_params(cfg, lay)
     moved = s, v, x, y, yaw, cy, sy, v_des = tuple(np.empty(shape) for _ in range(8))
     exited, hit = np.empty(shape, bool), np.empty(shape, bool)
     standing = np.empty(n_w)
@@ -329,10 +360,7 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
         (state.idm_accel, state.idm_decel, state.idm_s0, state.idm_time_headway),
         (f64(command.v_des, shape), f64(ego_v_des, (n_w,)),
          f64(command.stop_gap, shape) if has_stop else state.s, has_stop),
-        tables.lanes, tables.path, tables.routes,
-        tuple(float(q) for q in (cfg.idm_delta, DT, cfg.max_brake, L, cfg.vehicle_width, STANDING_SPEED,
-                                 cfg.deadlock_time)),
-        moved, (exited, hit, standing, ego_col, goal, deadlock, b_soc),
+        tables.lanes, tables.path, tables.routes, params.advance, moved, (exited, hit, standing, ego_col, goal, deadlock, b_soc),
     )
 
     soc_valid = state.valid[:, 1:]
@@ -344,8 +372,6 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     ego_speed = v[:, EGO].copy()
 
     # removal of the vehicles that left or collided, then Poisson arrivals at the entries
-    E = len(lay.entry_count)
-    do_spawn = bool(n_v >= 2 and E > 0 and cfg.spawn_rate > 0)
     valid = np.empty(shape, bool)
     route = np.empty_like(state.route)
     beta = np.empty(shape)
@@ -354,14 +380,12 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     counter = np.empty_like(state.counter)
     t_new = state.t + 1
     obs = np.empty((n_w, ego_observation_size(cfg)), np.float32) if observe else np.empty((1, 1), np.float32)
-    spawn = (do_spawn, float(1.0 - np.exp(-cfg.spawn_rate * DT)), float(cfg.spawn_clearance), float(L),
-             float(cfg.idm_s0), float(cfg.idm_decel), float(cfg.speed_jitter), cfg.beta_mode == "vehicle")
     _kernels.settle(
         (state.valid, state.route, state.beta, state.vehicle_id, state.n_spawned, state.key,
          state.counter, state.world_beta, state.beta_pool),
-        (exited, hit), spawn, tables.entries, tables.path,
+        (exited, hit), params.spawn, tables.entries, tables.path,
         (valid, route, beta, vid, n_spawned, counter), moved,
-        observe, (t_new, standing), tables.routes, _observation_params(cfg, n_v), obs,
+        observe, (t_new, standing), tables.routes, params.observation, obs,
     )
     new = state.replace(
         valid=valid, route=route, s=s, v=v, x=x, y=y, yaw=yaw, v_des=v_des, beta=beta,
@@ -556,7 +580,7 @@ def ego_observation(state: WorldState) -> np.ndarray:
     _kernels.ego_observation(
         (state.valid, state.route, state.s, state.v, state.x, state.y, cos_all, sin_all),
         (state.v_des[:, EGO], state.standing, state.t), state.layout.kernel_tables.routes,
-        _observation_params(cfg, state.n_vehicles), out,
+        _kernel_params(cfg, state.layout).observation, out,
     )
     return out
 
