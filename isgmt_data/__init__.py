@@ -8,7 +8,9 @@ Stages, in the order data flows:
 - :mod:`isgmt_data.irl`     — per-vehicle β by maximum-entropy IRL.
 - :mod:`isgmt_data.density` — KDE of β and its versioned artifact.
 
-:mod:`isgmt_data.behaviour` is the single definition of the reward ``r1 + β·r2``.
+:mod:`isgmt_data.behaviour` is the single definition of the reward ``r1 + β·r2``,
+:mod:`isgmt_data.idm` of the car-following law and :mod:`isgmt_data.shapes` of the road
+layout names (location shapes, scene kinds, simulator scenarios).
 """
 
 __version__ = "0.1.0"
