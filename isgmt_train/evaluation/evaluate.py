@@ -21,7 +21,7 @@ from isgmt_train.evaluation.cross_entropy import CEResult, cross_entropy_search
 from isgmt_train.evaluation.policy_files import load_policy, resolve_social
 from isgmt_train.evaluation.rollout import FAILURE_LEVEL, episode_runner, policy_actor
 from isgmt_train.evaluation.seeds import subseed
-from isgmt_train.sim.vector_env import normalise_scenario
+from isgmt_train.sim.config import normalise_scenario
 
 __all__ = ["check_budget", "evaluate_policy"]
 

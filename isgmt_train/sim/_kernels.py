@@ -6,21 +6,62 @@ branchy scalar code: cheap when compiled, and expensive as whole-batch numpy, wh
 every branch becomes a mask and every mask a pass over all pairs of all worlds. Each
 kernel loops over worlds (independent of each other, so nothing depends on how worlds
 are batched) and over the vehicles of a world inside. The kernels are single-threaded
-on purpose (see ``docs/simulator.md``, Speed: numba's threads lost more on the shared
-box, and against torch in PPO, than they gained); ``nogil`` lets callers run
-independent envs in threads.
+(``docs/simulator.md``, Speed, says why); ``nogil`` lets callers run independent envs
+in threads.
 
-Arithmetic follows the numpy formulation it replaced operation by operation: pair
-quantities in float32 where the layout tables are float32 (the ``np.float32(...)``
-casts are what numpy's promotion did implicitly), everything else in float64, IEEE
-division (``error_model="numpy"``), no fast-math and no fused multiply-adds. Fixed-seed
-rollouts are bit-identical to those of the numpy code (positions, speeds, occupancy,
-rewards, episode ends, observations).
+Arithmetic: pair quantities in float32 where the layout tables are float32 (the
+``np.float32(...)`` casts), everything else in float64, IEEE division
+(``error_model="numpy"``), no fast-math and no fused multiply-adds, so fixed-seed rollouts
+are reproducible to the last bit.
 
 Conventions: vehicle arrays are ``(n_worlds, n_vehicles)``, slot 0 the ego; route-pair
 tables are indexed by ``a·R + b`` and stacked over the shared segment / conflict zone
 ``k`` (``Layout.stacked``: ``(MAX_SHARED or MAX_CONFLICTS, R·R, 4)``, NaN where a pair
 has no segment / zone ``k``). Units: m, s, m/s, m/s², rad.
+
+Argument groups
+---------------
+The step kernels take their inputs and outputs as plain tuples (numba passes a tuple of
+arrays as cheaply as the arrays), so that a signature says what a kernel reads and
+writes; they unpack them on entry, and the per-world helpers they inline (``world_*``,
+:func:`pose`) take the arrays one by one (a tuple handed on into the inner loops
+compiles to slower code). The layout's tables are built once per layout (``Layout.kernel_tables``):
+
+``path``
+    ``(x, y, yaw, cos_yaw, sin_yaw, n_grid, inv_ds)``: the path table as flat 1-d arrays
+    of shape (R·n_grid,), index ``r·n_grid + i`` (position [m], heading [rad] and its
+    cos / sin at grid point ``i`` of route ``r``), the points per route and 1 / grid step
+    [1/m].
+``routes``
+    ``(lengths, zone_lo, zone_hi)``: route lengths [m], shape (R,), and each route's
+    conflict zones [m], shape (R, n_zones), NaN padded.
+``lanes``
+    ``(n_routes, share, share_multi)``: the shared lane segments of each ordered route
+    pair, ``Layout.stacked["share"]`` (MAX_SHARED, R·R, 4) float32 as ``(a0, a1, b0,
+    b1)`` (where the segment starts / ends on route a, the follower's, and on b), and
+    whether a route has a partner with more than one segment, (R,) bool.
+``zones``
+    ``(n_routes, last_zone_lo, last_zone_hi, conf, conf_yields, conf_multi)``: start / end
+    of each route's last conflict zone [m], (R,) (-inf: none); conflict zone ``k`` of each
+    ordered pair, (MAX_CONFLICTS, R·R, 4) float32 as ``(alo, ahi, blo, bhi)``; whether a
+    gives way to b there, (MAX_CONFLICTS, R·R) bool; whether a route has a partner with
+    more than one zone, (R,) bool.
+``entries``
+    ``(entry_xy, entry_count, entry_routes, v_desired)``: spawn entry points [m] (E, 2),
+    routes per entry (E,), their indices (E, max) padded with -1, and every route's free
+    speed [m/s] (R,).
+
+Per call (built by the callers in ``core`` and ``social``):
+
+``moved``
+    ``(s, v, x, y, yaw, cos_yaw, sin_yaw, v_des)``, each (n_worlds, n_vehicles) float64:
+    arc length [m], speed [m/s], position [m], heading [rad] and its cos / sin, desired
+    speed [m/s] after the physics step. Written by :func:`advance`, then updated in place
+    by :func:`settle` (removed slots, arrivals).
+``observation``
+    ``(n_neighbours, obs_range, v_max, half, max_steps, deadlock_time, bound)``: K, the
+    observation's distance scale and range [m], speed scale [m/s], half the vehicle
+    length [m], time limit [steps], deadlock time [s] and clip bound of every entry.
 
 All kernels are compiled on first use and cached on disk (``cache=True``), so only the
 first process after an install pays the compile time.
@@ -40,9 +81,10 @@ _F32 = np.float32
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt, s32, gs, wo, gap, v_lead):  # pragma: no cover
-    """Leaders of the vehicles of world ``w`` (in place; rows are indexed, not sliced:
-    a view per world costs as much as the world's work).
+def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt, s32, gs, wo, gap,
+                  v_lead):  # pragma: no cover
+    """Leaders of the vehicles of world ``w`` (in place; the 2-d arrays and a row index
+    are passed, not a view of the row).
 
     Parameters
     ----------
@@ -53,9 +95,8 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
     n_routes : int
         R.
     share : ndarray of shape (MAX_SHARED · R·R · 4,), float32
-        ``Layout.stacked["share"]`` flattened: shared lane segment ``k`` of each ordered
-        route pair, where it starts / ends on route a (the follower's) and on b [m]; NaN
-        where the pair has no segment ``k``.
+        The ``lanes`` table (module docstring) flattened; NaN where a pair has no
+        segment ``k``.
     multi : ndarray of shape (R,), bool
         Whether a route has a partner with more than one shared segment.
     length : float
@@ -73,8 +114,8 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
     ``j`` leads ``i`` on segment ``k`` when ``j`` is on it, ``i`` has not passed its end,
     and ``j``'s position mapped onto ``i``'s route is ahead of ``i``; the gap is computed
     in float32 like the tables. Among equal gaps the last candidate in (segment, slot)
-    order wins. The test is branch-free over the present vehicles (NaN entries fail every
-    comparison), which beats skipping unrelated pairs with a branch the CPU cannot predict.
+    order wins. The test runs without a branch over the present vehicles (NaN entries
+    fail every comparison): whether a pair is related is unpredictable for the CPU.
     """
     L = _F32(length)
     big = _F32(FREE_GAP)
@@ -88,7 +129,7 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
         s32[m] = _F32(s[w, i])
         m += valid[w, i]
     # unsigned flat offsets into the (k, pair, 4) table: numba checks every signed index
-    # for wrap-around, which costs more than the comparisons of the test itself
+    # for wrap-around
     rr4 = np.uint64(n_routes * n_routes * 4)
     n_k = np.uint64(share.shape[0]) // rr4
     four, one, two, three = np.uint64(4), np.uint64(1), np.uint64(2), np.uint64(3)
@@ -98,8 +139,7 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
         best = big
         bj = 0
         # segment 0 in three passes: each candidate's gap (``big`` if it is none), their
-        # minimum, the last slot at the minimum; the one loop's compare-and-select chain
-        # through ``best`` was slower than the three (same result: the last slot wins ties)
+        # minimum, the last slot at the minimum (so the last slot wins ties)
         for b in range(m):
             q = (row + rt[b]) * four
             sj = s32[b]
@@ -113,8 +153,8 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
         for b in range(m):  # at best == big any slot may be taken: the result reads as no leader
             bj = b if gs[b] == best else bj
         # segments k >= 1: few pairs have one (the roundabout: 4 of 144), so a branch on
-        # the table's NaN (which would fail the test anyway) skips the others; the
-        # (segment, slot) order of the candidates, and so the tie rule, is unchanged
+        # the table's NaN (which would fail the test anyway) skips the others; candidates
+        # stay in (segment, slot) order, and so the tie rule holds
         for k in range(one, n_k if multi[rt[a]] else one):
             base = k * rr4
             for b in range(m):
@@ -135,13 +175,19 @@ def world_leaders(w, valid, route, s, v, n_routes, share, multi, length, idx, rt
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def leaders(valid, route, s, v, n_routes, share, multi, length, gap, v_lead):  # pragma: no cover
-    """:func:`world_leaders` of every world; arrays of shape (n_worlds, n_vehicles)."""
-    n_v = valid.shape[1]
-    idx, rt, s32 = np.empty(n_v, np.int64), np.empty(n_v, np.uint64), np.empty(n_v, np.float32)
-    gs = np.empty(n_v, np.float32)
+def leaders(vehicles, lanes, length, gap, v_lead):  # pragma: no cover
+    """:func:`world_leaders` of every world.
+
+    ``vehicles`` = ``(valid, route, s, v)`` and the outputs ``gap``, ``v_lead`` of shape
+    (n_worlds, n_vehicles); ``lanes`` the layout's table (module docstring).
+    """
+    valid, route, s, v = vehicles
+    n_routes, share, multi = lanes
+    n_w, n_v = valid.shape
+    idx, rt, s32, gs = np.empty(n_v, np.int64), np.empty(n_v, np.uint64), np.empty(n_v, np.float32), np.empty(
+        n_v, np.float32)
     flat = share.reshape(-1)
-    for w in range(valid.shape[0]):
+    for w in range(n_w):
         world_leaders(w, valid, route, s, v, n_routes, flat, multi, length, idx, rt, s32, gs, w, gap, v_lead)
 
 
@@ -157,35 +203,26 @@ def _time_to_cover(d, v, v_des, a):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi, conf, yields,
-              multi, half, gap_base, gap_slope, relief, max_brake, commit_decel, commit_min,
-              commit_slope, stop_margin, out):  # pragma: no cover
+def stop_gaps(vehicles, zones, params, out):  # pragma: no cover
     """β-dependent gap acceptance: distance to the stop line each social vehicle keeps (in place).
 
     Parameters
     ----------
-    valid, route, s, v, v_des, accel, beta : ndarray of shape (n_worlds, n_vehicles)
-        Occupancy, route, arc length [m], speed and desired speed [m/s], IDM maximum
-        acceleration [m/s²] and β (NaN reads as 0).
-    n_routes : int
-    last_lo, last_hi : ndarray of shape (R,), float64
-        Start / end of each route's last conflict zone [m] (-inf: none).
-    conf : ndarray of shape (MAX_CONFLICTS, R·R, 4), float32
-        Conflict zone ``k`` of each ordered route pair: its interval on route a (the
-        deciding vehicle's) and on b [m]; NaN where the pair has no zone ``k``.
-    yields : ndarray of shape (MAX_CONFLICTS, R·R), bool
-        Whether a gives way to b in the zone.
-    multi : ndarray of shape (R,), bool
-        Whether a route has a partner with more than one conflict zone.
-    half : float
-        Half the vehicle length [m].
-    gap_base, gap_slope, relief : float
-        Margin τ(β) = gap_base + gap_slope·(β + 1) [s] and its reduction with right of way.
-    max_brake, commit_decel, commit_min, commit_slope : float
-        Braking limit; the deceleration that judges whether another vehicle can still
-        stop; the own give-way braking commit_min + commit_slope·(β + 1) [m/s²].
-    stop_margin : float
-        Distance kept to the zone entry [m].
+    vehicles : tuple of ndarray of shape (n_worlds, n_vehicles)
+        ``(valid, route, s, v, v_des, accel, beta)``: occupancy, route, arc length [m],
+        speed and desired speed [m/s], IDM maximum acceleration [m/s²] and β (NaN reads
+        as 0).
+    zones : tuple
+        The layout's conflict zones (``zones`` in the module docstring).
+    params : tuple of float
+        ``(half, beta_min, gap_base, gap_slope, relief, max_brake, commit_decel,
+        commit_min, commit_slope, stop_margin)``: half the vehicle length [m]; the lower
+        end of the β support (``behaviour.BETA_MIN``), origin of the β terms; margin
+        τ(β) = gap_base + gap_slope·(β − beta_min) [s] and its reduction with right of
+        way [s]; the braking limit [m/s²]; the deceleration that judges whether another
+        vehicle can still stop [m/s²]; the own give-way braking commit_min +
+        commit_slope·(β − beta_min) [m/s²]; the distance kept to the zone entry [m]
+        (``SimConfig`` documents each).
     out : ndarray of shape (n_worlds, n_vehicles), float64
         Output: distance from the front bumper to the stop line [m] (inf: go), >= 0.
 
@@ -195,6 +232,10 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
     (any vehicle that has not cleared all of its zones) when their occupancy windows of
     a shared zone are closer than the margin; pair quantities in float32 like the tables.
     """
+    valid, route, s, v, v_des, accel, beta = vehicles
+    n_routes, last_lo, last_hi, conf, yields, multi = zones
+    (half, beta_min, gap_base, gap_slope, relief, max_brake, commit_decel, commit_min, commit_slope,
+     stop_margin) = params
     n_w, n_v = valid.shape
     h = _F32(half)
     rel = _F32(relief)
@@ -235,17 +276,17 @@ def stop_gaps(valid, route, s, v, v_des, accel, beta, n_routes, last_lo, last_hi
             ri = route[w, i]
             b_i = beta[w, i]
             b_i = b_i if b_i == b_i else 0.0
-            brake = min(max(commit_min + commit_slope * (b_i + 1.0), commit_min), max_brake)
+            brake = min(max(commit_min + commit_slope * (b_i - beta_min), commit_min), max_brake)
             si = _F32(s[w, i])
             vi = _F32(v[w, i])
             vd = _F32(v_des[w, i])
             ai = _F32(accel[w, i])
-            tau = _F32(gap_base + gap_slope * (b_i + 1.0))
+            tau = _F32(gap_base + gap_slope * (b_i - beta_min))
             stop_i = _F32(v[w, i] * v[w, i] / (2.0 * brake))
             row = np.uint64(ri * n_routes)
             best = np.inf
-            # first the pairs still undecided (no branch: the CPU cannot predict them),
-            # then the timing test on those only
+            # first the pairs still undecided (listed without a branch: the CPU cannot
+            # predict them), then the timing test on those only
             n_live = 0
             for b in range(m):
                 q = (row + rt[b]) * four
@@ -354,8 +395,9 @@ def world_collisions(w, valid, wv, x, y, cos_yaw, sin_yaw, length, width, idx, h
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def collisions(valid, x, y, cos_yaw, sin_yaw, length, width, hit, hit_ego):  # pragma: no cover
+def collisions(valid, boxes, length, width, hit, hit_ego):  # pragma: no cover
     """:func:`world_collisions` of every world; arrays of shape (n_worlds, n_vehicles)."""
+    x, y, cos_yaw, sin_yaw = boxes
     idx = np.empty(valid.shape[1], np.int64)
     for w in range(valid.shape[0]):
         world_collisions(w, valid, w, x, y, cos_yaw, sin_yaw, length, width, idx, hit, hit_ego, w)
@@ -386,7 +428,8 @@ def next_zone_array(zone_lo, zone_hi, route, s, half, out):  # pragma: no cover
 def world_ego_observation(w, valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, standing, t, lengths,
                           zone_lo, zone_hi, n_neighbours, obs_range, v_max, half, max_steps,
                           deadlock_time, bound, near_d, near_j, out):  # pragma: no cover
-    """Row ``w`` of :func:`ego_observation` (``near_d``, ``near_j``: scratch of length >= K)."""
+    """Row ``w`` of :func:`ego_observation`, its groups unpacked (``near_d``, ``near_j``:
+    scratch of length >= K)."""
     n_v = valid.shape[1]
     K = n_neighbours
     R = obs_range
@@ -437,32 +480,26 @@ def world_ego_observation(w, valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_d
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def ego_observation(valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, standing, t, lengths,
-                    zone_lo, zone_hi, n_neighbours, obs_range, v_max, half, max_steps,
-                    deadlock_time, bound, out):  # pragma: no cover
+def ego_observation(world, ego, routes, observation, out):  # pragma: no cover
     """The ego observation of every world (``core.ego_observation`` documents the layout).
 
     Parameters
     ----------
-    valid, route, s, v, x, y, cos_yaw, sin_yaw : ndarray of shape (n_worlds, n_vehicles)
-        Occupancy, route, arc length [m], speed [m/s], position [m], cos / sin of the
-        heading.
-    ego_v_des, standing : ndarray of shape (n_worlds,), float64
-        Ego desired speed [m/s], time standing in a zone [s].
-    t : ndarray of shape (n_worlds,), int
-        Physics steps of the episode so far.
-    lengths : ndarray of shape (R,), float64
-        Route lengths [m].
-    zone_lo, zone_hi : ndarray of shape (R, n_zones), float64
-        Each route's conflict zones [m] (``Layout.zone_lo``; NaN padding reads as no zone).
-    n_neighbours : int
-        K, the social vehicles reported (nearest first).
-    obs_range, v_max, half, max_steps, deadlock_time, bound : float
-        Distance scale and range [m], speed scale [m/s], half vehicle length [m], time
-        limit [steps], deadlock time [s], clip bound of every entry.
+    world : tuple of ndarray of shape (n_worlds, n_vehicles)
+        ``(valid, route, s, v, x, y, cos_yaw, sin_yaw)``: occupancy, route, arc length
+        [m], speed [m/s], position [m], cos / sin of the heading.
+    ego : tuple of ndarray of shape (n_worlds,)
+        ``(ego_v_des, standing, t)``: the ego's desired speed [m/s], time standing in a
+        zone [s] (float64) and the physics steps of the episode so far (int).
+    routes, observation : tuple
+        The layout's route table and the observation's scales (module docstring).
     out : ndarray of shape (n_worlds, 8 + 7·K), float32
         Output (zeroed here).
     """
+    valid, route, s, v, x, y, cos_yaw, sin_yaw = world
+    ego_v_des, standing, t = ego
+    lengths, zone_lo, zone_hi = routes
+    n_neighbours, obs_range, v_max, half, max_steps, deadlock_time, bound = observation
     near_d = np.empty(max(n_neighbours, 1))
     near_j = np.empty(max(n_neighbours, 1), np.int64)
     for w in range(valid.shape[0]):
@@ -477,19 +514,27 @@ def ego_observation(valid, route, s, v, x, y, cos_yaw, sin_yaw, ego_v_des, stand
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def idm(v, v_des, gap, v_lead, s0, T, a, b, delta):  # pragma: no cover
-    """Intelligent Driver Model acceleration [m/s²] of one vehicle (see ``dynamics.idm_acceleration``)."""
+def idm(v, v_des, gap, v_lead, accel, decel, s0, time_headway, delta):  # pragma: no cover
+    """Intelligent Driver Model acceleration [m/s²] of one vehicle.
+
+    The scalar form of :func:`isgmt_data.idm.idm_acceleration` (the project's one IDM, with
+    its default ``stop_time`` 0.5 s and gap floor ``GAP_FLOOR`` 0.1 m), held bit-identical
+    to it by ``tests/sim/test_dynamics.py``.
+    """
     dv = v - v_lead
-    s_star = s0 + max(0.0, v * T + v * dv / (2.0 * np.sqrt(a * b)))
+    s_star = s0 + max(0.0, v * time_headway + v * dv / (2.0 * np.sqrt(accel * decel)))
     ratio = v / max(v_des, 1e-3)
-    if delta == 4.0:  # a float power is much slower than two squares
+    # squared out like the numpy IDM (pow(r, 2.0) is not always r·r to the last bit)
+    if delta == 4.0:
         ratio = ratio * ratio
+        ratio = ratio * ratio
+    elif delta == 2.0:
         ratio = ratio * ratio
     else:
         ratio = ratio**delta
     free = 1.0 - ratio if v_des > 0.0 else -v / 0.5
     q = s_star / max(gap, 0.1)
-    return a * (min(free, 1.0) - q * q)
+    return accel * (min(free, 1.0) - q * q)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -505,8 +550,9 @@ def integrate(s, v, acc, dt, max_brake):  # pragma: no cover
 def pose(tx, ty, n_grid, inv_ds, r, s):  # pragma: no cover
     """Position [m] at arc length ``s`` [m] on route ``r`` and the grid index of its heading.
 
-    Linear interpolation between the path table's grid points (flat tables, index
-    ``r·n_grid + i``); the heading is the grid point's below.
+    Linear interpolation between the grid points of the ``path`` table (module
+    docstring: ``tx``, ``ty``, ``n_grid``, ``inv_ds``); the heading is the grid point's
+    below.
     """
     u = min(max(s * inv_ds, 0.0), n_grid - 1.000001)
     i = np.int64(u)
@@ -518,10 +564,10 @@ def pose(tx, ty, n_grid, inv_ds, r, s):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def idm_array(v, v_des, gap, v_lead, s0, T, a, b, delta, out):  # pragma: no cover
+def idm_array(v, v_des, gap, v_lead, accel, decel, s0, time_headway, delta, out):  # pragma: no cover
     """:func:`idm` over 1-d arrays of one length (``out`` in place)."""
     for n in range(v.shape[0]):
-        out[n] = idm(v[n], v_des[n], gap[n], v_lead[n], s0[n], T[n], a[n], b[n], delta)
+        out[n] = idm(v[n], v_des[n], gap[n], v_lead[n], accel[n], decel[n], s0[n], time_headway[n], delta)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -532,19 +578,20 @@ def integrate_array(s, v, acc, dt, max_brake, s_out, v_out):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def poses_array(route, s, tx, ty, tyaw, tc, ts, n_grid, inv_ds, x, y, yaw, cos_yaw, sin_yaw):  # pragma: no cover
-    """:func:`pose` over 1-d arrays, with the heading and its cos / sin from the tables (in place)."""
+def poses_array(route, s, path, out):  # pragma: no cover
+    """:func:`pose` over 1-d arrays, with the heading and its cos / sin from the tables.
+
+    ``out`` = ``(x, y, yaw, cos_yaw, sin_yaw)`` of the shape of ``s``, written in place.
+    """
+    x, y, yaw, cos_yaw, sin_yaw = out
+    tx, ty, tyaw, tc, ts, n_grid, inv_ds = path
     for n in range(s.shape[0]):
         x[n], y[n], idx = pose(tx, ty, n_grid, inv_ds, route[n], s[n])
         yaw[n], cos_yaw[n], sin_yaw[n] = tyaw[idx], tc[idx], ts[idx]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, s0, T, a, b, delta, dt,
-            max_brake, lengths, n_routes, share, share_multi, length, width, tx, ty, tyaw, tc, ts,
-            n_grid, inv_ds, zone_lo, zone_hi, standing, standing_speed, deadlock_time, beta,
-            s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out, exited, hit,
-            standing_out, ego_collision, goal, deadlock, beta_social):  # pragma: no cover
+def advance(before, idm_params, command, lanes, path, routes, params, moved, events):  # pragma: no cover
     """One physics step of every world (outputs in place).
 
     Per world: leaders (:func:`world_leaders`), IDM towards the desired speed under the
@@ -553,55 +600,49 @@ def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, s0, T, a, 
 
     Parameters
     ----------
-    valid, route, s, v : ndarray of shape (n_worlds, n_vehicles)
-        Occupancy, route, arc length [m] and speed [m/s] before the step.
-    v_des : ndarray of shape (n_worlds, n_vehicles)
-        Commanded desired speeds [m/s] (the ego column is replaced by ``ego_v_des``).
-    ego_v_des : ndarray of shape (n_worlds,)
-    stop_gap : ndarray of shape (n_worlds, n_vehicles)
-        Distance to a virtual stop line [m]; used only when ``has_stop``.
-    s0, T, a, b : ndarray of shape (n_worlds, n_vehicles)
-        Per-vehicle IDM parameters [m], [s], [m/s²], [m/s²]; ``delta`` the exponent.
-    dt, max_brake : float
-        Time step [s] and braking limit [m/s²].
-    lengths : ndarray of shape (R,)
-        Route lengths [m].
-    n_routes, share, share_multi : see :func:`world_leaders`.
-    length, width : float
-        Vehicle box [m].
-    tx, ty, tyaw, tc, ts : ndarray of shape (R·n_grid,)
-        Flat path tables: position [m], heading [rad] and its cos / sin.
-    n_grid : int
-    inv_ds : float
-        1 / grid step [1/m].
-    zone_lo, zone_hi : ndarray of shape (R, n_zones)
-        Each route's conflict zones [m] (NaN padding).
-    standing : ndarray of shape (n_worlds,)
-        Time the ego has stood inside a zone [s].
-    standing_speed, deadlock_time : float
-        Speed below which the ego stands [m/s]; standing time that is a deadlock [s].
-    beta : ndarray of shape (n_worlds, n_vehicles)
-        β of the vehicles (NaN in empty slots).
-    s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out : ndarray of shape (n_worlds, n_vehicles)
-        Outputs. Empty slots keep their arc length and get speed 0; ``s_out`` is
-        clipped to the route length.
-    exited, hit : ndarray of shape (n_worlds, n_vehicles), bool
-        Outputs: present vehicles that reached the end of their route; vehicles still
-        present (and the ego) in contact with another.
-    standing_out : ndarray of shape (n_worlds,)
-        Output: the ego's standing time after the step [s].
-    ego_collision, goal, deadlock : ndarray of shape (n_worlds,), bool
-        Outputs: the ego touches a vehicle; it reached its route's end without touching;
-        it stood in a zone for ``deadlock_time`` (neither of the other two).
-    beta_social : ndarray of shape (n_worlds, n_vehicles - 1)
-        Output: ``beta`` of the social slots with NaN read as 0 (what the social reward
-        takes; here, while the row is in cache, instead of a numpy pass).
+    before : tuple
+        The state before the step: ``(valid, route, s, v, beta)`` of shape (n_worlds,
+        n_vehicles) (occupancy, route, arc length [m], speed [m/s], β with NaN in empty
+        slots) and ``standing`` (n_worlds,), the time the ego has stood inside a zone [s].
+    idm_params : tuple of ndarray of shape (n_worlds, n_vehicles)
+        Per-vehicle IDM ``(accel, decel, s0, time_headway)`` [m/s²], [m/s²], [m], [s].
+    command : tuple
+        ``(v_des, ego_v_des, stop_gap, has_stop)``: commanded desired speeds [m/s]
+        (n_worlds, n_vehicles), whose ego column is replaced by ``ego_v_des``
+        (n_worlds,); the distance to a virtual stop line [m] (n_worlds, n_vehicles),
+        used only when ``has_stop``.
+    lanes, path, routes : tuple
+        The layout's tables (module docstring).
+    params : tuple of float
+        ``(delta, dt, max_brake, length, width, standing_speed, deadlock_time)``: IDM
+        exponent, time step [s], braking limit [m/s²], vehicle box [m], the speed below
+        which the ego stands [m/s] and the standing time that is a deadlock [s].
+    moved : tuple
+        Output, ``moved`` of the module docstring. Empty slots keep their arc length and
+        get speed 0; ``s`` is clipped to the route length.
+    events : tuple
+        Outputs ``(exited, hit, standing, ego_collision, goal, deadlock, beta_social)``:
+        present vehicles that reached the end of their route and vehicles still present
+        (and the ego) in contact with another, (n_worlds, n_vehicles) bool; the ego's
+        standing time after the step [s], whether it touches a vehicle, reached its
+        route's end without touching, or stood in a zone for ``deadlock_time`` (neither
+        of the other two), (n_worlds,); ``beta`` of the social slots with NaN read as 0
+        (what the social reward takes), (n_worlds, n_vehicles - 1).
     """
+    valid, route, s, v, beta, standing = before
+    accel, decel, s0, time_headway = idm_params
+    v_des, ego_v_des, stop_gap, has_stop = command
+    n_routes, share, share_multi = lanes
+    tx, ty, tyaw, tc, ts, n_grid, inv_ds = path
+    lengths, zone_lo, zone_hi = routes
+    delta, dt, max_brake, length, width, standing_speed, deadlock_time = params
+    s_out, v_out, x, y, yaw, cos_yaw, sin_yaw, v_des_out = moved
+    exited, hit, standing_out, ego_collision, goal, deadlock, beta_social = events
     n_w, n_v = valid.shape
     half = 0.5 * length
     idx, rt, s32 = np.empty(n_v, np.int64), np.empty(n_v, np.uint64), np.empty(n_v, np.float32)
-    share_flat = share.reshape(-1)
     gs = np.empty(n_v, np.float32)
+    share_flat = share.reshape(-1)
     gap, v_lead = np.empty((1, n_v)), np.empty((1, n_v))
     present = np.empty((1, n_v), np.bool_)
     hit_ego = np.empty((1, n_v), np.bool_)
@@ -615,7 +656,7 @@ def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, s0, T, a, 
                 g, vl = gap[0, i], v_lead[0, i]
                 if has_stop and stop_gap[w, i] < g:
                     g, vl = stop_gap[w, i], 0.0
-                acc = idm(v[w, i], vd, g, vl, s0[w, i], T[w, i], a[w, i], b[w, i], delta)
+                acc = idm(v[w, i], vd, g, vl, accel[w, i], decel[w, i], s0[w, i], time_headway[w, i], delta)
                 sn, vn = integrate(s[w, i], v[w, i], acc, dt, max_brake)
             r = route[w, i]
             exited[w, i] = valid[w, i] and sn >= lengths[r]
@@ -640,49 +681,40 @@ def advance(valid, route, s, v, v_des, ego_v_des, stop_gap, has_stop, s0, T, a, 
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def settle(valid, exited, hit, route, beta, vehicle_id, n_spawned, key, counter, do_spawn,
-           p_arrival, entry_xy, entry_count, entry_routes, v_desired, clearance, length, s0,
-           decel, jitter, per_vehicle, world_beta, beta_pool, tx, ty, tyaw, tc, ts, n_grid,
-           valid_out, route_out, beta_out, vid_out, n_spawned_out, counter_out,
-           s, v, v_des, x, y, yaw, cos_yaw, sin_yaw, observe, t, standing, lengths, zone_lo,
-           zone_hi, n_neighbours, obs_range, v_max, max_steps, deadlock_time, bound,
+def settle(before, events, spawn, entries, path, after, moved, observe, clock, routes, observation,
            obs):  # pragma: no cover
     """Remove the vehicles that left or collided, then spawn arrivals (outputs in place).
 
     Parameters
     ----------
-    valid, exited, hit : ndarray of shape (n_worlds, n_vehicles), bool
-        Occupancy before the step, route ends and contacts of this step.
-    route, beta, vehicle_id : ndarray of shape (n_worlds, n_vehicles)
-    n_spawned, key, counter : ndarray of shape (n_worlds,)
-        Vehicles spawned this episode, random stream and draw counter.
-    do_spawn : bool
-        Whether spawning is on (arrival rate > 0, social slots and entries exist); the
-        counter advances by one only then.
-    p_arrival : float
-        Arrival probability per entry and step.
-    entry_xy, entry_count, entry_routes : ndarray
-        Entry points [m] (E, 2), routes per entry (E,), route indices (E, max), -1 padded.
-    v_desired : ndarray of shape (R,)
-        Free speed of each route [m/s].
-    clearance, length, s0, decel, jitter : float
-        Free distance an arrival needs at its entry [m]; vehicle length [m]; IDM jam gap
-        [m] and comfortable deceleration [m/s²] (the entry speed lets it stop behind the
-        nearest vehicle); relative desired-speed jitter.
-    per_vehicle : bool
-        β per vehicle from ``beta_pool`` (spawn order) instead of ``world_beta``.
-    tx, ty, tyaw, tc, ts, n_grid : flat path tables (see :func:`advance`).
-    valid_out, route_out, beta_out, vid_out, n_spawned_out, counter_out : ndarray
-        Outputs.
-    s, v, v_des, x, y, yaw, cos_yaw, sin_yaw : ndarray of shape (n_worlds, n_vehicles)
-        This step's new arrays (from :func:`advance`): ``v_des`` is zeroed in removed
-        slots, and spawned slots are filled, in place.
+    before : tuple
+        The state before the step: ``(valid, route, beta, vehicle_id)`` of shape
+        (n_worlds, n_vehicles); ``(n_spawned, key, counter, world_beta)`` of shape
+        (n_worlds,): vehicles spawned this episode, random stream, draw counter, the
+        episode's β; ``beta_pool`` (n_worlds, P), the per-vehicle βs in spawn order.
+    events : tuple ``(exited, hit)`` of ndarray of shape (n_worlds, n_vehicles), bool
+        Route ends and contacts of this step (from :func:`advance`).
+    spawn : tuple
+        ``(do_spawn, p_arrival, clearance, length, s0, decel, jitter, per_vehicle)``:
+        whether spawning is on (arrival rate > 0, social slots and entries exist; the
+        counter advances by one only then); the arrival probability per entry and step;
+        the free distance an arrival needs at its entry [m]; the vehicle length [m]; the
+        IDM jam gap [m] and comfortable deceleration [m/s²] (the entry speed lets it
+        stop behind the nearest vehicle); the relative desired-speed jitter; whether β
+        comes per vehicle from ``beta_pool`` (spawn order) instead of ``world_beta``.
+    entries, path : tuple
+        The layout's tables (module docstring).
+    after : tuple
+        Outputs ``(valid, route, beta, vehicle_id, n_spawned, counter)`` of the new state.
+    moved : tuple
+        This step's ``moved`` arrays (from :func:`advance`): ``v_des`` is zeroed in
+        removed slots, and spawned slots are filled, in place.
     observe : bool
         Also write the ego observation of the new state into ``obs``.
-    t, standing : ndarray of shape (n_worlds,)
+    clock : tuple ``(t, standing)`` of ndarray of shape (n_worlds,)
         The new state's step count and ego standing time [s].
-    lengths, zone_lo, zone_hi, n_neighbours, obs_range, v_max, max_steps, deadlock_time, bound
-        As :func:`ego_observation`.
+    routes, observation : tuple
+        The layout's route table and the observation's scales (module docstring).
     obs : ndarray of shape (n_worlds, 8 + 7·K), float32
         Output when ``observe``.
 
@@ -693,6 +725,16 @@ def settle(valid, exited, hit, route, beta, vehicle_id, n_spawned, key, counter,
     every present vehicle (before this step's arrivals) farther than ``clearance`` from
     its entry; the k-th arrival of a world takes the world's k-th free slot.
     """
+    valid, route, beta, vehicle_id, n_spawned, key, counter, world_beta, beta_pool = before
+    exited, hit = events
+    do_spawn, p_arrival, clearance, length, s0, decel, jitter, per_vehicle = spawn
+    entry_xy, entry_count, entry_routes, v_desired = entries
+    tx, ty, tyaw, tc, ts, n_grid, _ = path
+    valid_out, route_out, beta_out, vid_out, n_spawned_out, counter_out = after
+    s, v, x, y, yaw, cos_yaw, sin_yaw, v_des = moved
+    t, standing = clock
+    lengths, zone_lo, zone_hi = routes
+    n_neighbours, obs_range, v_max, half, max_steps, deadlock_time, bound = observation
     n_w, n_v = valid.shape
     E = entry_count.shape[0]
     P = beta_pool.shape[1]
@@ -751,8 +793,7 @@ def settle(valid, exited, hit, route, beta, vehicle_id, n_spawned, key, counter,
             rank += 1
             n_new += 1
         n_spawned_out[w] = n_spawned[w] + n_new
-        if observe:  # the world's data are in cache now; a separate pass costs twice as much
+        if observe:  # here, while the world's arrays are in cache
             world_ego_observation(w, valid_out, route_out, s, v, x, y, cos_yaw, sin_yaw, ego_v_des,
                                   standing, t, lengths, zone_lo, zone_hi, n_neighbours, obs_range,
-                                  v_max, 0.5 * length, max_steps, deadlock_time, bound, near_d, near_j,
-                                  obs)
+                                  v_max, half, max_steps, deadlock_time, bound, near_d, near_j, obs)

@@ -7,35 +7,23 @@ state holds every array, the config and the compiled layout are static. One call
 steps of ``DT``); worlds whose episode ended are *not* reset here (see
 :func:`reset_worlds`; the vector envs do it).
 
-Outcome codes (``info["outcome"]``): 0 running, 1 success (the ego reached the end of its
-route), 2 collision (contact of the ego, or the deadlock rule), 3 timeout.
+Outcome codes (``info["outcome"]``) are those of :mod:`isgmt_train.sim.outcomes`:
+success (the ego reached the end of its route), collision (contact of the ego, or the
+deadlock rule), timeout (the time limit), running otherwise.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from isgmt_data.behaviour import DT, step_reward
+from isgmt_data.behaviour import DT, r1, step_reward
 from isgmt_data.errors import InputError
 from isgmt_train.sim import _kernels, _random
 from isgmt_train.sim.config import SimConfig
-from isgmt_train.sim.dynamics import (
-    FREE_GAP,
-    attach_trig,
-    heading_trig,
-    poses,
-    poses_trig,
-)
-from isgmt_train.sim.outcomes import (
-    COLLISION,
-    OUTCOME_NAMES,
-    RUNNING,
-    SUCCESS,
-    TIMEOUT,
-    outcome_names,
-)
+from isgmt_train.sim.dynamics import attach_trig, heading_trig, poses, poses_trig
+from isgmt_train.sim.outcomes import COLLISION, SUCCESS, TIMEOUT
 from isgmt_train.sim.scenarios import Layout, layout_for
 from isgmt_train.sim.social import ScriptedSocial, SocialCommand, command_from_actions
 from isgmt_train.sim.state import EGO, WorldState
@@ -108,6 +96,37 @@ def _beta_source(config: SimConfig) -> _BetaSource:
     return hit[1]
 
 
+class _KernelParams(NamedTuple):
+    """The scalar argument groups of the step kernels for one config and layout."""
+
+    advance: tuple
+    spawn: tuple
+    observation: tuple
+
+
+_PARAMS_CACHE: dict[tuple[int, int], tuple[Any, Any, _KernelParams]] = {}
+
+
+def _kernel_params(config: SimConfig, layout: Layout) -> _KernelParams:
+    """The kernels' ``params``, ``spawn`` and ``observation`` tuples (built once per config)."""
+    key = (id(config), id(layout))
+    hit = _PARAMS_CACHE.get(key)
+    if hit is None or hit[0] is not config or hit[1] is not layout:
+        cfg, n_v = config, 1 + config.n_social
+        do_spawn = bool(n_v >= 2 and len(layout.entry_count) > 0 and cfg.spawn_rate > 0)
+        params = _KernelParams(
+            advance=tuple(float(q) for q in (cfg.idm_delta, DT, cfg.max_brake, cfg.vehicle_length,
+                                             cfg.vehicle_width, STANDING_SPEED, cfg.deadlock_time)),
+            spawn=(do_spawn, float(1.0 - np.exp(-cfg.spawn_rate * DT)), float(cfg.spawn_clearance),
+                   float(cfg.vehicle_length), float(cfg.idm_s0), float(cfg.idm_decel), float(cfg.speed_jitter),
+                   cfg.beta_mode == "vehicle"),
+            observation=_observation_params(cfg, n_v),
+        )
+        hit = (config, layout, params)
+        _PARAMS_CACHE[key] = hit
+    return hit[2]
+
+
 # ---------------------------------------------------------------------------------------
 # reset
 
@@ -120,8 +139,8 @@ def _blank(config: SimConfig, layout: Layout, keys: np.ndarray, world_index: np.
         config=config, layout=layout,
         valid=np.zeros((n_w, n_v), bool), route=np.zeros((n_w, n_v), np.int64),
         s=f(0.0), v=f(0.0), x=f(0.0), y=f(0.0), yaw=f(0.0), v_des=f(0.0), beta=f(np.nan),
-        idm_s0=f(config.idm_s0), idm_T=f(config.idm_time_headway), idm_a=f(config.idm_accel),
-        idm_b=f(config.idm_decel), vehicle_id=np.full((n_w, n_v), -1, np.int64),
+        idm_s0=f(config.idm_s0), idm_time_headway=f(config.idm_time_headway),
+        idm_accel=f(config.idm_accel), idm_decel=f(config.idm_decel), vehicle_id=np.full((n_w, n_v), -1, np.int64),
         standing=np.zeros(n_w), t=np.zeros(n_w, np.int64), episode=episode.astype(np.int64),
         n_spawned=np.zeros(n_w, np.int64), world_beta=np.full(n_w, np.nan),
         beta_pool=np.full((n_w, config.max_vehicles_per_episode), np.nan),
@@ -325,27 +344,23 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
         this step (before despawn), ``social_present`` (n_worlds, n_social), ``ego_speed``.
     """
     cfg, lay = state.config, state.layout
-    L = cfg.vehicle_length
     shape = state.s.shape
     n_w, n_v = shape
     f64 = lambda a, shp: np.ascontiguousarray(np.broadcast_to(np.asarray(a, np.float64), shp))  # noqa: E731
     has_stop = command.stop_gap is not None
-    tx, ty, tyaw, n_grid, ds = lay.flat_path
-    tc, ts = lay.flat_trig
-    stacked = lay.stacked
-    s, v, x, y, yaw, cy, sy, v_des = (np.empty(shape) for _ in range(8))
+    tables = lay.kernel_tables
+    params = _kernel_params(cfg, lay)
+    moved = s, v, x, y, yaw, cy, sy, v_des = tuple(np.empty(shape) for _ in range(8))
     exited, hit = np.empty(shape, bool), np.empty(shape, bool)
     standing = np.empty(n_w)
     ego_col, goal, deadlock = (np.empty(n_w, bool) for _ in range(3))
     b_soc = np.empty((n_w, n_v - 1))  # β of the social slots, NaN (empty) read as 0
     _kernels.advance(
-        state.valid, state.route, state.s, state.v, f64(command.v_des, shape), f64(ego_v_des, (n_w,)),
-        f64(command.stop_gap, shape) if has_stop else state.s, has_stop,
-        state.idm_s0, state.idm_T, state.idm_a, state.idm_b, float(cfg.idm_delta), DT, cfg.max_brake,
-        lay.lengths, lay.n_routes, stacked["share"], stacked["share_multi"], L, cfg.vehicle_width,
-        tx, ty, tyaw, tc, ts, n_grid, 1.0 / ds, lay.zone_lo, lay.zone_hi, state.standing,
-        STANDING_SPEED, cfg.deadlock_time, state.beta,
-        s, v, x, y, yaw, cy, sy, v_des, exited, hit, standing, ego_col, goal, deadlock, b_soc,
+        (state.valid, state.route, state.s, state.v, state.beta, state.standing),
+        (state.idm_accel, state.idm_decel, state.idm_s0, state.idm_time_headway),
+        (f64(command.v_des, shape), f64(ego_v_des, (n_w,)),
+         f64(command.stop_gap, shape) if has_stop else state.s, has_stop),
+        tables.lanes, tables.path, tables.routes, params.advance, moved, (exited, hit, standing, ego_col, goal, deadlock, b_soc),
     )
 
     soc_valid = state.valid[:, 1:]
@@ -357,8 +372,6 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     ego_speed = v[:, EGO].copy()
 
     # removal of the vehicles that left or collided, then Poisson arrivals at the entries
-    E = len(lay.entry_count)
-    do_spawn = bool(n_v >= 2 and E > 0 and cfg.spawn_rate > 0)
     valid = np.empty(shape, bool)
     route = np.empty_like(state.route)
     beta = np.empty(shape)
@@ -368,15 +381,11 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
     t_new = state.t + 1
     obs = np.empty((n_w, ego_observation_size(cfg)), np.float32) if observe else np.empty((1, 1), np.float32)
     _kernels.settle(
-        state.valid, exited, hit, state.route, state.beta, state.vehicle_id, state.n_spawned,
-        state.key, state.counter, do_spawn, float(1.0 - np.exp(-cfg.spawn_rate * DT)),
-        lay.entry_xy, lay.entry_count, lay.entry_routes, lay.v_desired, cfg.spawn_clearance, L,
-        cfg.idm_s0, cfg.idm_decel, cfg.speed_jitter, cfg.beta_mode == "vehicle", state.world_beta,
-        state.beta_pool, tx, ty, tyaw, tc, ts, n_grid,
-        valid, route, beta, vid, n_spawned, counter, s, v, v_des, x, y, yaw, cy, sy,
-        observe, t_new, standing, lay.lengths, lay.zone_lo, lay.zone_hi,
-        min(cfg.n_neighbours, n_v - 1), cfg.obs_range, cfg.v_max, float(cfg.max_steps),
-        cfg.deadlock_time, OBS_BOUND, obs,
+        (state.valid, state.route, state.beta, state.vehicle_id, state.n_spawned, state.key,
+         state.counter, state.world_beta, state.beta_pool),
+        (exited, hit), params.spawn, tables.entries, tables.path,
+        (valid, route, beta, vid, n_spawned, counter), moved,
+        observe, (t_new, standing), tables.routes, params.observation, obs,
     )
     new = state.replace(
         valid=valid, route=route, s=s, v=v, x=x, y=y, yaw=yaw, v_des=v_des, beta=beta,
@@ -448,7 +457,8 @@ def step(state: WorldState, ego_action, social_action=None):
     state : WorldState
         Not reset where an episode ended (the caller decides; see :func:`reset_worlds`).
     reward : ndarray of shape (n_worlds,), float32
-        Ego reward summed over the physics steps.
+        Ego reward summed over the physics steps: the behaviour model's
+        :func:`~isgmt_data.behaviour.r1` with ``config.ego_reward_params`` per step.
     terminated, truncated : ndarray of shape (n_worlds,), bool
         Ego collision / goal (terminated) and time limit (truncated, never both).
     info : dict of str to ndarray
@@ -464,6 +474,7 @@ def step(state: WorldState, ego_action, social_action=None):
     speeds = np.asarray(cfg.ego_speeds)
     ego_v_des = speeds.take(a.astype(np.int64), mode="clip")  # clipped to [0, len - 1]
     n_w = state.n_worlds
+    ego_reward = cfg.ego_reward_params
     reward = np.zeros(n_w)
     done = np.zeros(n_w, bool)
     outcome = np.zeros(n_w, np.int8)
@@ -481,8 +492,7 @@ def step(state: WorldState, ego_action, social_action=None):
         live = ~done
         col = (ev["ego_collision"] | ev["deadlock"]) & live
         goal = ev["goal"] & live
-        r = cfg.speed_reward * ev["ego_speed"] / cfg.v_max
-        r = r + cfg.goal_reward * goal + cfg.collision_reward * col
+        r = r1(ev["ego_speed"], goal, col, ego_reward)  # the behaviour model's, v_ref = v_max
         reward += np.where(live, r, 0.0)
         outcome = np.where(col, COLLISION, np.where(goal, SUCCESS, outcome)).astype(np.int8)
         if not acc:  # first physics step of the policy step: nothing finished yet
@@ -564,19 +574,23 @@ def ego_observation(state: WorldState) -> np.ndarray:
     memo = state.__dict__.pop("_ego_obs", None)  # from the step that made the state
     if memo is not None:
         return memo
-    cfg, lay = state.config, state.layout
+    cfg = state.config
     cos_all, sin_all = heading_trig(state)
     out = np.empty((state.n_worlds, ego_observation_size(cfg)), np.float32)
     _kernels.ego_observation(
-        state.valid, state.route, state.s, state.v, state.x, state.y, cos_all, sin_all,
-        state.v_des[:, EGO], state.standing, state.t, lay.lengths, lay.zone_lo, lay.zone_hi,
-        min(cfg.n_neighbours, state.n_vehicles - 1), cfg.obs_range, cfg.v_max,
-        0.5 * cfg.vehicle_length, float(cfg.max_steps), cfg.deadlock_time, OBS_BOUND, out,
+        (state.valid, state.route, state.s, state.v, state.x, state.y, cos_all, sin_all),
+        (state.v_des[:, EGO], state.standing, state.t), state.layout.kernel_tables.routes,
+        _kernel_params(cfg, state.layout).observation, out,
     )
     return out
 
 
+def _observation_params(cfg: SimConfig, n_vehicles: int) -> tuple:
+    """The ``observation`` argument of the kernels (:mod:`isgmt_train.sim._kernels`)."""
+    return (min(cfg.n_neighbours, n_vehicles - 1), float(cfg.obs_range), float(cfg.v_max),
+            0.5 * cfg.vehicle_length, float(cfg.max_steps), float(cfg.deadlock_time), OBS_BOUND)
+
+
 __all__ = [
-    "COLLISION", "OUTCOME_NAMES", "RUNNING", "SUCCESS", "TIMEOUT", "FREE_GAP", "ego_observation",
-    "ego_observation_size", "outcome_names", "physics_step", "reset", "reset_worlds", "step",
+    "ego_observation", "ego_observation_size", "physics_step", "reset", "reset_worlds", "step",
 ]

@@ -14,7 +14,8 @@ import numpy as np
 
 from isgmt_train.sim import core
 from isgmt_train.sim.config import SimConfig
-from isgmt_train.sim.vector_env import normalise_scenario, observation_space
+from isgmt_train.sim.outcomes import outcome_names
+from isgmt_train.sim.vector_env import observation_space
 
 
 class IsgmtEnv(gym.Env):
@@ -33,7 +34,7 @@ class IsgmtEnv(gym.Env):
 
     def __init__(self, scenario: str = "t-intersection", render_mode: str | None = None,
                  social: Any = "scripted", **config: Any) -> None:
-        self.config = SimConfig.from_kwargs(scenario=normalise_scenario(scenario), **config)
+        self.config = SimConfig.from_kwargs(scenario=scenario, **config)
         self.render_mode = render_mode
         self.social = None if social in (None, "scripted") else social
         self.observation_space = observation_space(self.config)
@@ -56,7 +57,7 @@ class IsgmtEnv(gym.Env):
         """One policy step: ``(obs, reward, terminated, truncated, info)``."""
         st, r, te, tr, info = core.step(self.state, np.asarray([int(action)]), self.social)
         self.state = st
-        out = {"outcome": str(core.outcome_names(info["outcome"])[0]),
+        out = {"outcome": str(outcome_names(info["outcome"])[0]),
                "beta": float(st.world_beta[0])}
         return core.ego_observation(st)[0], float(r[0]), bool(te[0]), bool(tr[0]), out
 
