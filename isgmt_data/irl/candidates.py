@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from isgmt_data.behaviour import DT
+from isgmt_data.idm import idm_acceleration
 
 
 @dataclass(frozen=True)
@@ -64,9 +65,9 @@ class CandidateConfig:
         ``law="target"``: targets are ``v0 + linspace(-speed_band, speed_band, K)`` [m/s].
     a_acc, a_dec : float
         Largest acceleration / deceleration magnitude of the candidates [m/s²].
-    idm_a, idm_b, idm_s0, idm_t : float
-        IDM interaction toward a leader: max acceleration [m/s²], comfortable
-        deceleration [m/s²], jam gap [m], time headway [s].
+    idm_accel, idm_decel, idm_s0, idm_time_headway : float
+        IDM interaction toward a leader (:func:`isgmt_data.idm.idm_acceleration`): max
+        acceleration [m/s²], comfortable deceleration [m/s²], jam gap [m], time headway [s].
     b_max : float
         Physical braking limit [m/s²].
     relax_time : float or None
@@ -84,10 +85,10 @@ class CandidateConfig:
     speed_band: float = 6.0
     a_acc: float = 2.0
     a_dec: float = 5.0
-    idm_a: float = 3.0
-    idm_b: float = 2.0
+    idm_accel: float = 3.0
+    idm_decel: float = 2.0
     idm_s0: float = 3.0
-    idm_t: float = 1.5
+    idm_time_headway: float = 1.5
     b_max: float = 8.0
     relax_time: float | None = None
 
@@ -96,7 +97,7 @@ class CandidateConfig:
             raise ValueError(f"horizon_steps must be >= 1, got {self.horizon_steps}")
         if self.n_candidates < 2:
             raise ValueError(f"n_candidates must be >= 2, got {self.n_candidates}")
-        for name in ("speed_band", "a_acc", "a_dec", "idm_a", "idm_b", "b_max"):
+        for name in ("speed_band", "a_acc", "a_dec", "idm_accel", "idm_decel", "b_max"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.relax_time is not None and not self.relax_time > 0:
@@ -170,12 +171,6 @@ class Profiles:
         return tuple(self.v.shape)  # type: ignore[return-value]
 
 
-def _idm_interaction(v: np.ndarray, dv: np.ndarray, gap: np.ndarray, cfg: CandidateConfig):
-    """IDM acceleration with free term 0 (the target law supplies the free part)."""
-    s_star = cfg.idm_s0 + np.maximum(v * cfg.idm_t + v * dv / (2.0 * np.sqrt(cfg.idm_a * cfg.idm_b)), 0.0)
-    return cfg.idm_a * (1.0 - (s_star / np.maximum(gap, 0.1)) ** 2)
-
-
 def candidate_profiles(
     v0: np.ndarray,
     v_max: np.ndarray | float,
@@ -234,7 +229,11 @@ def candidate_profiles(
             a = np.clip((target - vi) / (cfg.relax_time or DT), -cfg.a_dec, cfg.a_acc)
         if np.any(has_leader):
             gap = gap0f + u_lead[:, None] * (i - 1) * DT - si
-            a_int = _idm_interaction(vi, vi - u_lead[:, None], gap, cfg)
+            # free term 1 (v_des = inf): the candidate's own law is the free part
+            a_int = idm_acceleration(
+                vi, np.inf, gap, u_lead[:, None], accel=cfg.idm_accel, decel=cfg.idm_decel,
+                s0=cfg.idm_s0, time_headway=cfg.idm_time_headway,
+            )
             a = np.where(has_leader, np.minimum(a, a_int), a)
         a = np.maximum(a, -cfg.b_max)
         v_new = np.maximum(vi + a * DT, 0.0)

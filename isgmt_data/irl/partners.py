@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from isgmt_data.behaviour import DT
+from isgmt_data.idm import idm_acceleration
 
 
 @dataclass(frozen=True)
@@ -48,9 +49,10 @@ class PartnerConfig:
     react_margin : float
         A partner is selected when it can reach the conflict point within the horizon at
         its current speed plus this distance [m].
-    idm_a, idm_b, idm_s0, idm_t, b_max : float
-        Partner's IDM braking toward the conflict point: max acceleration [m/s²],
-        comfortable deceleration [m/s²], jam gap [m], headway [s], braking limit [m/s²].
+    idm_accel, idm_decel, idm_s0, idm_time_headway, b_max : float
+        Partner's IDM braking toward the conflict point
+        (:func:`isgmt_data.idm.idm_acceleration`): max acceleration [m/s²], comfortable
+        deceleration [m/s²], jam gap [m], time headway [s], braking limit [m/s²].
     u_floor : float
         Partners slower than this [m/s] (e.g. waiting at a give-way line) are predicted to
         move off toward this speed when nobody claims the conflict point.
@@ -97,10 +99,10 @@ class PartnerConfig:
     leader_range: float = 80.0
     max_partners: int = 3
     react_margin: float = 15.0
-    idm_a: float = 3.0
-    idm_b: float = 2.0
+    idm_accel: float = 3.0
+    idm_decel: float = 2.0
     idm_s0: float = 3.0
-    idm_t: float = 1.5
+    idm_time_headway: float = 1.5
     b_max: float = 8.0
     u_floor: float = 5.0
     free_accel: float = 2.0
@@ -580,13 +582,17 @@ def partner_reaction(
     P = partners.valid.shape[1]
     valid = partners.valid[:, :, None]  # (n, P, 1)
     u0 = np.broadcast_to(partners.speed[:, :, None], (n, P, K)).copy()
-    u_des = np.maximum(np.maximum(u0, cfg.u_floor), 1e-3)
+    u_des = np.maximum(u0, cfg.u_floor)
+    # free driving at the candidates' acceleration, braking at the IDM's
+    idm = dict(
+        accel=cfg.idm_accel, decel=cfg.idm_decel, s0=cfg.idm_s0,
+        time_headway=cfg.idm_time_headway, free_accel=cfg.free_accel,
+    )
     pos = np.zeros((n, P, K))  # partner distance travelled
     speed = np.zeros((n, P, K, H1))
     speed[..., 0] = u0
     coll_any = np.zeros((n, K, H1))
     degree = np.zeros((n, K))
-    sqrt_ab = 2.0 * np.sqrt(cfg.idm_a * cfg.idm_b)
     d_s0 = partners.d_subject[:, :, None]
     d_p0 = partners.d_partner[:, :, None]
     u = u0
@@ -607,11 +613,11 @@ def partner_reaction(
     t_sub = np.where(reached, t_reach, t_extra)
     # the partner's own arrival: free IDM toward max(u0, u_floor), no obstacle
     uf = partners.speed.copy()
-    uf_des = np.maximum(np.maximum(uf, cfg.u_floor), 1e-3)
+    uf_des = np.maximum(uf, cfg.u_floor)
     pf = np.zeros_like(uf)
     t_par = np.full(uf.shape, np.inf)
     for i in range(1, H1):
-        a = cfg.free_accel * np.where(uf_des > 1e-3, 1.0 - (uf / uf_des) ** 4, 0.0)
+        a = idm_acceleration(uf, uf_des, np.inf, 0.0, interaction_weight=0.0, **idm)
         un = np.maximum(uf + a * DT, 0.0)
         pf = pf + 0.5 * (uf + un) * DT
         uf = un
@@ -664,10 +670,9 @@ def partner_reaction(
         if i == H1 - 1:
             break
         occupied = claim & (d_s > -cfg.clear_dist) & (d_p > 0.0)
-        s_star = cfg.idm_s0 + np.maximum(u * cfg.idm_t + u * u / sqrt_ab, 0.0)
-        free = np.where(u_des > 1e-3, 1.0 - (u / u_des) ** 4, -u / 1e-3)
-        inter = np.where(occupied, weight * (s_star / np.maximum(d_p, 0.1)) ** 2, 0.0)
-        a = np.maximum(cfg.free_accel * free - cfg.idm_a * inter, -cfg.b_max)
+        # the claimed conflict point is a standing obstacle, braked for to the degree claimed
+        a = idm_acceleration(u, u_des, d_p, 0.0, interaction_weight=np.where(occupied, weight, 0.0), **idm)
+        a = np.maximum(a, -cfg.b_max)
         u_new = np.maximum(u + a * DT, 0.0)
         pos = pos + 0.5 * (u + u_new) * DT
         u = u_new
