@@ -52,13 +52,13 @@ from isgmt_data.irl.candidates import (
 from isgmt_data.irl.partners import (
     PartnerConfig,
     PartnerState,
-    PathBank,
     find_leaders,
     partner_reaction,
-    path_conflicts,
     select_partners,
 )
 from isgmt_data.irl.types import DecisionFeatures, chosen_first
+from isgmt_data.scenes.conflicts import path_conflicts
+from isgmt_data.scenes.geometry import PathTable
 
 #: Fallback speed limit when a recording has none [m/s] (50 km/h, urban).
 DEFAULT_SPEED_LIMIT: float = 50.0 / 3.6
@@ -155,20 +155,20 @@ class DecisionInputs:
     partners: PartnerState
 
 
-def path_curvature(bank: PathBank, smoothing: float) -> np.ndarray:
+def path_curvature(table: PathTable, smoothing: float) -> np.ndarray:
     """Unsigned curvature [1/m] at every resampled point, shape ``(n_paths, n_max)``.
 
     Heading change between consecutive resampled chords divided by the spacing, averaged
     over ``smoothing`` metres (a centred moving mean), zero past the end of a path.
     """
-    d = np.diff(bank.xy, axis=1)
+    d = np.diff(table.xy, axis=1)
     h = np.unwrap(np.arctan2(d[..., 1], d[..., 0]), axis=1)
     seg = np.linalg.norm(d, axis=-1)
     dh = np.abs(np.diff(h, axis=1))
     dh[(seg[:, 1:] < 1e-9) | (seg[:, :-1] < 1e-9)] = 0.0
-    kappa = np.zeros(bank.xy.shape[:2])
-    kappa[:, 1:-1] = dh / bank.ds
-    w = max(int(round(smoothing / bank.ds)), 1)
+    kappa = np.zeros(table.xy.shape[:2])
+    kappa[:, 1:-1] = dh / table.ds
+    w = max(int(round(smoothing / table.ds)), 1)
     if w > 1:
         c = np.cumsum(np.pad(kappa, ((0, 0), (w // 2 + 1, w - w // 2 - 1))), axis=1)
         kappa = (c[:, w:] - c[:, :-w]) / w
@@ -176,7 +176,7 @@ def path_curvature(bank: PathBank, smoothing: float) -> np.ndarray:
 
 
 def speed_cap(
-    bank: PathBank,
+    table: PathTable,
     curvature: np.ndarray,
     path: np.ndarray,
     s0: np.ndarray,
@@ -188,8 +188,8 @@ def speed_cap(
     between ``s0`` and ``s0 + reach`` (the stretch a candidate can reach), shape (n,)."""
     path = np.asarray(path, dtype=np.int64)
     n_max = curvature.shape[1]
-    k0 = np.clip(np.floor(s0 / bank.ds).astype(np.int64), 0, n_max - 1)
-    k1 = np.clip(np.ceil((s0 + reach) / bank.ds).astype(np.int64), 0, n_max - 1)
+    k0 = np.clip(np.floor(s0 / table.ds).astype(np.int64), 0, n_max - 1)
+    k1 = np.clip(np.ceil((s0 + reach) / table.ds).astype(np.int64), 0, n_max - 1)
     width = int((k1 - k0).max(initial=0)) + 1
     k = k0[:, None] + np.arange(width)[None, :]
     inside = k <= k1[:, None]
@@ -200,7 +200,7 @@ def speed_cap(
 
 
 def decision_inputs(
-    bank: PathBank,
+    table: PathTable,
     curvature: np.ndarray,
     subj_path: np.ndarray,
     subj_s: np.ndarray,
@@ -222,7 +222,7 @@ def decision_inputs(
 
     Parameters
     ----------
-    bank, curvature : PathBank and its :func:`path_curvature`
+    table, curvature : PathTable and its :func:`path_curvature`
         Paths of the subjects.
     subj_path, subj_s, subj_v, subj_length : ndarray of shape (n,)
         Subject path index, arc length [m], speed [m/s], vehicle length [m].
@@ -234,7 +234,7 @@ def decision_inputs(
         State of the other road user [m, rad, m/s, m].
     has_conflict, conflict_subject, conflict_other : ndarray of shape (p,)
         Whether the two paths conflict and where (arc on the subject's and the other's
-        path [m], from :func:`~isgmt_data.irl.partners.path_conflicts`).
+        path [m], from :func:`~isgmt_data.scenes.conflicts.path_conflicts`).
     other_s : ndarray of shape (p,)
         Arc length of the other along its own path [m].
     config : FeatureConfig
@@ -246,19 +246,19 @@ def decision_inputs(
     cc, pc = config.candidates, config.partners
     n = len(subj_path)
     reach = cc.max_reach(subj_v)
-    v_max = speed_cap(bank, curvature, subj_path, subj_s, reach, v_limit, config.a_lat_max)
+    v_max = speed_cap(table, curvature, subj_path, subj_s, reach, v_limit, config.a_lat_max)
     d_sub = conflict_subject - subj_s[pair_subject]
     d_oth = conflict_other - other_s
     with np.errstate(invalid="ignore"):
         merging = np.asarray(has_conflict, dtype=bool) & (d_oth > 0.0)
     gap, lead_v, _ = find_leaders(
-        bank, subj_path, subj_s, subj_length, pair_subject, other_xy, other_heading,
+        table, subj_path, subj_s, subj_length, pair_subject, other_xy, other_heading,
         other_speed, other_length, pc, exclude=merging,
     )
     partners = select_partners(
         n, pair_subject, has_conflict, d_sub, d_oth, other_speed, subj_v, cc.horizon_steps, reach, pc
     )
-    remaining = bank.lengths[subj_path] - subj_s
+    remaining = table.lengths[subj_path] - subj_s
     return DecisionInputs(
         v0=np.asarray(subj_v, dtype=np.float64),
         remaining=remaining,
@@ -456,8 +456,8 @@ def recording_decisions(
     last_frame = int(recording.meta_column("finalFrame").max())
     cut = final >= last_frame
     end_margin_s = 15.0
-    bank = PathBank.from_flat(np.stack([x, y], axis=1), size, config.path_ds)
-    curv = path_curvature(bank, config.curvature_smoothing)
+    table = PathTable.from_flat(np.stack([x, y], axis=1), size, config.path_ds)
+    curv = path_curvature(table, config.curvature_smoothing)
 
     # decision points: every M steps from the first frame, where the committed stretch is
     # recorded (the generator's drivers decide on exactly this schedule)
@@ -488,9 +488,9 @@ def recording_decisions(
         # conflicts of the unique (subject, other) path pairs
         key = dt_[ps] * len(sel) + po
         ukey, inv = np.unique(key, return_inverse=True)
-        has_u, cs_u, co_u = path_conflicts(bank, ukey // len(sel), bank, ukey % len(sel), pc)
+        has_u, cs_u, co_u = path_conflicts(table, ukey // len(sel), table, ukey % len(sel), pc.conflict_dist)
         inputs = decision_inputs(
-            bank, curv, dt_, s0[c], v0[c], length[dt_], v_limit,
+            table, curv, dt_, s0[c], v0[c], length[dt_], v_limit,
             ps, np.stack([x[orow], y[orow]], axis=1), hd[orow], spd[orow], length[po],
             has_u[inv], cs_u[inv], co_u[inv], arc[orow], config,
         )

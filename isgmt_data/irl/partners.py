@@ -1,31 +1,30 @@
-"""Interaction partners from paths alone, and their reaction to a candidate profile.
+"""Partner behaviour: who interacts with the subject, and how they react to a candidate.
 
-Everything here works on *paths* (polylines in the local frame [m]) and *states on
-paths* (arc length [m], speed [m/s]); it never needs a map. The IRL uses each recorded
-track as its own path, the synthetic generator uses the scene's route centre lines; both
-call the same functions, so the partners, conflict points and reactions the IRL sees are
-those the synthetic drivers acted on.
+Everything here works on *states on paths* (arc length [m], speed [m/s]) and on the
+paths' geometry (:class:`~isgmt_data.scenes.geometry.PathTable`, conflict points from
+:func:`~isgmt_data.scenes.conflicts.path_conflicts`); it never needs a map. The IRL uses
+each recorded track as its own path, the synthetic generator uses the scene's route
+centre lines; both call the same functions, so the partners, conflict points and
+reactions the IRL sees are those the synthetic drivers acted on.
 
-- :class:`PathBank`: many paths resampled every ``ds`` metres into one padded array.
-- :func:`path_conflicts`: where two paths first come within ``conflict_dist`` of each
-  other (a crossing or a merge), skipping a shared start (same lane: car following).
 - :func:`find_leaders`: the nearest road user ahead on the subject's lane.
 - :func:`select_partners`: conflicting road users that can meet the subject within the
   horizon (at most ``max_partners``, most urgent first).
-- :func:`partner_reaction`: each partner propagated at constant speed but braking
-  IDM-like toward the conflict point while the subject's candidate occupies it, and the
-  collision flag (both near the conflict point at the same step).
+- :func:`partner_reaction`: each partner propagated at constant speed but braking (the
+  IDM, :func:`isgmt_data.idm.idm_acceleration`) toward the conflict point while the
+  subject's candidate occupies it, and the collision flag (both near the conflict point
+  at the same step).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from isgmt_data.behaviour import DT
 from isgmt_data.idm import idm_acceleration
+from isgmt_data.scenes.geometry import PathTable
 
 
 @dataclass(frozen=True)
@@ -115,255 +114,6 @@ class PartnerConfig:
     caution_time: float = 1.0
 
 
-# ----------------------------------------------------------------------------- paths
-
-
-@dataclass(frozen=True)
-class PathBank:
-    """Paths resampled every ``ds`` metres into one padded array for batched geometry.
-
-    Attributes
-    ----------
-    ds : float
-        Spacing of the resampled points [m].
-    xy : ndarray of shape (n_paths, n_max, 2)
-        Points [m]; rows of shorter paths repeat their last point.
-    n_points : ndarray of shape (n_paths,), int64
-        Number of real points of each path.
-    lengths : ndarray of shape (n_paths,)
-        Arc length of each path [m] (that of the original polyline).
-    """
-
-    ds: float
-    xy: np.ndarray
-    n_points: np.ndarray
-    lengths: np.ndarray
-
-    @classmethod
-    def from_polylines(cls, polylines: Sequence[np.ndarray], ds: float = 1.0) -> PathBank:
-        """Resample polylines (each an ``(m_i, 2)`` array of points [m]) every ``ds`` metres."""
-        if len(polylines) == 0:
-            raise ValueError("PathBank needs at least one path")
-        sizes = np.array([len(p) for p in polylines], dtype=np.int64)
-        pts = np.concatenate([np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in polylines])
-        return cls.from_flat(pts, sizes, ds)
-
-    @classmethod
-    def from_flat(cls, pts: np.ndarray, sizes: np.ndarray, ds: float = 1.0) -> PathBank:
-        """Resample paths given as consecutive points every ``ds`` metres.
-
-        Parameters
-        ----------
-        pts : ndarray of shape (n_points, 2)
-            Points of all paths, path after path [m].
-        sizes : ndarray of shape (n_paths,), int
-            Number of points of each path (each >= 1).
-        ds : float
-            Spacing [m].
-
-        Notes
-        -----
-        One vectorised interpolation over all paths (no loop over paths): the arc lengths
-        of path ``i`` are shifted by ``i · (max length + 1)`` so that one ``np.interp``
-        over the concatenation serves every path.
-        """
-        pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
-        sizes = np.asarray(sizes, dtype=np.int64)
-        if len(sizes) == 0 or np.any(sizes < 1) or sizes.sum() != len(pts):
-            raise ValueError("sizes must be >= 1 and sum to the number of points")
-        owner = np.repeat(np.arange(len(sizes)), sizes)
-        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-        seg[owner[1:] != owner[:-1]] = 0.0  # no segment across two paths
-        arc = np.r_[0.0, np.cumsum(seg)]
-        start = np.r_[0, np.cumsum(sizes)[:-1]]
-        arc -= np.repeat(arc[start], sizes)
-        lengths = arc[np.cumsum(sizes) - 1]
-        n_pts = np.floor(lengths / ds).astype(np.int64) + 2
-        n_max = int(n_pts.max())
-        # point k of a path sits at arc min(k·ds, length): the last real point is the end
-        q = np.minimum(np.arange(n_max)[None, :] * ds, lengths[:, None])  # (n_paths, n_max)
-        # a tiny increasing shift keeps np.interp well defined where a path repeats a
-        # point (a standing vehicle)
-        eps = 1e-9 * np.arange(len(pts))
-        big = float(lengths.max()) + 1.0
-        gx = arc + owner * big + eps
-        gq = (q + np.arange(len(sizes))[:, None] * big).reshape(-1)
-        x = np.interp(gq, gx, pts[:, 0]).reshape(q.shape)
-        y = np.interp(gq, gx, pts[:, 1]).reshape(q.shape)
-        return cls(ds=float(ds), xy=np.stack([x, y], axis=-1), n_points=n_pts, lengths=lengths)
-
-    @property
-    def n_paths(self) -> int:
-        """Number of paths."""
-        return len(self.lengths)
-
-    def arcs(self) -> np.ndarray:
-        """Arc length [m] of every resampled point, shape ``(n_paths, n_max)``."""
-        n_max = self.xy.shape[1]
-        a = np.arange(n_max)[None, :] * self.ds
-        return np.minimum(a, self.lengths[:, None])
-
-    def position(self, path: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """Points [m] of shape ``s.shape + (2,)`` at arc lengths ``s`` on paths ``path``."""
-        path = np.asarray(path, dtype=np.int64)
-        s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.lengths[path])
-        u = s / self.ds
-        i = np.minimum(u.astype(np.int64), self.xy.shape[1] - 2)
-        p0 = self.xy[path, i]
-        p1 = self.xy[path, i + 1]
-        # the last real segment is shorter than ds
-        seg_arc = np.minimum(self.ds, self.lengths[path] - i * self.ds)
-        f = np.clip((s - i * self.ds) / np.maximum(seg_arc, 1e-12), 0.0, 1.0)
-        return p0 + f[..., None] * (p1 - p0)
-
-    def project(
-        self, path: np.ndarray, xy: np.ndarray, chunk: int = 2048
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Nearest point on path ``path[q]`` of each query point ``xy[q]``.
-
-        Parameters
-        ----------
-        path : ndarray of shape (q,), int
-        xy : ndarray of shape (q, 2)
-            Points [m].
-
-        Returns
-        -------
-        s : ndarray of shape (q,)
-            Arc length of the nearest point [m].
-        offset : ndarray of shape (q,)
-            Signed distance [m], positive to the left of the direction of travel.
-        heading : ndarray of shape (q,)
-            Path heading at the nearest point [rad].
-        """
-        path = np.asarray(path, dtype=np.int64).reshape(-1)
-        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        out_s = np.empty(len(path))
-        out_o = np.empty(len(path))
-        out_h = np.empty(len(path))
-        for lo in range(0, len(path), chunk):
-            sl = slice(lo, lo + chunk)
-            s, d2, cross, hd = _point_to_polyline(self.xy[path[sl]], xy[sl][:, None, :], self.ds)
-            s = s[:, 0]
-            out_s[sl] = np.minimum(s, self.lengths[path[sl]])
-            out_o[sl] = np.sign(cross[:, 0]) * np.sqrt(d2[:, 0])
-            out_h[sl] = hd[:, 0]
-        return out_s, out_o, out_h
-
-
-def _point_to_polyline(line: np.ndarray, pts: np.ndarray, ds: float):
-    """Distance of points to polylines, batched.
-
-    ``line`` (b, m, 2) resampled polylines, ``pts`` (b, p, 2) points; returns the arc of
-    the nearest point (b, p), the squared distance (b, p), the cross product whose sign
-    says left/right (b, p) and the heading of the nearest segment (b, p).
-
-    The nearest vertex is found first (one broadcast over all vertices); the exact foot
-    point is then taken on its two adjacent segments. On paths resampled at a uniform
-    spacing that are smooth on the scale of the spacing, that is the nearest segment.
-    """
-    b, m = line.shape[0], line.shape[1]
-    diff = pts[:, :, None, :] - line[:, None, :, :]  # (b, p, m, 2)
-    d2v = np.einsum("bpmk,bpmk->bpm", diff, diff)
-    j = np.argmin(d2v, axis=2)  # nearest vertex (b, p)
-    bi = np.arange(b)[:, None]
-    best = None
-    for seg in (np.clip(j - 1, 0, m - 2), np.clip(j, 0, m - 2)):
-        a = line[bi, seg]
-        d = line[bi, seg + 1] - a
-        len2 = np.einsum("bpk,bpk->bp", d, d)
-        rel = pts - a
-        t = np.clip(np.einsum("bpk,bpk->bp", rel, d) / np.maximum(len2, 1e-12), 0.0, 1.0)
-        foot = a + t[..., None] * d
-        dist2 = np.sum((pts - foot) ** 2, axis=-1)
-        cand = (dist2, seg, t, len2, d, rel)
-        if best is None:
-            best = cand
-        else:
-            take = dist2 < best[0]
-            best = tuple(np.where(take[..., None] if x.ndim == 3 else take, y, x) for x, y in zip(best, cand, strict=True))
-    dist2, seg, t, len2, d, rel = best
-    s = seg * ds + t * np.sqrt(len2)
-    cross = d[..., 0] * rel[..., 1] - d[..., 1] * rel[..., 0]
-    heading = np.arctan2(d[..., 1], d[..., 0])
-    return s, dist2, cross, heading
-
-
-def path_conflicts(
-    bank_a: PathBank,
-    ia: np.ndarray,
-    bank_b: PathBank,
-    ib: np.ndarray,
-    config: PartnerConfig | None = None,
-    chunk: int = 32,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """First crossing or merge of path ``a`` with path ``b``, for many pairs at once.
-
-    The conflict point on ``a`` is where ``a`` first comes within ``conflict_dist`` of
-    ``b`` (linear interpolation of the distance between resampled points), after any stretch
-    where the two start together (same lane from the start: car following, not a
-    conflict). The point on ``b`` is the projection of that point onto ``b``.
-
-    Parameters
-    ----------
-    bank_a, bank_b : PathBank
-    ia, ib : ndarray of shape (n_pairs,), int
-        Path indices into ``bank_a`` and ``bank_b``.
-    config : PartnerConfig, optional
-
-    Returns
-    -------
-    has : ndarray of shape (n_pairs,), bool
-        The paths conflict.
-    s_a, s_b : ndarray of shape (n_pairs,)
-        Arc length of the conflict point on ``a`` and on ``b`` [m] (NaN without conflict).
-    """
-    cfg = config or PartnerConfig()
-    ia = np.asarray(ia, dtype=np.int64).reshape(-1)
-    ib = np.asarray(ib, dtype=np.int64).reshape(-1)
-    n = len(ia)
-    has = np.zeros(n, dtype=bool)
-    s_a = np.full(n, np.nan)
-    s_b = np.full(n, np.nan)
-    if n == 0:
-        return has, s_a, s_b
-    thr = cfg.conflict_dist
-    arcs_a = bank_a.arcs()
-    m_a = bank_a.xy.shape[1]
-    for lo in range(0, n, chunk):
-        sl = slice(lo, lo + chunk)
-        pa = bank_a.xy[ia[sl]]  # (c, m_a, 2)
-        pb = bank_b.xy[ib[sl]]
-        _, d2, _, _ = _point_to_polyline(pb, pa, bank_b.ds)
-        dist = np.sqrt(d2)  # (c, m_a)
-        real = np.arange(m_a)[None, :] < bank_a.n_points[ia[sl]][:, None]
-        close = (dist < thr) & real
-        # skip the run that starts at the first point (shared start = same lane)
-        initial_run = ~np.logical_or.accumulate(~close, axis=1)
-        cand = close & ~initial_run
-        prev_far = np.concatenate([np.ones((close.shape[0], 1), bool), ~close[:, :-1]], axis=1)
-        onset = cand & prev_far
-        found = onset.any(axis=1)
-        k = np.argmax(onset, axis=1)
-        rows = np.nonzero(found)[0]
-        if len(rows) == 0:
-            continue
-        kk = k[rows]
-        d1 = dist[rows, kk]
-        d0 = dist[rows, kk - 1]
-        frac = np.clip((d0 - thr) / np.maximum(d0 - d1, 1e-12), 0.0, 1.0)
-        arc = arcs_a[ia[sl]][rows, kk - 1] + frac * (arcs_a[ia[sl]][rows, kk] - arcs_a[ia[sl]][rows, kk - 1])
-        glob = np.arange(n)[sl][rows]
-        has[glob] = True
-        s_a[glob] = arc
-    if has.any():
-        idx = np.nonzero(has)[0]
-        pts = bank_a.position(ia[idx], s_a[idx])
-        sb, _, _ = bank_b.project(ib[idx], pts)
-        s_b[idx] = sb
-    return has, s_a, s_b
-
-
 # ----------------------------------------------------------------------------- states
 
 
@@ -372,7 +122,7 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
 
 
 def find_leaders(
-    bank: PathBank,
+    table: PathTable,
     subj_path: np.ndarray,
     subj_s: np.ndarray,
     subj_length: np.ndarray,
@@ -388,7 +138,7 @@ def find_leaders(
 
     Parameters
     ----------
-    bank : PathBank
+    table : PathTable
         Paths of the subjects.
     subj_path, subj_s, subj_length : ndarray of shape (n,)
         Path index, arc length [m] and length [m] of each subject.
@@ -422,7 +172,7 @@ def find_leaders(
     is_leader = np.zeros(p, dtype=bool)
     if p == 0:
         return gap, speed, is_leader
-    s, off, hd = bank.project(subj_path[pair_subject], other_xy)
+    s, off, hd = table.project(subj_path[pair_subject], other_xy)
     ahead = s - subj_s[pair_subject]
     ok = (
         (np.abs(off) < cfg.lane_dist)

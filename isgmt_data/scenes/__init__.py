@@ -9,10 +9,11 @@ The layouts are plausible stand-ins (the surveyed maps are not available); see
 ``docs/scenes.md`` for pictures and which route is which.
 """
 
-from isgmt_data.scenes.geometry import PathTable, Polyline, arc
+from isgmt_data.scenes.conflicts import distance_profile, find_conflicts, path_conflicts
+from isgmt_data.scenes.geometry import PathTable, Polyline, arc, project_to_polylines
 from isgmt_data.scenes.locations import LANE_WIDTH, get_scene, list_scenes
 from isgmt_data.scenes.render import draw_scene, render_background
-from isgmt_data.scenes.scene import A_LAT_MAX, Conflict, Route, Scene, find_conflicts
+from isgmt_data.scenes.scene import A_LAT_MAX, Conflict, Route, Scene
 
 __all__ = [
     "A_LAT_MAX",
@@ -23,9 +24,12 @@ __all__ = [
     "Route",
     "Scene",
     "arc",
+    "distance_profile",
     "draw_scene",
     "find_conflicts",
     "get_scene",
     "list_scenes",
+    "path_conflicts",
+    "project_to_polylines",
     "render_background",
 ]

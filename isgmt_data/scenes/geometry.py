@@ -78,21 +78,13 @@ class Polyline:
             Arc length of the nearest point on the path [m].
         offset : ndarray of shape (...)
             Signed distance to the path [m], positive to the left of the direction of travel.
+
+        See Also
+        --------
+        project_to_polylines : the projection itself (every segment is tried).
         """
         xy = np.asarray(xy, dtype=np.float64)
-        flat = xy.reshape(-1, 2)
-        a = self.points[:-1]
-        d = np.diff(self.points, axis=0)
-        seg_len2 = np.einsum("ij,ij->i", d, d)
-        rel = flat[:, None, :] - a[None, :, :]
-        t = np.clip(np.einsum("pij,ij->pi", rel, d) / seg_len2, 0.0, 1.0)
-        foot = a[None] + t[..., None] * d[None]
-        dist2 = np.sum((flat[:, None, :] - foot) ** 2, axis=-1)
-        best = np.argmin(dist2, axis=1)
-        rows = np.arange(len(flat))
-        s = self.s[best] + t[rows, best] * np.sqrt(seg_len2[best])
-        cross = d[best, 0] * rel[rows, best, 1] - d[best, 1] * rel[rows, best, 0]
-        offset = np.sign(cross) * np.sqrt(dist2[rows, best])
+        s, offset, _ = project_to_polylines(xy.reshape(1, -1, 2), self.points[None], self.s[None])
         return s.reshape(xy.shape[:-1]), offset.reshape(xy.shape[:-1])
 
     def resample(self, ds: float) -> np.ndarray:
@@ -109,13 +101,88 @@ def arc(
     return np.stack([centre[0] + radius * np.cos(ang), centre[1] + radius * np.sin(ang)], axis=1)
 
 
+
+def project_to_polylines(
+    points: np.ndarray,
+    vertices: np.ndarray,
+    arcs: np.ndarray,
+    n_vertices: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest point on polyline ``b`` of each point ``points[b, p]``: the one projection.
+
+    Every projection onto a path in isgmt is this function: :meth:`Polyline.project`,
+    :meth:`PathTable.project` and the distance profiles of the conflict zones
+    (:mod:`isgmt_data.scenes.conflicts`).
+
+    Parameters
+    ----------
+    points : ndarray of shape (b, p, 2)
+        Query points [m], ``p`` per polyline.
+    vertices : ndarray of shape (b, m, 2)
+        Vertices of ``b`` polylines [m] (m >= 2); rows may be padded past
+        ``n_vertices[b]``.
+    arcs : ndarray of shape (b, m)
+        Arc length at each vertex [m], non-decreasing along a row.
+    n_vertices : ndarray of shape (b,), int, optional
+        Real vertices of each polyline; default ``m``.
+
+    Returns
+    -------
+    s : ndarray of shape (b, p)
+        Arc length of the nearest point [m], interpolated between the arc lengths of its
+        segment's ends (so the path's ``position(s)`` is the nearest point).
+    offset : ndarray of shape (b, p)
+        Signed distance [m], positive to the left of the direction of travel (a point on
+        the straight extension of a segment counts as left).
+    heading : ndarray of shape (b, p)
+        Heading of the nearest segment [rad].
+
+    Notes
+    -----
+    Every real segment is tried, so the answer is exact for any polyline, also where a
+    path comes back near itself or has long straight segments. Segments of zero length
+    and the padding are skipped; of two equally near segments the earlier one is taken.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    vertices = np.asarray(vertices, dtype=np.float64)
+    arcs = np.asarray(arcs, dtype=np.float64)
+    b, m = vertices.shape[:2]
+    a = vertices[:, :-1]  # segment starts (b, m - 1, 2)
+    d = vertices[:, 1:] - a
+    len2 = np.einsum("bmk,bmk->bm", d, d)
+    usable = len2 > 0.0
+    if n_vertices is not None:
+        usable &= np.arange(m - 1)[None, :] < np.asarray(n_vertices)[:, None] - 1
+    rel = pts[:, :, None, :] - a[:, None, :, :]  # (b, p, m - 1, 2)
+    divisor = np.where(usable, len2, 1.0)[:, None, :]
+    t = np.clip(np.einsum("bpmk,bmk->bpm", rel, d) / divisor, 0.0, 1.0)
+    foot = a[:, None] + t[..., None] * d[:, None]
+    dist2 = np.sum((pts[:, :, None, :] - foot) ** 2, axis=-1)
+    best = np.argmin(np.where(usable[:, None, :], dist2, np.inf), axis=2)  # (b, p)
+    bi = np.arange(b)[:, None]
+    pick = best[..., None]
+    t_b = np.take_along_axis(t, pick, axis=2)[..., 0]
+    dist = np.sqrt(np.take_along_axis(dist2, pick, axis=2)[..., 0])
+    d_b = d[bi, best]  # (b, p, 2)
+    rel_b = pts - a[bi, best]
+    s = arcs[bi, best] + t_b * (arcs[bi, best + 1] - arcs[bi, best])
+    cross = d_b[..., 0] * rel_b[..., 1] - d_b[..., 1] * rel_b[..., 0]
+    offset = np.where(cross < 0.0, -dist, dist)
+    heading = np.arctan2(d_b[..., 1], d_b[..., 0])
+    return s, offset, heading
+
+
 @dataclass(frozen=True)
 class PathTable:
-    """Many polylines resampled on a common arc-length grid, for batched lookups.
+    """Many paths resampled every ``ds`` metres into one padded array, for batched geometry.
 
-    ``position(path_idx, s)`` and ``heading(path_idx, s)`` take integer path indices and arc
-    lengths of the same shape (e.g. ``(n_worlds, n_vehicles)``) and cost O(1) per element,
-    so the simulator never loops over vehicles.
+    Point ``k`` of path ``i`` sits at arc length ``min(k·ds, lengths[i])``: the last real
+    point is the path's end, the last real segment is shorter than ``ds``, and the rows of
+    shorter paths repeat their last point up to the common width
+    ``ceil(max(lengths) / ds) + 2``. Lookups take integer path indices and arc lengths of
+    the same shape (e.g. ``(n_worlds, n_vehicles)``) and cost O(1) per element, so no
+    caller loops over vehicles. The simulator's compiled kernels read :attr:`xy`,
+    :attr:`yaw` and :attr:`lengths` directly.
 
     Attributes
     ----------
@@ -124,9 +191,10 @@ class PathTable:
     xy : ndarray of shape (n_paths, n_grid, 2)
         Resampled points [m]; rows of short paths are padded with their last point.
     yaw : ndarray of shape (n_paths, n_grid)
-        Heading at each grid point [rad].
+        Heading at each grid point [rad]: of the chord to the next point, and from the
+        last whole step on that of the path's own last segment.
     lengths : ndarray of shape (n_paths,)
-        Arc length of each path [m].
+        Arc length of each path [m] (that of the original polyline).
     """
 
     ds: float
@@ -135,10 +203,11 @@ class PathTable:
     lengths: np.ndarray
 
     @classmethod
-    def from_polylines(cls, paths: Sequence[Polyline], ds: float = 0.25) -> PathTable:
-        """Resample ``paths`` every ``ds`` metres."""
-        if not paths:
+    def from_polylines(cls, paths: Sequence[Polyline | np.ndarray], ds: float = 0.25) -> PathTable:
+        """Resample ``paths`` (Polylines, or ``(m_i, 2)`` arrays of points [m]) every ``ds`` metres."""
+        if len(paths) == 0:
             raise ValueError("PathTable needs at least one path")
+        paths = [p if isinstance(p, Polyline) else Polyline(p) for p in paths]
         lengths = np.array([p.length for p in paths])
         n_grid = int(np.ceil(lengths.max() / ds)) + 2
         grid = np.arange(n_grid) * ds
@@ -150,7 +219,81 @@ class PathTable:
             last = min(int(p.length // ds), n_grid - 2)
             yaw[i, last:] = p.heading(p.length)
         yaw = np.concatenate([yaw, yaw[:, -1:]], axis=1)
-        return cls(ds=ds, xy=xy, yaw=yaw, lengths=lengths)
+        return cls(ds=float(ds), xy=xy, yaw=yaw, lengths=lengths)
+
+    @classmethod
+    def from_flat(cls, pts: np.ndarray, sizes: np.ndarray, ds: float = 1.0) -> PathTable:
+        """Resample paths given as consecutive points every ``ds`` metres.
+
+        Parameters
+        ----------
+        pts : ndarray of shape (n_points, 2)
+            Points of all paths, path after path [m] (e.g. recorded tracks; repeated
+            points, a standing vehicle, are allowed).
+        sizes : ndarray of shape (n_paths,), int
+            Number of points of each path (each >= 1).
+        ds : float
+            Spacing [m].
+
+        Notes
+        -----
+        One vectorised interpolation over all paths (no loop over paths): the arc lengths
+        of path ``i`` are shifted by ``i · (max length + 1)`` so that one ``np.interp``
+        over the concatenation serves every path.
+        """
+        pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+        sizes = np.asarray(sizes, dtype=np.int64)
+        if len(sizes) == 0 or np.any(sizes < 1) or sizes.sum() != len(pts):
+            raise ValueError("sizes must be >= 1 and sum to the number of points")
+        n_paths = len(sizes)
+        owner = np.repeat(np.arange(n_paths), sizes)
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        seg[owner[1:] != owner[:-1]] = 0.0  # no segment across two paths
+        arc = np.r_[0.0, np.cumsum(seg)]
+        start = np.r_[0, np.cumsum(sizes)[:-1]]
+        end = start + sizes - 1
+        arc -= np.repeat(arc[start], sizes)
+        lengths = arc[end]
+        n_grid = int(np.ceil(lengths.max() / ds)) + 2
+        q = np.minimum(np.arange(n_grid)[None, :] * ds, lengths[:, None])  # (n_paths, n_grid)
+        # a tiny increasing shift keeps np.interp well defined where a path repeats a
+        # point (a standing vehicle)
+        eps = 1e-9 * np.arange(len(pts))
+        big = float(lengths.max()) + 1.0
+        gx = arc + owner * big + eps
+        gq = (q + np.arange(n_paths)[:, None] * big).reshape(-1)
+        x = np.interp(gq, gx, pts[:, 0]).reshape(q.shape)
+        y = np.interp(gq, gx, pts[:, 1]).reshape(q.shape)
+        xy = np.stack([x, y], axis=-1)
+        # headings as in from_polylines: chords, then the heading of the last segment of
+        # non-zero length (0 for a path that never moves)
+        d = np.diff(xy, axis=1)
+        yaw = np.arctan2(d[..., 1], d[..., 0])
+        moved = np.maximum.accumulate(np.where(seg > 0.0, np.arange(len(seg)), -1)) if len(seg) else np.zeros(0, int)
+        last_seg = moved[np.maximum(end - 1, 0)] if len(seg) else np.full(n_paths, -1)
+        last_seg = np.where((sizes > 1) & (last_seg >= start), last_seg, -1)
+        dl = pts[np.maximum(last_seg, 0) + 1] - pts[np.maximum(last_seg, 0)]
+        final = np.where(last_seg >= 0, np.arctan2(dl[:, 1], dl[:, 0]), 0.0)
+        last = np.minimum(np.floor(lengths / ds).astype(np.int64), n_grid - 2)
+        past = np.arange(n_grid - 1)[None, :] >= last[:, None]
+        yaw = np.where(past, final[:, None], yaw)
+        yaw = np.concatenate([yaw, yaw[:, -1:]], axis=1)
+        return cls(ds=float(ds), xy=xy, yaw=yaw, lengths=lengths)
+
+    @property
+    def n_paths(self) -> int:
+        """Number of paths."""
+        return len(self.lengths)
+
+    @property
+    def n_points(self) -> np.ndarray:
+        """Number of real points of each path (up to its end), shape ``(n_paths,)``, int64."""
+        n = np.ceil(self.lengths / self.ds).astype(np.int64) + 1
+        return np.clip(n, 2, self.xy.shape[1])
+
+    def arcs(self) -> np.ndarray:
+        """Arc length [m] of every grid point, shape ``(n_paths, n_grid)``."""
+        return np.minimum(np.arange(self.xy.shape[1])[None, :] * self.ds, self.lengths[:, None])
 
     def _index(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         u = np.clip(np.asarray(s, dtype=np.float64) / self.ds, 0.0, self.xy.shape[1] - 1.000001)
@@ -158,13 +301,57 @@ class PathTable:
         return i, u - i
 
     def position(self, path_idx: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """Points [m] of shape ``s.shape + (2,)`` at arc lengths ``s`` on paths ``path_idx``."""
-        i, f = self._index(s)
-        p0 = self.xy[path_idx, i]
-        p1 = self.xy[path_idx, i + 1]
+        """Points [m] of shape ``s.shape + (2,)`` at arc lengths ``s`` on paths ``path_idx``.
+
+        ``s`` is clipped to the path; on the last segment, shorter than ``ds``, the
+        interpolation uses its own length, so the lookup is exact up to the path's end.
+        """
+        path = np.asarray(path_idx, dtype=np.int64)
+        s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.lengths[path])
+        i = np.minimum((s / self.ds).astype(np.int64), self.xy.shape[1] - 2)
+        p0 = self.xy[path, i]
+        p1 = self.xy[path, i + 1]
+        seg_arc = np.minimum(self.ds, self.lengths[path] - i * self.ds)
+        f = np.clip((s - i * self.ds) / np.maximum(seg_arc, 1e-12), 0.0, 1.0)
         return p0 + f[..., None] * (p1 - p0)
 
     def heading(self, path_idx: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """Heading [rad] at arc lengths ``s`` on paths ``path_idx`` (nearest grid point below)."""
+        """Heading [rad] at arc lengths ``s`` on paths ``path_idx`` (grid point below)."""
         i, _ = self._index(s)
         return self.yaw[path_idx, i]
+
+    def project(
+        self, path_idx: np.ndarray, xy: np.ndarray, chunk: int = 512
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Nearest point on path ``path_idx[q]`` of each query point ``xy[q]``.
+
+        Parameters
+        ----------
+        path_idx : ndarray of shape (q,), int
+        xy : ndarray of shape (q, 2)
+            Points [m].
+        chunk : int
+            Queries per batch of :func:`project_to_polylines` (bounds memory).
+
+        Returns
+        -------
+        s : ndarray of shape (q,)
+            Arc length of the nearest point [m].
+        offset : ndarray of shape (q,)
+            Signed distance [m], positive to the left of the direction of travel.
+        heading : ndarray of shape (q,)
+            Heading of the nearest resampled segment [rad].
+        """
+        path = np.asarray(path_idx, dtype=np.int64).reshape(-1)
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        arcs = self.arcs()
+        n_pts = self.n_points
+        out = np.empty((3, len(path)))
+        for lo in range(0, len(path), chunk):
+            sl = slice(lo, lo + chunk)
+            res = project_to_polylines(xy[sl][:, None, :], self.xy[path[sl]], arcs[path[sl]], n_pts[path[sl]])
+            out[:, sl] = np.stack(res)[:, :, 0]
+        return out[0], out[1], out[2]
+
+
+__all__ = ["PathTable", "Polyline", "arc", "project_to_polylines"]

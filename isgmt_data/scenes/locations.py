@@ -23,15 +23,9 @@ from functools import cache
 import numpy as np
 
 from isgmt_data.errors import InputError
+from isgmt_data.scenes.conflicts import default_yielder, find_conflicts
 from isgmt_data.scenes.geometry import Polyline, arc
-from isgmt_data.scenes.scene import (
-    A_LAT_MAX,
-    Conflict,
-    Route,
-    Scene,
-    default_yielder,
-    find_conflicts,
-)
+from isgmt_data.scenes.scene import A_LAT_MAX, Conflict, Route, Scene
 
 #: Lane width [m].
 LANE_WIDTH: float = 3.5

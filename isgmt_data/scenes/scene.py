@@ -6,8 +6,9 @@ of the levelX datasets [m] (x right, y up, origin near the top-left of the backg
 image, so y is mostly negative); arc lengths are in metres along a route's lane centre
 line; headings in radians, counter-clockwise from +x.
 
-Conflict zones are *computed* from the route geometry (:func:`find_conflicts`), never
-typed by hand, so they stay consistent when a layout changes.
+Conflict zones are *computed* from the route geometry
+(:func:`isgmt_data.scenes.conflicts.find_conflicts`), never typed by hand, so they stay
+consistent when a layout changes.
 """
 
 from __future__ import annotations
@@ -26,15 +27,6 @@ ConflictKind = Literal["cross", "merge", "diverge"]
 
 #: Largest lateral acceleration drivers accept in a turn [m/s²]; sets turning speeds.
 A_LAT_MAX: float = 3.0
-#: Sampling step used to find conflict zones [m].
-CONFLICT_DS: float = 0.25
-#: Two centre lines closer than this are "joined" (same lane) [m].
-JOIN_TOL: float = 0.02
-#: Offset below which a sample counts as exactly on the other lane, for placing the
-#: joining / splitting point [m] (well above the < 1 mm chord error of the arcs).
-POINT_TOL: float = 0.003
-#: Heading difference above which a conflict is a crossing, not a merge / diverge [rad].
-CROSS_ANGLE: float = np.deg2rad(20.0)
 
 
 @dataclass(frozen=True)
@@ -277,172 +269,3 @@ class Scene:
         """Inverse of :meth:`to_pixels`: local points [m] of pixel coordinates ``(..., 2)``."""
         px = np.asarray(px, dtype=np.float64) * self.m_per_px
         return np.stack([px[..., 0], -px[..., 1]], axis=-1)
-
-
-# ---------------------------------------------------------------------------------------
-# conflict detection
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """Inclusive index ranges of the True runs of a 1-d boolean mask."""
-    d = np.diff(np.r_[0, mask.astype(np.int8), 0])
-    starts = np.flatnonzero(d == 1)
-    ends = np.flatnonzero(d == -1) - 1
-    return list(zip(starts.tolist(), ends.tolist(), strict=True))
-
-
-def _wrap(a: np.ndarray | float) -> np.ndarray | float:
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
-
-
-@dataclass(frozen=True)
-class _Side:
-    s: np.ndarray  # sample arc lengths on this route
-    d: np.ndarray  # distance of each sample to the other route
-    foot: np.ndarray  # arc length of the nearest point on the other route
-
-
-def _side(p: Polyline, q: Polyline, ds: float) -> _Side:
-    """Distance from samples of ``p`` to ``q`` and the arc length of their feet on ``q``.
-
-    ``q`` is resampled every ``ds / 2`` metres (chord error < 1 mm at the radii used);
-    a k-d tree finds each sample's nearest resampled vertex and the exact foot is then
-    taken on the two segments beside it, so the cost is O(n log n), not O(n · m).
-    """
-    from scipy.spatial import cKDTree
-
-    s = np.linspace(0.0, p.length, max(int(np.ceil(p.length / ds)), 1) + 1)
-    xy = p.position(s)
-    nq = max(int(np.ceil(q.length / (ds / 2))), 1) + 1
-    sq = np.linspace(0.0, q.length, nq)
-    vq = q.position(sq)
-    _, k = cKDTree(vq).query(xy)
-    best_d = np.full(len(s), np.inf)
-    best_f = np.zeros(len(s))
-    for lo in (k - 1, k):  # the segments [k-1, k] and [k, k+1]
-        i = np.clip(lo, 0, nq - 2)
-        a, b = vq[i], vq[i + 1]
-        d = b - a
-        len2 = np.einsum("ij,ij->i", d, d)
-        t = np.clip(np.einsum("ij,ij->i", xy - a, d) / len2, 0.0, 1.0)
-        dist = np.linalg.norm(a + t[:, None] * d - xy, axis=1)
-        better = dist < best_d
-        best_d = np.where(better, dist, best_d)
-        best_f = np.where(better, sq[i] + t * (sq[i + 1] - sq[i]), best_f)
-    return _Side(s, best_d, best_f)
-
-
-def _pair_conflicts(
-    a: Route, b: Route, lane_width: float, ds: float
-) -> list[tuple[str, tuple[float, float], tuple[float, float], float, float]]:
-    """Conflict zones of one ordered pair: ``(kind, s_a, s_b, point_a, point_b)`` each."""
-    # adjacent parallel lanes are exactly one lane width apart: they must not count
-    thr = lane_width - 1e-6
-    sa, sb = _side(a.path, b.path, ds), _side(b.path, a.path, ds)
-    runs_b = _runs(sb.d < thr)
-    out = []
-    for i0, i1 in _runs(sa.d < thr):
-        k = i0 + int(np.argmin(sa.d[i0 : i1 + 1]))
-        # the b-run holding the foot of a's closest point is the same zone seen from b
-        fb = sa.foot[k]
-        cand = [r for r in runs_b if sb.s[r[0]] - ds <= fb <= sb.s[r[1]] + ds]
-        if not cand:
-            continue
-        j0, j1 = cand[0]
-        seg_a = (float(sa.s[i0]), float(sa.s[i1]))
-        seg_b = (float(sb.s[j0]), float(sb.s[j1]))
-        dh = abs(_wrap(a.path.heading(sa.s[k]) - b.path.heading(fb)))
-        if dh > CROSS_ANGLE:
-            pa = _refine_crossing(a.path, b.path, float(sa.s[k]), fb)
-            out.append(("cross", seg_a, seg_b, pa[0], pa[1]))
-            continue
-        ja = np.flatnonzero(sa.d[i0 : i1 + 1] < JOIN_TOL) + i0
-        jb = np.flatnonzero(sb.d[j0 : j1 + 1] < JOIN_TOL) + j0
-        if len(ja) == 0 or len(jb) == 0:
-            # close and parallel but never in the same lane: a near miss of two lanes
-            out.append(("cross", seg_a, seg_b, float(sa.s[k]), float(fb)))
-            continue
-        # the joining / splitting point: where the offset falls below POINT_TOL (tangent
-        # arcs leave a lane quadratically, so JOIN_TOL alone would place it ~0.5 m early)
-        # on b, take the feet of a's points, so both name the same place on the ground
-        (join_a, split_a), (join_b, split_b) = _ends(sa, ja, i0, i1)
-        joins = ja[0] > i0 or jb[0] > j0  # apart before the shared stretch
-        splits = ja[-1] < i1 or jb[-1] < j1  # apart after it
-        if joins and splits:
-            mid_a, mid_b = 0.5 * (join_a + split_a), 0.5 * (join_b + split_b)
-            out.append(("merge", (seg_a[0], mid_a), (seg_b[0], mid_b), join_a, join_b))
-            out.append(("diverge", (mid_a, seg_a[1]), (mid_b, seg_b[1]), split_a, split_b))
-        elif joins:
-            out.append(("merge", seg_a, seg_b, join_a, join_b))
-        elif splits:
-            out.append(("diverge", seg_a, seg_b, split_a, split_b))
-        # neither: the same lane throughout, i.e. a duplicate route: nothing to resolve
-    return out
-
-
-def _ends(side: _Side, joined: np.ndarray, lo: int, hi: int):
-    """(first, last) arc length of the shared stretch on this route and their feet on the other."""
-    tight = np.flatnonzero(side.d[lo : hi + 1] < POINT_TOL) + lo
-    idx = tight if len(tight) else joined
-    k0, k1 = idx[0], idx[-1]
-    return (float(side.s[k0]), float(side.s[k1])), (float(side.foot[k0]), float(side.foot[k1]))
-
-
-def _refine_crossing(p: Polyline, q: Polyline, sp: float, sq: float) -> tuple[float, float]:
-    """Arc lengths of the exact closest approach near (sp, sq): a few alternating projections."""
-    for _ in range(4):
-        sq = float(q.project(p.position(sp))[0])
-        sp = float(p.project(q.position(sq))[0])
-    return sp, sq
-
-
-def find_conflicts(
-    routes: Mapping[str, Route],
-    lane_width: float,
-    yielder=None,
-    ds: float = CONFLICT_DS,
-) -> tuple[Conflict, ...]:
-    """Every conflict zone between pairs of routes, computed from their centre lines.
-
-    Parameters
-    ----------
-    routes : mapping of str to Route
-    lane_width : float
-        Two centre lines closer than this [m] conflict.
-    yielder : callable, optional
-        ``yielder(kind, route_a, route_b, point_a, point_b) -> str | None`` deciding who
-        gives way; default :func:`default_yielder`.
-    ds : float
-        Sampling step along each route [m].
-
-    Returns
-    -------
-    tuple of Conflict
-        Each unordered pair once (``route_a < route_b``), ordered by route names then
-        ``point_a``.
-    """
-    yielder = yielder or default_yielder
-    names = sorted(routes)
-    out: list[Conflict] = []
-    for i, na in enumerate(names):
-        for nb in names[i + 1 :]:
-            a, b = routes[na], routes[nb]
-            for kind, s_a, s_b, pa, pb in _pair_conflicts(a, b, lane_width, ds):
-                out.append(Conflict(na, nb, kind, s_a, s_b, pa, pb, yielder(kind, a, b, pa, pb)))
-    return tuple(out)
-
-
-def default_yielder(kind: str, a: Route, b: Route, point_a: float, point_b: float) -> str | None:
-    """Right of way at an intersection: the main road first, then straight before turning.
-
-    A diverge needs no yielding. Otherwise a non-priority route yields to a priority one;
-    between equal ranks a left turn yields to oncoming traffic (straight or right).
-    """
-    if kind == "diverge":
-        return None
-    if a.priority != b.priority:
-        return b.name if a.priority else a.name
-    rank = {"straight": 0, "right": 1, "left": 2, "ring": 3}
-    if rank[a.turn] == rank[b.turn]:
-        return None
-    return a.name if rank[a.turn] > rank[b.turn] else b.name

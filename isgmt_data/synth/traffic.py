@@ -33,7 +33,7 @@ from isgmt_data.irl.features import (
     score_profiles,
     speed_cap,
 )
-from isgmt_data.irl.partners import PathBank, path_conflicts
+from isgmt_data.scenes.conflicts import path_conflicts
 
 #: Default rationality scale λ of the synthetic drivers (ground truth; tuned so that the
 #: R2 differences between candidates × λ are of order 1 at interacting decisions).
@@ -173,13 +173,13 @@ def simulate_traffic(
     names = scene.route_names()
     routes = [scene.routes[n] for n in names]
     R = len(routes)
-    bank = PathBank.from_polylines([r.path.points for r in routes], ds=fc.path_ds)
-    curv = path_curvature(bank, fc.curvature_smoothing)
+    table, _ = scene.path_table(ds=fc.path_ds)
+    curv = path_curvature(table, fc.curvature_smoothing)
     ia, ib = np.meshgrid(np.arange(R), np.arange(R), indexing="ij")
-    has, ca, cb = path_conflicts(bank, ia.ravel(), bank, ib.ravel(), fc.partners)
+    has, ca, cb = path_conflicts(table, ia.ravel(), table, ib.ravel(), fc.partners.conflict_dist)
     has, ca, cb = has.reshape(R, R), ca.reshape(R, R), cb.reshape(R, R)
     has[np.arange(R), np.arange(R)] = False
-    lengths_r = bank.lengths
+    lengths_r = table.lengths
     entries = sorted({r.entry for r in routes})
     entry_of = np.array([entries.index(r.entry) for r in routes])
     # route choice per entry: uniform over the entry's routes
@@ -243,7 +243,7 @@ def simulate_traffic(
                     if gap < cfg.min_spawn_gap:
                         continue
                     r = route[i]
-                    cap = speed_cap(bank, curv, np.array([r]), np.zeros(1), np.array([20.0]),
+                    cap = speed_cap(table, curv, np.array([r]), np.zeros(1), np.array([20.0]),
                                     v_limit, fc.a_lat_max)[0]
                     v_i = u_speed[i] * cap
                     if np.isfinite(gap):
@@ -272,11 +272,11 @@ def simulate_traffic(
             keep = po != deciding[ps]
             ps, po = ps[keep], po[keep]
             ro = route[po]
-            xy_o = bank_position_exact(routes, ro, s[po])
-            hd_o = bank_heading_exact(routes, ro, s[po])
+            xy_o = route_position_exact(routes, ro, s[po])
+            hd_o = route_heading_exact(routes, ro, s[po])
             rs = route[deciding]
             inputs = decision_inputs(
-                bank, curv, rs, s[deciding], v[deciding], length[deciding], v_limit,
+                table, curv, rs, s[deciding], v[deciding], length[deciding], v_limit,
                 ps, xy_o, hd_o, v[po], length[po],
                 has[rs[ps], ro], ca[rs[ps], ro], cb[rs[ps], ro], s[po], fc,
             )
@@ -355,7 +355,7 @@ def simulate_traffic(
     )
 
 
-def bank_position_exact(routes, route_idx: np.ndarray, s: np.ndarray) -> np.ndarray:
+def route_position_exact(routes, route_idx: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Positions [m] on the routes' own polylines (what the recording shows), shape (n, 2)."""
     out = np.empty((len(s), 2))
     for r in np.unique(route_idx):  # routes, not vehicles
@@ -364,7 +364,7 @@ def bank_position_exact(routes, route_idx: np.ndarray, s: np.ndarray) -> np.ndar
     return out
 
 
-def bank_heading_exact(routes, route_idx: np.ndarray, s: np.ndarray) -> np.ndarray:
+def route_heading_exact(routes, route_idx: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Headings [rad] of the routes' polylines at arc lengths ``s``, shape (n,)."""
     out = np.empty(len(s))
     for r in np.unique(route_idx):

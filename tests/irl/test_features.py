@@ -1,4 +1,4 @@
-"""Partners from paths, their reaction, the rewards, and the IRL features of recordings.
+"""Leaders and partners, their reaction, the rewards, and the IRL features of recordings.
 
 The central check: from the *written and re-read* CSV files of a synthetic recording, the
 IRL recomputes the very R1/R2 the synthetic drivers chose from (same model, same state
@@ -20,52 +20,15 @@ from isgmt_data.irl.features import (
     score_profiles,
     select_vehicles,
 )
-from isgmt_data.irl.partners import (
-    PartnerConfig,
-    PartnerState,
-    PathBank,
-    find_leaders,
-    partner_reaction,
-    path_conflicts,
-)
+from isgmt_data.irl.partners import PartnerConfig, PartnerState, find_leaders, partner_reaction
 from isgmt_data.irl.types import chosen_first
+from isgmt_data.scenes.geometry import PathTable
 
 EAST = np.array([[0.0, 0.0], [100.0, 0.0]])
-NORTH = np.array([[50.0, -50.0], [50.0, 50.0]])
-WEST_LANE = np.array([[100.0, 3.5], [0.0, 3.5]])  # opposite direction, one lane over
-MERGE = np.array([[0.0, -30.0], [40.0, -30.0], [60.0, 0.0], [100.0, 0.0]])
-SPLIT = np.array([[0.0, 0.0], [40.0, 0.0], [60.0, 30.0]])
-
-
-def test_pathbank_resamples_every_path_at_once():
-    bank = PathBank.from_polylines([EAST, MERGE, np.array([[5.0, 5.0], [5.0, 5.0], [5.0, 8.0]])], ds=1.0)
-    np.testing.assert_allclose(bank.lengths, [100.0, 40.0 + np.hypot(20, 30) + 40.0, 3.0])
-    np.testing.assert_allclose(bank.position(np.array([0, 1]), np.array([42.5, 40.0])), [[42.5, 0.0], [40.0, -30.0]])
-    s, off, hd = bank.project(np.array([0, 0]), np.array([[30.0, 2.0], [70.0, -1.0]]))
-    np.testing.assert_allclose(s, [30.0, 70.0])
-    np.testing.assert_allclose(off, [2.0, -1.0])  # left of travel is positive
-    np.testing.assert_allclose(hd, 0.0)
-
-
-@pytest.mark.parametrize("ds", [1.0, 2.0])
-def test_conflicts_found_where_the_geometry_says(ds):
-    bank = PathBank.from_polylines([EAST, NORTH, WEST_LANE, MERGE, SPLIT, EAST], ds=ds)
-    a = np.array([0, 1, 0, 3, 0, 0, 4])
-    b = np.array([1, 0, 2, 0, 3, 5, 0])
-    has, sa, sb = path_conflicts(bank, a, bank, b)
-    # crossing at right angles: first within 1.5 m of the other path, 1.5 m before
-    assert has[0] and has[1]
-    np.testing.assert_allclose([sa[0], sb[0]], [48.5, 50.0], atol=1e-6)
-    np.testing.assert_allclose([sa[1], sb[1]], [48.5, 50.0], atol=1e-6)
-    # parallel opposite lane, identical path (same lane), diverging paths: no conflict
-    assert not has[2] and not has[5] and not has[6]
-    # the merging path meets the straight one just before it joins (joins at arc ≈ 76.06)
-    assert has[3] and 70.0 < sa[3] < 76.1 and 55.0 < sb[3] < 60.0
-    assert has[4] and 55.0 < sa[4] < 60.1
 
 
 def test_leaders_are_ahead_on_the_lane_and_not_merging_partners():
-    bank = PathBank.from_polylines([EAST], ds=1.0)
+    table = PathTable.from_polylines([EAST], ds=1.0)
     subj_path = np.array([0, 0])
     subj_s = np.array([20.0, 20.0])
     # subject 0 sees: a car 15 m ahead, one behind, one oncoming; subject 1 the excluded one
@@ -73,7 +36,7 @@ def test_leaders_are_ahead_on_the_lane_and_not_merging_partners():
     xy = np.array([[35.0, 0.2], [10.0, 0.0], [30.0, 0.0], [35.0, 0.2]])
     heading = np.array([0.0, 0.0, np.pi, 0.0])
     gap, speed, is_leader = find_leaders(
-        bank, subj_path, subj_s, np.array([4.0, 4.0]), pair_subject, xy, heading,
+        table, subj_path, subj_s, np.array([4.0, 4.0]), pair_subject, xy, heading,
         np.array([7.0, 9.0, 9.0, 7.0]), np.array([5.0, 5.0, 5.0, 5.0]),
         exclude=np.array([False, False, False, True]),
     )

@@ -16,7 +16,7 @@ from isgmt_data.scenes import (
     list_scenes,
     render_background,
 )
-from isgmt_data.scenes.scene import _pair_conflicts
+from isgmt_data.scenes.conflicts import _pair_conflicts
 
 ALL = list_scenes()
 REQUIRED = ["heckstrasse", "neukoellner", "neuweiler", "thiergarten"]
