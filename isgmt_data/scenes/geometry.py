@@ -142,6 +142,8 @@ def project_to_polylines(
     Every real segment is tried, so the answer is exact for any polyline, also where a
     path comes back near itself or has long straight segments. Segments of zero length
     and the padding are skipped; of two equally near segments the earlier one is taken.
+    A polyline without a segment of non-zero length projects every point onto its first
+    vertex (``s`` = its arc, heading 0).
     """
     pts = np.asarray(points, dtype=np.float64)
     vertices = np.asarray(vertices, dtype=np.float64)
@@ -153,22 +155,44 @@ def project_to_polylines(
     usable = len2 > 0.0
     if n_vertices is not None:
         usable &= np.arange(m - 1)[None, :] < np.asarray(n_vertices)[:, None] - 1
-    rel = pts[:, :, None, :] - a[:, None, :, :]  # (b, p, m - 1, 2)
-    divisor = np.where(usable, len2, 1.0)[:, None, :]
-    t = np.clip(np.einsum("bpmk,bmk->bpm", rel, d) / divisor, 0.0, 1.0)
-    foot = a[:, None] + t[..., None] * d[:, None]
-    dist2 = np.sum((pts[:, :, None, :] - foot) ** 2, axis=-1)
-    best = np.argmin(np.where(usable[:, None, :], dist2, np.inf), axis=2)  # (b, p)
+    divisor = np.where(usable, len2, 1.0)
+    # Rank all segments by |rel − t·d|² expanded into dot products (no (b, p, m, 2)
+    # temporaries); its rounding can only confuse segments that are equally near, which
+    # meet at a shared vertex, so the exact distance then decides among the best one
+    # and its two neighbours.
+    pd = np.matmul(pts, d.transpose(0, 2, 1))  # pts · d  (b, p, m - 1)
+    proj = pd - np.einsum("bmk,bmk->bm", a, d)[:, None, :]
+    rel2 = (
+        np.einsum("bpk,bpk->bp", pts, pts)[..., None]
+        - 2.0 * np.matmul(pts, a.transpose(0, 2, 1))
+        + np.einsum("bmk,bmk->bm", a, a)[:, None, :]
+    )
+    tt = np.clip(proj / divisor[:, None, :], 0.0, 1.0)
+    approx = np.where(usable[:, None, :], rel2 - tt * (2.0 * proj - tt * len2[:, None, :]), np.inf)
+    j = np.argmin(approx, axis=2)  # (b, p)
     bi = np.arange(b)[:, None]
-    pick = best[..., None]
-    t_b = np.take_along_axis(t, pick, axis=2)[..., 0]
-    dist = np.sqrt(np.take_along_axis(dist2, pick, axis=2)[..., 0])
-    d_b = d[bi, best]  # (b, p, 2)
-    rel_b = pts - a[bi, best]
-    s = arcs[bi, best] + t_b * (arcs[bi, best + 1] - arcs[bi, best])
-    cross = d_b[..., 0] * rel_b[..., 1] - d_b[..., 1] * rel_b[..., 0]
+    best = None
+    for seg in (np.maximum(j - 1, 0), j, np.minimum(j + 1, m - 2)):  # in index order: ties go low
+        a_s = a[bi, seg]
+        d_s = d[bi, seg]
+        rel = pts - a_s
+        t = np.clip(np.einsum("bpk,bpk->bp", rel, d_s) / divisor[bi, seg], 0.0, 1.0)
+        dist2 = np.sum((pts - (a_s + t[..., None] * d_s)) ** 2, axis=-1)
+        dist2 = np.where(usable[bi, seg], dist2, np.inf)
+        cand = (dist2, seg, t, d_s, rel)
+        if best is None:
+            best = cand
+        else:
+            take = dist2 < best[0]
+            best = tuple(np.where(take[..., None] if x.ndim == 3 else take, y, x) for x, y in zip(best, cand, strict=True))
+    dist2, seg, t, d_s, rel = best
+    # a polyline without any usable segment (a single point): its first vertex
+    dist2 = np.where(np.isinf(dist2), np.sum(rel**2, axis=-1), dist2)
+    dist = np.sqrt(dist2)
+    s = arcs[bi, seg] + t * (arcs[bi, seg + 1] - arcs[bi, seg])
+    cross = d_s[..., 0] * rel[..., 1] - d_s[..., 1] * rel[..., 0]
     offset = np.where(cross < 0.0, -dist, dist)
-    heading = np.arctan2(d_b[..., 1], d_b[..., 0])
+    heading = np.arctan2(d_s[..., 1], d_s[..., 0])
     return s, offset, heading
 
 
@@ -321,7 +345,7 @@ class PathTable:
         return self.yaw[path_idx, i]
 
     def project(
-        self, path_idx: np.ndarray, xy: np.ndarray, chunk: int = 512
+        self, path_idx: np.ndarray, xy: np.ndarray, chunk: int = 2048
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Nearest point on path ``path_idx[q]`` of each query point ``xy[q]``.
 
