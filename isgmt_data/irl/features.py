@@ -26,7 +26,8 @@ From recordings (:func:`build_features`), without any map:
    (:func:`~isgmt_data.irl.candidates.match_prefix`); it goes to column 0, and twins
    (:func:`~isgmt_data.irl.candidates.distinct_prefixes`) are marked invalid.
 5. Partners and leaders from the other vehicles present at the decision frame
-   (:mod:`isgmt_data.irl.partners`).
+   (:mod:`isgmt_data.irl.partners`), conflict points from the paths
+   (:func:`isgmt_data.scenes.conflicts.path_conflicts`).
 
 Rewards come only from :mod:`isgmt_data.behaviour` with ``v_ref`` = the recording's
 speed limit (both generator and IRL use it; it only rescales λ).

@@ -1,4 +1,12 @@
-"""Lane geometry primitives: polylines parametrised by arc length, batched lookups.
+"""Path geometry: polylines parametrised by arc length, the one path table, the one projection.
+
+- :class:`Polyline`: one path (a route's lane centre line), exact lookups.
+- :class:`PathTable`: many paths resampled on a common arc-length grid, padded into one
+  array: the path type of the simulator (route centre lines), the synthetic generator
+  (the same) and the IRL (each recorded track as its own path, :meth:`PathTable.from_flat`).
+- :func:`project_to_polylines`: nearest point of points on polylines, batched; every
+  projection (:meth:`Polyline.project`, :meth:`PathTable.project`, the conflicts of
+  :mod:`isgmt_data.scenes.conflicts`) is this function.
 
 Coordinates are the location's local frame of the levelX datasets [m] (x right, y up);
 headings are in radians, counter-clockwise from +x. Everything is vectorised: a lookup
