@@ -110,6 +110,89 @@ def arc(
 
 
 
+#: Above this many (point, segment) pairs on one polyline, candidate segments come from a
+#: k-d tree of its vertices instead of a ranking of all segments.
+_BRUTE_FORCE_MAX = 20_000
+
+
+def _ranked_candidates(pts, a, d, divisor, usable, len2):
+    """The best segment by the squared distance expanded into dot products, and its neighbours.
+
+    The expansion needs no (b, p, m, 2) temporaries; its rounding can only confuse
+    segments that are equally near, which meet at a shared vertex, so the exact distance
+    decides among the best one and its two neighbours.
+    """
+    pd = np.matmul(pts, d.transpose(0, 2, 1))  # pts · d  (b, p, m - 1)
+    proj = pd - np.einsum("bmk,bmk->bm", a, d)[:, None, :]
+    rel2 = (
+        np.einsum("bpk,bpk->bp", pts, pts)[..., None]
+        - 2.0 * np.matmul(pts, a.transpose(0, 2, 1))
+        + np.einsum("bmk,bmk->bm", a, a)[:, None, :]
+    )
+    tt = np.clip(proj / divisor[:, None, :], 0.0, 1.0)
+    approx = np.where(usable[:, None, :], rel2 - tt * (2.0 * proj - tt * len2[:, None, :]), np.inf)
+    j = np.argmin(approx, axis=2)  # (b, p)
+    return [np.maximum(j - 1, 0), j, np.minimum(j + 1, a.shape[1] - 1)]
+
+
+def _evaluate(pts, a, d, divisor, usable, candidates):
+    """Exact nearest point on candidate segments (arrays of (b, p) indices, in index order).
+
+    Returns ``(dist2, seg, t, d_seg, rel)``; of equally near candidates the first is kept.
+    """
+    bi = np.arange(a.shape[0])[:, None]
+    best = None
+    for seg in candidates:
+        a_s = a[bi, seg]
+        d_s = d[bi, seg]
+        rel = pts - a_s
+        t = np.clip(np.einsum("bpk,bpk->bp", rel, d_s) / divisor[bi, seg], 0.0, 1.0)
+        dist2 = np.sum((pts - (a_s + t[..., None] * d_s)) ** 2, axis=-1)
+        dist2 = np.where(usable[bi, seg], dist2, np.inf)
+        cand = (dist2, seg, t, d_s, rel)
+        if best is None:
+            best = cand
+        else:
+            take = dist2 < best[0]
+            best = tuple(np.where(take[..., None] if x.ndim == 3 else take, y, x) for x, y in zip(best, cand, strict=True))
+    return best
+
+
+def _nearest_by_tree(pts, vertices, a, d, divisor, usable, len2):
+    """:func:`_evaluate` on the segments that can be nearest, found with a k-d tree (one polyline).
+
+    The segments beside the nearest vertex give an upper bound ``u`` on the distance; a
+    nearer segment has an end within ``u`` plus half the longest segment, so exactly the
+    segments beside the vertices in that ball are compared (few on a finely sampled path).
+    """
+    from scipy.spatial import cKDTree
+
+    n_v = int(np.flatnonzero(usable[0]).max(initial=-1)) + 2  # real vertices
+    n_seg = a.shape[1]
+    tree = cKDTree(vertices[0, :n_v])
+    _, near = tree.query(pts[0])
+    first = _evaluate(pts, a, d, divisor, usable, [np.maximum(near - 1, 0)[None], np.minimum(near, n_seg - 1)[None]])
+    half = 0.5 * np.sqrt(len2[0][usable[0]].max(initial=0.0))
+    radius = np.sqrt(np.where(np.isinf(first[0][0]), 0.0, first[0][0])) + half + 1e-9
+    balls = tree.query_ball_point(pts[0], radius)
+    counts = np.array([len(x) for x in balls])
+    owner = np.repeat(np.arange(len(balls)), counts)
+    verts = np.concatenate([np.asarray(x, dtype=np.int64) for x in balls])
+    # every (point, segment) pair beside a vertex in the ball, each pair once
+    segs = np.concatenate([np.maximum(verts - 1, 0), np.minimum(verts, n_seg - 1)])
+    owner = np.concatenate([owner, owner])
+    pair = np.unique(owner * n_seg + segs)
+    owner, segs = pair // n_seg, pair % n_seg
+    found = _evaluate(pts[:, owner], a, d, divisor, usable, [segs[None]])
+    # per point the nearest pair, the lowest segment on ties (pairs are sorted by segment)
+    order = np.lexsort((found[0][0], owner))
+    pick = order[np.r_[True, owner[order][1:] != owner[order][:-1]]]
+    best = tuple(x.copy() for x in first)
+    for x, y in zip(best, found, strict=True):
+        x[:, owner[pick]] = y[:, pick]
+    return best
+
+
 def project_to_polylines(
     points: np.ndarray,
     vertices: np.ndarray,
@@ -147,7 +230,7 @@ def project_to_polylines(
 
     Notes
     -----
-    Every real segment is tried, so the answer is exact for any polyline, also where a
+    Every real segment is considered, so the answer is exact for any polyline, also where a
     path comes back near itself or has long straight segments. Segments of zero length
     and the padding are skipped; of two equally near segments the earlier one is taken.
     A polyline without a segment of non-zero length projects every point onto its first
@@ -164,36 +247,13 @@ def project_to_polylines(
     if n_vertices is not None:
         usable &= np.arange(m - 1)[None, :] < np.asarray(n_vertices)[:, None] - 1
     divisor = np.where(usable, len2, 1.0)
-    # Rank all segments by |rel − t·d|² expanded into dot products (no (b, p, m, 2)
-    # temporaries); its rounding can only confuse segments that are equally near, which
-    # meet at a shared vertex, so the exact distance then decides among the best one
-    # and its two neighbours.
-    pd = np.matmul(pts, d.transpose(0, 2, 1))  # pts · d  (b, p, m - 1)
-    proj = pd - np.einsum("bmk,bmk->bm", a, d)[:, None, :]
-    rel2 = (
-        np.einsum("bpk,bpk->bp", pts, pts)[..., None]
-        - 2.0 * np.matmul(pts, a.transpose(0, 2, 1))
-        + np.einsum("bmk,bmk->bm", a, a)[:, None, :]
-    )
-    tt = np.clip(proj / divisor[:, None, :], 0.0, 1.0)
-    approx = np.where(usable[:, None, :], rel2 - tt * (2.0 * proj - tt * len2[:, None, :]), np.inf)
-    j = np.argmin(approx, axis=2)  # (b, p)
-    bi = np.arange(b)[:, None]
-    best = None
-    for seg in (np.maximum(j - 1, 0), j, np.minimum(j + 1, m - 2)):  # in index order: ties go low
-        a_s = a[bi, seg]
-        d_s = d[bi, seg]
-        rel = pts - a_s
-        t = np.clip(np.einsum("bpk,bpk->bp", rel, d_s) / divisor[bi, seg], 0.0, 1.0)
-        dist2 = np.sum((pts - (a_s + t[..., None] * d_s)) ** 2, axis=-1)
-        dist2 = np.where(usable[bi, seg], dist2, np.inf)
-        cand = (dist2, seg, t, d_s, rel)
-        if best is None:
-            best = cand
-        else:
-            take = dist2 < best[0]
-            best = tuple(np.where(take[..., None] if x.ndim == 3 else take, y, x) for x, y in zip(best, cand, strict=True))
+    p = pts.shape[1]
+    if b == 1 and p * (m - 1) > _BRUTE_FORCE_MAX:
+        best = _nearest_by_tree(pts, vertices, a, d, divisor, usable, len2)
+    else:
+        best = _evaluate(pts, a, d, divisor, usable, _ranked_candidates(pts, a, d, divisor, usable, len2))
     dist2, seg, t, d_s, rel = best
+    bi = np.arange(b)[:, None]
     # a polyline without any usable segment (a single point): its first vertex
     dist2 = np.where(np.isinf(dist2), np.sum(rel**2, axis=-1), dist2)
     dist = np.sqrt(dist2)

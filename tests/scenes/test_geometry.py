@@ -143,3 +143,20 @@ def test_project_to_polylines_skips_padding_and_zero_length_segments():
     np.testing.assert_allclose(s, [[2.0, 2.0], [0.0, 0.0]])
     np.testing.assert_allclose(off, [[0.5, np.sqrt(2.0)], [1.0, -1.0]])  # on a segment's extension: +
     np.testing.assert_allclose(hd, [[0.0, 0.0], [np.pi / 2, np.pi / 2]])  # never a zero-length segment's 0
+
+
+@pytest.mark.parametrize("n_points", [30, 3000])  # ranked over all segments / k-d tree candidates
+def test_projection_matches_a_plain_search_over_all_segments(n_points):
+    rng = np.random.default_rng(4)
+    ang = np.linspace(0.0, 1.8 * np.pi, 400)
+    line = np.stack([20 * np.cos(ang), 20 * np.sin(ang) + 0.5 * ang], axis=1)  # comes back near itself
+    pts = rng.uniform(-40.0, 40.0, (n_points, 2))
+    arcs = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))]
+    s, off, hd = project_to_polylines(pts[None], line[None], arcs[None])
+    a, d = line[:-1], np.diff(line, axis=0)
+    t = np.clip(np.einsum("pmk,mk->pm", pts[:, None] - a, d) / np.einsum("mk,mk->m", d, d), 0.0, 1.0)
+    dist = np.linalg.norm(pts[:, None] - (a + t[..., None] * d), axis=-1)
+    j = np.argmin(dist, axis=1)
+    np.testing.assert_allclose(np.abs(off[0]), dist[np.arange(n_points), j], atol=1e-12)
+    np.testing.assert_allclose(s[0], arcs[j] + t[np.arange(n_points), j] * np.diff(arcs)[j], atol=1e-9)
+    np.testing.assert_allclose(hd[0], np.arctan2(d[j, 1], d[j, 0]), atol=1e-12)
