@@ -96,16 +96,34 @@ def idm_acceleration(
     """
     v = np.asarray(v, dtype=np.float64)
     v_des = np.asarray(v_des, dtype=np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = v / np.maximum(v_des, 1e-3)
-    ratio = ratio * ratio if delta == 2.0 else (ratio * ratio) * (ratio * ratio) if delta == 4.0 else ratio**delta
-    free = np.where(v_des > 0.0, np.minimum(1.0 - ratio, 1.0), -v / stop_time)
-    q = desired_gap(v, v_lead, decel=decel, accel=accel, s0=s0, time_headway=time_headway)
-    q = q / np.maximum(gap, GAP_FLOOR)
-    braking = interaction_weight * (q * q)
-    if free_accel is None:
-        return accel * (free - braking)
-    return free_accel * free - accel * braking
+    # The two common special cases skip work whose result is known exactly (the
+    # candidates' leader law: v_des = inf, free term 1; free driving: no interaction),
+    # so the result is the same to the bit as the general path.
+    if v_des.ndim == 0 and np.isposinf(v_des):
+        free = 1.0
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = v / np.maximum(v_des, 1e-3)
+        if delta == 2.0:
+            ratio = ratio * ratio
+        elif delta == 4.0:
+            ratio = (ratio * ratio) * (ratio * ratio)
+        else:
+            ratio = ratio**delta
+        free = np.minimum(1.0 - ratio, 1.0)
+        stopping = v_des <= 0.0
+        if stopping.any():
+            free = np.where(stopping, -v / stop_time, free)
+    if np.ndim(interaction_weight) == 0 and interaction_weight == 0.0:
+        braking = 0.0
+    else:
+        q = desired_gap(v, v_lead, decel=decel, accel=accel, s0=s0, time_headway=time_headway)
+        q = q / np.maximum(gap, GAP_FLOOR)
+        braking = interaction_weight * (q * q)
+    acc = accel * (free - braking) if free_accel is None else free_accel * free - accel * braking
+    if np.ndim(acc) < v.ndim:  # both special cases at once leave a scalar
+        acc = np.full(v.shape, acc)
+    return acc
 
 
 __all__ = ["GAP_FLOOR", "desired_gap", "idm_acceleration"]
