@@ -130,9 +130,13 @@ def integrate(s, v, acc, dt: float, max_brake: float):
 def poses(layout: Layout, route, s):
     """Position [m] and heading [rad] of vehicles at arc lengths ``s`` on ``route``.
 
-    Same lookup as ``PathTable.position`` / ``heading`` (linear interpolation on the
-    grid, heading of the grid point below), through flat 1-d tables
-    (:func:`isgmt_train.sim._kernels.pose`).
+    Linear interpolation between the grid points of the layout's ``PathTable`` (whose
+    ``xy`` / ``yaw`` it reads as flat 1-d tables, :func:`isgmt_train.sim._kernels.pose`)
+    and the heading of the grid point below. Within the last grid step of a route (under
+    ``TABLE_DS``) it interpolates toward the route's end point over a whole step, where
+    ``PathTable.position`` is exact; the two differ there by at most ``TABLE_DS / 4``
+    (6 cm, at the route's last point, where a vehicle leaves the scene), and the
+    simulator keeps its lookup so rollouts stay bit-identical.
 
     Returns
     -------
