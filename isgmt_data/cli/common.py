@@ -1,16 +1,23 @@
-"""What every isgmt command shares: error handling, exit codes, progress bars.
+"""What every isgmt command shares: error handling, exit codes, interruption, progress bars.
 
 Commands parse arguments and call library functions; this module turns a user error
 (:class:`~isgmt_data.errors.IsgmtError`, bad arguments) into one line on stderr and exit
-code 2. ``--debug`` anywhere on the command line shows the traceback instead.
+code 2. ``--debug`` anywhere on the command line shows the traceback instead. SIGINT
+(Ctrl-C) and SIGTERM stop a command with one line saying what was kept, and exit 130.
 """
 
 from __future__ import annotations
 
 import importlib
 import importlib.util
+import os
+import signal
 import sys
+import threading
+import time
+import traceback
 from collections.abc import Sequence
+from pathlib import Path
 
 import typer
 
@@ -18,6 +25,95 @@ from isgmt_data.errors import IsgmtError
 
 #: Exit code for bad input or bad arguments.
 EXIT_BAD_INPUT = 2
+#: Exit code after SIGINT or SIGTERM (the shell's 128 + SIGINT).
+EXIT_INTERRUPTED = 130
+
+
+class Interrupted(BaseException):
+    """Raised in the main thread by :func:`run_app`'s SIGINT/SIGTERM handler.
+
+    A ``BaseException`` that is not ``KeyboardInterrupt``: Typer turns a
+    ``KeyboardInterrupt`` into a silent ``Exit(130)`` before :func:`run_app` sees it, and
+    ``except Exception`` blocks in libraries must not swallow it either.
+    """
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+# What the running command has committed so far, named in the interruption message.
+_kept: list[str] = []
+_watched: list[tuple[Path, int]] = []
+
+
+def keep(what: str | os.PathLike[str]) -> None:
+    """Record a complete output of the running command (named if it is interrupted).
+
+    Parameters
+    ----------
+    what : str or path-like
+        A file that was written atomically and is complete, or a short description.
+    """
+    _kept.append(str(what))
+
+
+def watch_folder(folder: str | os.PathLike[str]) -> None:
+    """Name the files written in ``folder`` from now on if the command is interrupted.
+
+    For commands whose library writes several files one by one (synth's recordings,
+    training's rounds): each file is complete (atomic), the set may not be.
+    """
+    _watched.append((Path(folder), time.time_ns()))
+
+
+def _files_since(folder: Path, since_ns: int) -> list[Path]:
+    if not folder.is_dir():
+        return []
+    found = []
+    for dirpath, _dirs, files in os.walk(folder):
+        for name in files:
+            if name.startswith(".") and name.endswith(".tmp"):
+                continue  # an atomic write's temporary file, removed as the stack unwinds
+            path = Path(dirpath) / name
+            try:
+                if path.stat().st_mtime_ns >= since_ns:
+                    found.append(path)
+            except FileNotFoundError:
+                pass
+    return sorted(found)
+
+
+def interruption_message(prog_name: str, signum: int) -> str:
+    """The one line printed after SIGINT/SIGTERM: what was kept, or that nothing was written."""
+    parts = list(_kept)
+    for folder, since in _watched:
+        files = _files_since(folder, since)
+        if files:
+            names = [str(p.relative_to(folder)) for p in files]
+            shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+            parts.append(f"{len(names)} complete file(s) in {folder} ({shown}); the set is incomplete")
+    name = signal.Signals(signum).name
+    if parts:
+        return f"{prog_name}: interrupted ({name}); kept {'; '.join(parts)}"
+    return f"{prog_name}: interrupted ({name}); nothing written"
+
+
+def _install_interrupt_handlers() -> dict[int, object] | None:
+    """SIGINT and SIGTERM raise :class:`Interrupted`; returns the previous handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        return None  # signal handlers can only be set from the main thread
+
+    def handler(signum: int, _frame) -> None:
+        # a second signal while unwinding falls back to the default (kill at once)
+        signal.signal(signum, signal.SIG_DFL)
+        raise Interrupted(signum)
+
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.getsignal(sig)
+        signal.signal(sig, handler)
+    return previous
 
 
 def new_app(help_text: str) -> typer.Typer:
@@ -64,11 +160,30 @@ def run_app(app: typer.Typer, argv: Sequence[str] | None, prog_name: str) -> int
     - success: 0
     - :class:`IsgmtError`, ``FileNotFoundError``, ``PermissionError``, bad arguments: 2,
       with one line ``prog: error: …`` on stderr (the traceback only with ``--debug``)
-    - Ctrl-C: 130; outputs are written atomically, so nothing half-written remains
+    - SIGINT (Ctrl-C), SIGTERM: 130, with one line ``prog: interrupted (SIGINT); kept …``
+      or ``…; nothing written`` (also with ``--debug``, after the traceback); outputs are
+      written atomically, so nothing half-written remains
     """
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
     args = [a for a in args if a != "--debug"]
+    _kept.clear()
+    _watched.clear()
+    previous = _install_interrupt_handlers()
+    try:
+        return _run(app, args, prog_name, debug)
+    except Interrupted as exc:
+        if debug:
+            traceback.print_exc()
+        print(interruption_message(prog_name, exc.signum), file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED
+    finally:
+        if previous is not None:
+            for sig, old in previous.items():
+                signal.signal(sig, old)
+
+
+def _run(app: typer.Typer, args: list[str], prog_name: str, debug: bool) -> int:
     try:
         result = app(args=args, prog_name=prog_name, standalone_mode=False)
     except typer.TyperException as exc:  # bad arguments: typer's usage errors
@@ -80,14 +195,9 @@ def run_app(app: typer.Typer, argv: Sequence[str] | None, prog_name: str) -> int
         where = getattr(ctx, "command_path", None) or prog_name
         print(f"{prog_name}: error: {msg} (see '{where} --help')", file=sys.stderr)
         return getattr(exc, "exit_code", EXIT_BAD_INPUT) or EXIT_BAD_INPUT
-    except typer.Abort:
-        print(f"{prog_name}: interrupted; outputs are only written when complete", file=sys.stderr)
-        return 130
-    except KeyboardInterrupt:
-        if debug:
-            raise
-        print(f"{prog_name}: interrupted; outputs are only written when complete", file=sys.stderr)
-        return 130
+    except typer.Abort:  # EOF on a prompt
+        print(interruption_message(prog_name, signal.SIGINT), file=sys.stderr)
+        return EXIT_INTERRUPTED
     except (IsgmtError, FileNotFoundError, PermissionError, IsADirectoryError) as exc:
         if debug:
             raise

@@ -77,7 +77,7 @@ def extract(
     """
     import sys
 
-    from isgmt_data.cli.common import progress
+    from isgmt_data.cli.common import keep, progress
     from isgmt_data.errors import InputError
     from isgmt_data.irl.pipeline import extract_betas
     from isgmt_data.irl.types import write_betas
@@ -124,6 +124,7 @@ def extract(
             root, dataset, location, recordings=ids, lam=lam, progress=report, feature_params=feature_params
         )
     path = write_betas(table, out, prov)
+    keep(path)
     lam_txt = f"λ = {prov['lambda']:.4g} (given)" if prov["lambda_given"] else (
         f"λ̂ = {prov['lambda']:.4g}" + (f" ± {prov['lambda_se']:.2g}" if prov["lambda_se"] else "")
     )

@@ -121,6 +121,7 @@ def fit_kde(
     (kde-test.pkl), as the paper keeps the ego's test data apart; --split train,eval,test
     writes one density per part on disjoint recordings (kde-train/-eval/-test.pkl).
     """
+    from isgmt_data.cli.common import keep
     from isgmt_data.density import artifact
     from isgmt_data.density import fit as fitlib
     from isgmt_data.density.distributions import tv_distance
@@ -187,6 +188,7 @@ def fit_kde(
             typer.echo(f"note ({part}): {w}", err=True)
         prov = fitlib.build_provenance(rows, inputs, selection, settings, split, part)
         artifact.save_kde(kde, target, prov)
+        keep(target)
         fitted[part] = (kde, target, rows, prov)
 
     # Report.

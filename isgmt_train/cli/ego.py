@@ -31,7 +31,7 @@ EnvsOpt = Annotated[int, typer.Option(help="Simulator worlds stepped together.")
 
 def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int, seed: int,
            out: Path | None, n_envs: int, **ceis: object) -> None:
-    from isgmt_data.cli.common import progress
+    from isgmt_data.cli.common import progress, watch_folder
     from isgmt_data.density import load_density
     from isgmt_train.ego.config import EgoTrainConfig
     from isgmt_train.evaluation.policy_files import resolve_social
@@ -49,6 +49,7 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
                          timesteps=timesteps, n_envs=n_envs, seed=seed, out_dir=str(out_dir),
                          **ceis)
 
+    watch_folder(out_dir)  # CEIS writes its rounds one by one
     total = timesteps * (cfg.iterations if scheme == "ceis" else 1)
     with progress() as bar:
         task = bar.add_task(f"{scheme.upper()} training", total=total)

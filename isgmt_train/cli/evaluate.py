@@ -61,7 +61,7 @@ def evaluate(
                                       "metrics.csv and the figures.")] = Path("runs/evaluate"),
 ) -> None:
     """Cross-entropy search for the ego's failures, then the unbiased IS estimate (SPEC §4)."""
-    from isgmt_data.cli.common import progress
+    from isgmt_data.cli.common import progress, watch_folder
     from isgmt_data.density import load_density
     from isgmt_data.errors import InputError
     from isgmt_train.evaluation.cross_entropy import EVENTS, FAMILIES, RULES
@@ -82,6 +82,7 @@ def evaluate(
         raise InputError(f"--sigma must be > 0, got {sigma}")
     load_density(natural)  # fail on a bad spec before loading torch
     load_policy(ego)
+    watch_folder(out)
     total = max_iter * ce_episodes + episodes
     with progress() as bar:
         task = bar.add_task("CE search", total=total)
