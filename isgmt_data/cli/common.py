@@ -13,6 +13,7 @@ import importlib.util
 import os
 import signal
 import sys
+import tempfile
 import threading
 import time
 import traceback
@@ -205,6 +206,76 @@ def _run(app: typer.Typer, args: list[str], prog_name: str, debug: bool) -> int:
         print(f"{prog_name}: error: {msg}", file=sys.stderr)
         return EXIT_BAD_INPUT
     return int(result) if isinstance(result, int) and not isinstance(result, bool) else 0
+
+
+def _nearest_existing(path: Path) -> Path:
+    """``path`` or its closest ancestor that exists (where a new output would be created)."""
+    for candidate in (path, *path.parents):
+        if os.path.lexists(candidate):
+            return candidate
+    return Path(".")
+
+
+def check_output(
+    path: str | os.PathLike[str],
+    kind: str,
+    *,
+    option: str = "--out",
+    inputs: Sequence[str | os.PathLike[str]] = (),
+) -> Path:
+    """Check an output path before any work starts; return it.
+
+    Parameters
+    ----------
+    path : path-like
+        Where the command will write.
+    kind : {"file", "folder"}
+        What it will write there.
+    option : str
+        The option that named it, for the message (``--out``, ``--plot``).
+    inputs : sequence of path-like
+        The command's input files and folders; the output may not be one of them.
+
+    Returns
+    -------
+    Path
+        ``path`` unchanged.
+
+    Raises
+    ------
+    InputError
+        When ``path`` exists as the other kind, when a component of it is a file, when
+        its folder (or the nearest existing ancestor, in which it would be created) is not
+        writable, or when it is one of ``inputs``. The message says how to fix it.
+    """
+    from isgmt_data.errors import InputError
+
+    if kind not in ("file", "folder"):
+        raise ValueError(f"kind must be 'file' or 'folder', got {kind!r}")
+    path = Path(path)
+    target = path.resolve()
+    for src in inputs:
+        # a report written into its policy's folder is fine; overwriting an input is not
+        if Path(src).resolve() == target and not (kind == "folder" and Path(src).is_dir()):
+            raise InputError(f"{option} {path} is also an input; write the output elsewhere")
+    if path.exists():
+        if kind == "file" and path.is_dir():
+            raise InputError(f"{option} {path} is a folder; name a file (in it or elsewhere)")
+        if kind == "folder" and not path.is_dir():
+            raise InputError(f"{option} {path} is a file; name a folder (or remove the file)")
+    base = path if kind == "folder" and path.is_dir() else _nearest_existing(path.parent)
+    if not base.is_dir():
+        raise InputError(f"{option} {path}: {base} is a file, so nothing can be created under it")
+    # try it rather than ask os.access: root passes every permission check but still
+    # cannot write to a read-only mount or /proc
+    try:
+        with tempfile.TemporaryFile(dir=base, prefix=".isgmt-probe-"):
+            pass
+    except OSError as exc:
+        raise InputError(
+            f"{option} {path}: folder {base} is not writable ({exc.strerror}); choose another place"
+        ) from None
+    return path
 
 
 def progress(**kwargs):

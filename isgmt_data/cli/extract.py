@@ -77,7 +77,7 @@ def extract(
     """
     import sys
 
-    from isgmt_data.cli.common import keep, progress
+    from isgmt_data.cli.common import check_output, keep, progress
     from isgmt_data.errors import InputError
     from isgmt_data.irl.pipeline import extract_betas
     from isgmt_data.irl.types import write_betas
@@ -88,6 +88,7 @@ def extract(
     ids = _parse_recordings(recordings)
     if root is None and os.environ.get("ISGMT_DATA_ROOT"):
         root = Path(os.environ["ISGMT_DATA_ROOT"])
+    check_output(out, "file", inputs=[root] if root is not None else [])
     if root is None:
 
         def _announce(target: Path) -> None:

@@ -121,7 +121,7 @@ def fit_kde(
     (kde-test.pkl), as the paper keeps the ego's test data apart; --split train,eval,test
     writes one density per part on disjoint recordings (kde-train/-eval/-test.pkl).
     """
-    from isgmt_data.cli.common import keep
+    from isgmt_data.cli.common import check_output, keep
     from isgmt_data.density import artifact
     from isgmt_data.density import fit as fitlib
     from isgmt_data.density.distributions import tv_distance
@@ -148,6 +148,19 @@ def fit_kde(
             raise InputError(
                 f"--split-fractions must be comma-separated numbers, got {split_fractions!r}"
             ) from None
+
+    # every output is checked before any work: the names of the split parts are known now
+    if split_parts is not None:
+        targets = [_derived(out, f"-{part}") for part in split_parts.split(",")]
+        grids = [_derived(grid_json, f"-{part}") for part in split_parts.split(",")] if grid_json else []
+    elif holdout_recordings is not None or holdout_fraction is not None:
+        targets = [out, _derived(out, "-test")]
+        grids = [grid_json, _derived(grid_json, "-test")] if grid_json else []
+    else:
+        targets, grids = [out], [grid_json] if grid_json else []
+    for option, outputs in (("--out", targets), ("--grid-json", grids), ("--plot", [plot] if plot else [])):
+        for target in outputs:
+            check_output(target, "file", option=option, inputs=paths)
 
     table, inputs = fitlib.read_betas(paths)
     selection = fitlib.select_betas(table, keep_all=keep_all, support=sup)
@@ -187,9 +200,40 @@ def fit_kde(
         for w in {str(c.message) for c in caught}:
             typer.echo(f"note ({part}): {w}", err=True)
         prov = fitlib.build_provenance(rows, inputs, selection, settings, split, part)
+        fitted[part] = (kde, target, rows, prov)
+
+    tv = tv_test = None
+    if truth_doc is not None:
+        main_kde = next(iter(fitted.values()))[0]
+        tv = tv_distance(main_kde, truth_doc["x"], truth_doc["density"])
+        if "test" in fitted:
+            tv_test = tv_distance(fitted["test"][0], truth_doc["x"], truth_doc["density"])
+    # The figure and the grids first, the densities last: a failing plot leaves no kde.pkl
+    # behind that looks like a finished run.
+    grid_paths = []
+    if grid_json is not None:
+        for part, (kde, _target, _rows, prov) in fitted.items():
+            if split is not None and "parts" in split:  # --split: every part gets its suffix
+                gpath = _derived(grid_json, f"-{part}")
+            else:
+                gpath = grid_json if part in ("all", "train") else _derived(grid_json, "-test")
+            artifact.export_grid(
+                kde, gpath, location=prov["location"], dataset=prov["dataset"], part=part
+            )
+            keep(gpath)
+            grid_paths.append(gpath)
+    if plot is not None:
+        from isgmt_data.density.plot import plot_kde
+
+        kde, _target, rows, prov = next(iter(fitted.values()))
+        test_kde = fitted["test"][0] if "test" in fitted else None
+        title = f"β density — {prov['dataset']} / {prov['location']}"
+        label = "KDE, training recordings" if test_kde is not None else "KDE"
+        plot_kde(kde, plot, truth=truth_doc, test_kde=test_kde, title=title, tv=tv, label=label)
+        keep(plot)
+    for _part, (kde, target, _rows, prov) in fitted.items():
         artifact.save_kde(kde, target, prov)
         keep(target)
-        fitted[part] = (kde, target, rows, prov)
 
     # Report.
     reasons = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in selection.left_out.items() if v)
@@ -203,7 +247,6 @@ def fit_kde(
             else "; --keep-all keeps non-identifiable/non-converged"
         )
     )
-    main_kde = None
     for part, (kde, target, _rows, prov) in fitted.items():
         stats = artifact.describe(kde)
         label = {
@@ -217,33 +260,11 @@ def fit_kde(
             f"{label}: n = {kde.samples_.size} (recordings {recs}), bandwidth {kde.bandwidth_:.4f} "
             f"({bw}), mean {stats['mean']:.3f}, std {stats['std']:.3f}, mode {stats['mode']:.3f} → {target}"
         )
-        if main_kde is None:
-            main_kde = kde
-    tv = None
-    if truth_doc is not None and main_kde is not None:
-        tv = tv_distance(main_kde, truth_doc["x"], truth_doc["density"])
+    if tv is not None:
         typer.echo(f"total-variation distance to the ground truth ({truth_doc['path']}): {tv:.4f}")
-        if "test" in fitted:
-            tv_test = tv_distance(fitted["test"][0], truth_doc["x"], truth_doc["density"])
-            typer.echo(
-                f"total-variation distance of the test density to the ground truth: {tv_test:.4f}"
-            )
-    if grid_json is not None:
-        for part, (kde, _target, _rows, prov) in fitted.items():
-            if split is not None and "parts" in split:  # --split: every part gets its suffix
-                gpath = _derived(grid_json, f"-{part}")
-            else:
-                gpath = grid_json if part in ("all", "train") else _derived(grid_json, "-test")
-            artifact.export_grid(
-                kde, gpath, location=prov["location"], dataset=prov["dataset"], part=part
-            )
-            typer.echo(f"grid: {gpath}")
+    if tv_test is not None:
+        typer.echo(f"total-variation distance of the test density to the ground truth: {tv_test:.4f}")
+    for gpath in grid_paths:
+        typer.echo(f"grid: {gpath}")
     if plot is not None:
-        from isgmt_data.density.plot import plot_kde
-
-        kde, _target, rows, prov = next(iter(fitted.values()))
-        test_kde = fitted["test"][0] if "test" in fitted else None
-        title = f"β density — {prov['dataset']} / {prov['location']}"
-        label = "KDE, training recordings" if test_kde is not None else "KDE"
-        plot_kde(kde, plot, truth=truth_doc, test_kde=test_kde, title=title, tv=tv, label=label)
         typer.echo(f"plot: {plot}")

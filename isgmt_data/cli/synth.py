@@ -47,10 +47,11 @@ def synth(
     """
     import sys
 
-    from isgmt_data.cli.common import progress, watch_folder
+    from isgmt_data.cli.common import check_output, progress, watch_folder
     from isgmt_data.synth import check_request, dataset_root, generate_dataset
 
     ds, _loc, _lam = check_request(dataset, location, recordings, duration, lam)
+    check_output(dataset_root(out, ds), "folder")
     watch_folder(dataset_root(out, ds))  # recordings are written one by one
     with progress() as bar:
         task = bar.add_task("simulating recordings", total=recordings)

@@ -31,7 +31,7 @@ EnvsOpt = Annotated[int, typer.Option(help="Simulator worlds stepped together.")
 
 def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int, seed: int,
            out: Path | None, n_envs: int, **ceis: object) -> None:
-    from isgmt_data.cli.common import progress, watch_folder
+    from isgmt_data.cli.common import check_output, progress, watch_folder
     from isgmt_data.density import load_density
     from isgmt_train.ego.config import EgoTrainConfig
     from isgmt_train.evaluation.policy_files import resolve_social
@@ -45,6 +45,9 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
             load_density(spec)
     resolve_social(social)
     out_dir = out if out is not None else Path("runs") / f"{scheme}-{scenario}-s{seed}"
+    density_files = [s for s in (natural, p0, ceis.get("natural_train"), ceis.get("natural_eval"))
+                     if isinstance(s, str) and Path(s).exists()]
+    check_output(out_dir, "folder", inputs=density_files)
     cfg = EgoTrainConfig(scheme=scheme, scenario=scenario, natural=natural, social=social,
                          timesteps=timesteps, n_envs=n_envs, seed=seed, out_dir=str(out_dir),
                          **ceis)

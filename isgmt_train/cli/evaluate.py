@@ -61,7 +61,7 @@ def evaluate(
                                       "metrics.csv and the figures.")] = Path("runs/evaluate"),
 ) -> None:
     """Cross-entropy search for the ego's failures, then the unbiased IS estimate (SPEC §4)."""
-    from isgmt_data.cli.common import progress, watch_folder
+    from isgmt_data.cli.common import check_output, progress, watch_folder
     from isgmt_data.density import load_density
     from isgmt_data.errors import InputError
     from isgmt_train.evaluation.cross_entropy import EVENTS, FAMILIES, RULES
@@ -80,6 +80,7 @@ def evaluate(
         raise InputError(f"--alpha must lie in [0, 1), got {alpha}")
     if not sigma > 0:
         raise InputError(f"--sigma must be > 0, got {sigma}")
+    check_output(out, "folder", inputs=[ego] + ([natural] if Path(natural).exists() else []))
     load_density(natural)  # fail on a bad spec before loading torch
     load_policy(ego)
     watch_folder(out)
