@@ -6,6 +6,7 @@ metadata, ``kde.pkl``, the policy sidecars, reports), so the encodings cannot dr
 
 from __future__ import annotations
 
+import hashlib
 import os
 from pathlib import PurePath
 from typing import Any
@@ -37,4 +38,22 @@ def json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
-__all__ = ["json_default", "package_version"]
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """sha256 (hex) of a file's bytes, read in 1 MiB chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def file_record(path: str | os.PathLike[str]) -> dict[str, str]:
+    """How an artifact names an input file: ``{"name": file name, "sha256": hex}``.
+
+    The file name and the hash, not the path: the same input gives the same record on
+    every host and in every folder, so artifacts made from it hash the same.
+    """
+    return {"name": PurePath(os.fspath(path)).name, "sha256": file_sha256(path)}
+
+
+__all__ = ["file_record", "file_sha256", "json_default", "package_version"]

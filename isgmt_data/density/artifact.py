@@ -4,7 +4,7 @@ File content: a pickle of **plain types only** (dict, list, str, int, float, boo
 
     {
       "format": "isgmt.density.kde",
-      "schema_version": 1,
+      "schema_version": 2,
       "isgmt_version": "0.1.0",            # package that wrote it
       "created_utc": "2026-01-01T12:00:00Z",
       "provenance": {...},                 # dataset, location, recordings, vehicle count,
@@ -13,8 +13,13 @@ File content: a pickle of **plain types only** (dict, list, str, int, float, boo
               "bandwidth": h, "bandwidth_method": "scott" | "silverman" | "cv" | h,
               "support": [lo, hi] | None, "boundary": "reflect" | "truncate",
               "n": n, "n_eff": n_eff},
-      "content_sha256": "...",             # sha256 of the canonical JSON of all the above
-    }
+      "content_sha256": "...",             # sha256 of the canonical JSON of the content:
+    }                                      # format, provenance, kde
+
+The content hash covers what describes the density (``format``, ``provenance``, ``kde``),
+not when or by which isgmt it was written: fitting the same betas.parquet twice gives the
+same hash. The provenance names its input tables by file name and sha256, never by host
+path. Schema 1 (hash over every field, ``created_utc`` included) is still read.
 
 Loading never executes code from the file: :func:`load_kde` unpickles with an
 :class:`pickle.Unpickler` whose ``find_class`` refuses every global. Plain types need
@@ -46,6 +51,7 @@ from isgmt_data.provenance import package_version
 
 __all__ = [
     "ARTIFACT_FORMAT",
+    "HASHED_FIELDS",
     "SCHEMA_VERSION",
     "export_grid",
     "format_summary",
@@ -57,8 +63,11 @@ __all__ = [
 
 #: Value of the ``format`` field; anything else is not an isgmt density.
 ARTIFACT_FORMAT = "isgmt.density.kde"
-#: Schema this isgmt writes, and the newest it reads.
-SCHEMA_VERSION = 1
+#: Schema this isgmt writes, and the newest it reads. 2: the content hash leaves out
+#: ``created_utc``, ``isgmt_version`` and ``schema_version``; inputs by name + sha256.
+SCHEMA_VERSION = 2
+#: The fields the content hash covers (schema >= 2).
+HASHED_FIELDS = ("format", "provenance", "kde")
 #: Files larger than this are refused before unpickling (a density holds ~1e5 numbers).
 MAX_ARTIFACT_BYTES = 256 * 1024 * 1024
 #: Quantile levels reported by :func:`summarize` [%].
@@ -129,8 +138,15 @@ def _check_plain(obj: Any, path: str = "") -> None:
 
 
 def _canonical_hash(doc: dict[str, Any]) -> str:
-    """sha256 over the canonical JSON of ``doc`` minus its ``content_sha256`` field."""
-    body = {k: v for k, v in doc.items() if k != "content_sha256"}
+    """sha256 over the canonical JSON of ``doc``'s content (:data:`HASHED_FIELDS`).
+
+    Schema 1 hashed every field but ``content_sha256`` (creation time included); its
+    files are checked by that rule.
+    """
+    if doc.get("schema_version") == 1:
+        body = {k: v for k, v in doc.items() if k != "content_sha256"}
+    else:
+        body = {k: doc.get(k) for k in HASHED_FIELDS}
     # repr-exact floats (json uses float.__repr__), sorted keys, no whitespace: one byte
     # string per content, whatever the dict order.
     text = json.dumps(

@@ -7,7 +7,6 @@ trackId, class, beta, beta_se, n_decisions, identifiable, converged``), pooled.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -20,7 +19,13 @@ import pandas as pd
 
 from isgmt_data.density.kde import GaussianKDE, se_weights
 from isgmt_data.errors import InputError, MissingInputError
-from isgmt_data.irl.types import BETA_TABLE_ROOT_KEY, read_betas_file
+from isgmt_data.irl.types import (
+    BETA_TABLE_METADATA_PREFIX,
+    BETA_TABLE_ROOT_KEY,
+    BETA_TABLE_VOLATILE_KEYS,
+    read_betas_file,
+)
+from isgmt_data.provenance import file_sha256
 
 __all__ = [
     "Selection",
@@ -34,14 +39,6 @@ __all__ = [
     "split_by_recording",
     "split_into_parts",
 ]
-
-
-def _sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def read_betas(paths: list[str | os.PathLike[str]]) -> tuple[pd.DataFrame, list[dict[str, Any]]]:
@@ -60,7 +57,7 @@ def read_betas(paths: list[str | os.PathLike[str]]) -> tuple[pd.DataFrame, list[
         (:data:`~isgmt_data.irl.types.BETA_TABLE_COLUMNS`, plus any others) and a
         column ``source`` (index of the file in ``paths``).
     inputs : list of dict
-        Per file: ``path``, ``sha256`` of its bytes, ``rows``, ``metadata`` (its parquet
+        Per file: ``name``, ``path`` (resolved; kde.pkl keeps only the name), ``sha256`` of its bytes, ``rows``, ``metadata`` (its parquet
         key-value metadata, JSON-decoded where possible).
 
     Raises
@@ -81,8 +78,9 @@ def read_betas(paths: list[str | os.PathLike[str]]) -> tuple[pd.DataFrame, list[
         frames.append(df)
         inputs.append(
             {
-                "path": os.fspath(path.resolve()),
-                "sha256": _sha256_file(path),
+                "name": path.name,
+                "path": os.fspath(path.resolve()),  # for find_truth; not stored in kde.pkl
+                "sha256": file_sha256(path),
                 "rows": int(len(df)),
                 "metadata": metadata,
             }
@@ -419,7 +417,22 @@ def build_provenance(
         "part": part,
         "split": split,
         "fit": settings,
-        "inputs": inputs,
+        "inputs": [_input_provenance(inp) for inp in inputs],
+    }
+
+
+def _input_provenance(inp: dict[str, Any]) -> dict[str, Any]:
+    """An input as kde.pkl records it: name, sha256, rows and the data's metadata.
+
+    Host paths (the file's, the dataset root) and timings stay out: the same betas file
+    gives the same provenance, so the same content hash, wherever it lies.
+    """
+    host = {BETA_TABLE_ROOT_KEY, *(BETA_TABLE_METADATA_PREFIX + k for k in BETA_TABLE_VOLATILE_KEYS)}
+    return {
+        "name": inp.get("name", Path(inp["path"]).name if "path" in inp else None),
+        "sha256": inp.get("sha256"),
+        "rows": inp.get("rows"),
+        "metadata": {k: v for k, v in inp.get("metadata", {}).items() if k not in host},
     }
 
 
@@ -463,7 +476,9 @@ def find_truth(inputs: list[dict[str, Any]]) -> Path | None:
     for inp in inputs:
         root = inp.get("metadata", {}).get(BETA_TABLE_ROOT_KEY)
         if isinstance(root, str) and root:
-            cand = Path(root) / "groundtruth" / "density.json"
+            # relative to the betas file since issue 12; older files hold an absolute path
+            base = Path(inp["path"]).parent if "path" in inp else Path(".")
+            cand = base / root / "groundtruth" / "density.json"
             if cand.is_file():
                 return cand
     return None

@@ -2,8 +2,10 @@
 
 :func:`extract_betas` gives the betas table (SPEC §5) and its provenance;
 :func:`isgmt_data.irl.types.write_betas` writes it as ``betas.parquet`` (the provenance
-in the file's key-value metadata, ``isgmt.root`` = the resolved dataset root, which
-``fit-kde`` uses to find a synthetic dataset's ground truth).
+in the file's key-value metadata; ``isgmt.root`` = the dataset root relative to the
+file, which ``fit-kde`` uses to find a synthetic dataset's ground truth; the recordings'
+files by name and sha256 in ``isgmt.inputs``; no timings, so identical runs write
+identical bytes).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import numpy as np
 
 from isgmt_data.errors import InputError
 from isgmt_data.irl.types import BETAS_COLUMNS
-from isgmt_data.provenance import package_version
+from isgmt_data.provenance import file_record, package_version
 
 __all__ = ["extract_betas"]
 
@@ -77,6 +79,17 @@ def _resolve_recordings(
             f"{loc.slug} has {_ranges(available)}"
         )
     return sorted(set(wanted))
+
+
+def _input_records(data_dir: Path, rec_ids: Sequence[int]) -> list[dict[str, str]]:
+    """Name and sha256 of every file of the recordings read (tracks, meta): the data itself."""
+    records = []
+    for rid in rec_ids:
+        for kind in ("tracks", "tracksMeta", "recordingMeta"):
+            path = Path(data_dir) / f"{int(rid):02d}_{kind}.csv"
+            if path.is_file():
+                records.append(file_record(path))
+    return records
 
 
 def extract_betas(
@@ -196,6 +209,7 @@ def extract_betas(
         "location_id": int(loc.location_id),
         "root": os.fspath(Path(info.root).resolve()),
         "recordings": [int(r) for r in rec_ids],
+        "inputs": _input_records(info.data_dir, rec_ids),
         "lambda": float(est.lambda_),
         "lambda_se": None if not np.isfinite(est.lambda_se_) else float(est.lambda_se_),
         "lambda_given": lam is not None,

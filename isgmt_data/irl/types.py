@@ -32,6 +32,7 @@ __all__ = [
     "BETA_TABLE_EXTRA_COLUMNS",
     "BETA_TABLE_METADATA_PREFIX",
     "BETA_TABLE_ROOT_KEY",
+    "BETA_TABLE_VOLATILE_KEYS",
     "DecisionFeatures",
     "chosen_first",
     "decode_betas_metadata",
@@ -131,6 +132,9 @@ BETAS_COLUMNS: tuple[str, ...] = tuple(
 BETA_TABLE_METADATA_PREFIX = "isgmt."
 #: Parquet key-value metadata key holding the dataset root the table was extracted from.
 BETA_TABLE_ROOT_KEY = BETA_TABLE_METADATA_PREFIX + "root"
+#: Provenance keys :func:`write_betas` leaves out of the file: they differ between
+#: identical runs (``seconds``: the stages' timings [s]), and the file is byte-identical.
+BETA_TABLE_VOLATILE_KEYS: tuple[str, ...] = ("seconds",)
 
 
 def chosen_first(choice: np.ndarray, *columns: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -180,8 +184,10 @@ def write_betas(table: Any, path: str | os.PathLike[str], provenance: dict[str, 
     provenance : dict
         Plain-data provenance; each top-level key ``k`` is stored as ``isgmt.k`` with a
         JSON value (numpy values and paths converted by
-        :func:`isgmt_data.provenance.json_default`; ``isgmt.root`` holds the resolved
-        dataset root as a JSON string).
+        :func:`isgmt_data.provenance.json_default`). The keys of
+        :data:`BETA_TABLE_VOLATILE_KEYS` (timings) are left out, and ``root`` is stored
+        relative to the file's folder (``isgmt.root``, for finding a synthetic dataset's
+        ground truth), so identical runs write identical bytes and no host path.
 
     Returns
     -------
@@ -197,12 +203,15 @@ def write_betas(table: Any, path: str | os.PathLike[str], provenance: dict[str, 
         [(name, _arrow_type(t)) for name, t in BETA_TABLE_COLUMNS + BETA_TABLE_EXTRA_COLUMNS]
     )
     arrow = pa.Table.from_pandas(table[list(BETAS_COLUMNS)], schema=schema, preserve_index=False)
+    path = Path(path)
+    kept = {k: v for k, v in provenance.items() if k not in BETA_TABLE_VOLATILE_KEYS}
+    if kept.get("root") is not None:
+        kept["root"] = os.path.relpath(Path(kept["root"]).resolve(), path.parent.resolve())
     meta = {
         f"{BETA_TABLE_METADATA_PREFIX}{k}".encode(): json.dumps(v, default=json_default).encode()
-        for k, v in provenance.items()
+        for k, v in kept.items()
     }
     arrow = arrow.replace_schema_metadata({**(arrow.schema.metadata or {}), **meta})
-    path = Path(path)
     with atomic_path(path) as tmp:
         pq.write_table(arrow, tmp)
     return path

@@ -245,4 +245,20 @@ def test_real_chain_synth_extract_fit_kde(workdir, capsys, monkeypatch):
     kde = load_kde("kde.pkl")
     assert kde.provenance_["location"] == "heckstrasse" and kde.provenance_["recordings"] == [30]
     meta = kde.provenance_["inputs"][0]["metadata"]
-    assert meta["isgmt.root"] == str(root) and meta["isgmt.lambda"] > 0
+    # no host path in kde.pkl: the input by name and sha256, the root left out
+    assert "isgmt.root" not in meta and meta["isgmt.lambda"] > 0
+    assert kde.provenance_["inputs"][0]["name"] == "betas.parquet"
+    assert str(workdir).encode() not in Path("kde.pkl").read_bytes()
+
+
+def test_same_betas_in_two_folders_give_the_same_hash(workdir, capsys):
+    """The kde.pkl hash covers the content only: not the time, not the host path (issue 12)."""
+    (workdir / "a").mkdir()
+    write_betas(workdir / "a" / "betas.parquet", make_betas_table(200, seed=3))
+    (workdir / "b").mkdir()
+    (workdir / "b" / "betas.parquet").write_bytes((workdir / "a" / "betas.parquet").read_bytes())
+    assert run(["fit-kde", "a/betas.parquet", "--out", "a/kde.pkl"]) == 0
+    assert run(["fit-kde", str(workdir / "b" / "betas.parquet"), "--out", "b/kde.pkl"]) == 0
+    ha, hb = (summarize(workdir / d / "kde.pkl")["content_sha256"] for d in "ab")
+    assert ha == hb
+    assert str(workdir).encode() not in (workdir / "b" / "kde.pkl").read_bytes()

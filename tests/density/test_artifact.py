@@ -68,7 +68,7 @@ def test_file_holds_plain_types_only(tmp_path, fitted):
     ops = {op.name for op, _arg, _pos in pickletools.genops(raw)}
     assert not ops & {"GLOBAL", "STACK_GLOBAL", "REDUCE", "INST", "OBJ", "NEWOBJ", "NEWOBJ_EX"}
     doc = pickle.loads(raw)
-    assert doc["format"] == "isgmt.density.kde" and doc["schema_version"] == 1
+    assert doc["format"] == "isgmt.density.kde" and doc["schema_version"] == SCHEMA_VERSION == 2
     assert doc["created_utc"].endswith("Z")
     assert len(doc["kde"]["samples"]) == 200 and doc["kde"]["support"] == [-1.0, 3.0]
 
@@ -228,3 +228,39 @@ def test_export_grid(tmp_path, fitted):
     assert doc["location"] == "heckstrasse" and doc["bandwidth"] == fitted.bandwidth_
     with pytest.raises(InputError):
         export_grid(fitted, tmp_path / "g.json", n=1)
+
+
+def test_content_hash_ignores_creation_time_and_writer(tmp_path, fitted, monkeypatch):
+    """Fitting the same data twice gives the same hash (issue 12: creation time was hashed)."""
+    import datetime as dt
+
+    import isgmt_data.density.artifact as art
+
+    class Later(dt.datetime):
+        @classmethod
+        def now(cls, tz=None):
+            return dt.datetime(2031, 5, 6, 7, 8, 9, tzinfo=tz)
+
+    a = read_artifact(save_kde(fitted, tmp_path / "a.pkl", PROV))
+    monkeypatch.setattr(art._dt, "datetime", Later)
+    monkeypatch.setattr(art, "package_version", lambda: "9.9.9")
+    b = read_artifact(save_kde(fitted, tmp_path / "b.pkl", PROV))
+    assert a["created_utc"] != b["created_utc"] == "2031-05-06T07:08:09Z"
+    assert a["content_sha256"] == b["content_sha256"]
+    # the content is still covered: another sample changes it
+    other = GaussianKDE(support=(-1, 3)).fit(fitted.samples_[1:])
+    assert read_artifact(save_kde(other, tmp_path / "c.pkl", PROV))["content_sha256"] != a["content_sha256"]
+
+
+def test_schema_1_file_is_still_read(tmp_path, fitted):
+    """Schema 1 hashed every field; its files keep loading."""
+    doc = pickle.loads(save_kde(fitted, tmp_path / "new.pkl", PROV).read_bytes())
+    doc["schema_version"] = 1
+    doc["content_sha256"] = _canonical_hash(doc)
+    (tmp_path / "old.pkl").write_bytes(pickle.dumps(doc, protocol=4))
+    back = load_kde(tmp_path / "old.pkl")
+    np.testing.assert_array_equal(back.samples_, fitted.samples_)
+    doc["created_utc"] = "2000-01-01T00:00:00Z"  # schema 1 covers the time: a change is refused
+    (tmp_path / "old.pkl").write_bytes(pickle.dumps(doc, protocol=4))
+    with pytest.raises(InputError, match="content hash mismatch"):
+        load_kde(tmp_path / "old.pkl")

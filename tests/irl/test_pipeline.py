@@ -73,7 +73,12 @@ def test_written_file_types_and_metadata(tmp_path, root, extracted):
     assert arrow.schema.field("identifiable").type == pa.bool_()
     assert arrow.schema.field("class").type == pa.string()
     meta = arrow.schema.metadata
-    assert json.loads(meta[b"isgmt.root"]) == str(root.resolve())
+    # the root relative to the file (no host path), the recordings' files by name + sha256
+    assert (path.parent / json.loads(meta[b"isgmt.root"])).resolve() == root.resolve()
+    assert str(tmp_path).encode() not in b"".join(meta.values())
+    inputs = json.loads(meta[b"isgmt.inputs"])
+    assert {i["name"] for i in inputs} >= {"30_tracks.csv", "31_tracksMeta.csv", "31_recordingMeta.csv"}
+    assert all(len(i["sha256"]) == 64 for i in inputs)
     md = read_betas_metadata(path)
     assert md["lambda"] == prov["lambda"] and md["recordings"] == [30, 31]
     assert md["dataset"] == "inD" and md["isgmt_version"]
@@ -83,8 +88,17 @@ def test_written_file_types_and_metadata(tmp_path, root, extracted):
 
     back, inputs = read_betas([path])
     assert len(back) == len(table)
-    assert inputs[0]["metadata"]["isgmt.root"] == str(root.resolve())
+    assert (path.parent / inputs[0]["metadata"]["isgmt.root"]).resolve() == root.resolve()
     assert [p.name for p in path.parent.iterdir()] == ["betas.parquet"]  # no temp files left
+
+
+def test_identical_runs_write_identical_bytes(tmp_path, root, extracted):
+    """betas.parquet data and metadata are byte-identical between identical runs (issue 12)."""
+    first = write_betas(extracted[0], tmp_path / "betas.parquet", extracted[1])
+    table, prov = extract_betas(root, "inD", "heckstrasse")
+    assert "seconds" in prov  # timings are returned to the caller, not written
+    second = write_betas(table, tmp_path / "betas2.parquet", prov)
+    assert first.read_bytes() == second.read_bytes()
 
 
 def test_failed_write_keeps_previous_file(tmp_path, extracted, monkeypatch):

@@ -44,18 +44,29 @@ def _table(n: int = 5) -> pd.DataFrame:
 
 def test_round_trip_keeps_rows_types_and_provenance(tmp_path):
     table = _table()
-    prov = {"lambda": np.float64(12.5), "recordings": np.array([30]), "root": tmp_path, "irl": {"k": 9}}
+    prov = {"lambda": np.float64(12.5), "recordings": np.array([30]), "root": tmp_path, "irl": {"k": 9},
+            "seconds": {"read": 0.123}}
     path = write_betas(table[list(reversed(BETAS_COLUMNS))], tmp_path / "sub" / "betas.parquet", prov)
     arrow = pq.read_table(path)
     assert tuple(arrow.column_names) == BETAS_COLUMNS  # written in the declared order
     assert arrow.schema.field("recordingId").type == pa.int64()
     assert arrow.schema.field("class").type == pa.string()
-    assert json.loads(arrow.schema.metadata[BETA_TABLE_ROOT_KEY.encode()]) == str(tmp_path)
+    # the root relative to the file's folder, no host path; timings left out of the file
+    assert json.loads(arrow.schema.metadata[BETA_TABLE_ROOT_KEY.encode()]) == ".."
+    assert str(tmp_path).encode() not in path.read_bytes() and b"seconds" not in path.read_bytes()
     back, meta = read_betas_file(path)
     pd.testing.assert_frame_equal(back[list(BETAS_COLUMNS)], table, check_dtype=False)
     assert meta["isgmt.lambda"] == 12.5 and meta["isgmt.recordings"] == [30]
     assert "pandas" not in meta
-    assert read_betas_metadata(path) == {"lambda": 12.5, "recordings": [30], "root": str(tmp_path), "irl": {"k": 9}}
+    assert read_betas_metadata(path) == {"lambda": 12.5, "recordings": [30], "root": "..", "irl": {"k": 9}}
+
+
+def test_identical_provenance_writes_identical_bytes(tmp_path):
+    """Timings differ between identical runs; they stay out of the file (issue 12)."""
+    table = _table()
+    a = write_betas(table, tmp_path / "a" / "betas.parquet", {"root": tmp_path, "seconds": {"read": 1.0}})
+    b = write_betas(table, tmp_path / "b" / "betas.parquet", {"root": tmp_path, "seconds": {"read": 2.5}})
+    assert a.read_bytes() == b.read_bytes()
 
 
 def test_metadata_decoding_keeps_text_that_is_not_json():
