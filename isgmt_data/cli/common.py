@@ -100,6 +100,47 @@ def interruption_message(prog_name: str, signum: int) -> str:
     return f"{prog_name}: interrupted ({name}); nothing written"
 
 
+class _PipeSafeStdout:
+    """``sys.stdout`` that survives a closed pipe (``isgmt-data fit-kde | head -1``).
+
+    After the reader has gone, further output is dropped instead of raising, so the
+    command still writes its files (a plot after the summary lines) and exits 0.
+    """
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+        self.broken = False
+
+    def _drop(self) -> None:
+        self.broken = True
+        # the interpreter's final flush of the old stream must not fail either
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, self._stream.fileno())
+        except (OSError, ValueError):
+            pass
+        finally:
+            os.close(devnull)
+
+    def write(self, text: str) -> int:
+        if not self.broken:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._drop()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self.broken:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._drop()
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
 def _install_interrupt_handlers() -> dict[int, object] | None:
     """SIGINT and SIGTERM raise :class:`Interrupted`; returns the previous handlers."""
     if threading.current_thread() is not threading.main_thread():
@@ -171,6 +212,9 @@ def run_app(app: typer.Typer, argv: Sequence[str] | None, prog_name: str) -> int
     _kept.clear()
     _watched.clear()
     previous = _install_interrupt_handlers()
+    stdout = sys.stdout
+    if stdout is sys.__stdout__ and stdout is not None:  # the real one, not a test's capture
+        sys.stdout = _PipeSafeStdout(stdout)
     try:
         return _run(app, args, prog_name, debug)
     except Interrupted as exc:
@@ -179,6 +223,8 @@ def run_app(app: typer.Typer, argv: Sequence[str] | None, prog_name: str) -> int
         print(interruption_message(prog_name, exc.signum), file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED
     finally:
+        if isinstance(sys.stdout, _PipeSafeStdout):
+            sys.stdout = stdout
         if previous is not None:
             for sig, old in previous.items():
                 signal.signal(sig, old)
@@ -190,6 +236,10 @@ def _run(app: typer.Typer, args: list[str], prog_name: str, debug: bool) -> int:
     except typer.TyperException as exc:  # bad arguments: typer's usage errors
         if debug:
             raise
+        if type(exc).__name__ == "NoArgsIsHelpError":
+            # no arguments: the help is already shown; exit 2 as click >= 8.2 does, with no
+            # empty "error:" line after it
+            return EXIT_BAD_INPUT
         fmt = getattr(exc, "format_message", None)
         msg = " ".join((fmt() if fmt else str(exc)).split())
         ctx = getattr(exc, "ctx", None)
@@ -278,6 +328,33 @@ def check_output(
     return path
 
 
+def _clamped_progress_class():
+    from rich.progress import Progress
+
+    class ClampedProgress(Progress):
+        """A Progress whose bars never pass their total.
+
+        Work comes in chunks (PPO rollouts of n_envs × n_steps, CE batches) that end past
+        the nominal total (906208/900000); the bar shows the total, the work is unchanged.
+        """
+
+        def _clamp(self, task_id) -> None:
+            with self._lock:
+                task = self._tasks[task_id]
+                if task.total is not None and task.completed > task.total:
+                    task.completed = task.total
+
+        def update(self, task_id, **kwargs) -> None:
+            super().update(task_id, **kwargs)
+            self._clamp(task_id)
+
+        def advance(self, task_id, advance: float = 1) -> None:
+            super().advance(task_id, advance)
+            self._clamp(task_id)
+
+    return ClampedProgress
+
+
 def progress(**kwargs):
     """A rich progress bar on stderr (hidden when stderr is not a terminal unless forced).
 
@@ -287,13 +364,12 @@ def progress(**kwargs):
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
-        Progress,
         TextColumn,
         TimeElapsedColumn,
         TimeRemainingColumn,
     )
 
-    return Progress(
+    return _clamped_progress_class()(
         TextColumn("[progress.description]{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),

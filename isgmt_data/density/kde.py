@@ -632,6 +632,17 @@ class GaussianKDE:
         aphi = np.where(np.isfinite(al), np.where(np.isfinite(al), al, 0) * phi_a, 0.0)
         bphi = np.where(np.isfinite(be), np.where(np.isfinite(be), be, 0) * phi_b, 0.0)
         m2 = mass + aphi - bphi
+        # A component much wider than the support (--bandwidth 1e6) sees a window [α, β]
+        # near 0, where φ(α) − φ(β) and mass + αφ(α) − βφ(β) cancel to rounding noise; its
+        # φ is smooth there, so Gauss–Legendre quadrature gives the moments directly.
+        narrow = np.isfinite(al) & np.isfinite(be) & (be - al < 0.5)
+        if narrow.any():
+            t, gw = np.polynomial.legendre.leggauss(16)
+            half = 0.5 * (be[narrow] - al[narrow])[:, None]
+            z = half * t + 0.5 * (be[narrow] + al[narrow])[:, None]
+            f = half * gw * np.exp(-0.5 * z * z) / math.sqrt(2 * math.pi)
+            mass, m1, m2 = mass.copy(), m1.copy(), m2.copy()
+            mass[narrow], m1[narrow], m2[narrow] = f.sum(1), (f * z).sum(1), (f * z * z).sum(1)
         mean = float(np.sum(w * (c * mass + h * m1)))
         second = float(np.sum(w * (c * c * mass + 2 * c * h * m1 + h * h * m2)))
         return mean, second

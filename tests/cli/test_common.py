@@ -98,3 +98,49 @@ def test_a_listed_command_module_that_does_not_exist_fails_loudly():
 
     with pytest.raises(ModuleNotFoundError, match="no_such_command"):
         register_commands("isgmt_data.cli", ("inspect", "no_such_command"))
+
+
+def test_no_arguments_show_the_help_and_exit_2(capsys):
+    """No arguments: the help, exit 2 (click's usage-error code), no empty 'error:' line."""
+    from isgmt_data.cli import run as run_data
+    from isgmt_train.cli import run as run_train
+
+    for run in (run_data, run_train):
+        assert run([]) == 2
+        out, err = capsys.readouterr()
+        assert "Usage:" in out + err and "Commands" in out + err
+        assert "error:" not in err
+
+
+def test_progress_never_passes_its_total():
+    from isgmt_data.cli.common import progress
+
+    with progress(disable=True) as bar:
+        task = bar.add_task("steps", total=900_000)
+        bar.update(task, completed=906_208)
+        assert bar.tasks[0].completed == 900_000
+        bar.advance(task, 5)
+        assert bar.tasks[0].completed == 900_000
+
+
+def test_closed_stdout_loses_no_output(tmp_path):
+    """``fit-kde --plot kde.png | head -1``: the reader goes away, the plot is still written."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "density"))
+    from betas_factory import make_betas_table, write_betas
+
+    write_betas(tmp_path / "betas.parquet", make_betas_table(200, seed=0))
+    repo = Path(__file__).resolve().parents[2]
+    env = dict(os.environ, PYTHONPATH=str(repo))
+    code = "import sys; from isgmt_data.cli import main; main(sys.argv[1:])"
+    proc = subprocess.Popen([sys.executable, "-c", code, "fit-kde", "--plot", "kde.png"], cwd=tmp_path,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader has gone before the first line
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=300) == 0, err
+    assert (tmp_path / "kde.pkl").is_file() and (tmp_path / "kde.png").is_file()
+    assert "Traceback" not in err and "BrokenPipe" not in err

@@ -300,3 +300,18 @@ def test_loo_criterion_equals_brute_force_refits(support, boundary):
             sub = GaussianKDE(bandwidth=h, support=support, boundary=boundary)
             brute += w[i] * sub.fit(x[rest], sample_weight=w[rest]).logpdf([x[i]])[0]
         assert kde._loo_log_likelihood(h) == pytest.approx(brute, rel=1e-10)
+
+
+@pytest.mark.parametrize("boundary", ["reflect", "truncate"])
+@pytest.mark.parametrize("h", [1e6, 1e3])
+def test_moments_of_a_bandwidth_much_wider_than_the_support(boundary, h):
+    """h ≫ support width: the density is uniform on [-1, 3], std 4/√12 = 1.155 (was 0.000)."""
+    x = np.random.default_rng(0).normal(1.0, 0.5, 300).clip(-1, 3)
+    kde = GaussianKDE(bandwidth=h, support=(-1, 3), boundary=boundary).fit(x)
+    grid = np.linspace(-1, 3, 200_001)
+    p = kde.pdf(grid)
+    mean = np.trapezoid(grid * p, grid)
+    std = np.sqrt(np.trapezoid((grid - mean) ** 2 * p, grid))
+    assert kde.std() == pytest.approx(std, rel=1e-8)
+    assert kde.std() == pytest.approx(4 / np.sqrt(12), rel=1e-3)
+    assert kde.mean() == pytest.approx(mean, abs=1e-9)
