@@ -88,6 +88,10 @@ def read_betas(paths: list[str | os.PathLike[str]]) -> tuple[pd.DataFrame, list[
     return pd.concat(frames, ignore_index=True), inputs
 
 
+#: Fewest β a density is fitted to (a bandwidth rule needs a spread).
+MIN_FIT_SAMPLES = 2
+
+
 @dataclass
 class Selection:
     """Rows kept for the fit and why the others were left out.
@@ -162,12 +166,19 @@ def select_betas(
     sel = Selection(
         table=table.loc[keep].reset_index(drop=True), n_rows=int(len(table)), left_out=left
     )
-    if sel.n_used == 0:
+    if sel.n_used < MIN_FIT_SAMPLES:
         if sel.n_rows == 0:
-            raise InputError("the β table is empty (0 rows); nothing to fit")
+            raise InputError(
+                "the β table is empty (0 rows); nothing to fit; extract from longer or more "
+                "recordings (isgmt-data extract --recordings …)"
+            )
         reasons = ", ".join(f"{k.replace('_', ' ')}: {v}" for k, v in left.items() if v)
         hint = "" if keep_all else "; --keep-all keeps non-identifiable / non-converged rows"
-        raise InputError(f"no usable β among {sel.n_rows} rows ({reasons}){hint}")
+        raise InputError(
+            f"only {sel.n_used} usable β among {sel.n_rows} rows ({reasons}); a density needs at "
+            f"least {MIN_FIT_SAMPLES}: extract from longer or more recordings (isgmt-data extract "
+            f"--recordings …; for synthetic data, synth --duration / --recordings){hint}"
+        )
     return sel
 
 

@@ -168,7 +168,8 @@ def test_explicit_truth_and_cv(workdir, capsys):
         (["--split", "train,eval,test", "--split-fractions", "a,b,c"], "ok", "comma-separated"),
         (["--truth", "missing.json"], "ok", "missing.json"),
         ([], "nocols", "missing column(s) beta_se"),
-        ([], "allnan", "no usable β"),
+        ([], "allnan", "only 0 usable β among 60 rows (nan beta: 60)"),
+        ([], "one", "only 1 usable β among 60 rows"),
         ([], "empty", "empty"),
     ],
 )
@@ -180,12 +181,18 @@ def test_bad_input_exit_2_one_line(workdir, capsys, args, setup, needle):
         df["beta"] = np.nan
     elif setup == "empty":
         df = df.iloc[:0]
+    elif setup == "one":  # a single identifiable vehicle: say how many and what to do
+        df["identifiable"] = False
+        df.loc[df.index[0], ["identifiable", "converged"]] = True
+        df.loc[df.index[0], "beta"] = 0.5
     if setup is not None:
         write_betas(workdir / "betas.parquet", df)
     assert run(["fit-kde", *args]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith("isgmt-data: error:")
     assert needle in err
+    if setup in ("allnan", "one"):
+        assert "longer or more recordings" in err
     assert "Traceback" not in err
     # Nothing written on failure.
     assert not Path("kde.pkl").exists()
