@@ -56,4 +56,25 @@ def file_record(path: str | os.PathLike[str]) -> dict[str, str]:
     return {"name": PurePath(os.fspath(path)).name, "sha256": file_sha256(path)}
 
 
-__all__ = ["file_record", "file_sha256", "json_default", "package_version"]
+def source_record(source: str | os.PathLike[str] | None) -> dict[str, str] | None:
+    """How a sidecar records a ``--natural``-like option: a file by name + sha256, else the spec.
+
+    Parameters
+    ----------
+    source : str or path-like or None
+        A file (``kde.pkl``) or a closed-form spec (``normal:1.5,0.5``); None stays None
+        (JSON null, not the string "None").
+
+    Returns
+    -------
+    dict or None
+        ``{"name", "sha256"}`` for an existing file, ``{"spec": text}`` otherwise.
+    """
+    if source is None:
+        return None
+    if os.path.isfile(source):
+        return file_record(source)
+    return {"spec": os.fspath(source)}
+
+
+__all__ = ["file_record", "file_sha256", "json_default", "package_version", "source_record"]

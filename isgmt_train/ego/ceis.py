@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from isgmt_data._atomic import write_bytes_atomic, write_text_atomic
-from isgmt_data.provenance import json_default
+from isgmt_data.provenance import json_default, source_record
 from isgmt_train.ego.config import EgoTrainConfig
 from isgmt_train.ego.schemes import TrainingDistribution, summarize_log_weights
 from isgmt_train.ego.train import TrainResult, sidecar_fields, train_model
@@ -331,7 +331,8 @@ def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | No
                                   "estimates (no --natural-train / --natural-eval given)")
                          if nat["shared"] else
                          "training weights: train; CE searches: eval; every estimate: test"},
-           "natural": config.natural, "steps_total": steps_done, "wall_time_s": round(wall, 3),
+           "natural": config.natural, "natural_source": source_record(config.natural),
+           "steps_total": steps_done, "wall_time_s": round(wall, 3),
            "iterations": history}
     from isgmt_train.ego.plots import ceis_figure, training_figure
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from isgmt_data.provenance import package_version
+from isgmt_data.provenance import package_version, source_record
 from isgmt_train.ego.config import EgoTrainConfig
 from isgmt_train.evaluation.policy_files import SIDECAR_SCHEMA, resolve_social, save_policy
 from isgmt_train.sim.outcomes import OUTCOMES
@@ -279,6 +279,8 @@ def sidecar_fields(config: EgoTrainConfig, training: Any, result: TrainResult,
         "scheme": config.scheme,
         "scenario": config.scenario,
         "natural": config.natural,
+        # the density itself, not the path it had on this host (issue 12)
+        "natural_source": source_record(config.natural),
         "social": config.social,
         "training_distribution": training.describe(),
         "seed": config.seed,

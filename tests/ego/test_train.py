@@ -35,6 +35,7 @@ def test_gis_train_saves_policy_and_sidecar(tiny_config):
     assert td["scheme"] == "gis" and td["weighted"] and td["p_nat"] == "normal:1.5,0.5"
     assert meta["sim_options"]["time_limit"] == 5.0
     assert meta["steps_per_s"] > 0
+    assert meta["natural_source"] == {"spec": "normal:1.5,0.5"}  # a spec: as written
     model, meta2 = load_policy(path.parent)  # a folder works too
     assert meta2 == meta
     assert model.num_timesteps == meta["steps"]
@@ -187,3 +188,17 @@ def test_drop_after_one_is_the_old_filter(tiny_config, monkeypatch):
     train_ceis(cfg, p0=cfg.natural)
     it = json.loads((Path(cfg.out_dir) / "ceis.json").read_text())["iterations"]
     assert [h["learnable"] for h in it] == [[True], [False, True], [False, False, True]]
+
+
+def test_source_record_names_a_file_by_name_and_hash(tmp_path):
+    """ego.json records --natural kde.pkl by name + sha256 (not a bare relative path), None as null."""
+    import hashlib
+
+    from isgmt_data.provenance import source_record
+
+    (tmp_path / "kde.pkl").write_bytes(b"density bytes")
+    rec = source_record(tmp_path / "kde.pkl")
+    assert rec == {"name": "kde.pkl", "sha256": hashlib.sha256(b"density bytes").hexdigest()}
+    assert source_record("uniform:-1,3") == {"spec": "uniform:-1,3"}
+    assert source_record(None) is None
+    assert json.dumps({"p0": source_record(None)}) == '{"p0": null}'
