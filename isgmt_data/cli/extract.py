@@ -99,7 +99,12 @@ def extract(
                 flush=True,
             )
 
-        root, made = sample_root(dataset, location, announce=_announce)
+        with progress() as bar:
+            task = bar.add_task("generating the sample dataset (recordings)", total=None)
+            root, made = sample_root(
+                dataset, location, announce=_announce,
+                progress=lambda done, total: bar.update(task, completed=done, total=total),
+            )
         if not made:
             print(
                 f"isgmt-data: no --root and no $ISGMT_DATA_ROOT: using the synthetic sample dataset in {root}",

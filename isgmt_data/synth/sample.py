@@ -35,6 +35,7 @@ def sample_root(
     *,
     cache_dir: str | os.PathLike[str] | None = None,
     announce: Callable[[Path], None] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> tuple[Path, bool]:
     """The embedded synthetic sample dataset of a location, generated on first use.
 
@@ -56,6 +57,8 @@ def sample_root(
         Cache root instead of the default.
     announce : callable, optional
         Called with the target folder just before a generation starts (it takes a while).
+    progress : callable, optional
+        Called as ``progress(done, total)`` with recordings generated so far (0 first).
 
     Returns
     -------
@@ -81,6 +84,16 @@ def sample_root(
     if announce is not None:
         announce(target)
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{target.name}-", dir=target.parent))
+    n_rec = SAMPLE_PARAMS["n_recordings"]
+    done = [0]
+
+    def _one_more(k: int) -> None:
+        done[0] += k
+        if progress is not None:
+            progress(done[0], n_rec)
+
+    if progress is not None:
+        progress(0, n_rec)
     try:
         # The generator writes the dataset folder itself; give it the final name inside tmp
         # so that names derived from the folder (dataset, version) are the real ones.
@@ -89,9 +102,10 @@ def sample_root(
                 tmp / target.name,
                 dataset=ds,
                 location=loc.slug,
-                n_recordings=SAMPLE_PARAMS["n_recordings"],
+                n_recordings=n_rec,
                 duration_s=SAMPLE_PARAMS["duration_s"],
                 seed=SAMPLE_PARAMS["seed"],
+                progress=_one_more,
             )
         )
         (built / "sample.json").write_text(json.dumps(stamp), encoding="utf-8")

@@ -25,9 +25,13 @@ def root(tmp_path_factory):
 def _copy_of(root):
     """A stand-in for the generator: writes a copy of the fixture dataset."""
 
-    def fake_generate(out_root, *, dataset, location, n_recordings, duration_s, seed, lam=None):
+    def fake_generate(out_root, *, dataset, location, n_recordings, duration_s, seed, lam=None,
+                      progress=None):
         shutil.copytree(root, out_root)
         calls.append((dataset, location, seed))
+        for _ in range(n_recordings):
+            if progress is not None:
+                progress(1)
         return out_root
 
     calls: list = []
@@ -109,6 +113,17 @@ def test_sample_dataset_generated_once_into_the_cache(root, tmp_path, monkeypatc
     assert calls == [("inD", "heckstrasse", 0)]  # reused, not generated again
     assert "using the synthetic sample" in capsys.readouterr().err
     assert [p.name for p in sample.parent.iterdir()] == [sample.name]  # no temp folders left
+
+
+def test_sample_generation_reports_progress(root, tmp_path, monkeypatch):
+    """The ~18 s sample generation drives a bar: (done, total) per recording, from 0."""
+    fake_generate, _calls = _copy_of(root)
+    monkeypatch.setattr(isgmt_data.synth.sample, "generate_dataset", fake_generate)
+    seen = []
+    isgmt_data.synth.sample.sample_root("inD", "heckstrasse", cache_dir=tmp_path / "c",
+                                        progress=lambda done, total: seen.append((done, total)))
+    n = isgmt_data.synth.sample.SAMPLE_PARAMS["n_recordings"]
+    assert seen == [(k, n) for k in range(n + 1)]
 
 
 def test_crash_during_sample_generation_leaves_nothing(root, tmp_path, monkeypatch, capsys):
