@@ -77,7 +77,7 @@ def extract(
     """
     import sys
 
-    from isgmt_data.cli.common import progress
+    from isgmt_data.cli.common import check_output, keep, progress
     from isgmt_data.errors import InputError
     from isgmt_data.irl.pipeline import extract_betas
     from isgmt_data.irl.types import write_betas
@@ -88,6 +88,7 @@ def extract(
     ids = _parse_recordings(recordings)
     if root is None and os.environ.get("ISGMT_DATA_ROOT"):
         root = Path(os.environ["ISGMT_DATA_ROOT"])
+    check_output(out, "file", inputs=[root] if root is not None else [])
     if root is None:
 
         def _announce(target: Path) -> None:
@@ -98,7 +99,12 @@ def extract(
                 flush=True,
             )
 
-        root, made = sample_root(dataset, location, announce=_announce)
+        with progress() as bar:
+            task = bar.add_task("generating the sample dataset (recordings)", total=None)
+            root, made = sample_root(
+                dataset, location, announce=_announce,
+                progress=lambda done, total: bar.update(task, completed=done, total=total),
+            )
         if not made:
             print(
                 f"isgmt-data: no --root and no $ISGMT_DATA_ROOT: using the synthetic sample dataset in {root}",
@@ -124,6 +130,7 @@ def extract(
             root, dataset, location, recordings=ids, lam=lam, progress=report, feature_params=feature_params
         )
     path = write_betas(table, out, prov)
+    keep(path)
     lam_txt = f"λ = {prov['lambda']:.4g} (given)" if prov["lambda_given"] else (
         f"λ̂ = {prov['lambda']:.4g}" + (f" ± {prov['lambda_se']:.2g}" if prov["lambda_se"] else "")
     )

@@ -168,7 +168,8 @@ def test_explicit_truth_and_cv(workdir, capsys):
         (["--split", "train,eval,test", "--split-fractions", "a,b,c"], "ok", "comma-separated"),
         (["--truth", "missing.json"], "ok", "missing.json"),
         ([], "nocols", "missing column(s) beta_se"),
-        ([], "allnan", "no usable β"),
+        ([], "allnan", "only 0 usable β among 60 rows (nan beta: 60)"),
+        ([], "one", "only 1 usable β among 60 rows"),
         ([], "empty", "empty"),
     ],
 )
@@ -180,12 +181,18 @@ def test_bad_input_exit_2_one_line(workdir, capsys, args, setup, needle):
         df["beta"] = np.nan
     elif setup == "empty":
         df = df.iloc[:0]
+    elif setup == "one":  # a single identifiable vehicle: say how many and what to do
+        df["identifiable"] = False
+        df.loc[df.index[0], ["identifiable", "converged"]] = True
+        df.loc[df.index[0], "beta"] = 0.5
     if setup is not None:
         write_betas(workdir / "betas.parquet", df)
     assert run(["fit-kde", *args]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith("isgmt-data: error:")
     assert needle in err
+    if setup in ("allnan", "one"):
+        assert "longer or more recordings" in err
     assert "Traceback" not in err
     # Nothing written on failure.
     assert not Path("kde.pkl").exists()
@@ -245,4 +252,20 @@ def test_real_chain_synth_extract_fit_kde(workdir, capsys, monkeypatch):
     kde = load_kde("kde.pkl")
     assert kde.provenance_["location"] == "heckstrasse" and kde.provenance_["recordings"] == [30]
     meta = kde.provenance_["inputs"][0]["metadata"]
-    assert meta["isgmt.root"] == str(root) and meta["isgmt.lambda"] > 0
+    # no host path in kde.pkl: the input by name and sha256, the root left out
+    assert "isgmt.root" not in meta and meta["isgmt.lambda"] > 0
+    assert kde.provenance_["inputs"][0]["name"] == "betas.parquet"
+    assert str(workdir).encode() not in Path("kde.pkl").read_bytes()
+
+
+def test_same_betas_in_two_folders_give_the_same_hash(workdir, capsys):
+    """The kde.pkl hash covers the content only: not the time, not the host path (issue 12)."""
+    (workdir / "a").mkdir()
+    write_betas(workdir / "a" / "betas.parquet", make_betas_table(200, seed=3))
+    (workdir / "b").mkdir()
+    (workdir / "b" / "betas.parquet").write_bytes((workdir / "a" / "betas.parquet").read_bytes())
+    assert run(["fit-kde", "a/betas.parquet", "--out", "a/kde.pkl"]) == 0
+    assert run(["fit-kde", str(workdir / "b" / "betas.parquet"), "--out", "b/kde.pkl"]) == 0
+    ha, hb = (summarize(workdir / d / "kde.pkl")["content_sha256"] for d in "ab")
+    assert ha == hb
+    assert str(workdir).encode() not in (workdir / "b" / "kde.pkl").read_bytes()
