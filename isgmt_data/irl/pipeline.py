@@ -83,13 +83,11 @@ def _resolve_recordings(
 
 def _input_records(data_dir: Path, rec_ids: Sequence[int]) -> list[dict[str, str]]:
     """Name and sha256 of every file of the recordings read (tracks, meta): the data itself."""
-    records = []
-    for rid in rec_ids:
-        for kind in ("tracks", "tracksMeta", "recordingMeta"):
-            path = Path(data_dir) / f"{int(rid):02d}_{kind}.csv"
-            if path.is_file():
-                records.append(file_record(path))
-    return records
+    from isgmt_data.ingest.schema import recording_file
+
+    paths = (recording_file(data_dir, rid, kind) for rid in rec_ids
+             for kind in ("tracks", "tracks_meta", "recording_meta"))
+    return [file_record(p) for p in paths if p.is_file()]
 
 
 def extract_betas(
