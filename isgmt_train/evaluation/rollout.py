@@ -44,7 +44,7 @@ from isgmt_train.sim.scenarios import layout_for
 from isgmt_train.sim.state import EGO
 
 __all__ = [
-    "FAILURE_LEVEL", "TTC_SCALE", "EpisodeRecords", "criticality", "ego_clearance",
+    "FAILURE_LEVEL", "TTC_SCALE", "EpisodeRecords", "criticality",
     "episode_runner", "policy_actor", "run_episode_records", "run_episodes",
 ]
 
@@ -266,23 +266,6 @@ def _clearances(st: Any, width: float) -> tuple[np.ndarray, np.ndarray]:
     present = st.valid[:, 1:]
     return (np.where(present, np.maximum(d - width, 0.0), np.inf),
             np.where(present, st.vehicle_id[:, 1:], -1))
-
-
-def ego_clearance(st: Any, width: float) -> np.ndarray:
-    """Clearance [m] of each world's ego to its nearest present social vehicle (inf: none).
-
-    Parameters
-    ----------
-    st : WorldState
-    width : float
-        Vehicle width [m]: centres closer than that always touch, so it is the zero.
-
-    Returns
-    -------
-    ndarray of shape (n_worlds,)
-        ``min over vehicles of (centre distance − width)``, clipped at 0.
-    """
-    return _clearances(st, width)[0].min(axis=1, initial=np.inf)
 
 
 def episode_runner(
