@@ -38,7 +38,7 @@ import numpy as np
 from isgmt_data.behaviour import DT
 from isgmt_data.errors import InputError
 from isgmt_train.sim import core
-from isgmt_train.sim.config import SimConfig, normalise_scenario
+from isgmt_train.sim.config import SimConfig
 from isgmt_train.sim.outcomes import COLLISION, SUCCESS, TIMEOUT
 from isgmt_train.sim.scenarios import layout_for
 from isgmt_train.sim.state import EGO
@@ -85,8 +85,8 @@ def policy_actor(policy: Any) -> Actor:
 def _sim_config(scenario: str, sim_options: dict[str, Any] | None) -> SimConfig:
     opts = dict(sim_options or {})
     opts.pop("beta", None)  # β is set per world below
-    return SimConfig.from_kwargs(scenario=normalise_scenario(scenario), beta=0.0,
-                                 beta_mode="scenario", **opts)
+    # SimConfig folds the scenario's spelling itself
+    return SimConfig.from_kwargs(scenario=scenario, beta=0.0, beta_mode="scenario", **opts)
 
 
 @dataclass(frozen=True)
