@@ -339,10 +339,10 @@ def _clamped_progress_class():
         """
 
         def _clamp(self, task_id) -> None:
-            with self._lock:
-                task = self._tasks[task_id]
-                if task.total is not None and task.completed > task.total:
-                    task.completed = task.total
+            # public API only (`tasks`, `update`): rich's internals may change
+            task = next(t for t in self.tasks if t.id == task_id)
+            if task.total is not None and task.completed > task.total:
+                super().update(task_id, completed=task.total)
 
         def update(self, task_id, **kwargs) -> None:
             super().update(task_id, **kwargs)
