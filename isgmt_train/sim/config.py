@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any
 
-from isgmt_data.behaviour import C_COL, C_EXIT, C_V, DT, RewardParams
+from isgmt_data.behaviour import BETA_MIN, C_COL, C_EXIT, C_V, DT, RewardParams
 from isgmt_data.errors import InputError
 from isgmt_data.shapes import ROUNDABOUT, T_INTERSECTION, normalize_shape
 
@@ -252,6 +252,18 @@ class SimConfig:
         """
         return RewardParams(v_ref=self.v_max, c_v=self.speed_reward, c_exit=self.goal_reward,
                             c_col=-self.collision_reward)
+
+    @functools.cached_property
+    def stop_gap_params(self) -> tuple[float, ...]:
+        """The scalar ``params`` of :func:`isgmt_train.sim._kernels.stop_gaps`, once per config.
+
+        Half the vehicle length [m], β_min, gap_base [s], gap_slope [s], priority_relief,
+        max_brake, commit_decel, commit_decel_min, commit_decel_slope [m/s²], stop_margin [m].
+        """
+        params = (0.5 * self.vehicle_length, BETA_MIN, self.gap_base, self.gap_slope,
+                  self.priority_relief, self.max_brake, self.commit_decel, self.commit_decel_min,
+                  self.commit_decel_slope, self.stop_margin)
+        return tuple(float(q) for q in params)
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> SimConfig:

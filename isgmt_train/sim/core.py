@@ -85,15 +85,29 @@ class _BetaSource:
         return out
 
 
-_BETA_CACHE: dict[int, tuple[Any, _BetaSource]] = {}
+#: Per-object caches hold at most this many entries (a sweep over configs must not
+#: keep every config and layout alive).
+_CACHE_SIZE = 16
+_BETA_CACHE: dict[tuple[int, ...], tuple[tuple[Any, ...], Any]] = {}
+
+
+def _identity_cached(cache: dict, objs: tuple[Any, ...], build: Any) -> Any:
+    """``build()`` memoised on the identity of ``objs`` (configs hold unhashable densities).
+
+    The objects are kept in the entry, so an id is never reused while its entry lives.
+    """
+    key = tuple(map(id, objs))
+    hit = cache.get(key)
+    if hit is None or any(a is not b for a, b in zip(hit[0], objs, strict=True)):
+        if len(cache) >= _CACHE_SIZE:
+            cache.clear()
+        hit = (objs, build())
+        cache[key] = hit
+    return hit[1]
 
 
 def _beta_source(config: SimConfig) -> _BetaSource:
-    hit = _BETA_CACHE.get(id(config))
-    if hit is None or hit[0] is not config:
-        hit = (config, _BetaSource(config.beta))
-        _BETA_CACHE[id(config)] = hit
-    return hit[1]
+    return _identity_cached(_BETA_CACHE, (config,), lambda: _BetaSource(config.beta))
 
 
 class _KernelParams(NamedTuple):
@@ -104,17 +118,16 @@ class _KernelParams(NamedTuple):
     observation: tuple
 
 
-_PARAMS_CACHE: dict[tuple[int, int], tuple[Any, Any, _KernelParams]] = {}
+_PARAMS_CACHE: dict[tuple[int, ...], tuple[tuple[Any, ...], _KernelParams]] = {}
 
 
 def _kernel_params(config: SimConfig, layout: Layout) -> _KernelParams:
     """The kernels' ``params``, ``spawn`` and ``observation`` tuples (built once per config)."""
-    key = (id(config), id(layout))
-    hit = _PARAMS_CACHE.get(key)
-    if hit is None or hit[0] is not config or hit[1] is not layout:
+
+    def build() -> _KernelParams:
         cfg, n_v = config, 1 + config.n_social
         do_spawn = bool(n_v >= 2 and len(layout.entry_count) > 0 and cfg.spawn_rate > 0)
-        params = _KernelParams(
+        return _KernelParams(
             advance=tuple(float(q) for q in (cfg.idm_delta, DT, cfg.max_brake, cfg.vehicle_length,
                                              cfg.vehicle_width, STANDING_SPEED, cfg.deadlock_time)),
             spawn=(do_spawn, float(1.0 - np.exp(-cfg.spawn_rate * DT)), float(cfg.spawn_clearance),
@@ -122,9 +135,8 @@ def _kernel_params(config: SimConfig, layout: Layout) -> _KernelParams:
                    cfg.beta_mode == "vehicle"),
             observation=_observation_params(cfg, n_v),
         )
-        hit = (config, layout, params)
-        _PARAMS_CACHE[key] = hit
-    return hit[2]
+
+    return _identity_cached(_PARAMS_CACHE, (config, layout), build)
 
 
 # ---------------------------------------------------------------------------------------

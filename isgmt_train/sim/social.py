@@ -27,7 +27,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from isgmt_data.behaviour import BETA_MIN
 from isgmt_train.sim import _kernels
 from isgmt_train.sim.state import WorldState
 
@@ -101,22 +100,9 @@ class ScriptedSocial:
         """
         out = np.empty(state.s.shape)
         vehicles = (state.valid, state.route, state.s, state.v, state.v_des, state.idm_accel, state.beta)
-        _kernels.stop_gaps(vehicles, state.layout.kernel_tables.zones, _gap_params(state.config), out)
+        _kernels.stop_gaps(vehicles, state.layout.kernel_tables.zones, state.config.stop_gap_params, out)
         return out
 
 
-_GAP_PARAMS: dict[int, tuple] = {}
-
-
-def _gap_params(cfg) -> tuple:
-    """The ``params`` tuple of :func:`isgmt_train.sim._kernels.stop_gaps` (built once per config)."""
-    hit = _GAP_PARAMS.get(id(cfg))
-    if hit is None or hit[0] is not cfg:
-        params = (0.5 * cfg.vehicle_length, BETA_MIN, cfg.gap_base, cfg.gap_slope, cfg.priority_relief,
-                  cfg.max_brake, cfg.commit_decel, cfg.commit_decel_min, cfg.commit_decel_slope,
-                  cfg.stop_margin)
-        hit = (cfg, tuple(float(q) for q in params))
-        _GAP_PARAMS[id(cfg)] = hit
-    return hit[1]
 
 
