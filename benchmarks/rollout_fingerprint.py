@@ -47,6 +47,15 @@ def _feed(h, value) -> None:
     h.update(a.tobytes())
 
 
+def _feed_step(h, parts, infos: dict) -> None:
+    """Hash one step's arrays and its infos (keys in sorted order, each with its name)."""
+    for part in parts:
+        _feed(h, part)
+    for key in sorted(infos):
+        h.update(key.encode())
+        _feed(h, infos[key])
+
+
 def vector_env_run(scenario: str, **options) -> dict:
     """One vector-env rollout; returns its hash and outcome counts."""
     from isgmt_train.sim import make_vector_env
@@ -63,11 +72,7 @@ def vector_env_run(scenario: str, **options) -> dict:
     counts: dict[str, int] = {}
     for k in range(N_STEPS):
         obs, rew, term, trunc, infos = env.step(actions[k])
-        for part in (obs, rew, term, trunc):
-            _feed(h, part)
-        for key in sorted(infos):
-            h.update(key.encode())
-            _feed(h, infos[key])
+        _feed_step(h, (obs, rew, term, trunc), infos)
         if "outcome" in infos:
             for name in infos["outcome"][infos["_outcome"]]:
                 counts[str(name)] = counts.get(str(name), 0) + 1
@@ -92,11 +97,7 @@ def multiagent_run(scenario: str) -> dict:
     counts: dict[str, int] = {}
     for k in range(N_STEPS):
         obs, rew, agent_done, present, infos = env.step(actions[k])
-        for part in (obs, rew, agent_done, present):
-            _feed(h, part)
-        for key in sorted(infos):
-            h.update(key.encode())
-            _feed(h, infos[key])
+        _feed_step(h, (obs, rew, agent_done, present), infos)
         codes = np.asarray(infos["outcome"])[np.asarray(infos["world_done"])]
         for c in codes.tolist():
             counts[str(c)] = counts.get(str(c), 0) + 1
