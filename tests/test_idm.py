@@ -83,3 +83,17 @@ def test_broadcasts_over_arrays_and_parameters():
                            decel=4.0, s0=2.0, time_headway=1.5)
     assert got.shape == (4, 3)
     np.testing.assert_allclose(got, np.arange(1.0, 5.0)[:, None] * (1.0 - (2.0 / gap) ** 2))
+
+
+def test_the_shortcuts_give_the_general_formulas_value_and_shape():
+    # v_des = inf skips the free term and weight 0 the interaction: the same numbers as an
+    # array v_des (general path) and a zero weight array, and the broadcast shape kept
+    v = np.array([[0.0, 4.0, 9.0]])
+    gap, v_lead = np.array([[5.0, 12.0, 40.0]]), np.array([[0.0, 5.0, 8.0]])
+    inf = np.full(v.shape, np.inf)
+    np.testing.assert_array_equal(idm_acceleration(v, np.inf, gap, v_lead, **P),
+                                  idm_acceleration(v, inf, gap, v_lead, **P))
+    np.testing.assert_array_equal(idm_acceleration(v, 10.0, gap, v_lead, interaction_weight=0.0, **P),
+                                  idm_acceleration(v, 10.0, gap, v_lead, interaction_weight=np.zeros(v.shape), **P))
+    both = idm_acceleration(v, np.inf, gap, v_lead, interaction_weight=0.0, **P)
+    assert both.shape == v.shape and np.all(both == P["accel"])
