@@ -15,7 +15,6 @@ import signal
 import sys
 import tempfile
 import threading
-import time
 import traceback
 from collections.abc import Sequence
 from pathlib import Path
@@ -45,7 +44,7 @@ class Interrupted(BaseException):
 
 # What the running command has committed so far, named in the interruption message.
 _kept: list[str] = []
-_watched: list[tuple[Path, int]] = []
+_watched: list[tuple[Path, dict[Path, int]]] = []
 
 
 def keep(what: str | os.PathLike[str]) -> None:
@@ -65,31 +64,39 @@ def watch_folder(folder: str | os.PathLike[str]) -> None:
     For commands whose library writes several files one by one (synth's recordings,
     training's rounds): each file is complete (atomic), the set may not be.
     """
-    _watched.append((Path(folder), time.time_ns()))
+    folder = Path(folder)
+    # a snapshot, not a start time: file-system timestamps are coarser than the clock,
+    # so a file written just after this call could carry an earlier mtime
+    _watched.append((folder, _file_times(folder)))
 
 
-def _files_since(folder: Path, since_ns: int) -> list[Path]:
+def _file_times(folder: Path) -> dict[Path, int]:
+    """mtime [ns] of every complete file below ``folder`` (atomic writes' temporaries left out)."""
     if not folder.is_dir():
-        return []
-    found = []
+        return {}
+    times = {}
     for dirpath, _dirs, files in os.walk(folder):
         for name in files:
             if name.startswith(".") and name.endswith(".tmp"):
                 continue  # an atomic write's temporary file, removed as the stack unwinds
             path = Path(dirpath) / name
             try:
-                if path.stat().st_mtime_ns >= since_ns:
-                    found.append(path)
+                times[path] = path.stat().st_mtime_ns
             except FileNotFoundError:
                 pass
-    return sorted(found)
+    return times
+
+
+def _files_since(folder: Path, before: dict[Path, int]) -> list[Path]:
+    """Files below ``folder`` that are new or rewritten since the snapshot ``before``."""
+    return sorted(p for p, t in _file_times(folder).items() if before.get(p) != t)
 
 
 def interruption_message(prog_name: str, signum: int) -> str:
     """The one line printed after SIGINT/SIGTERM: what was kept, or that nothing was written."""
     parts = list(_kept)
-    for folder, since in _watched:
-        files = _files_since(folder, since)
+    for folder, before in _watched:
+        files = _files_since(folder, before)
         if files:
             names = [str(p.relative_to(folder)) for p in files]
             shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
