@@ -68,6 +68,12 @@ def evaluate(
                                                  "t-intersection.")] = None,
     time_limit: Annotated[float | None, typer.Option(help="Only with a scripted --ego: episode "
                                                      "time limit [s]. Default: the simulator's.")] = None,
+    deterministic: Annotated[bool, typer.Option("--deterministic", help="Act with the policy's "
+                                                "most likely action (the authors' evaluation) "
+                                                "instead of sampling it from seeded per-episode "
+                                                "streams. The argmax of a trained ego is the "
+                                                "top speed almost everywhere: see "
+                                                "docs/training.md.")] = False,
 ) -> None:
     """Cross-entropy search for the ego's failures, then the unbiased IS estimate (SPEC §4)."""
     from isgmt_data.cli.common import (
@@ -125,7 +131,7 @@ def evaluate(
         report, ce = evaluate_policy(ego, natural, episodes, ce_episodes, seed, mu0=mu0,
                                      sigma=sigma_value, rho=rho, max_iter=max_iter, family=family,
                                      components=components, alpha=alpha, event=event, rule=rule,
-                                     on_episodes=on_ep, on_iteration=on_iter, **extra)
+                                     deterministic=deterministic, on_episodes=on_ep, on_iteration=on_iter, **extra)
         bar.update(task, total=bar.tasks[0].completed, description="CE-IS evaluation")
     # the report's files are written together beside --out and renamed into place in one
     # step: a reader sees the previous report or this one, never a mix of the two

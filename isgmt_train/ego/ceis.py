@@ -138,7 +138,8 @@ def _learned(model: Any, config: EgoTrainConfig, proposal: Any, k: int, j: int,
     """Raw success rate of ``model`` on ``check_episodes`` episodes with β ~ ``proposal``."""
     betas = proposal.sample(config.check_episodes, random_state=subseed(config.seed, k, _CHECK_DRAWS, j))
     _, out = run_episodes(model, config.scenario, betas, subseed(config.seed, k, _CHECK_WORLDS, j),
-                          social=social, sim_options=_sim_options(config))
+                          social=social, sim_options=_sim_options(config),
+                          deterministic=config.eval_deterministic)
     return float(np.mean(out == SUCCESS))
 
 
@@ -164,7 +165,8 @@ def _start_means(mu: Any, family: str, components: int) -> Any:
 def _ce(model: Any, config: EgoTrainConfig, p_eval: Any, mu: Any, k: int, social: Any,
         family: str = "gaussian", components: int = 2) -> Any:
     run = episode_runner(model, config.scenario, subseed(config.seed, k, _CE_WORLDS),
-                         social=social, sim_options=_sim_options(config))
+                         social=social, sim_options=_sim_options(config),
+                         deterministic=config.eval_deterministic)
     return cross_entropy_search(run, p_eval, mu0=_start_means(mu, family, components),
                                 n_per_iter=config.ce_episodes,
                                 max_iter=config.ce_max_iter, n_final=config.ce_final_episodes,

@@ -159,6 +159,11 @@ class EgoTrainConfig:
     """CEIS only: iteration k continues training the policy of iteration k-1 (on p_{k-1})
     instead of starting from scratch."""
 
+    eval_deterministic: bool = False
+    """CEIS only: the CE evaluations and learnability checks act with the policy's most
+    likely action instead of sampling it (seeded per episode; see
+    :func:`isgmt_train.evaluation.rollout.policy_actor`)."""
+
     check_episodes: int = 200
     """CEIS only: episodes per earlier proposal to test whether the policy learned it."""
 

@@ -136,6 +136,7 @@ def evaluate_policy(
     event: str = "failure",
     rule: str = "multilevel",
     tol: float = 0.01,
+    deterministic: bool = False,
     on_episodes: Callable[[int], None] | None = None,
     on_iteration: Callable[[int, float, float], None] | None = None,
 ) -> tuple[dict[str, Any], CEResult]:
@@ -174,6 +175,10 @@ def evaluate_policy(
     rho, max_iter, family, components, alpha, event, rule, tol
         As in :func:`~isgmt_train.evaluation.cross_entropy.cross_entropy_search`; the
         criticality is :func:`~isgmt_train.evaluation.rollout.criticality` for ``event``.
+    deterministic : bool, default False
+        A trained ego's actions: sampled from its policy with seeded per-episode streams
+        (False), or its most likely action (True, the authors' evaluation). Scripted egos
+        are deterministic either way. See :func:`~isgmt_train.evaluation.rollout.policy_actor`.
     on_episodes : callable ``(n) -> None``, optional
         Called after each batch of ``n`` episodes.
     on_iteration : callable ``(k, mu, threshold) -> None``, optional
@@ -209,7 +214,7 @@ def evaluate_policy(
     scenario = meta["scenario"]
     run = episode_runner(model, scenario, subseed(seed, _WORLDS), event=event,
                          social=social_model, sim_options=meta.get("sim_options") or {},
-                         on_batch=on_episodes)
+                         on_batch=on_episodes, deterministic=deterministic)
     start = float(p_nat.mean()) if mu0 is None else float(mu0)
     t0 = time.perf_counter()
     ce = cross_entropy_search(run, p_nat, mu0=start, sigma=sigma, rho=rho, n_per_iter=ce_episodes,
@@ -234,6 +239,9 @@ def evaluate_policy(
         "p_nat": str(getattr(p_nat, "spec", type(p_nat).__name__)),
         "seed": int(seed),
         "settings": {"episodes": episodes, "ce_episodes": ce_episodes, "mu0": start,
+                     "ego_actions": ("scripted" if meta.get("scripted") else
+                                     "callable" if not hasattr(model, "predict") else
+                                     "deterministic" if deterministic else "sampled"),
                      **ce.settings},
         "rates": {
             "success_complement": est.success_complement.p, "collision": est.collision.p,

@@ -1,4 +1,12 @@
-"""Batched evaluation rollouts: one world per β, all stepped together, deterministic policy.
+"""Batched evaluation rollouts: one world per β, all stepped together.
+
+A trained ego acts as it was trained: its actions are **sampled** from the policy's
+distribution by default, with uniforms from a salted copy of each world's random stream
+(:func:`isgmt_train.sim._random.step_uniforms`), so an episode's actions depend on
+(seed, world index, step) only and a seed gives the same rollouts in any batch size.
+``deterministic=True`` takes the most likely action instead, as the authors' evaluation
+does; for the discrete speed actions that argmax is the top speed almost everywhere, so it
+evaluates a different, worse policy than the one PPO optimised (``docs/training.md``).
 
 :func:`run_episode_records` runs the episodes and measures, besides the return and the
 outcome, how close each came to failing: the smallest clearance and time-to-collision of
@@ -37,15 +45,16 @@ import numpy as np
 
 from isgmt_data.behaviour import DT
 from isgmt_data.errors import InputError
-from isgmt_train.sim import core
+from isgmt_train.sim import _random, core
 from isgmt_train.sim.config import SimConfig
+from isgmt_train.sim.learned_social import softmax_sample
 from isgmt_train.sim.outcomes import COLLISION, SUCCESS, TIMEOUT
 from isgmt_train.sim.scenarios import layout_for
-from isgmt_train.sim.state import EGO
+from isgmt_train.sim.state import EGO, WorldState
 
 __all__ = [
-    "FAILURE_LEVEL", "TTC_SCALE", "EpisodeRecords", "criticality",
-    "episode_runner", "policy_actor", "run_episode_records", "run_episodes",
+    "EGO_ACTION_SALT", "FAILURE_LEVEL", "TTC_SCALE", "EpisodeRecords", "criticality",
+    "ego_action_uniforms", "episode_runner", "policy_actor", "run_episode_records", "run_episodes",
 ]
 
 #: Criticality of an episode with the target outcome (the CE search's failure level).
@@ -53,33 +62,67 @@ FAILURE_LEVEL = 1.0
 #: Time-to-collision [s] over which the collision closeness falls by a factor e.
 TTC_SCALE = 1.5
 
-Actor = Callable[[np.ndarray], np.ndarray]
+#: Salt of the ego's action draws (apart from the simulator's and the social policy's).
+EGO_ACTION_SALT = np.uint64(0xE6015A3B1ED5EED5)
+
+Actor = Callable[[np.ndarray, WorldState], np.ndarray]
 
 
-def policy_actor(policy: Any) -> Actor:
-    """``obs (n, obs_dim) -> actions (n,)`` from an SB3 model/policy or a plain callable.
-
-    SB3 objects act deterministically (``predict(obs, deterministic=True)``), as in the
-    authors' evaluation.
+def policy_actor(policy: Any, *, deterministic: bool = False) -> Actor:
+    """``(obs (n, obs_dim), state) -> actions (n,)`` from an SB3 model/policy or a callable.
 
     Parameters
     ----------
     policy : SB3 model, SB3 policy or callable ``obs (n, obs_dim) -> actions (n,)``
+        A plain callable (a scripted ego) is used as it is.
+    deterministic : bool, default False
+        SB3 objects: False samples each action from the policy's categorical distribution
+        with the uniforms of :func:`ego_action_uniforms` (seeded by the worlds); True takes
+        its most likely action (``predict(obs, deterministic=True)``, the authors' choice).
 
     Returns
     -------
-    callable ``obs (n, obs_dim) -> actions (n,)``
+    callable ``(obs (n, obs_dim), state) -> actions (n,)``
+        ``state`` is the batch's :class:`~isgmt_train.sim.state.WorldState` (its rows are
+        the observations' worlds).
 
     Raises
     ------
     InputError
-        ``policy`` is neither.
+        ``policy`` is neither, or samples from a distribution that is not categorical.
     """
     if hasattr(policy, "predict"):
-        return lambda obs: np.asarray(policy.predict(obs, deterministic=True)[0]).reshape(-1)
+        if deterministic:
+            return lambda obs, state: np.asarray(policy.predict(obs, deterministic=True)[0]).reshape(-1)
+        return _sampling_actor(getattr(policy, "policy", policy))
     if callable(policy):
-        return lambda obs: np.asarray(policy(obs)).reshape(-1)
+        return lambda obs, state: np.asarray(policy(obs)).reshape(-1)
     raise InputError(f"policy must be an SB3 model or a callable obs -> actions, got {type(policy).__name__}")
+
+
+def ego_action_uniforms(state: WorldState) -> np.ndarray:
+    """One uniform per world for the ego's action at the current step, shape (n_worlds,).
+
+    Drawn at (world key, :data:`EGO_ACTION_SALT`, episode, step), so they never depend on
+    how many worlds are batched together and never shift the traffic's own draws.
+    """
+    return _random.step_uniforms(state.key, state.episode, state.t, EGO_ACTION_SALT, 1)[:, 0]
+
+
+def _sampling_actor(sb3_policy: Any) -> Actor:
+    import torch
+
+    def act(obs: np.ndarray, state: WorldState) -> np.ndarray:
+        sb3_policy.set_training_mode(False)
+        with torch.no_grad():
+            dist = sb3_policy.get_distribution(sb3_policy.obs_to_tensor(obs)[0]).distribution
+        logits = getattr(dist, "logits", None)
+        if logits is None:
+            raise InputError(f"sampled evaluation needs a discrete-action policy, got {type(dist).__name__}; "
+                             "evaluate it with deterministic actions")
+        return softmax_sample(logits.cpu().numpy().astype(np.float64), ego_action_uniforms(state))
+
+    return act
 
 
 def _sim_config(scenario: str, sim_options: dict[str, Any] | None) -> SimConfig:
@@ -156,8 +199,9 @@ def run_episode_records(
     social: Any = None,
     sim_options: dict[str, Any] | None = None,
     max_batch: int = 2048,
+    deterministic: bool = False,
 ) -> EpisodeRecords:
-    """Run one episode per β with a deterministic ego policy, all worlds stepped together.
+    """Run one episode per β with an ego policy, all worlds stepped together.
 
     Parameters
     ----------
@@ -175,6 +219,8 @@ def run_episode_records(
         Extra :class:`SimConfig` fields (those the policy was trained with).
     max_batch : int, default 2048
         Worlds stepped at once (memory bound); larger inputs run in chunks.
+    deterministic : bool, default False
+        SB3 policies: most likely action instead of a seeded sample (see :func:`policy_actor`).
 
     Returns
     -------
@@ -183,7 +229,7 @@ def run_episode_records(
     b = np.asarray(betas, dtype=np.float64)
     if b.ndim != 1 or b.size == 0 or not np.isfinite(b).all():
         raise InputError("betas must be a non-empty 1-D array of finite numbers")
-    act = policy_actor(policy)
+    act = policy_actor(policy, deterministic=deterministic)
     social = None if social in (None, "scripted") else social
     cfg = _sim_config(scenario, sim_options)
     layout = layout_for(cfg)
@@ -204,6 +250,7 @@ def run_episodes(
     social: Any = None,
     sim_options: dict[str, Any] | None = None,
     max_batch: int = 2048,
+    deterministic: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Episode returns and outcomes of :func:`run_episode_records` (same parameters).
 
@@ -215,7 +262,8 @@ def run_episodes(
         ``SUCCESS``, ``COLLISION`` or ``TIMEOUT`` (codes of :mod:`isgmt_train.sim.outcomes`).
     """
     rec = run_episode_records(policy, scenario, betas, seed, world_offset=world_offset,
-                              social=social, sim_options=sim_options, max_batch=max_batch)
+                              social=social, sim_options=sim_options, max_batch=max_batch,
+                              deterministic=deterministic)
     return rec.reward, rec.outcome
 
 
@@ -237,7 +285,7 @@ def _run_chunk(act: Actor, cfg: SimConfig, layout, betas: np.ndarray, seed: int,
     d_prev, id_prev = _clearances(st, width)
     gap = np.minimum(gap, d_prev.min(axis=1, initial=np.inf))
     while alive.size:
-        s, r, term, trunc, info = core.step(st, act(core.ego_observation(st)), social)
+        s, r, term, trunc, info = core.step(st, act(core.ego_observation(st), st), social)
         ret[alive] += r
         d, ids = _clearances(s, width)
         gap[alive] = np.minimum(gap[alive], d.min(axis=1, initial=np.inf))
@@ -277,6 +325,7 @@ def episode_runner(
     social: Any = None,
     sim_options: dict[str, Any] | None = None,
     on_batch: Callable[[int], None] | None = None,
+    deterministic: bool = False,
 ) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """A ``run_episodes(betas)`` closure for the CE search, with a running world offset.
 
@@ -291,6 +340,8 @@ def episode_runner(
         The CE target the criticality measures closeness to (see :func:`criticality`).
     on_batch : callable ``(n_episodes) -> None``, optional
         Called after each batch (progress bars).
+    deterministic : bool, default False
+        As in :func:`run_episode_records`.
 
     Returns
     -------
@@ -305,7 +356,7 @@ def episode_runner(
         nonlocal offset
         b = np.asarray(betas, dtype=np.float64)
         rec = run_episode_records(policy, scenario, b, seed, world_offset=offset, social=social,
-                                  sim_options=sim_options)
+                                  sim_options=sim_options, deterministic=deterministic)
         offset += b.size
         if on_batch is not None:
             on_batch(b.size)

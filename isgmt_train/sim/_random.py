@@ -119,6 +119,36 @@ def normal_from_uniform(u1: np.ndarray, u2: np.ndarray) -> np.ndarray:
     return np.sqrt(-2.0 * np.log1p(-u1)) * np.cos(2.0 * np.pi * u2)
 
 
+def step_uniforms(key: np.ndarray, episode: np.ndarray, t: np.ndarray, salt: np.uint64,
+                  n: int) -> np.ndarray:
+    """``n`` uniforms per world for one policy step, from a salted copy of the world stream.
+
+    A policy that samples its actions (the ego, a learned social policy) draws here instead
+    of from the simulator's own counter, so that sampling never shifts the traffic's draws:
+    the numbers depend on (world key, ``salt``, episode, step) only, never on the batch.
+
+    Parameters
+    ----------
+    key : ndarray of shape (n_worlds,), uint64
+        The worlds' stream keys (``WorldState.key``).
+    episode, t : ndarray of shape (n_worlds,), int
+        Each world's episode counter and step within the episode.
+    salt : uint64
+        One constant per kind of draw (ego actions, social actions, ...).
+    n : int
+        Uniforms per world.
+
+    Returns
+    -------
+    ndarray of shape (n_worlds, n), float64
+        In [0, 1).
+    """
+    with np.errstate(over="ignore"):
+        salted = splitmix64(_u64(key) ^ np.uint64(salt))
+        counter = (_u64(episode) << np.uint64(32)) | _u64(t)
+    return uniform(salted, counter, n)
+
+
 def generator_for(key: int, counter: int) -> np.random.Generator:
     """A numpy Generator for one world and draw counter (for user sampler callables)."""
     return np.random.default_rng([int(key), int(counter)])

@@ -114,3 +114,70 @@ def test_episode_records_and_the_ce_runner_agree_with_run_episodes():
     np.testing.assert_array_equal(outcome, o)
     np.testing.assert_allclose(score, criticality(rec))
     np.testing.assert_allclose(reward, r)
+
+
+# --- a trained ego's actions: sampled from seeded streams by default, argmax on request ---
+
+def _sb3_policy(action_bias=None):
+    """An untrained SB3 ActorCriticPolicy for the T-intersection's ego (CPU, seeded)."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    from isgmt_train.sim.config import SimConfig
+    from isgmt_train.sim.sb3 import observation_space
+
+    torch.manual_seed(0)
+    cfg = SimConfig.from_kwargs(scenario="t-intersection")
+    pol = ActorCriticPolicy(observation_space(cfg), gym.spaces.Discrete(len(cfg.ego_speeds)),
+                            lr_schedule=lambda _: 3e-4, net_arch=[16])
+    if action_bias is not None:
+        with torch.no_grad():
+            pol.action_net.weight.zero_()
+            pol.action_net.bias.copy_(torch.as_tensor(action_bias, dtype=torch.float32))
+    return pol
+
+
+def test_sampled_actions_are_seeded_per_episode_not_per_batch():
+    pol = _sb3_policy()
+    b = np.linspace(-1, 3, 24)
+    opts = {"time_limit": 6.0}
+    r1, o1 = run_episodes(pol, "t-intersection", b, seed=3, sim_options=opts)
+    r2, o2 = run_episodes(pol, "t-intersection", b, seed=3, sim_options=opts, max_batch=5)
+    np.testing.assert_array_equal(o1, o2)
+    np.testing.assert_allclose(r1, r2, rtol=1e-6)
+    r3, _ = run_episodes(pol, "t-intersection", b[12:], seed=3, world_offset=12, sim_options=opts)
+    np.testing.assert_allclose(r3, r1[12:], rtol=1e-6)
+    rd, _ = run_episodes(pol, "t-intersection", b, seed=3, sim_options=opts, deterministic=True)
+    assert not np.allclose(rd, r1)  # an untrained policy's argmax is not its samples
+
+
+def test_sampled_actions_follow_the_policy_distribution():
+    from types import SimpleNamespace
+
+    import torch
+
+    pol = _sb3_policy()
+    n = 40_000
+    obs = np.tile(np.linspace(-0.5, 0.5, pol.observation_space.shape[0], dtype=np.float32), (n, 1))
+    with torch.no_grad():
+        probs = pol.get_distribution(torch.as_tensor(obs[:1])).distribution.probs.numpy()[0]
+    state = SimpleNamespace(key=np.arange(n, dtype=np.uint64) * np.uint64(7919), episode=np.zeros(n, np.int64),
+                            t=np.full(n, 5, np.int64))
+    acts = rollout.policy_actor(pol)(obs, state)
+    freq = np.bincount(acts, minlength=probs.size) / n
+    se = np.sqrt(probs * (1 - probs) / n)
+    assert np.all(np.abs(freq - probs) < 4 * se), (freq, probs)
+    det = rollout.policy_actor(pol, deterministic=True)(obs, state)
+    np.testing.assert_array_equal(det, np.full(n, probs.argmax()))
+
+
+def test_sampling_never_shifts_the_traffic_draws():
+    # a policy that puts all its mass on the top speed acts exactly as the callable `fast`:
+    # the ego's draws come from their own salted stream, not the simulator's counter
+    pol = _sb3_policy(action_bias=[-60.0, -60.0, 60.0])
+    b = np.linspace(-1, 3, 16)
+    r1, o1 = run_episodes(pol, "roundabout", b, seed=11, sim_options={"time_limit": 6.0})
+    r2, o2 = run_episodes(fast, "roundabout", b, seed=11, sim_options={"time_limit": 6.0})
+    np.testing.assert_array_equal(o1, o2)
+    np.testing.assert_allclose(r1, r2, rtol=1e-6)
