@@ -4,6 +4,6 @@ from isgmt_data.cli.common import new_app
 
 app = new_app(
     "From levelX drone recordings to a naturalistic density of driver aggressiveness β.\n\n"
-    "Typical chain: [bold]isgmt-data extract --dataset inD --location heckstrasse[/bold] "
-    "→ betas.parquet, then [bold]isgmt-data fit-kde[/bold] → kde.pkl."
+    "Typical chain: isgmt-data extract --dataset inD --location heckstrasse "
+    "→ betas.parquet, then isgmt-data fit-kde → kde.pkl."
 )

@@ -179,7 +179,9 @@ def new_app(help_text: str) -> typer.Typer:
         no_args_is_help=True,
         add_completion=False,
         pretty_exceptions_enable=False,
-        rich_markup_mode="rich",
+        # plain text: rich markup would swallow the units in brackets ("[s]" is its
+        # strike-through tag, "[ray]" an unknown one) from every option's help
+        rich_markup_mode=None,
         context_settings={"help_option_names": ["-h", "--help"]},
     )
 
