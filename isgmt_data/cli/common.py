@@ -8,9 +8,11 @@ code 2. ``--debug`` anywhere on the command line shows the traceback instead. SI
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import importlib.util
 import os
+import re
 import signal
 import sys
 import tempfile
@@ -46,6 +48,8 @@ class Interrupted(BaseException):
 _kept: list[str] = []
 _watched: list[tuple[Path, dict[Path, int]]] = []
 _hints: list[str] = []
+# The output locks the running command holds, released when it ends (run_app).
+_claims = contextlib.ExitStack()
 
 
 def interrupt_hint(text: str) -> None:
@@ -226,6 +230,7 @@ def run_app(app: typer.Typer, argv: Sequence[str] | None, prog_name: str) -> int
     _kept.clear()
     _watched.clear()
     _hints.clear()
+    _claims.close()
     previous = _install_interrupt_handlers()
     stdout = sys.stdout
     if stdout is sys.__stdout__ and stdout is not None:  # the real one, not a test's capture
@@ -238,6 +243,7 @@ def run_app(app: typer.Typer, argv: Sequence[str] | None, prog_name: str) -> int
         print(interruption_message(prog_name, exc.signum), file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED
     finally:
+        _claims.close()  # the output locks: the next command (or process) may write there
         if isinstance(sys.stdout, _PipeSafeStdout):
             sys.stdout = stdout
         if previous is not None:
@@ -371,6 +377,61 @@ def staging_folder(target: str | os.PathLike[str], *, carry_over: bool = False) 
 
         shutil.copytree(target, staging, copy_function=link, dirs_exist_ok=True, symlinks=True)
     return staging
+
+
+def claim_output(target: str | os.PathLike[str], *, option: str = "--out") -> Path:
+    """Lock output ``target`` until the running command ends, and clear what killed runs left.
+
+    Two processes writing the same output would mix their files: the second is refused
+    with one line naming the first (:func:`isgmt_data._atomic.output_lock`; the lock dies
+    with its process, SIGKILL included). Holding the lock, no other run can be writing
+    beside ``target``, so the staging folders and temporary files that a killed run left
+    there are removed, each named in a ``note:`` line on stderr.
+
+    Parameters
+    ----------
+    target : path-like
+        The output file or folder, checked already (:func:`check_output`).
+    option : str
+        The option that named it, for the messages.
+
+    Returns
+    -------
+    Path
+        ``target``.
+
+    Raises
+    ------
+    InputError
+        Another run is writing ``target``.
+    """
+    from isgmt_data._atomic import output_lock
+
+    target = Path(target)
+    _claims.enter_context(output_lock(target, option=option))
+    for stale in leftovers(target):
+        if stale.is_dir() and not stale.is_symlink():
+            discard_folder(stale)
+        else:
+            stale.unlink(missing_ok=True)
+        print(f"note: removed {stale}, left by an interrupted run of {option} {target}",
+              file=sys.stderr)
+    return target
+
+
+def leftovers(target: str | os.PathLike[str]) -> list[Path]:
+    """What interrupted writes of ``target`` left beside it.
+
+    The staging folders of :func:`staging_folder` (``.<name>.<random>.partial``), the old
+    outputs :func:`commit_folder` was removing (``.<name>.<random>.old``) and the
+    temporary files of atomic writes (``.<name>.<random>.tmp``); only the exact random-name
+    pattern of ``tempfile`` matches, so another output's names never do.
+    """
+    target = Path(target)
+    if not target.parent.is_dir():
+        return []
+    pattern = re.compile(rf"\.{re.escape(target.name)}\.[a-z0-9_]{{8}}\.(partial|old|tmp)")
+    return sorted(p for p in target.parent.iterdir() if pattern.fullmatch(p.name))
 
 
 def discard_folder(folder: str | os.PathLike[str]) -> None:

@@ -18,6 +18,70 @@ def _derived(path: Path, suffix: str) -> Path:
     return path.with_name(f"{path.stem}{suffix}{path.suffix}")
 
 
+#: The file that marks a folder as a finished ``fit-kde --split`` (written last, committed
+#: with the parts).
+SPLIT_MANIFEST = "split.json"
+
+
+def _check_split_outputs(folder: Path, inputs: list[Path], files: list[tuple[str, Path | None]]) -> None:
+    """--split: ``folder`` can be written, and the other outputs lie in it (one commit)."""
+    from isgmt_data.cli.common import check_output
+    from isgmt_data.errors import InputError
+
+    if folder.suffix == ".pkl":
+        raise InputError(f"with --split, --out names the folder of the parts (kde-train.pkl, …), "
+                         f"got {folder}; give a folder such as {folder.with_suffix('')}")
+    check_output(folder, "folder", inputs=inputs)
+    for option, path in files:
+        if path is not None and path.resolve().parent != folder.resolve():
+            raise InputError(f"with --split every output goes into the folder --out {folder}, "
+                             f"written as a whole; give {option} {folder / path.name}")
+
+
+def _finished_split(folder: Path) -> bool:
+    return (folder / SPLIT_MANIFEST).is_file()
+
+
+def _check_split_folder(folder: Path, overwrite: bool) -> None:
+    """Refuse to replace a finished split without --overwrite, and any other folder at all."""
+    from isgmt_data.errors import InputError
+
+    if not folder.is_dir() or not any(folder.iterdir()):
+        return
+    if not _finished_split(folder):
+        raise InputError(f"--out {folder} holds files that are not a fit-kde --split (no "
+                         f"{SPLIT_MANIFEST}); choose a new or empty folder")
+    if not overwrite:
+        raise InputError(f"--out {folder} holds a finished split; pass --overwrite to replace "
+                         "it, or choose another --out")
+
+
+def _write_manifest(staging: Path, fitted: dict, split: dict, seed: int) -> None:
+    """``split.json``: the parts, their files (by content hash) and recordings; no times, no hosts."""
+    import json
+
+    from isgmt_data._atomic import write_text_atomic
+    from isgmt_data.density.artifact import read_artifact
+
+    doc = {
+        "command": "isgmt-data fit-kde --split",
+        "seed": seed,
+        "split": split,
+        "parts": {
+            part: {
+                "file": target.name,
+                # the density's content hash: the same data give the same hash (creation
+                # time, stored in the file, is outside it)
+                "content_sha256": read_artifact(staging / target.name)["content_sha256"],
+                "recordings": prov["recordings"],
+                "n_vehicles": prov.get("n_vehicles"),
+            }
+            for part, (_kde, target, _rows, prov) in fitted.items()
+        },
+    }
+    write_text_atomic(staging / SPLIT_MANIFEST, json.dumps(doc, indent=2, default=str) + "\n")
+
+
 def _parse_ids(text: str) -> list[int]:
     from isgmt_data.errors import InputError
 
@@ -38,11 +102,13 @@ def fit_kde(
         ),
     ] = None,
     out: Annotated[
-        Path,
+        Path | None,
         typer.Option(
-            "--out", "-o", help="Output density artifact (the held-out one gets '-test' added)."
+            "--out", "-o", help="Output density artifact (the held-out one gets '-test' added). "
+            "With --split: the folder of the parts, written as a whole. Default: kde.pkl; "
+            "with --split, kde/.", show_default=False,
         ),
-    ] = Path("kde.pkl"),
+    ] = None,
     bandwidth: Annotated[
         str,
         typer.Option(
@@ -89,10 +155,20 @@ def fit_kde(
         typer.Option(
             "--split",
             help="Parts to split the recordings into, e.g. train,eval,test: one KDE each on "
-            "disjoint recordings, written as kde-train.pkl, kde-eval.pkl, kde-test.pkl "
-            "(for isgmt-train ceis --natural-train / --natural-eval / --natural).",
+            "disjoint recordings, written as OUT/kde-train.pkl, kde-eval.pkl, kde-test.pkl "
+            "(for isgmt-train ceis --natural-train / --natural-eval / --natural). The folder "
+            "--out is committed as a whole (with --plot / --grid-json, which must lie in it): "
+            "a reader sees the previous split or this one, never a mix.",
         ),
     ] = None,
+    overwrite: Annotated[
+        bool,
+        typer.Option(
+            "--overwrite",
+            help="With --split: replace a finished split in --out (it stays whole until the "
+            "new one is complete).",
+        ),
+    ] = False,
     split_fractions: Annotated[
         str | None,
         typer.Option(
@@ -144,9 +220,17 @@ def fit_kde(
     kde, non-identifiable and non-converged β̂ are left out unless --keep-all (the counts
     are printed); --method paper keeps every finite β̂. With a holdout option, the held-out recordings get their own density
     (kde-test.pkl), as the paper keeps the ego's test data apart; --split train,eval,test
-    writes one density per part on disjoint recordings (kde-train/-eval/-test.pkl).
+    writes one density per part on disjoint recordings into the folder --out
+    (kde-train/-eval/-test.pkl), committed as a whole.
     """
-    from isgmt_data.cli.common import check_output, keep
+    from isgmt_data.cli.common import (
+        check_output,
+        claim_output,
+        commit_folder,
+        discard_folder,
+        keep,
+        staging_folder,
+    )
     from isgmt_data.density import artifact
     from isgmt_data.density import fit as fitlib
     from isgmt_data.density.distributions import tv_distance
@@ -186,19 +270,31 @@ def fit_kde(
                 f"--split-fractions must be comma-separated numbers, got {split_fractions!r}"
             ) from None
 
+    if overwrite and split_parts is None:
+        raise InputError("--overwrite goes with --split (a single kde.pkl is replaced atomically "
+                         "without it)")
     # every output is checked before any work: the names of the split parts are known now
     if split_parts is not None:
-        targets = [_derived(out, f"-{part}") for part in split_parts.split(",")]
-        grids = [_derived(grid_json, f"-{part}") for part in split_parts.split(",")] if grid_json else []
-    elif holdout_recordings is not None or holdout_fraction is not None:
-        targets = [out, _derived(out, "-test")]
-        grids = [grid_json, _derived(grid_json, "-test")] if grid_json else []
+        folder = out if out is not None else Path("kde")
+        _check_split_outputs(folder, paths, [("--plot", plot), ("--grid-json", grid_json)])
+        claim_output(folder)
+        _check_split_folder(folder, overwrite)  # under the lock: a run that just ended counts
     else:
-        targets, grids = [out], [grid_json] if grid_json else []
-    extra = [("--plot", [plot] if plot else []), ("--posteriors", [posteriors] if posteriors else [])]
-    for option, outputs in (("--out", targets), ("--grid-json", grids), *extra):
-        for target in outputs:
-            check_output(target, "file", option=option, inputs=paths)
+        out = out if out is not None else Path("kde.pkl")
+        folder = None
+        if holdout_recordings is not None or holdout_fraction is not None:
+            targets = [out, _derived(out, "-test")]
+            grids = [grid_json, _derived(grid_json, "-test")] if grid_json else []
+        else:
+            targets, grids = [out], [grid_json] if grid_json else []
+        outputs = [("--out", targets), ("--grid-json", grids), ("--plot", [plot] if plot else []),
+                   ("--posteriors", [posteriors] if posteriors else [])]
+        for option, files in outputs:
+            for target in files:
+                check_output(target, "file", option=option, inputs=paths)
+        for option, files in outputs:
+            for target in files:
+                claim_output(target, option=option)
 
     table, inputs = fitlib.read_betas(paths)
     if deconvolve:
@@ -225,7 +321,7 @@ def fit_kde(
         rows_by_part, split = fitlib.split_into_parts(
             selection.table, split_parts.split(","), fractions, seed
         )
-        parts = [(part, _derived(out, f"-{part}"), rows) for part, rows in rows_by_part.items()]
+        parts = [(part, folder / f"kde-{part}.pkl", rows) for part, rows in rows_by_part.items()]
     elif holdout_recordings is not None or holdout_fraction is not None:
         ids = _parse_ids(holdout_recordings) if holdout_recordings is not None else None
         train, test, split = fitlib.split_by_recording(selection.table, ids, holdout_fraction, seed)
@@ -271,47 +367,68 @@ def fit_kde(
         tv = tv_distance(main_kde, truth_doc["x"], truth_doc["density"])
         if "test" in fitted:
             tv_test = tv_distance(fitted["test"][0], truth_doc["x"], truth_doc["density"])
-    # The figure and the grids first, the densities last: a failing plot leaves no kde.pkl
-    # behind that looks like a finished run.
-    grid_paths = []
-    if grid_json is not None:
-        for part, (kde, _target, _rows, prov) in fitted.items():
-            if split is not None and "parts" in split:  # --split: every part gets its suffix
-                gpath = _derived(grid_json, f"-{part}")
-            else:
-                gpath = grid_json if part in ("all", "train") else _derived(grid_json, "-test")
-            artifact.export_grid(
-                kde, gpath, location=prov["location"], dataset=prov["dataset"], part=part
+    # Without --split every file is written atomically where it belongs; with --split they
+    # all go into a staging folder beside --out that replaces it in one step at the end.
+    staging = staging_folder(folder) if folder is not None else None
+
+    def dest(path: Path) -> Path:
+        """Where ``path`` is written now: itself, or its place in the staging folder."""
+        return path if staging is None else staging / path.name
+
+    def mark(path: Path) -> None:
+        if staging is None:
+            keep(path)  # complete where it belongs: named if a later step is interrupted
+
+    try:
+        # The figure and the grids first, the densities last: a failing plot leaves no kde.pkl
+        # behind that looks like a finished run.
+        grid_paths = []
+        if grid_json is not None:
+            for part, (kde, _target, _rows, prov) in fitted.items():
+                if split is not None and "parts" in split:  # --split: every part gets its suffix
+                    gpath = _derived(grid_json, f"-{part}")
+                else:
+                    gpath = grid_json if part in ("all", "train") else _derived(grid_json, "-test")
+                artifact.export_grid(
+                    kde, dest(gpath), location=prov["location"], dataset=prov["dataset"], part=part
+                )
+                mark(gpath)
+                grid_paths.append(gpath)
+        if plot is not None:
+            from isgmt_data.density.plot import plot_kde
+
+            kde, _target, rows, prov = next(iter(fitted.values()))
+            test_kde = fitted["test"][0] if "test" in fitted else None
+            title = f"β density — {prov['dataset']} / {prov['location']}"
+            what = "deconvolved density" if deconvolve else "KDE"
+            label = f"{what}, training recordings" if test_kde is not None else what
+            first = next(iter(deconvolved.values()))
+            plot_kde(
+                kde, dest(plot), truth=truth_doc, test_kde=test_kde, title=title, tv=tv, label=label,
+                uncertainty=None if first is None else first.uncertainty_,
+                samples=rows["beta"].to_numpy(dtype=float)[np.isfinite(rows["beta"].to_numpy(dtype=float))]
+                if deconvolve else None,
             )
-            keep(gpath)
-            grid_paths.append(gpath)
-    if plot is not None:
-        from isgmt_data.density.plot import plot_kde
+            mark(plot)
+        if posteriors is not None:
+            from isgmt_data._atomic import atomic_path
 
-        kde, _target, rows, prov = next(iter(fitted.values()))
-        test_kde = fitted["test"][0] if "test" in fitted else None
-        title = f"β density — {prov['dataset']} / {prov['location']}"
-        what = "deconvolved density" if deconvolve else "KDE"
-        label = f"{what}, training recordings" if test_kde is not None else what
-        first = next(iter(deconvolved.values()))
-        plot_kde(
-            kde, plot, truth=truth_doc, test_kde=test_kde, title=title, tv=tv, label=label,
-            uncertainty=None if first is None else first.uncertainty_,
-            samples=rows["beta"].to_numpy(dtype=float)[np.isfinite(rows["beta"].to_numpy(dtype=float))]
-            if deconvolve else None,
-        )
-        keep(plot)
-    if posteriors is not None:
-        from isgmt_data._atomic import atomic_path
-
-        post = fitlib.posterior_table(deconvolved["all"], fitted["all"][2])
-        with atomic_path(posteriors) as tmp:
-            post.to_parquet(tmp, index=False)
-        keep(posteriors)
-    for part, (kde, target, _rows, prov) in fitted.items():
-        dd = deconvolved[part]
-        artifact.save_kde(kde, target, prov, uncertainty=None if dd is None else dd.uncertainty_)
-        keep(target)
+            post = fitlib.posterior_table(deconvolved["all"], fitted["all"][2])
+            with atomic_path(posteriors) as tmp:
+                post.to_parquet(tmp, index=False)
+            mark(posteriors)
+        for part, (kde, target, _rows, prov) in fitted.items():
+            dd = deconvolved[part]
+            artifact.save_kde(kde, dest(target), prov, uncertainty=None if dd is None else dd.uncertainty_)
+            mark(target)
+        if staging is not None:
+            _write_manifest(staging, fitted, split, seed)
+            commit_folder(staging, folder)
+            keep(folder)
+    except BaseException:
+        if staging is not None:
+            discard_folder(staging)
+        raise
 
     # Report.
     reasons = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in selection.left_out.items() if v)

@@ -31,7 +31,7 @@ def _run(argv: list[str]) -> None:
 
 
 def prepare_site(site: str, root: str, budget: str, seed: int = 0) -> dict[str, str]:
-    """The three KDEs of ``site`` under ``root/data/<site>/``, made if missing.
+    """The three KDEs of ``site`` in ``root/data/<site>/kde/``, made if missing.
 
     Parameters
     ----------
@@ -54,7 +54,9 @@ def prepare_site(site: str, root: str, budget: str, seed: int = 0) -> dict[str, 
         raise InputError(f"unknown site {site!r}; choose one of {', '.join(DATASET_OF_SITE)}")
     b = budget_named(budget)
     d = Path(root) / "data" / site
-    kdes = {f"{site}:{part}": d / f"kde-{part}.pkl" for part in SPLITS}
+    # the three KDEs are one folder, committed whole by fit-kde (the recordings and the β
+    # table stay beside it): a site is prepared or not, never half
+    kdes = {f"{site}:{part}": d / "kde" / f"kde-{part}.pkl" for part in SPLITS}
     if not all(p.is_file() for p in kdes.values()):
         dataset = DATASET_OF_SITE[site]
         recordings = d / f"{dataset}-dataset-v1.1"
@@ -65,6 +67,7 @@ def prepare_site(site: str, root: str, budget: str, seed: int = 0) -> dict[str, 
         if not betas.is_file():
             _run(["extract", "--dataset", dataset, "--location", site, "--root", str(recordings),
                   "--out", str(betas)])
-        _run(["fit-kde", str(betas), "--out", str(d / "kde.pkl"), "--split", ",".join(SPLITS),
-              "--seed", str(seed)])
+        # --overwrite: a split folder without all three parts is from another --split
+        _run(["fit-kde", str(betas), "--out", str(d / "kde"), "--split", ",".join(SPLITS),
+              "--seed", str(seed), "--overwrite"])
     return {k: str(p) for k, p in kdes.items()}

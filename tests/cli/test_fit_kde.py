@@ -160,8 +160,8 @@ def test_split_train_eval_test_writes_three_disjoint_kdes(workdir, capsys):
     )
     args = ["fit-kde", "--split", "train,eval,test", "--split-fractions", "0.6,0.2,0.2",
             "--bootstrap", "20"]
-    assert run([*args, "--grid-json", "g.json"]) == 0
-    kdes = {p: load_kde(f"kde-{p}.pkl") for p in ("train", "eval", "test")}
+    assert run([*args, "--grid-json", "kde/g.json"]) == 0  # --out defaults to the folder kde/
+    kdes = {p: load_kde(f"kde/kde-{p}.pkl") for p in ("train", "eval", "test")}
     assert not Path("kde.pkl").exists()
     recs = {p: set(k.provenance_["recordings"]) for p, k in kdes.items()}
     assert [len(recs[p]) for p in ("train", "eval", "test")] == [6, 2, 2]
@@ -170,12 +170,108 @@ def test_split_train_eval_test_writes_three_disjoint_kdes(workdir, capsys):
     assert {k.provenance_["part"] for k in kdes.values()} == {"train", "eval", "test"}
     assert kdes["eval"].provenance_["split"]["test_recordings"] == sorted(
         f"inD/heckstrasse/{r}" for r in recs["test"])
-    assert all(Path(f"g-{p}.json").exists() for p in ("train", "eval", "test"))
+    assert all(Path(f"kde/g-{p}.json").exists() for p in ("train", "eval", "test"))
+    manifest = json.loads(Path("kde/split.json").read_text())
+    assert {p: set(m["recordings"]) for p, m in manifest["parts"].items()} == recs
+    assert manifest["parts"]["test"]["file"] == "kde-test.pkl"
     out = capsys.readouterr().out
     assert "training density" in out and "evaluation density" in out and "test density" in out
     # the same seed, the same recordings
-    assert run([*args, "-o", "b.pkl"]) == 0
-    np.testing.assert_array_equal(load_kde("b-eval.pkl").weights_, kdes["eval"].weights_)
+    assert run([*args, "-o", "b"]) == 0
+    np.testing.assert_array_equal(load_kde("b/kde-eval.pkl").weights_, kdes["eval"].weights_)
+    assert json.loads(Path("b/split.json").read_text())["parts"] == manifest["parts"]
+    assert sorted(p.name for p in workdir.iterdir()) == ["b", "betas.parquet", "kde"]  # no leftovers
+
+
+SPLIT = ["fit-kde", "--split", "train,eval,test", "--method", "kde", "--out", "parts"]
+
+
+def _folder_bytes(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_split_folder_is_refused_when_finished_unless_overwrite(workdir, capsys):
+    write_betas(workdir / "betas.parquet", make_betas_table(300, recordings=tuple(range(6)), seed=3))
+    assert run(SPLIT) == 0
+    before = _folder_bytes(workdir / "parts")
+    capsys.readouterr()
+    assert run(SPLIT) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "holds a finished split; pass --overwrite" in err
+    assert _folder_bytes(workdir / "parts") == before
+    # another seed, replaced as a whole
+    assert run([*SPLIT, "--seed", "1", "--overwrite"]) == 0
+    after = _folder_bytes(workdir / "parts")
+    assert set(after) == set(before) and after["kde-test.pkl"] != before["kde-test.pkl"]
+    assert sorted(p.name for p in workdir.iterdir()) == ["betas.parquet", "parts"]
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--out", "kde.pkl"], "with --split, --out names the folder"),
+        (["--out", "other"], "not a fit-kde --split"),
+        (["--out", "parts", "--plot", "k.png"], "give --plot parts/k.png"),
+        (["--out", "parts", "--grid-json", "elsewhere/g.json"], "give --grid-json parts/g.json"),
+        (["--out", "parts", "--holdout-fraction", "0.3"], "not both"),
+        (["--overwrite"], "--overwrite goes with --split"),
+    ],
+)
+def test_split_output_errors_before_any_work(workdir, capsys, monkeypatch, args, needle):
+    from isgmt_data.density import fit as fitlib
+
+    write_betas(workdir / "betas.parquet", make_betas_table(60, seed=6))
+    (workdir / "other").mkdir()
+    (workdir / "other" / "mine.txt").write_text("not a split")
+    split = [] if "--overwrite" in args else ["--split", "train,eval,test"]
+
+    def no_work(*a, **k):
+        raise AssertionError("the betas were read before the outputs were checked")
+
+    monkeypatch.setattr(fitlib, "read_betas", no_work)
+    assert run(["fit-kde", *split, *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err
+    assert (workdir / "other" / "mine.txt").read_text() == "not a split"
+
+
+def test_interrupted_split_leaves_the_old_split_whole(workdir, capsys, monkeypatch):
+    """Stopped while writing the second part: the old folder is untouched, nothing is left."""
+    from isgmt_data.cli.common import Interrupted
+    from isgmt_data.density import artifact
+
+    write_betas(workdir / "betas.parquet", make_betas_table(300, recordings=tuple(range(6)), seed=3))
+    assert run(SPLIT) == 0
+    before = _folder_bytes(workdir / "parts")
+    save = artifact.save_kde
+    calls = []
+
+    def save_then_stop(kde, path, *a, **k):
+        calls.append(Path(path))
+        if len(calls) == 2:
+            raise Interrupted(2)  # what the SIGINT handler raises
+        return save(kde, path, *a, **k)
+
+    monkeypatch.setattr(artifact, "save_kde", save_then_stop)
+    capsys.readouterr()
+    assert run([*SPLIT, "--seed", "1", "--overwrite"]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted (SIGINT); nothing written" in err
+    assert calls[0].parent != workdir / "parts"  # the parts were written elsewhere
+    assert _folder_bytes(workdir / "parts") == before
+    assert sorted(p.name for p in workdir.iterdir()) == ["betas.parquet", "parts"]
+
+
+def test_a_killed_split_leaves_a_staging_folder_the_next_run_removes(workdir, capsys):
+    write_betas(workdir / "betas.parquet", make_betas_table(300, recordings=tuple(range(6)), seed=3))
+    stale = workdir / ".parts.abcd1234.partial"  # what a SIGKILL during the writes leaves
+    stale.mkdir()
+    (stale / "kde-train.pkl").write_bytes(b"half")
+    assert run(SPLIT) == 0
+    err = capsys.readouterr().err
+    assert f"note: removed {stale.name}, left by an interrupted run of --out parts" in err
+    assert not stale.exists()
+    assert load_kde("parts/kde-train.pkl").provenance_["part"] == "train"
 
 
 def test_explicit_truth_and_cv(workdir, capsys):
