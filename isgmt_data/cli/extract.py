@@ -77,7 +77,7 @@ def extract(
     """
     import sys
 
-    from isgmt_data.cli.common import check_output, keep, progress
+    from isgmt_data.cli.common import check_output, claim_output, keep, progress
     from isgmt_data.errors import InputError
     from isgmt_data.irl.pipeline import extract_betas
     from isgmt_data.irl.types import write_betas
@@ -89,6 +89,7 @@ def extract(
     if root is None and os.environ.get("ISGMT_DATA_ROOT"):
         root = Path(os.environ["ISGMT_DATA_ROOT"])
     check_output(out, "file", inputs=[root] if root is not None else [])
+    claim_output(out)  # one run at a time writes --out
     if root is None:
 
         def _announce(target: Path) -> None:

@@ -61,7 +61,7 @@ def synth(
     """
     import sys
 
-    from isgmt_data.cli.common import check_output, progress, watch_folder
+    from isgmt_data.cli.common import check_output, claim_output, progress, watch_folder
     from isgmt_data.synth import check_request, dataset_root, generate_dataset
     from isgmt_data.synth.measurement import MeasurementConfig
     from isgmt_data.synth.standins import density_for
@@ -69,6 +69,7 @@ def synth(
     ds, _loc, _lam = check_request(dataset, location, recordings, duration, lam)
     density_for(density, _loc.slug)  # an unknown name fails before anything is written
     check_output(dataset_root(out, ds), "folder")
+    claim_output(dataset_root(out, ds))  # two runs would interleave their recordings
     watch_folder(dataset_root(out, ds))  # recordings are written one by one
     with progress() as bar:
         # the generator reports fractions of a recording: the bar moves within one

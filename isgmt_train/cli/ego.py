@@ -17,8 +17,9 @@ NaturalOpt = Annotated[
 ScenarioOpt = Annotated[str, typer.Option(help="Scenario: t-intersection | roundabout.")]
 SocialOpt = Annotated[
     str,
-    typer.Option(help="Social policy: 'scripted' (β-dependent scripted drivers). Trained social "
-                 "policies (a PATH) are not built yet and are refused."),
+    typer.Option(help="Social policy: 'scripted' (β-dependent scripted drivers), or a trained one "
+                 "from 'isgmt-train social' (PATH: its social.pt with social.json, or their "
+                 "folder; read weights-only)."),
 ]
 TimestepsOpt = Annotated[int, typer.Option(help="PPO env steps (0.1 s of simulated time each, "
                                            "summed over worlds), the paper's 1e7 per policy; "
@@ -80,6 +81,7 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
            checkpoint_every: int = 50, time_limit: float = 50.0, **ceis: object) -> None:
     from isgmt_data.cli.common import (
         check_output,
+        claim_output,
         commit_folder,
         interrupt_hint,
         keep,
@@ -113,6 +115,8 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
                      if isinstance(s, str) and Path(s).exists()]
     check_output(out_dir, "folder", inputs=density_files)
     check_output(partial_folder(out_dir), "folder", inputs=density_files)
+    # one run at a time on --out (and its OUT.partial): a second one is refused, naming this
+    claim_output(out_dir)
     if checkpoint_every < 0:
         raise InputError(f"--checkpoint-every must be >= 0, got {checkpoint_every}")
     cfg = EgoTrainConfig(scheme=scheme, scenario=scenario, natural=natural, social=social,

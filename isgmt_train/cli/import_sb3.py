@@ -33,7 +33,7 @@ def import_sb3_command(
     """
     import warnings
 
-    from isgmt_data.cli.common import check_output, keep
+    from isgmt_data.cli.common import check_output, claim_output, keep
     from isgmt_data.errors import InputError
     from isgmt_train.evaluation.policy_files import ACTIVATIONS, import_sb3
     from isgmt_train.sim.config import normalise_scenario
@@ -44,6 +44,7 @@ def import_sb3_command(
     if not zip_file.is_file():
         raise InputError(f"{zip_file}: no such file; pass the SB3 .zip to import")
     check_output(out, "folder", inputs=[zip_file])
+    claim_output(out)
     if (out / "ego.pt").exists() and not overwrite:
         raise InputError(f"--out {out} already holds ego.pt; pass --overwrite or another --out")
     opts = {} if time_limit is None else {"time_limit": float(time_limit)}
