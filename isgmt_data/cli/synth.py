@@ -69,7 +69,11 @@ def synth(
     ds, _loc, _lam = check_request(dataset, location, recordings, duration, lam)
     density_for(density, _loc.slug)  # an unknown name fails before anything is written
     check_output(dataset_root(out, ds), "folder")
-    claim_output(dataset_root(out, ds))  # two runs would interleave their recordings
+    # two runs would interleave their recordings: one at a time, by --out as given (the same
+    # for both, whatever either has created yet) and by the dataset folder it resolves to
+    claim_output(out)
+    if dataset_root(out, ds) != out:
+        claim_output(dataset_root(out, ds))
     watch_folder(dataset_root(out, ds))  # recordings are written one by one
     with progress() as bar:
         # the generator reports fractions of a recording: the bar moves within one

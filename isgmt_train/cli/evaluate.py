@@ -78,6 +78,7 @@ def evaluate(
     """Cross-entropy search for the ego's failures, then the unbiased IS estimate (SPEC §4)."""
     from isgmt_data.cli.common import (
         check_output,
+        claim_output,
         commit_folder,
         discard_folder,
         progress,
@@ -111,6 +112,9 @@ def evaluate(
         scenario = normalise_scenario(scenario or "t-intersection")
     inputs = ([] if scripted else [Path(ego)]) + ([natural] if Path(natural).exists() else [])
     check_output(out, "folder", inputs=inputs)
+    # one evaluation (or training) at a time writes --out; holding it, the staging folder
+    # a killed evaluation left beside --out is removed (and named)
+    claim_output(out)
     sigma_value = proposal_sigma(sigma, load_density(natural))  # a bad spec or σ fails before torch loads
     if not scripted:
         load_policy(ego)
