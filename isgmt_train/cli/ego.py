@@ -115,14 +115,15 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
                      if isinstance(s, str) and Path(s).exists()]
     check_output(out_dir, "folder", inputs=density_files)
     check_output(partial_folder(out_dir), "folder", inputs=density_files)
-    # one run at a time on --out (and its OUT.partial): a second one is refused, naming this
-    claim_output(out_dir)
     if checkpoint_every < 0:
         raise InputError(f"--checkpoint-every must be >= 0, got {checkpoint_every}")
     cfg = EgoTrainConfig(scheme=scheme, scenario=scenario, natural=natural, social=social,
                          timesteps=timesteps, n_envs=n_envs, seed=seed, out_dir=str(out_dir),
                          time_limit=time_limit,
                          **ceis)
+    # every input is checked: from here on this run writes. One run at a time on --out (and
+    # its OUT.partial); a second one is refused, naming this one
+    claim_output(out_dir)
     work = _prepare_out(out_dir, resume, overwrite)
     if work is None:
         typer.echo(f"nothing to resume: {out_dir} holds a finished run (no {partial_folder(out_dir).name})")

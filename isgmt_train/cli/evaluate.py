@@ -112,14 +112,14 @@ def evaluate(
         scenario = normalise_scenario(scenario or "t-intersection")
     inputs = ([] if scripted else [Path(ego)]) + ([natural] if Path(natural).exists() else [])
     check_output(out, "folder", inputs=inputs)
-    # one evaluation (or training) at a time writes --out; holding it, the staging folder
-    # a killed evaluation left beside --out is removed (and named)
-    claim_output(out)
     sigma_value = proposal_sigma(sigma, load_density(natural))  # a bad spec or σ fails before torch loads
     if not scripted:
         load_policy(ego)
     extra = ({"scenario": scenario, "sim_options": {} if time_limit is None else {"time_limit": time_limit}}
              if scripted else {})
+    # every input is checked: one evaluation (or training) at a time writes --out; holding
+    # it, the staging folder a killed evaluation left beside --out is removed (and named)
+    claim_output(out)
     watch_folder(out)
     total = max_iter * ce_episodes + episodes
     with progress() as bar:
