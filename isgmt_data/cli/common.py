@@ -246,6 +246,10 @@ def run_app(app: typer.Typer, argv: Sequence[str] | None, prog_name: str) -> int
         return EXIT_INTERRUPTED
     finally:
         _claims.close()  # the output locks: the next command (or process) may write there
+        # what this command kept and hinted is no business of the next one in this process
+        _kept.clear()
+        _watched.clear()
+        _hints.clear()
         if isinstance(sys.stdout, _PipeSafeStdout):
             sys.stdout = stdout
         if previous is not None:
@@ -260,8 +264,12 @@ def _run(app: typer.Typer, args: list[str], prog_name: str, debug: bool) -> int:
         if debug:
             raise
         if type(exc).__name__ == "NoArgsIsHelpError":
-            # no arguments: the help is already shown; exit 2 as click >= 8.2 does, with no
-            # empty "error:" line after it
+            # no arguments: the help (its message; rich markup mode prints it itself and
+            # leaves the message empty), exit 2 as click >= 8.2 does, no "error:" line
+            fmt = getattr(exc, "format_message", None)
+            text = fmt() if fmt else ""
+            if text.strip():
+                print(text, file=sys.stderr)
             return EXIT_BAD_INPUT
         fmt = getattr(exc, "format_message", None)
         msg = " ".join((fmt() if fmt else str(exc)).split())

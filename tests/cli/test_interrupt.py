@@ -61,6 +61,7 @@ def test_signal_prints_one_line_and_exits_130(tmp_path, sig, debug):
 def test_message_names_what_was_kept(tmp_path):
     common._kept.clear()
     common._watched.clear()
+    common._hints.clear()
     common.watch_folder(tmp_path)
     (tmp_path / "iter_1").mkdir()
     (tmp_path / "iter_1" / "ego.pt").write_bytes(b"x")
