@@ -18,7 +18,7 @@ import sys
 import tempfile
 import threading
 import traceback
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import typer
@@ -47,14 +47,25 @@ class Interrupted(BaseException):
 # What the running command has committed so far, named in the interruption message.
 _kept: list[str] = []
 _watched: list[tuple[Path, dict[Path, int]]] = []
-_hints: list[str] = []
+_hints: list[tuple[str, Path | None]] = []
 # The output locks the running command holds, released when it ends (run_app).
 _claims = contextlib.ExitStack()
+# Signals held back while a commit completes (_signals_deferred); None outside one.
+_deferred: list[int] | None = None
 
 
-def interrupt_hint(text: str) -> None:
-    """Add what to do next to the interruption message (e.g. how to resume)."""
-    _hints.append(text)
+def interrupt_hint(text: str, *, until_committed: str | os.PathLike[str] | None = None) -> None:
+    """Add what to do next to the interruption message (e.g. how to resume).
+
+    Parameters
+    ----------
+    text : str
+        The hint.
+    until_committed : path-like, optional
+        A folder the hint is about ("--out is unchanged"): once :func:`commit_folder` has
+        put the new output there, the hint is dropped.
+    """
+    _hints.append((text, None if until_committed is None else Path(until_committed)))
 
 
 def keep(what: str | os.PathLike[str]) -> None:
@@ -112,7 +123,7 @@ def interruption_message(prog_name: str, signum: int) -> str:
             shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
             parts.append(f"{len(names)} complete file(s) in {folder} ({shown}); the set is incomplete")
     name = signal.Signals(signum).name
-    hints = "".join(f"; {h}" for h in _hints)
+    hints = "".join(f"; {h}" for h, _until in _hints)
     if parts:
         return f"{prog_name}: interrupted ({name}); kept {'; '.join(parts)}{hints}"
     return f"{prog_name}: interrupted ({name}); nothing written{hints}"
@@ -167,6 +178,9 @@ def _install_interrupt_handlers() -> dict[int, object] | None:
     def handler(signum: int, _frame) -> None:
         # a second signal while unwinding falls back to the default (kill at once)
         signal.signal(signum, signal.SIG_DFL)
+        if _deferred is not None:  # inside a commit: raised once it is complete
+            _deferred.append(signum)
+            return
         raise Interrupted(signum)
 
     previous = {}
@@ -317,7 +331,9 @@ def commit_folder(staging: str | os.PathLike[str], target: str | os.PathLike[str
     two are swapped atomically (``renameat2(RENAME_EXCHANGE)``) and the old one is then
     removed from where ``staging`` was. Elsewhere the old folder is first renamed aside,
     so for an instant ``target`` is missing (still never mixed). ``staging`` must lie
-    beside ``target`` (same file system).
+    beside ``target`` (same file system). In the same step, with SIGINT and SIGTERM held
+    back until it is done, ``target`` is recorded as kept (:func:`keep`) and the
+    interruption hints given for it (:func:`interrupt_hint` ``until_committed``) are dropped.
 
     Parameters
     ----------
@@ -334,20 +350,52 @@ def commit_folder(staging: str | os.PathLike[str], target: str | os.PathLike[str
     import shutil
 
     staging, target = Path(staging), Path(target)
-    if not os.path.lexists(target):
-        os.rename(staging, target)
-        return target
-    aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
-    os.rmdir(aside)  # only a fresh name for the old outputs
-    if _exchange(staging, target):
-        # the old outputs are where staging was: move them off that name first, so that a
-        # kill while removing them cannot leave a half-deleted folder under staging's name
-        os.rename(staging, aside)
-    else:
-        os.rename(target, aside)
-        os.rename(staging, target)
-    shutil.rmtree(aside)
+    aside = None
+    # SIGINT/SIGTERM wait until the new folder is in place and recorded as kept: the
+    # message then says what is true (the new output, complete), and no signal can fall
+    # between the swap and moving the old folder off the staging name
+    with _signals_deferred():
+        if os.path.lexists(target):
+            aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
+            os.rmdir(aside)  # only a fresh name for the old outputs
+            if _exchange(staging, target):
+                # the old outputs are where staging was: move them off that name first, so
+                # that a kill while removing them cannot leave a half-deleted folder there
+                os.rename(staging, aside)
+            else:
+                os.rename(target, aside)
+                os.rename(staging, target)
+        else:
+            os.rename(staging, target)
+        keep(target)
+        _hints[:] = [(text, until) for text, until in _hints
+                     if until is None or os.path.abspath(until) != os.path.abspath(target)]
+    if aside is not None:
+        # interrupted here, the old outputs stay as .<name>.<random>.old; the next run on
+        # target removes them (claim_output)
+        shutil.rmtree(aside)
     return target
+
+
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """Hold back the :class:`Interrupted` of SIGINT/SIGTERM for the block; raise it after.
+
+    Done in :func:`run_app`'s handler rather than with a signal mask: Python runs signal
+    handlers in the main thread whichever thread the kernel picked, so a mask of the main
+    thread alone would not hold them back (progress bars and torch have threads).
+    """
+    global _deferred
+    if _deferred is not None:  # nested: the outer block raises
+        yield
+        return
+    _deferred = []
+    try:
+        yield
+    finally:
+        pending, _deferred = _deferred, None
+    if pending:
+        raise Interrupted(pending[0])
 
 
 def staging_folder(target: str | os.PathLike[str], *, carry_over: bool = False) -> Path:

@@ -423,8 +423,7 @@ def fit_kde(
             mark(target)
         if staging is not None:
             _write_manifest(staging, fitted, split, seed)
-            commit_folder(staging, folder)
-            keep(folder)
+            commit_folder(staging, folder)  # and names it as kept
     except BaseException:
         if staging is not None:
             discard_folder(staging)

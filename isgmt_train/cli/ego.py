@@ -84,7 +84,6 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
         claim_output,
         commit_folder,
         interrupt_hint,
-        keep,
         progress,
         watch_folder,
     )
@@ -131,7 +130,8 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
     every = checkpoint_every or None
 
     watch_folder(work)  # the checkpoint and CEIS's rounds, file by file
-    interrupt_hint(f"--out {out_dir} is unchanged; continue with the same command and --resume")
+    interrupt_hint(f"--out {out_dir} is unchanged; continue with the same command and --resume",
+                   until_committed=out_dir)
     total = timesteps * (cfg.iterations if scheme == "ceis" else 1)
     with progress() as bar:
         task = bar.add_task(f"{scheme.upper()} training", total=total)
@@ -158,8 +158,7 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
     Checkpoint(work).remove()
     for stale in work.rglob(".*.tmp"):
         stale.unlink()
-    commit_folder(work, out_dir)
-    keep(out_dir)
+    commit_folder(work, out_dir)  # also names out_dir as kept, should a signal come now
     path = out_dir / "ego.pt"
     import json
 

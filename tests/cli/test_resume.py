@@ -121,3 +121,47 @@ def test_staging_with_carry_over_keeps_other_files(tmp_path):
     assert (target / "report.json").read_text() == "old"  # the link was replaced, not written through
     commit_folder(staging, target)
     assert (target / "ego.pt").read_bytes() == b"weights" and (target / "report.json").read_text() == "new"
+
+
+@pytest.mark.parametrize("exists", [True, False])
+def test_a_signal_during_the_commit_arrives_after_it(tmp_path, monkeypatch, exists):
+    """SIGINT in the middle of commit_folder: the new folder is in place and named as kept
+    before the interruption is raised, and the hint about the old output is gone."""
+    import os
+    import signal
+
+    from isgmt_data.cli import common
+
+    target = tmp_path / "out"
+    if exists:
+        target.mkdir()
+        (target / "a.txt").write_text("old")
+    staging = staging_folder(target)
+    (staging / "a.txt").write_text("new")
+    sent = []
+
+    def signal_once() -> None:
+        if not sent:  # one signal: a second one kills at once, by design
+            sent.append(True)
+            os.kill(os.getpid(), signal.SIGINT)  # arrives while the swap is under way
+
+    rename, exchange = os.rename, common._exchange
+    monkeypatch.setattr(common.os, "rename", lambda a, b: (signal_once(), rename(a, b))[1])
+    # the swap of renameat2, where there is one, is the first step of replacing a folder
+    monkeypatch.setattr(common, "_exchange", lambda a, b: (signal_once(), exchange(a, b))[1])
+    common._kept.clear()
+    common._hints.clear()
+    common.interrupt_hint("--out is unchanged", until_committed=target)
+    common.interrupt_hint("another hint")
+    previous = common._install_interrupt_handlers()
+    try:
+        with pytest.raises(common.Interrupted):
+            commit_folder(staging, target)
+        message = common.interruption_message("prog", signal.SIGINT)
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+        common._kept.clear()
+        common._hints.clear()
+    assert (target / "a.txt").read_text() == "new" and not staging.exists()
+    assert message == f"prog: interrupted (SIGINT); kept {target}; another hint"
