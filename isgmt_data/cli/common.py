@@ -8,15 +8,17 @@ code 2. ``--debug`` anywhere on the command line shows the traceback instead. SI
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import importlib.util
 import os
+import re
 import signal
 import sys
 import tempfile
 import threading
 import traceback
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import typer
@@ -45,12 +47,25 @@ class Interrupted(BaseException):
 # What the running command has committed so far, named in the interruption message.
 _kept: list[str] = []
 _watched: list[tuple[Path, dict[Path, int]]] = []
-_hints: list[str] = []
+_hints: list[tuple[str, Path | None]] = []
+# The output locks the running command holds, released when it ends (run_app).
+_claims = contextlib.ExitStack()
+# Signals held back while a commit completes (_signals_deferred); None outside one.
+_deferred: list[int] | None = None
 
 
-def interrupt_hint(text: str) -> None:
-    """Add what to do next to the interruption message (e.g. how to resume)."""
-    _hints.append(text)
+def interrupt_hint(text: str, *, until_committed: str | os.PathLike[str] | None = None) -> None:
+    """Add what to do next to the interruption message (e.g. how to resume).
+
+    Parameters
+    ----------
+    text : str
+        The hint.
+    until_committed : path-like, optional
+        A folder the hint is about ("--out is unchanged"): once :func:`commit_folder` has
+        put the new output there, the hint is dropped.
+    """
+    _hints.append((text, None if until_committed is None else Path(until_committed)))
 
 
 def keep(what: str | os.PathLike[str]) -> None:
@@ -108,7 +123,7 @@ def interruption_message(prog_name: str, signum: int) -> str:
             shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
             parts.append(f"{len(names)} complete file(s) in {folder} ({shown}); the set is incomplete")
     name = signal.Signals(signum).name
-    hints = "".join(f"; {h}" for h in _hints)
+    hints = "".join(f"; {h}" for h, _until in _hints)
     if parts:
         return f"{prog_name}: interrupted ({name}); kept {'; '.join(parts)}{hints}"
     return f"{prog_name}: interrupted ({name}); nothing written{hints}"
@@ -163,6 +178,9 @@ def _install_interrupt_handlers() -> dict[int, object] | None:
     def handler(signum: int, _frame) -> None:
         # a second signal while unwinding falls back to the default (kill at once)
         signal.signal(signum, signal.SIG_DFL)
+        if _deferred is not None:  # inside a commit: raised once it is complete
+            _deferred.append(signum)
+            return
         raise Interrupted(signum)
 
     previous = {}
@@ -228,6 +246,7 @@ def run_app(app: typer.Typer, argv: Sequence[str] | None, prog_name: str) -> int
     _kept.clear()
     _watched.clear()
     _hints.clear()
+    _claims.close()
     previous = _install_interrupt_handlers()
     stdout = sys.stdout
     if stdout is sys.__stdout__ and stdout is not None:  # the real one, not a test's capture
@@ -240,6 +259,11 @@ def run_app(app: typer.Typer, argv: Sequence[str] | None, prog_name: str) -> int
         print(interruption_message(prog_name, exc.signum), file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED
     finally:
+        _claims.close()  # the output locks: the next command (or process) may write there
+        # what this command kept and hinted is no business of the next one in this process
+        _kept.clear()
+        _watched.clear()
+        _hints.clear()
         if isinstance(sys.stdout, _PipeSafeStdout):
             sys.stdout = stdout
         if previous is not None:
@@ -254,8 +278,12 @@ def _run(app: typer.Typer, args: list[str], prog_name: str, debug: bool) -> int:
         if debug:
             raise
         if type(exc).__name__ == "NoArgsIsHelpError":
-            # no arguments: the help is already shown; exit 2 as click >= 8.2 does, with no
-            # empty "error:" line after it
+            # no arguments: the help (its message; rich markup mode prints it itself and
+            # leaves the message empty), exit 2 as click >= 8.2 does, no "error:" line
+            fmt = getattr(exc, "format_message", None)
+            text = fmt() if fmt else ""
+            if text.strip():
+                print(text, file=sys.stderr)
             return EXIT_BAD_INPUT
         fmt = getattr(exc, "format_message", None)
         msg = " ".join((fmt() if fmt else str(exc)).split())
@@ -303,7 +331,9 @@ def commit_folder(staging: str | os.PathLike[str], target: str | os.PathLike[str
     two are swapped atomically (``renameat2(RENAME_EXCHANGE)``) and the old one is then
     removed from where ``staging`` was. Elsewhere the old folder is first renamed aside,
     so for an instant ``target`` is missing (still never mixed). ``staging`` must lie
-    beside ``target`` (same file system).
+    beside ``target`` (same file system). In the same step, with SIGINT and SIGTERM held
+    back until it is done, ``target`` is recorded as kept (:func:`keep`) and the
+    interruption hints given for it (:func:`interrupt_hint` ``until_committed``) are dropped.
 
     Parameters
     ----------
@@ -320,20 +350,52 @@ def commit_folder(staging: str | os.PathLike[str], target: str | os.PathLike[str
     import shutil
 
     staging, target = Path(staging), Path(target)
-    if not os.path.lexists(target):
-        os.rename(staging, target)
-        return target
-    aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
-    os.rmdir(aside)  # only a fresh name for the old outputs
-    if _exchange(staging, target):
-        # the old outputs are where staging was: move them off that name first, so that a
-        # kill while removing them cannot leave a half-deleted folder under staging's name
-        os.rename(staging, aside)
-    else:
-        os.rename(target, aside)
-        os.rename(staging, target)
-    shutil.rmtree(aside)
+    aside = None
+    # SIGINT/SIGTERM wait until the new folder is in place and recorded as kept: the
+    # message then says what is true (the new output, complete), and no signal can fall
+    # between the swap and moving the old folder off the staging name
+    with _signals_deferred():
+        if os.path.lexists(target):
+            aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
+            os.rmdir(aside)  # only a fresh name for the old outputs
+            if _exchange(staging, target):
+                # the old outputs are where staging was: move them off that name first, so
+                # that a kill while removing them cannot leave a half-deleted folder there
+                os.rename(staging, aside)
+            else:
+                os.rename(target, aside)
+                os.rename(staging, target)
+        else:
+            os.rename(staging, target)
+        keep(target)
+        _hints[:] = [(text, until) for text, until in _hints
+                     if until is None or os.path.abspath(until) != os.path.abspath(target)]
+    if aside is not None:
+        # interrupted here, the old outputs stay as .<name>.<random>.old; the next run on
+        # target removes them (claim_output)
+        shutil.rmtree(aside)
     return target
+
+
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """Hold back the :class:`Interrupted` of SIGINT/SIGTERM for the block; raise it after.
+
+    Done in :func:`run_app`'s handler rather than with a signal mask: Python runs signal
+    handlers in the main thread whichever thread the kernel picked, so a mask of the main
+    thread alone would not hold them back (progress bars and torch have threads).
+    """
+    global _deferred
+    if _deferred is not None:  # nested: the outer block raises
+        yield
+        return
+    _deferred = []
+    try:
+        yield
+    finally:
+        pending, _deferred = _deferred, None
+    if pending:
+        raise Interrupted(pending[0])
 
 
 def staging_folder(target: str | os.PathLike[str], *, carry_over: bool = False) -> Path:
@@ -373,6 +435,61 @@ def staging_folder(target: str | os.PathLike[str], *, carry_over: bool = False) 
 
         shutil.copytree(target, staging, copy_function=link, dirs_exist_ok=True, symlinks=True)
     return staging
+
+
+def claim_output(target: str | os.PathLike[str], *, option: str = "--out") -> Path:
+    """Lock output ``target`` until the running command ends, and clear what killed runs left.
+
+    Two processes writing the same output would mix their files: the second is refused
+    with one line naming the first (:func:`isgmt_data._atomic.output_lock`; the lock dies
+    with its process, SIGKILL included). Holding the lock, no other run can be writing
+    beside ``target``, so the staging folders and temporary files that a killed run left
+    there are removed, each named in a ``note:`` line on stderr.
+
+    Parameters
+    ----------
+    target : path-like
+        The output file or folder, checked already (:func:`check_output`).
+    option : str
+        The option that named it, for the messages.
+
+    Returns
+    -------
+    Path
+        ``target``.
+
+    Raises
+    ------
+    InputError
+        Another run is writing ``target``.
+    """
+    from isgmt_data._atomic import output_lock
+
+    target = Path(target)
+    _claims.enter_context(output_lock(target, option=option))
+    for stale in leftovers(target):
+        if stale.is_dir() and not stale.is_symlink():
+            discard_folder(stale)
+        else:
+            stale.unlink(missing_ok=True)
+        print(f"note: removed {stale}, left by an interrupted run of {option} {target}",
+              file=sys.stderr)
+    return target
+
+
+def leftovers(target: str | os.PathLike[str]) -> list[Path]:
+    """What interrupted writes of ``target`` left beside it.
+
+    The staging folders of :func:`staging_folder` (``.<name>.<random>.partial``), the old
+    outputs :func:`commit_folder` was removing (``.<name>.<random>.old``) and the
+    temporary files of atomic writes (``.<name>.<random>.tmp``); only the exact random-name
+    pattern of ``tempfile`` matches, so another output's names never do.
+    """
+    target = Path(target)
+    if not target.parent.is_dir():
+        return []
+    pattern = re.compile(rf"\.{re.escape(target.name)}\.[a-z0-9_]{{8}}\.(partial|old|tmp)")
+    return sorted(p for p in target.parent.iterdir() if pattern.fullmatch(p.name))
 
 
 def discard_folder(folder: str | os.PathLike[str]) -> None:

@@ -61,7 +61,7 @@ def synth(
     """
     import sys
 
-    from isgmt_data.cli.common import check_output, progress, watch_folder
+    from isgmt_data.cli.common import check_output, claim_output, progress, watch_folder
     from isgmt_data.synth import check_request, dataset_root, generate_dataset
     from isgmt_data.synth.measurement import MeasurementConfig
     from isgmt_data.synth.standins import density_for
@@ -69,6 +69,11 @@ def synth(
     ds, _loc, _lam = check_request(dataset, location, recordings, duration, lam)
     density_for(density, _loc.slug)  # an unknown name fails before anything is written
     check_output(dataset_root(out, ds), "folder")
+    # two runs would interleave their recordings: one at a time, by --out as given (the same
+    # for both, whatever either has created yet) and by the dataset folder it resolves to
+    claim_output(out)
+    if dataset_root(out, ds) != out:
+        claim_output(dataset_root(out, ds))
     watch_folder(dataset_root(out, ds))  # recordings are written one by one
     with progress() as bar:
         # the generator reports fractions of a recording: the bar moves within one

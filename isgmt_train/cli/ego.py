@@ -17,8 +17,9 @@ NaturalOpt = Annotated[
 ScenarioOpt = Annotated[str, typer.Option(help="Scenario: t-intersection | roundabout.")]
 SocialOpt = Annotated[
     str,
-    typer.Option(help="Social policy: 'scripted' (β-dependent scripted drivers). Trained social "
-                 "policies (a PATH) are not built yet and are refused."),
+    typer.Option(help="Social policy: 'scripted' (β-dependent scripted drivers), or a trained one "
+                 "from 'isgmt-train social' (PATH: its social.pt with social.json, or their "
+                 "folder; read weights-only)."),
 ]
 TimestepsOpt = Annotated[int, typer.Option(help="PPO env steps (0.1 s of simulated time each, "
                                            "summed over worlds), the paper's 1e7 per policy; "
@@ -80,9 +81,9 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
            checkpoint_every: int = 50, time_limit: float = 50.0, **ceis: object) -> None:
     from isgmt_data.cli.common import (
         check_output,
+        claim_output,
         commit_folder,
         interrupt_hint,
-        keep,
         progress,
         watch_folder,
     )
@@ -119,6 +120,9 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
                          timesteps=timesteps, n_envs=n_envs, seed=seed, out_dir=str(out_dir),
                          time_limit=time_limit,
                          **ceis)
+    # every input is checked: from here on this run writes. One run at a time on --out (and
+    # its OUT.partial); a second one is refused, naming this one
+    claim_output(out_dir)
     work = _prepare_out(out_dir, resume, overwrite)
     if work is None:
         typer.echo(f"nothing to resume: {out_dir} holds a finished run (no {partial_folder(out_dir).name})")
@@ -126,7 +130,8 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
     every = checkpoint_every or None
 
     watch_folder(work)  # the checkpoint and CEIS's rounds, file by file
-    interrupt_hint(f"--out {out_dir} is unchanged; continue with the same command and --resume")
+    interrupt_hint(f"--out {out_dir} is unchanged; continue with the same command and --resume",
+                   until_committed=out_dir)
     total = timesteps * (cfg.iterations if scheme == "ceis" else 1)
     with progress() as bar:
         task = bar.add_task(f"{scheme.upper()} training", total=total)
@@ -153,8 +158,7 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
     Checkpoint(work).remove()
     for stale in work.rglob(".*.tmp"):
         stale.unlink()
-    commit_folder(work, out_dir)
-    keep(out_dir)
+    commit_folder(work, out_dir)  # also names out_dir as kept, should a signal come now
     path = out_dir / "ego.pt"
     import json
 

@@ -78,6 +78,7 @@ def evaluate(
     """Cross-entropy search for the ego's failures, then the unbiased IS estimate (SPEC §4)."""
     from isgmt_data.cli.common import (
         check_output,
+        claim_output,
         commit_folder,
         discard_folder,
         progress,
@@ -116,6 +117,9 @@ def evaluate(
         load_policy(ego)
     extra = ({"scenario": scenario, "sim_options": {} if time_limit is None else {"time_limit": time_limit}}
              if scripted else {})
+    # every input is checked: one evaluation (or training) at a time writes --out; holding
+    # it, the staging folder a killed evaluation left beside --out is removed (and named)
+    claim_output(out)
     watch_folder(out)
     total = max_iter * ce_episodes + episodes
     with progress() as bar:
