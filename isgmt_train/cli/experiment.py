@@ -33,7 +33,8 @@ def experiment(
     data: Annotated[Path | None, typer.Option(help="table3 / iterations: a folder with "
                                               "<site>/kde-train.pkl, kde-eval.pkl, kde-test.pkl "
                                               "(e.g. fitted on the real inD / rounD recordings with "
-                                              "'isgmt-data fit-kde --split train,eval,test'). "
+                                              "'isgmt-data fit-kde BETAS --split train,eval,test --out "
+                                              "DIR/<site>'). "
                                               "Default: synthesize each site's recordings and fit "
                                               "them into OUT/data/.")] = None,
 ) -> None:
@@ -43,7 +44,7 @@ def experiment(
     per-episode '±', the 90 % CI of the mean, and the paper's numbers beside them),
     OUT/NAME.png, OUT/NAME.json (runs, wall times) and every run's outputs in OUT/runs/.
     """
-    from isgmt_data.cli.common import check_output, progress
+    from isgmt_data.cli.common import check_output, claim_output, progress
     from isgmt_data.errors import InputError
     from isgmt_train.experiments import (
         BACKENDS,
@@ -60,7 +61,7 @@ def experiment(
     if workers is not None and workers < 1:
         raise InputError(f"--workers must be >= 1, got {workers}")
     total = len(experiment_runs(name, seeds, budget_named(budget), budget))
-    out = check_output(out or Path("results") / name, "folder")
+    out = claim_output(check_output(out or Path("results") / name, "folder"))
     with progress() as bar:
         task = bar.add_task(f"{name}: runs", total=total)
 

@@ -72,8 +72,8 @@ def given_densities(data: str | Path | dict[str, str], sites: list[str]) -> dict
     missing = [str(v) for v in out.values() if not v.is_file()]
     if missing:
         raise MissingInputError(f"--data {root}: {missing[0]} not found (expected <site>/kde-train.pkl, "
-                                "kde-eval.pkl, kde-test.pkl per site; make them with isgmt-data fit-kde "
-                                "--split train,eval,test)")
+                                "kde-eval.pkl, kde-test.pkl per site; make them with isgmt-data fit-kde BETAS "
+                                f"--split train,eval,test --out {root}/<site>)")
     return {k: str(v) for k, v in out.items()}
 
 

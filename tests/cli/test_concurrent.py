@@ -128,6 +128,7 @@ def _commands(tmp: Path) -> list[tuple[str, list[str], Path]]:
                    str(tmp / "ev")], tmp / "ev"),
         ("train", ["import-sb3", str(tmp / "x.zip"), "--scenario", "t-intersection", "--out",
                    str(tmp / "imp")], tmp / "imp"),
+        ("train", ["experiment", "table1", "--budget", "small", "--out", str(tmp / "exp")], tmp / "exp"),
     ]
 
 
