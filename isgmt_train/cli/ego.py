@@ -172,6 +172,8 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
         typer.echo(f"  p_0 = {p0d['spec']} ({p0d['source']}"
                    + (f", {p0d['pretrain_steps']} steps of round 1" if p0d["pretrain_steps"] else "")
                    + ")")
+        cs = doc["ce_sigma"]
+        typer.echo(f"  CE sigma = {cs['value']:.4g} ({cs['source']})")
         for h in doc["iterations"]:
             r, tw = h["estimate"]["rates"], h["train_weights"]
             ci = "; ".join(f"{n} {r[n]['p']:.3f} [{r[n]['ci90'][0]:.3f}, {r[n]['ci90'][1]:.3f}]"
@@ -213,6 +215,18 @@ for _scheme, _doc in (
     _single_round_command(_scheme, _doc)
 
 
+def _ce_sigma(text: str) -> float | str:
+    """``--ce-sigma``: ``"natural"`` as it is, anything else as a number (checked by the config)."""
+    from isgmt_data.errors import InputError
+
+    if text.strip().lower() == "natural":
+        return "natural"
+    try:
+        return float(text)
+    except ValueError:
+        raise InputError(f"--ce-sigma must be a positive number or 'natural', got {text!r}") from None
+
+
 @app.command("ceis")
 def ceis(
     natural: NaturalOpt,
@@ -235,6 +249,10 @@ def ceis(
     ce_final_episodes: Annotated[int, typer.Option(
         help="N_s: episodes from each round's final CE proposal (its estimate).")] = 5000,
     ce_max_iter: Annotated[int, typer.Option(help="Iteration cap of each CE search.")] = 10,
+    ce_sigma: Annotated[str, typer.Option(
+        help="σ of every CE Gaussian (β units): a number (the paper's 0.5) or 'natural', the "
+             "sd of --natural-eval (else --natural), as 'evaluate --sigma natural'; ceis.json "
+             "records the value.")] = "0.5",
     p0: Annotated[str | None, typer.Option(
         help="p_0, the first training distribution (spec or kde.pkl). Default: N(μ*_0, σ²), the "
              "CE proposal of a short NEP pre-training (--pretrain-timesteps, part of round 1).")] = None,
@@ -266,6 +284,6 @@ def ceis(
            overwrite=overwrite, checkpoint_every=checkpoint_every, time_limit=time_limit,
            family=family, components=components, iterations=iterations,
            ce_episodes=ce_episodes, ce_final_episodes=ce_final_episodes, ce_max_iter=ce_max_iter,
-           p0=p0, pretrain_timesteps=pretrain_timesteps, defensive=defensive,
+           ce_sigma=_ce_sigma(ce_sigma), p0=p0, pretrain_timesteps=pretrain_timesteps, defensive=defensive,
            drop_after=drop_after, min_success=min_success, check_episodes=check_episodes,
            natural_train=natural_train, natural_eval=natural_eval)

@@ -48,6 +48,7 @@ from isgmt_train.ego.schemes import TrainingDistribution, summarize_log_weights
 from isgmt_train.ego.train import TrainResult, check_savable, sidecar_fields, train_model
 from isgmt_train.evaluation.cross_entropy import cross_entropy_search
 from isgmt_train.evaluation.estimates import estimate
+from isgmt_train.evaluation.evaluate import proposal_sigma
 from isgmt_train.evaluation.policy_files import resolve_social, save_policy
 from isgmt_train.evaluation.rollout import episode_runner, run_episodes
 from isgmt_train.evaluation.seeds import subseed
@@ -162,13 +163,13 @@ def _start_means(mu: Any, family: str, components: int) -> Any:
 
 
 def _ce(model: Any, config: EgoTrainConfig, p_eval: Any, mu: Any, k: int, social: Any,
-        family: str = "gaussian", components: int = 2) -> Any:
+        family: str, components: int, sigma: float) -> Any:
     run = episode_runner(model, config.scenario, subseed(config.seed, k, _CE_WORLDS),
                          social=social, sim_options=_sim_options(config))
     return cross_entropy_search(run, p_eval, mu0=_start_means(mu, family, components),
                                 n_per_iter=config.ce_episodes,
                                 max_iter=config.ce_max_iter, n_final=config.ce_final_episodes,
-                                sigma=config.ce_sigma, alpha=config.defensive, family=family,
+                                sigma=sigma, alpha=config.defensive, family=family,
                                 components=components, seed=subseed(config.seed, k, _CE_DRAWS))
 
 
@@ -286,6 +287,8 @@ def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | No
     social = resolve_social(config.social)
     nat = natural_densities(config)
     p_train_nat, p_eval = nat["train"], nat["eval"]
+    # σ of every CE Gaussian: "natural" is sd(p_eval), the density the searches run under
+    sigma = proposal_sigma(config.ce_sigma, p_eval)
     out = Path(config.out_dir if work_dir is None else work_dir)
     K = config.iterations
     total = K * config.timesteps
@@ -358,7 +361,7 @@ def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | No
             st["steps_done"] += res0.steps
             if on_event is not None:
                 on_event("ce", 0, K)
-            ce0 = _ce(model, config, p_eval, float(p_eval.mean()), 0, social, family, components)
+            ce0 = _ce(model, config, p_eval, float(p_eval.mean()), 0, social, family, components, sigma)
             st["pretrain"] = {
                 "start": encode_density(ce0.fitted), "mu": ce0.mu,
                 "doc": {"source": "CE search against a NEP pre-training (pi_0), under p_eval",
@@ -381,10 +384,10 @@ def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | No
         """p_k from the finished rounds (p_0 before any)."""
         if not st["proposals"]:
             return TrainingDistribution.ceis(p_train_nat, [start], defensive=config.defensive,
-                                             sigma=config.ce_sigma)
+                                             sigma=sigma)
         return TrainingDistribution.ceis(p_train_nat, [decode_density(q) for q in st["proposals"]],
                                          learnable=list(st["keep"]), defensive=config.defensive,
-                                         sigma=config.ce_sigma)
+                                         sigma=sigma)
 
     for k in range(len(st["rounds"]) + 1, K + 1):
         training = mixture()
@@ -406,7 +409,7 @@ def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | No
 
         if on_event is not None:
             on_event("ce", k, K)
-        ce = _ce(model, config, p_eval, mu, k, social, family, components)
+        ce = _ce(model, config, p_eval, mu, k, social, family, components, sigma)
         mu = ce.mu
         fitted = same_density(ce.fitted)  # what a resumed run would hold
 
@@ -448,7 +451,7 @@ def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | No
         if not nat["shared"]:
             record["estimate_eval"] = _summary(ce.estimate)
         nxt = TrainingDistribution.ceis(p_train_nat, proposals, learnable=keep,
-                                        defensive=config.defensive, sigma=config.ce_sigma)
+                                        defensive=config.defensive, sigma=sigma)
         record["next_training_distribution"] = nxt.describe()
         # JSON now, so that an uninterrupted run holds what a resumed one reads back
         record = json.loads(json.dumps(record, default=json_default))
@@ -471,6 +474,9 @@ def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | No
     final_side["wall_time_s"] = round(wall, 3)
     path = save_policy(model, out / "ego.pt", final_side)
     doc = {"config": config.to_dict(), "ce_family": {"family": family, "components": components},
+           "ce_sigma": {"setting": config.ce_sigma, "value": sigma,
+                        "source": "sd of p_eval (the CE searches' density)"
+                        if config.ce_sigma == "natural" else "given"},
            "p0": p0_doc,
            "densities": {**nat["specs"], "shared": nat["shared"],
                          "note": ("--natural drives the training weights, the CE searches and the "

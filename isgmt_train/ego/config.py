@@ -132,8 +132,10 @@ class EgoTrainConfig:
     """CEIS only: episodes from each round's final CE proposal, N_s (the paper's 5000):
     the round's estimate."""
 
-    ce_sigma: float = 0.5
-    """CEIS only: fixed standard deviation of the CE Gaussians (β units, the paper's 0.5)."""
+    ce_sigma: float | str = 0.5
+    """CEIS only: fixed standard deviation of the CE Gaussians (β units, the paper's 0.5),
+    or ``"natural"``: the sd of the evaluation density ``p_eval`` (``natural_eval``, else
+    ``natural``), the paper's width relative to its p_nat, as ``evaluate --sigma natural``."""
 
     pretrain_timesteps: int | None = None
     """CEIS only: env steps of the NEP pre-training whose CE search gives ``p_0`` (when no
@@ -189,7 +191,12 @@ class EgoTrainConfig:
             raise InputError(f"pretrain_timesteps must be an integer in [1, timesteps), got {pre!r}")
         if self.ce_max_iter < 0:
             raise InputError(f"ce_max_iter must be >= 0, got {self.ce_max_iter}")
-        for name in ("learning_rate", "clip_range", "time_limit", "ce_sigma"):
+        if isinstance(self.ce_sigma, str):
+            if self.ce_sigma.strip().lower() != "natural":
+                raise InputError(f"ce_sigma must be a finite number > 0 or 'natural', got {self.ce_sigma!r}")
+            object.__setattr__(self, "ce_sigma", "natural")
+        for name in ("learning_rate", "clip_range", "time_limit") + (
+                () if self.ce_sigma == "natural" else ("ce_sigma",)):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InputError(f"{name} must be a finite number > 0, got {v!r}")
