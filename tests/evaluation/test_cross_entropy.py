@@ -43,9 +43,14 @@ def test_multilevel_search_settles_on_the_failure_region_and_estimates_it():
     assert res.stop_reason == "settled" and res.converged and res.n_iter < 10
     assert res.at_failure_level[-1] and not res.at_failure_level[0]
     assert "settled within its standard error" in res.describe_stop()
-    # the level climbs to the failure level (1), the mean stops within its own SE
+    # the level climbs to the failure level (1); the last step is within its own SE,
+    # √(SE_t² + SE_{t−1}²), and no earlier step at the failure level was
     assert res.elite_thresholds[-1] == 1.0 and res.elite_thresholds[0] < 1.0
-    assert abs(res.mu_path[-1] - res.mu_path[-2]) <= res.mean_se[-1][0]
+    se = [s[0] for s in res.mean_se]
+    steps = np.abs(np.diff(res.mu_path))
+    assert steps[-1] <= math.hypot(se[-1], se[-2])
+    for t in range(1, res.n_iter - 1):
+        assert not (res.at_failure_level[t] and steps[t] <= math.hypot(se[t], se[t - 1]))
     # the fixed point: p_nat conditioned on failure (within the β bounds)
     assert res.mu == pytest.approx(_cond_mean_below(1.5, 0.5, B0, lo=-1.0), abs=0.05)
     truth = stats.norm.cdf(-2.0) - stats.norm.cdf(-5.0)
@@ -277,11 +282,29 @@ def test_single_gaussian_misses_one_of_two_failure_modes():
     assert coverage < 0.6  # one mode only: the other is reached through α·p_nat alone
 
 
-def test_episodes_for_a_relative_half_width_of_0_3_at_p_1e_3():
-    toy = threshold_toy(1e-3)
-    st = repeat_cross_entropy_search(toy, toy.p_nat, 0.0, repetitions=R, seed=7, bounds=None,
-                                     failure_level=toy.failure_level, n_per_iter=50, n_final=1000,
-                                     sigma=TOY_SIGMA)
-    final = (Z90 * st.sd["event"] / (0.3 * toy.p)) ** 2
+@pytest.mark.parametrize(
+    ("make", "family", "n_per_iter"),
+    [(threshold_toy, "gaussian", 50), (lambda p: logistic_toy(p, scale=0.15), "gaussian", 50),
+     (two_sided_toy, "mixture", 100)],
+    ids=["threshold", "logistic-0.15", "two-sided-mixture"],
+)
+def test_episodes_for_a_relative_half_width_of_0_3_at_p_1e_3(make, family, n_per_iter):
+    # issue 10: ≥ 50× fewer episodes than naive MC for a 90 % relative half-width ≤ 0.3,
+    # CE episodes counted. The final budget is the median that the searches' own sd says
+    # is needed; a second set of searches with that budget checks it directly: about half
+    # of them reach 0.3 (a median), their interval still covers, the mixture keeps both modes.
+    toy = make(1e-3)
+    kw = dict(repetitions=R, bounds=None, failure_level=toy.failure_level, family=family,
+              n_per_iter=n_per_iter, sigma=TOY_SIGMA)
+    st = repeat_cross_entropy_search(toy, toy.p_nat, 0.0, seed=7, n_final=2000, **kw)
+    final = int(math.ceil(np.median((Z90 * st.sd["event"] / (0.3 * toy.p)) ** 2)))
+    check = repeat_cross_entropy_search(toy, toy.p_nat, 0.0, seed=8, n_final=final, **kw)
     naive = Z90**2 * (1 - toy.p) / (0.09 * toy.p)
-    assert naive / np.median(st.n_adaptation + final) >= 50
+    assert naive / np.median(check.n_total) >= 50
+    est, se = check.p["event"], check.se["event"]
+    assert 0.4 <= np.mean(Z90 * se <= 0.3 * est) <= 0.75
+    assert 0.84 <= np.mean(np.abs(est - toy.p) <= Z90 * se) <= 0.94
+    if family == "mixture":  # a live mean within 0.2 of each mode (at 50 per iteration: 0.82)
+        mu = np.where(check.weights > 0, check.mu, np.nan)
+        err = np.nanmin(np.abs(mu[:, :, None] - np.array(toy.modes)[None, None, :]), axis=1).max(axis=1)
+        assert np.mean(err <= 0.2) >= 0.95
