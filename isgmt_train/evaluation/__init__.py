@@ -13,6 +13,9 @@
   :func:`run_episodes`, batched deterministic rollouts of a policy, one world per β;
   :func:`criticality`, the CE score; :func:`episode_runner`, the callable the CE search
   wants.
+- :mod:`~isgmt_train.evaluation.conflicts` — :func:`conflict_time`, closeness to a
+  collision counting only vehicles whose path conflicts with the ego's (the
+  ``conflict-ttc`` collision measure of the criticality, an option).
 - :mod:`~isgmt_train.evaluation.toys` — exact toy egos (threshold, logistic, two-sided)
   with known failure probabilities, for the CE study.
 - :mod:`~isgmt_train.evaluation.evaluate` — :func:`evaluate_policy`, the SPEC §4
@@ -29,6 +32,7 @@ Imports the simulator, never a training stage (``ego``, ``social``); torch and S
 when an SB3 policy is read or run. See ``docs/evaluation.md``.
 """
 
+from isgmt_train.evaluation.conflicts import conflict_time
 from isgmt_train.evaluation.cross_entropy import (
     EVENTS,
     FAMILIES,
@@ -70,6 +74,7 @@ from isgmt_train.evaluation.policy_files import (
 )
 from isgmt_train.evaluation.report import METRIC_COLUMNS, METRIC_ROWS, write_report
 from isgmt_train.evaluation.rollout import (
+    COLLISION_MEASURES,
     FAILURE_LEVEL,
     EpisodeRecords,
     criticality,
@@ -81,6 +86,7 @@ from isgmt_train.evaluation.rollout import (
 from isgmt_train.evaluation.seeds import subseed
 
 __all__ = [
+    "COLLISION_MEASURES",
     "ESS_FRACTION_LIMIT",
     "FAILURE_LEVEL",
     "KHAT_LIMIT",
@@ -101,6 +107,7 @@ __all__ = [
     "RateEstimate",
     "build_policy",
     "check_budget",
+    "conflict_time",
     "cross_entropy_search",
     "effective_sample_size",
     "episode_runner",

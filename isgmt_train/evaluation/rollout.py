@@ -45,6 +45,7 @@ import numpy as np
 
 from isgmt_data.behaviour import DT
 from isgmt_data.errors import InputError
+from isgmt_train.evaluation.conflicts import conflict_time
 from isgmt_train.sim import _random, core
 from isgmt_train.sim.config import SimConfig
 from isgmt_train.sim.learned_social import softmax_sample
@@ -53,7 +54,7 @@ from isgmt_train.sim.scenarios import layout_for
 from isgmt_train.sim.state import EGO, WorldState
 
 __all__ = [
-    "EGO_ACTION_SALT", "FAILURE_LEVEL", "TTC_SCALE", "EpisodeRecords", "criticality",
+    "COLLISION_MEASURES", "EGO_ACTION_SALT", "FAILURE_LEVEL", "TTC_SCALE", "EpisodeRecords", "criticality",
     "ego_action_uniforms", "episode_runner", "policy_actor", "run_episode_records", "run_episodes",
 ]
 
@@ -61,6 +62,8 @@ __all__ = [
 FAILURE_LEVEL = 1.0
 #: Time-to-collision [s] over which the collision closeness falls by a factor e.
 TTC_SCALE = 1.5
+#: Which time-to-collision the criticality's collision part uses (see :func:`criticality`).
+COLLISION_MEASURES: tuple[str, ...] = ("ttc", "conflict-ttc")
 
 #: Salt of the ego's action draws (apart from the simulator's and the social policy's).
 EGO_ACTION_SALT = np.uint64(0xE6015A3B1ED5EED5)
@@ -152,6 +155,12 @@ class EpisodeRecords:
         Episode length [s].
     time_limit : float
         The episode time limit [s].
+    min_conflict_ttc : ndarray of shape (n,), float64, or None
+        Smallest time-to-collision over the episode [s] counting only the vehicles whose
+        path conflicts with the ego's ahead of both (a finite
+        :func:`~isgmt_train.evaluation.conflicts.conflict_time`: a crossing or merge point
+        neither has passed and the ego is moving to, or a shared lane); inf if none ever
+        did. None unless the episodes were run with ``conflicts=True``.
     """
 
     reward: np.ndarray
@@ -160,22 +169,37 @@ class EpisodeRecords:
     min_ttc: np.ndarray
     duration: np.ndarray
     time_limit: float
+    min_conflict_ttc: np.ndarray | None = None
 
 
-def criticality(records: EpisodeRecords, event: str = "failure") -> np.ndarray:
+def criticality(records: EpisodeRecords, event: str = "failure", collision_measure: str = "ttc") -> np.ndarray:
     """The CE search's score of each episode: larger is closer to ``event``; events score 1.
 
     Parameters
     ----------
     records : EpisodeRecords
     event : {"failure", "collision", "timeout"}, default "failure"
+    collision_measure : {"ttc", "conflict-ttc"}, default "ttc"
+        The time-to-collision of the collision closeness: ``min_ttc`` (every vehicle), or
+        ``min_conflict_ttc`` (only vehicles whose path conflicts with the ego's; the
+        records must have been run with ``conflicts=True``). The default stays "ttc":
+        on the trained and the scripted egos it ranks successes better by the failure
+        rate at their β (``benchmarks/criticality_score.py``, ``docs/evaluation.md``).
 
     Returns
     -------
     ndarray of shape (n,), float64
         In [0, 1) for episodes without the event, :data:`FAILURE_LEVEL` for the others.
     """
-    near_collision = np.exp(-records.min_ttc / TTC_SCALE)
+    if collision_measure not in COLLISION_MEASURES:
+        raise InputError(f"collision_measure must be one of {', '.join(COLLISION_MEASURES)}, "
+                         f"got {collision_measure!r}")
+    ttc = records.min_ttc
+    if collision_measure == "conflict-ttc":
+        if records.min_conflict_ttc is None:
+            raise InputError('collision_measure="conflict-ttc" needs records run with conflicts=True')
+        ttc = records.min_conflict_ttc
+    near_collision = np.exp(-ttc / TTC_SCALE)
     near_timeout = np.clip(records.duration / records.time_limit, 0.0, 1.0)
     if event == "failure":
         score, hit = np.maximum(near_collision, near_timeout), records.outcome != SUCCESS
@@ -200,6 +224,7 @@ def run_episode_records(
     sim_options: dict[str, Any] | None = None,
     max_batch: int = 2048,
     deterministic: bool = False,
+    conflicts: bool = False,
 ) -> EpisodeRecords:
     """Run one episode per β with an ego policy, all worlds stepped together.
 
@@ -221,6 +246,9 @@ def run_episode_records(
         Worlds stepped at once (memory bound); larger inputs run in chunks.
     deterministic : bool, default False
         SB3 policies: most likely action instead of a seeded sample (see :func:`policy_actor`).
+    conflicts : bool, default False
+        Also record ``min_conflict_ttc`` (about as costly per step as the simulator step
+        itself, so only on request).
 
     Returns
     -------
@@ -234,10 +262,11 @@ def run_episode_records(
     cfg = _sim_config(scenario, sim_options)
     layout = layout_for(cfg)
     parts = [_run_chunk(act, cfg, layout, b[lo:min(lo + max_batch, b.size)], seed, world_offset + lo,
-                        social) for lo in range(0, b.size, max_batch)]
-    reward, outcome, gap, ttc, steps = (np.concatenate(a) for a in zip(*parts, strict=True))
+                        social, bool(conflicts)) for lo in range(0, b.size, max_batch)]
+    reward, outcome, gap, ttc, steps, cttc = (np.concatenate(a) for a in zip(*parts, strict=True))
     return EpisodeRecords(reward=reward, outcome=outcome, min_gap=gap, min_ttc=ttc,
-                          duration=steps * DT, time_limit=float(cfg.max_steps) * DT)
+                          duration=steps * DT, time_limit=float(cfg.max_steps) * DT,
+                          min_conflict_ttc=cttc if conflicts else None)
 
 
 def run_episodes(
@@ -268,7 +297,7 @@ def run_episodes(
 
 
 def _run_chunk(act: Actor, cfg: SimConfig, layout, betas: np.ndarray, seed: int,
-               offset: int, social: Any) -> tuple[np.ndarray, ...]:
+               offset: int, social: Any, conflicts: bool = False) -> tuple[np.ndarray, ...]:
     n = betas.size
     st = core.reset(cfg, int(seed), n, world_offset=int(offset), layout=layout)
     beta = np.where(st.valid, betas[:, None], np.nan)
@@ -278,6 +307,8 @@ def _run_chunk(act: Actor, cfg: SimConfig, layout, betas: np.ndarray, seed: int,
     out = np.zeros(n, np.int8)
     gap = np.full(n, np.inf)
     ttc = np.full(n, np.inf)
+    cttc = np.full(n, np.inf)  # only vehicles in a path conflict (conflicts=True)
+    half_length = 0.5 * float(cfg.vehicle_length)
     steps = np.zeros(n)
     alive = np.arange(n)  # original index of each world still in `st`
     width = float(cfg.vehicle_width)
@@ -295,6 +326,9 @@ def _run_chunk(act: Actor, cfg: SimConfig, layout, betas: np.ndarray, seed: int,
             closing = np.where(same, (d_prev - d) / dt, 0.0)
         t = np.where(closing > 1e-9, d / np.where(closing > 1e-9, closing, 1.0), np.inf)
         ttc[alive] = np.minimum(ttc[alive], t.min(axis=1, initial=np.inf))
+        if conflicts:
+            in_conflict = np.isfinite(conflict_time(s, half_length))
+            cttc[alive] = np.minimum(cttc[alive], np.where(in_conflict, t, np.inf).min(axis=1, initial=np.inf))
         ended = term | trunc
         if ended.any():
             out[alive[ended]] = info["outcome"][ended]
@@ -305,7 +339,7 @@ def _run_chunk(act: Actor, cfg: SimConfig, layout, betas: np.ndarray, seed: int,
             if alive.size:
                 s, d, ids = s.take(np.flatnonzero(keep)), d[keep], ids[keep]
         st, d_prev, id_prev = s, d, ids
-    return ret, out, gap, ttc, steps
+    return ret, out, gap, ttc, steps, cttc
 
 
 def _clearances(st: Any, width: float) -> tuple[np.ndarray, np.ndarray]:
@@ -326,6 +360,7 @@ def episode_runner(
     sim_options: dict[str, Any] | None = None,
     on_batch: Callable[[int], None] | None = None,
     deterministic: bool = False,
+    collision_measure: str = "ttc",
 ) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """A ``run_episodes(betas)`` closure for the CE search, with a running world offset.
 
@@ -342,6 +377,8 @@ def episode_runner(
         Called after each batch (progress bars).
     deterministic : bool, default False
         As in :func:`run_episode_records`.
+    collision_measure : {"ttc", "conflict-ttc"}, default "ttc"
+        The criticality's time-to-collision (see :func:`criticality`).
 
     Returns
     -------
@@ -349,17 +386,19 @@ def episode_runner(
         Each call runs the next ``n`` worlds of ``seed``; the reward serves the paper's rule.
     """
     one = np.zeros(1)
-    criticality(EpisodeRecords(one, np.ones(1, np.int8), one, one, one, 1.0), event)  # refuses an unknown event now, not at the first batch
+    # refuses an unknown event or measure now, not at the first batch
+    criticality(EpisodeRecords(one, np.ones(1, np.int8), one, one, one, 1.0, one), event, collision_measure)
+    conflicts = collision_measure == "conflict-ttc"
     offset = 0
 
     def run(betas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         nonlocal offset
         b = np.asarray(betas, dtype=np.float64)
         rec = run_episode_records(policy, scenario, b, seed, world_offset=offset, social=social,
-                                  sim_options=sim_options, deterministic=deterministic)
+                                  sim_options=sim_options, deterministic=deterministic, conflicts=conflicts)
         offset += b.size
         if on_batch is not None:
             on_batch(b.size)
-        return criticality(rec, event), rec.outcome, rec.reward
+        return criticality(rec, event, collision_measure), rec.outcome, rec.reward
 
     return run
