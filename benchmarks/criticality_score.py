@@ -13,6 +13,9 @@ the episode's β (8 bins of 0.5):
 
 - ``clearance``: ``exp(−min clearance / 5 m)`` (centre distance − vehicle width);
 - ``ttc``: ``exp(−min time-to-collision / 1.5 s)`` (the score's collision part);
+- ``conflict_ttc``: the same over the vehicles whose path conflicts with the ego's only
+  (``min_conflict_ttc``, :mod:`isgmt_train.evaluation.conflicts`), and
+  ``criticality_conflict_ttc``, the score with it (``collision_measure="conflict-ttc"``);
 - ``time``: ``duration / time limit`` (the score's timeout part);
 - ``criticality``: the score itself (``event="failure"``: the larger of ttc and time);
 - ``minus_return``: minus the episode return (the paper's rule ranks by it);
@@ -62,7 +65,7 @@ def main() -> None:
         betas = rng.uniform(-1, 3, args.episodes)
         t0 = time.perf_counter()
         rec = run_episode_records(policy, "t-intersection", betas, seed=7,
-                                  sim_options={"time_limit": args.time_limit})
+                                  sim_options={"time_limit": args.time_limit}, conflicts=True)
         wall = time.perf_counter() - t0
         out = rec.outcome
         fail, col, tim = out != SUCCESS, out == COLLISION, out == TIMEOUT
@@ -74,8 +77,10 @@ def main() -> None:
         scores = {
             "clearance": np.exp(-rec.min_gap / 5.0),
             "ttc": np.exp(-rec.min_ttc / TTC_SCALE),
+            "conflict_ttc": np.exp(-rec.min_conflict_ttc / TTC_SCALE),
             "time": rec.duration / rec.time_limit,
             "criticality": criticality(rec, "failure"),
+            "criticality_conflict_ttc": criticality(rec, "failure", collision_measure="conflict-ttc"),
             "minus_return": -rec.reward,
             "oracle_minus_beta": -betas,
         }
@@ -91,6 +96,11 @@ def main() -> None:
             "spearman_successes_vs_failure_rate_at_beta": {k: rho(v, "failure") for k, v in scores.items()},
             "spearman_successes_vs_collision_rate_at_beta": {k: rho(v, "collision") for k, v in scores.items()},
             "spearman_successes_vs_timeout_rate_at_beta": {k: rho(v, "timeout") for k, v in scores.items()},
+            "spearman_successes_vs_minus_beta": {
+                k: float(stats.spearmanr(v[suc], -betas[suc])[0]) for k, v in scores.items()},
+            "auc_failures_over_successes": {  # the measures alone, without the outcome on top
+                k: float(stats.mannwhitneyu(v[fail], v[suc]).statistic / (fail.sum() * suc.sum()))
+                for k, v in scores.items() if not k.startswith("criticality")},
             "return_quantiles_5_50_95": {
                 k: [float(q) for q in np.quantile(ret[m], [0.05, 0.5, 0.95])] if m.any() else None
                 for k, m in (("success", suc), ("collision", col), ("timeout", tim))
