@@ -1,20 +1,25 @@
 """CE-IS against naive Monte Carlo on a trained ego in the simulator (issue 10's "Must show").
 
 A NEP ego (PPO, ``isgmt_train.ego.train_ego``, T-intersection, scripted social traffic,
-``p_nat = N(1.5, 0.5²)``, SPEC's synthetic case) is evaluated four ways on the same
-policy, every episode through the batched evaluation code:
+``p_nat = N(1.5, 0.5²)``, SPEC's synthetic case) is evaluated on the same policy, every
+episode through the batched evaluation code, with the evaluation's default (sampled)
+ego actions:
 
 1. ``evaluate_policy`` with the default search (multilevel rule, single Gaussian σ = 0.5,
    α = 0.1, 1000 episodes per iteration, 5000 final);
 2. the same with the paper's rule (``rule="paper", alpha=0``): the old reward-elite rule
    beside the failure-targeted one;
+2b. the default search with the path-conflict criticality
+   (``episode_runner(..., collision_measure="conflict-ttc")``, the seeds of
+   ``evaluate_policy``), ``--event`` runs for further events (e.g. ``collision``);
 3. naive Monte Carlo of ``--naive`` episodes (default 100 000) with β ~ p_nat. The CE
    estimate is of ``P(outcome, β ∈ [−1, 3])`` (the simulator's β range), so the naive
    one counts the draws outside the range as "no event": ``#(outcome, β ∈ range) / N``;
 4. the criticality score on the naive episodes: among the successes, Spearman's
    correlation of each candidate score with the failure rate at the episode's β (bins of
-   0.25 with ≥ 200 episodes), as ``benchmarks/criticality_score.py`` does for scripted
-   egos.
+   0.25 with ≥ 200 episodes) and with −β, as ``benchmarks/criticality_score.py`` does for
+   scripted egos; the candidates include the path-conflict time-to-collision
+   (``min_conflict_ttc``, the naive episodes are run with ``conflicts=True``).
 
 The policy is trained once (``--ego``, default ``runs/ce_sim_ego/ego.pt``, made with
 ``--train-steps`` if missing); its sidecar is recorded in the JSON. Writes
@@ -34,8 +39,20 @@ import numpy as np
 from scipy import stats
 
 from isgmt_data.density import load_density
-from isgmt_train.evaluation import evaluate_policy, load_policy
-from isgmt_train.evaluation.rollout import TTC_SCALE, criticality, run_episode_records
+from isgmt_train.evaluation import (
+    cross_entropy_search,
+    evaluate_policy,
+    load_policy,
+    resolve_social,
+)
+from isgmt_train.evaluation.rollout import (
+    FAILURE_LEVEL,
+    TTC_SCALE,
+    criticality,
+    episode_runner,
+    run_episode_records,
+)
+from isgmt_train.evaluation.seeds import subseed
 from isgmt_train.sim.outcomes import COLLISION, SUCCESS, TIMEOUT
 
 Z90 = 1.6448536269514722
@@ -63,6 +80,20 @@ def rate(indicator_terms: np.ndarray) -> dict:
     return {"p": p, "se": se, "ci90": [max(p - Z90 * se, 0.0), p + Z90 * se]}
 
 
+def conflict_search(model, side: dict, seed: int, event: str, measure: str):
+    """The default CE-IS evaluation with another collision measure or event: the search of
+    ``evaluate_policy`` (its seeds 0 and 1 under ``seed``, its budget), run directly."""
+    from isgmt_train.evaluation.evaluate import _CE_DRAWS, _WORLDS
+
+    p_nat = load_density(NATURAL)
+    run = episode_runner(model, side["scenario"], subseed(seed, _WORLDS), event=event,
+                         social=resolve_social(side.get("social", "scripted")),
+                         sim_options=side.get("sim_options") or {}, collision_measure=measure)
+    return cross_entropy_search(run, p_nat, mu0=float(p_nat.mean()), sigma=0.5, n_per_iter=1000,
+                                n_final=5000, event=event, failure_level=FAILURE_LEVEL,
+                                seed=subseed(seed, _CE_DRAWS))
+
+
 def ce_row(report: dict, ce, wall: float) -> dict:
     """Collision and failure rates of a CE-IS evaluation, its path and its cost."""
     w = np.exp(ce.log_w)
@@ -77,7 +108,7 @@ def ce_row(report: dict, ce, wall: float) -> dict:
         "collision": rate(w * col), "failure": rate(w * fail),
         "timeout": rate(w * (ce.outcomes == TIMEOUT)),
         "pareto_k_collision": ce.estimate.collision.pareto_k, "ess": ce.estimate.ess,
-        "warnings": report["warnings"],
+        "warnings": report["warnings"] if report is not None else ce.estimate.warnings(),
         "episodes": int(ce.estimate.n_episodes_total), "wall_s": round(wall, 1),
     }
 
@@ -103,7 +134,9 @@ def criticality_study(rec, betas: np.ndarray) -> dict:
     ok = counts[b] >= 200
     scores = {
         "clearance": np.exp(-rec.min_gap / 5.0), "ttc": np.exp(-rec.min_ttc / TTC_SCALE),
+        "conflict_ttc": np.exp(-rec.min_conflict_ttc / TTC_SCALE),
         "time": rec.duration / rec.time_limit, "criticality": criticality(rec, "failure"),
+        "criticality_conflict_ttc": criticality(rec, "failure", collision_measure="conflict-ttc"),
         "minus_return": -rec.reward, "oracle_minus_beta": -betas,
     }
     m = suc & ok
@@ -114,8 +147,17 @@ def criticality_study(rec, betas: np.ndarray) -> dict:
                  for i in range(edges.size - 1) if counts[i] >= 200],
         "spearman_successes_vs_failure_rate_at_beta": {
             k: float(stats.spearmanr(v[m], fr[b][m])[0]) for k, v in scores.items()},
+        "spearman_successes_vs_minus_beta": {
+            k: float(stats.spearmanr(v[suc], -betas[suc])[0]) for k, v in scores.items()},
+        "auc_failures_over_successes": {  # without the outcome on top: the measures alone
+            k: float(stats.mannwhitneyu(v[fail], v[suc]).statistic / (fail.sum() * suc.sum()))
+            for k, v in scores.items() if not k.startswith("criticality") and fail.any()},
         "criticality_quantiles_successes_5_50_95": [float(q) for q in np.quantile(crit[suc], [0.05, 0.5, 0.95])],
         "ttc_min_quantiles_successes_5_50_95_s": [float(q) for q in np.quantile(rec.min_ttc[suc], [0.05, 0.5, 0.95])],
+        "conflict_ttc_min_quantiles_successes_5_50_95_s": [
+            float(q) for q in np.quantile(rec.min_conflict_ttc[suc], [0.05, 0.5, 0.95])],
+        "conflict_ttc_min_quantiles_failures_5_50_95_s": [
+            float(q) for q in np.quantile(rec.min_conflict_ttc[fail], [0.05, 0.5, 0.95])] if fail.any() else None,
         "failures_in_top_10pct_criticality": float(fail[top].mean()),
         "failures_in_lowest_10pct_return": float(fail[rec.reward <= np.quantile(rec.reward, 0.1)].mean()),
         "return_quantiles_5_50_95": {
@@ -130,6 +172,8 @@ def main() -> None:
     ap.add_argument("--train-steps", type=int, default=600_000)
     ap.add_argument("--naive", type=int, default=100_000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--event", action="append", default=[],
+                    help="also run the default search for this event (repeatable)")
     ap.add_argument("--out", default="benchmarks/ce_simulator.json")
     args = ap.parse_args()
     import torch
@@ -146,6 +190,14 @@ def main() -> None:
         report, ce = evaluate_policy(str(ego), NATURAL, seed=args.seed, **kw)
         doc[name] = ce_row(report, ce, time.perf_counter() - t0)
         print(name, json.dumps(doc[name]), flush=True)
+    searches = [("multilevel_conflict_ttc", "failure", "conflict-ttc")]
+    searches += [(f"multilevel_{e}", e, "ttc") for e in args.event]
+    for name, event, measure in searches:
+        t0 = time.perf_counter()
+        ce = conflict_search(model, side, args.seed, event, measure)
+        doc[name] = {"event": event, "collision_measure": measure,
+                     **ce_row(None, ce, time.perf_counter() - t0)}
+        print(name, json.dumps(doc[name]), flush=True)
 
     # naive Monte Carlo: β ~ p_nat; draws outside [-1, 3] count as no event
     p_nat = load_density(NATURAL)
@@ -153,7 +205,7 @@ def main() -> None:
     inside = (betas >= -1.0) & (betas <= 3.0)
     t0 = time.perf_counter()
     rec = run_episode_records(model, side["scenario"], betas[inside], seed=args.seed + 1000,
-                              sim_options=side.get("sim_options") or {})
+                              sim_options=side.get("sim_options") or {}, conflicts=True)
     wall = time.perf_counter() - t0
     out = np.zeros(args.naive, np.int8)
     out[inside] = rec.outcome
@@ -163,7 +215,8 @@ def main() -> None:
                     "timeout": rate((out == TIMEOUT).astype(float))}
     print("naive", json.dumps(doc["naive"]), flush=True)
     doc["agreement"] = {f"{r}/{k}": agree(doc[r][k], doc["naive"][k])
-                        for r in ("multilevel", "paper") for k in ("collision", "failure")}
+                        for r in ("multilevel", "paper", *(n for n, _, _ in searches))
+                        for k in ("collision", "failure")}
     doc["criticality"] = criticality_study(rec, betas[inside])
     print(json.dumps({"agreement": doc["agreement"], "criticality": doc["criticality"]}, indent=1))
     with open(args.out, "w") as f:

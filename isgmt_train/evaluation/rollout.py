@@ -29,6 +29,11 @@ The criticality of an episode (larger = closer to failure, events at ≥ 1):
 - ``event="failure"``: the larger of the two; ``"collision"`` / ``"timeout"``: that one;
 - episodes with the target outcome score :data:`FAILURE_LEVEL` (1), the outcome on top.
 
+``collision_measure="conflict-ttc"`` takes the time-to-collision over the vehicles whose
+path conflicts with the ego's only (:mod:`isgmt_train.evaluation.conflicts`; the episodes
+then run with ``conflicts=True``): an option, since it ranks successes less well by
+their β than the plain one (``docs/evaluation.md``).
+
 Episode ``i`` of a call
 runs in world ``world_offset + i`` of the seeded simulator, so its traffic is fixed by
 (seed, global episode index) — the authors' "episode index as seed" — and does not depend
