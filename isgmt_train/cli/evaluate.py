@@ -74,6 +74,12 @@ def evaluate(
                                                 "streams. The argmax of a trained ego is the "
                                                 "top speed almost everywhere: see "
                                                 "docs/training.md.")] = False,
+    collision_measure: Annotated[str, typer.Option(help="Collision closeness in the CE "
+                                                   "criticality: 'ttc' (smallest time-to-collision "
+                                                   "with any vehicle) or 'conflict-ttc' (only "
+                                                   "vehicles whose path conflicts with the ego's; "
+                                                   "about 2x the simulation cost). See "
+                                                   "docs/evaluation.md.")] = "ttc",
 ) -> None:
     """Cross-entropy search for the ego's failures, then the unbiased IS estimate (SPEC §4)."""
     from isgmt_data.cli.common import (
@@ -88,6 +94,7 @@ def evaluate(
     from isgmt_data.density import load_density
     from isgmt_data.errors import InputError
     from isgmt_train.evaluation.cross_entropy import EVENTS, FAMILIES, RULES
+    from isgmt_train.evaluation.rollout import COLLISION_MEASURES
     from isgmt_train.evaluation.evaluate import check_budget, evaluate_policy, proposal_sigma
     from isgmt_train.evaluation.policy_files import load_policy
     from isgmt_train.evaluation.report import METRIC_ROWS, write_report
@@ -95,7 +102,8 @@ def evaluate(
 
     check_budget(episodes, ce_episodes, max_iter, names=("--episodes", "--ce-episodes", "--max-iter"))
     for name, value, allowed in (("--family", family, FAMILIES), ("--event", event, tuple(EVENTS)),
-                                 ("--rule", rule, RULES)):
+                                 ("--rule", rule, RULES),
+                                 ("--collision-measure", collision_measure, COLLISION_MEASURES)):
         if value not in allowed:
             raise InputError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
     if not 0 < rho < 1:
@@ -135,7 +143,8 @@ def evaluate(
         report, ce = evaluate_policy(ego, natural, episodes, ce_episodes, seed, mu0=mu0,
                                      sigma=sigma_value, rho=rho, max_iter=max_iter, family=family,
                                      components=components, alpha=alpha, event=event, rule=rule,
-                                     deterministic=deterministic, on_episodes=on_ep, on_iteration=on_iter, **extra)
+                                     deterministic=deterministic, collision_measure=collision_measure,
+                                     on_episodes=on_ep, on_iteration=on_iter, **extra)
         bar.update(task, total=bar.tasks[0].completed, description="CE-IS evaluation")
     # the report's files are written together beside --out and renamed into place in one
     # step: a reader sees the previous report or this one, never a mix of the two

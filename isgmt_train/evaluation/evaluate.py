@@ -137,6 +137,7 @@ def evaluate_policy(
     rule: str = "multilevel",
     tol: float = 0.01,
     deterministic: bool = False,
+    collision_measure: str = "ttc",
     on_episodes: Callable[[int], None] | None = None,
     on_iteration: Callable[[int, float, float], None] | None = None,
 ) -> tuple[dict[str, Any], CEResult]:
@@ -179,6 +180,9 @@ def evaluate_policy(
         A trained ego's actions: sampled from its policy with seeded per-episode streams
         (False), or its most likely action (True, the authors' evaluation). Scripted egos
         are deterministic either way. See :func:`~isgmt_train.evaluation.rollout.policy_actor`.
+    collision_measure : {"ttc", "conflict-ttc"}, default "ttc"
+        The collision closeness of the criticality score
+        (:func:`~isgmt_train.evaluation.rollout.criticality`; ``docs/evaluation.md`` compares them).
     on_episodes : callable ``(n) -> None``, optional
         Called after each batch of ``n`` episodes.
     on_iteration : callable ``(k, mu, threshold) -> None``, optional
@@ -214,7 +218,8 @@ def evaluate_policy(
     scenario = meta["scenario"]
     run = episode_runner(model, scenario, subseed(seed, _WORLDS), event=event,
                          social=social_model, sim_options=meta.get("sim_options") or {},
-                         on_batch=on_episodes, deterministic=deterministic)
+                         on_batch=on_episodes, deterministic=deterministic,
+                         collision_measure=collision_measure)
     start = float(p_nat.mean()) if mu0 is None else float(mu0)
     t0 = time.perf_counter()
     ce = cross_entropy_search(run, p_nat, mu0=start, sigma=sigma, rho=rho, n_per_iter=ce_episodes,
@@ -242,6 +247,7 @@ def evaluate_policy(
                      "ego_actions": ("scripted" if meta.get("scripted") else
                                      "callable" if not hasattr(model, "predict") else
                                      "deterministic" if deterministic else "sampled"),
+                     "collision_measure": collision_measure,
                      **ce.settings},
         "rates": {
             "success_complement": est.success_complement.p, "collision": est.collision.p,

@@ -148,7 +148,18 @@ def test_evaluate_a_scripted_ego(tmp_path, capsys):
                 "--ce-episodes", "20", "--max-iter", "1", "--time-limit", "6", "--out", str(out)]) == 0
     rep = json.loads((out / "report.json").read_text())
     assert rep["ego"] == "scripted-careful" and rep["ego_kind"] == "scripted"
+    assert rep["settings"]["ego_actions"] == "scripted" and rep["settings"]["collision_measure"] == "ttc"
     assert "scripted-careful policy" in capsys.readouterr().out
+    # the path-conflict closeness is an option of the criticality, recorded in the report
+    assert run(["evaluate", "--ego", "always-fast", "--natural", NAT, "--episodes", "20",
+                "--ce-episodes", "20", "--max-iter", "1", "--time-limit", "6", "--collision-measure",
+                "conflict-ttc", "--out", str(tmp_path / "ev2")]) == 0
+    rep2 = json.loads((tmp_path / "ev2" / "report.json").read_text())
+    assert rep2["settings"]["collision_measure"] == "conflict-ttc"
+    capsys.readouterr()
+    assert run(["evaluate", "--ego", "always-fast", "--natural", NAT, "--collision-measure", "gap",
+                "--out", str(tmp_path / "ev3")]) == 2
+    assert "--collision-measure must be one of ttc, conflict-ttc" in _one_error_line(capsys)
     # a file brings its own scenario: --scenario with a file is refused
     assert run(["evaluate", "--ego", str(tmp_path / "ego.pt"), "--natural", NAT, "--scenario",
                 "roundabout"]) == 2
