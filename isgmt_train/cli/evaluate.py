@@ -94,10 +94,10 @@ def evaluate(
     from isgmt_data.density import load_density
     from isgmt_data.errors import InputError
     from isgmt_train.evaluation.cross_entropy import EVENTS, FAMILIES, RULES
-    from isgmt_train.evaluation.rollout import COLLISION_MEASURES
     from isgmt_train.evaluation.evaluate import check_budget, evaluate_policy, proposal_sigma
     from isgmt_train.evaluation.policy_files import load_policy
     from isgmt_train.evaluation.report import METRIC_ROWS, write_report
+    from isgmt_train.evaluation.rollout import COLLISION_MEASURES
     from isgmt_train.sim.scripted_ego import SCRIPTED_EGOS
 
     check_budget(episodes, ce_episodes, max_iter, names=("--episodes", "--ce-episodes", "--max-iter"))

@@ -37,6 +37,9 @@ def experiment(
                                               "DIR/<site>'). "
                                               "Default: synthesize each site's recordings and fit "
                                               "them into OUT/data/.")] = None,
+    tables_only: Annotated[bool, typer.Option("--tables-only", help="Train nothing: write the "
+                                              "tables from the runs finished so far in --out "
+                                              "(an experiment that spans several sessions).")] = False,
 ) -> None:
     """Run a paper experiment: train every (method, seed), estimate under p_nat, write the tables.
 
@@ -72,8 +75,8 @@ def experiment(
                        description=f"{name}: {spec['column']} {spec['method']} seed {spec['seed']} ({how})")
 
         summary = run_experiment(name, out, seeds=seeds, budget=budget, backend=backend, workers=workers,
-                                 address=address, data=data, on_run=on_run)
+                                 address=address, data=data, on_run=on_run, tables_only=tables_only)
     skipped = sum(r["skipped"] for r in summary["runs"])
     typer.echo((out / f"{name}.md").read_text(encoding="utf-8"))
     typer.echo(f"wrote {out / (name + '.csv')}, {name}.md, {name}.png, {name}.json "
-               f"({len(summary['runs'])} runs, {skipped} reused; {summary['wall_time_s']:.0f} s)")
+               f"({summary['finished']} runs finished, {skipped} reused; {summary['wall_time_s']:.0f} s)")

@@ -90,7 +90,8 @@ def _copy_proposal_figures(out: Path, results: list[dict[str, Any]]) -> None:
 def run_experiment(name: str, out: str | Path, *, seeds: int = 5, budget: str = "paper", backend: str = "local",
                    workers: int | None = None, address: str | None = None,
                    data: str | Path | dict[str, str] | None = None,
-                   on_run: Callable[[dict[str, Any], int, int], None] | None = None) -> dict[str, Any]:
+                   on_run: Callable[[dict[str, Any], int, int], None] | None = None,
+                   tables_only: bool = False) -> dict[str, Any]:
     """Run experiment ``name`` into ``out`` and write its tables; return the summary.
 
     Parameters
@@ -112,6 +113,9 @@ def run_experiment(name: str, out: str | Path, *, seeds: int = 5, budget: str = 
         (``out/data/<site>/``).
     on_run : callable ``(result, done, total) -> None``, optional
         Called as each run finishes (also for skipped, already finished runs).
+    tables_only : bool, default False
+        Train nothing: write the tables of the runs finished so far (an experiment that
+        spans several sessions); the summary's ``finished`` says how many of all.
 
     Returns
     -------
@@ -125,9 +129,9 @@ def run_experiment(name: str, out: str | Path, *, seeds: int = 5, budget: str = 
     t0 = time.perf_counter()
     sites = _sites(specs)
     densities = given_densities(data, sites) if data is not None and sites else {}
-    be = make_backend(backend, workers=workers, address=address)
+    be = make_backend(backend if not tables_only else "local", workers=workers, address=address)
     try:
-        if sites and data is None:
+        if sites and data is None and not tables_only:
             for paths in be.map_unordered(prepare_site, [(s, str(out), budget) for s in sites]):
                 densities.update(paths)
         todo, results = [], []
@@ -141,13 +145,18 @@ def run_experiment(name: str, out: str | Path, *, seeds: int = 5, budget: str = 
         if on_run is not None:
             for i, r in enumerate(results, start=1):
                 on_run(r, i, total)
-        for r in be.map_unordered(run_spec, [(s.to_dict(), str(out), densities) for s in todo]):
+        for r in be.map_unordered(run_spec, [] if tables_only else
+                                  [(s.to_dict(), str(out), densities) for s in todo]):
             results.append(r)
             if on_run is not None:
                 on_run(r, len(results), total)
     finally:
         if hasattr(be, "shutdown"):
             be.shutdown()
+    if not results:
+        from isgmt_data.errors import MissingInputError
+
+        raise MissingInputError(f"{out}: no finished run of {name} to tabulate; run the experiment first")
     rows = table_rows(results, [s.to_dict() for s in specs])
     title = EXPERIMENTS[name][0]
     write_text_atomic(out / f"{name}.csv", table_csv(rows))
@@ -159,6 +168,7 @@ def run_experiment(name: str, out: str | Path, *, seeds: int = 5, budget: str = 
         "backend": backend, "package_version": package_version(),
         "runs": [{"key": RunSpec.from_dict(r["spec"]).key(), "wall_time_s": r["wall_time_s"],
                   "skipped": bool(r.get("skipped"))} for r in sorted(results, key=lambda r: json.dumps(r["spec"]))],
+        "finished": f"{len(results)}/{len(specs)}",
         "wall_time_s": round(time.perf_counter() - t0, 3),
         "run_wall_time_s": round(sum(r["wall_time_s"] for r in results), 3),
         "data": densities,

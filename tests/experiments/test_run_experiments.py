@@ -63,6 +63,25 @@ def test_rerun_skips_finished_runs_and_gives_the_same_table(table1_local, tmp_pa
     assert (copy / "table1.csv").read_bytes() == csv_before  # the rerun run is deterministic
 
 
+def test_tables_only_tabulates_the_finished_runs_and_trains_nothing(table1_local, tmp_path):
+    out, _summary, _ = table1_local
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    for victim in (copy / "runs").glob("*__s1__*"):  # seed 1 of every row not finished yet
+        shutil.rmtree(victim)
+    summary = run_experiment("table1", copy, seeds=2, budget="small", tables_only=True)
+    assert summary["finished"] == "5/10" and all(r["skipped"] for r in summary["runs"])
+    assert not any((copy / "runs").glob("*__s1__*"))  # nothing was trained
+    cells = list(csv.DictReader(io.StringIO((copy / "table1.csv").read_text())))
+    assert len(cells) == 15 and all(c["n_seeds"] == "1" for c in cells)
+    # seed 0's cells are the full table's seed-0 results
+    res = json.loads(next((copy / "runs").glob("*__gis__s0__*")).joinpath("result.json").read_text())
+    sr = next(c for c in cells if c["row"] == "GIS" and c["metric"] == "SR")
+    assert float(sr["mean"]) == pytest.approx(res["rows"][0]["metrics"]["SR"]["p"], abs=1e-6)
+    empty = tmp_path / "empty"
+    assert cli(["experiment", "table1", "--budget", "small", "--out", str(empty), "--tables-only"]) == 2
+
+
 def test_ray_backend_gives_byte_identical_tables(table1_local, tmp_path):
     pytest.importorskip("ray")
     out, _summary, _ = table1_local
