@@ -4,7 +4,7 @@ Runs ``isgmt_train.social.run.train_social`` (what ``isgmt-train social`` runs) 
 scenario into ``isgmt_train/social/data/<scenario>/`` and prints one line per PPO
 rollout. Usage::
 
-    python benchmarks/social_defaults.py [--scenario t-intersection] [--timesteps 400000]
+    python benchmarks/social_defaults.py [--scenario t-intersection] [--timesteps 800000]
     python benchmarks/social_defaults.py --reevaluate   # only recompute the measurements in social.json
 """
 
@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 SEED = 2026
-TIMESTEPS = 400_000
+TIMESTEPS = 800_000
 
 
 def main(argv=None) -> None:

@@ -21,11 +21,29 @@ def social(
     c: Annotated[float | None, typer.Option("--c", help="Weight c of the guide KL in the meta-policy's loss (eq. 3).")] = None,
     n_envs: Annotated[int, typer.Option(help="Simulator worlds stepped together.")] = 128,
     episodes: Annotated[int, typer.Option(help="Episodes per row of the behaviour table.")] = 500,
-    overwrite: Annotated[bool, typer.Option(help="Replace an existing social.pt in --out.")] = False,
+    resume: Annotated[bool, typer.Option(
+        "--resume", help="Continue the interrupted run of --out (kept in OUT.partial) from its last "
+        "checkpoint, to the same social.pt / guides.pt as an uninterrupted run; start it if there is "
+        "none. Give the same options as the first time.")] = False,
+    overwrite: Annotated[bool, typer.Option(
+        help="Replace a finished --out (and drop an interrupted run's OUT.partial). The old --out "
+             "stays whole until the new run is complete.")] = False,
+    checkpoint_every: Annotated[int, typer.Option(
+        help="Checkpoint every this many PPO rollouts (0: only at the end of each phase). The "
+             "checkpoints do not change the result.")] = 20,
 ) -> None:
     """Train the nine guides π*_β̄ and the meta-policy π(a|s,β), measure them, write social.pt."""
-    from isgmt_data.cli.common import check_output, progress
+    from isgmt_data.cli.common import (
+        check_output,
+        commit_folder,
+        interrupt_hint,
+        keep,
+        progress,
+        watch_folder,
+    )
     from isgmt_data.errors import InputError
+    from isgmt_train.cli.ego import _prepare_out as prepare_out
+    from isgmt_train.cli.ego import partial_folder
     from isgmt_train.sim.config import normalise_scenario
     from isgmt_train.social.ppo import PPOConfig
     from isgmt_train.social.train import DEFAULT_C, SocialTrainConfig
@@ -37,19 +55,33 @@ def social(
         raise InputError(f"--episodes must be >= 1, got {episodes}")
     cfg = SocialTrainConfig(scenario=scenario, timesteps=timesteps, seed=seed,
                             c=DEFAULT_C if c is None else c, ppo=PPOConfig(n_envs=n_envs))
+    if checkpoint_every < 0:
+        raise InputError(f"--checkpoint-every must be >= 0, got {checkpoint_every}")
     out_dir = out if out is not None else Path("runs") / f"social-{scenario}-s{seed}"
     check_output(out_dir, "folder")
-    if (out_dir / "social.pt").exists() and not overwrite:
-        raise InputError(f"--out {out_dir} already holds social.pt; pass --overwrite to replace it "
-                         "or choose another folder")
+    check_output(partial_folder(out_dir), "folder")
+    work = prepare_out(out_dir, resume, overwrite)
+    if work is None:
+        typer.echo(f"nothing to resume: {out_dir} holds a finished run (no {partial_folder(out_dir).name})")
+        return
+    from isgmt_train.social.checkpoint import SocialCheckpoint
     from isgmt_train.social.run import train_social
 
+    watch_folder(work)
+    interrupt_hint(f"--out {out_dir} is unchanged; continue with the same command and --resume")
     with progress() as bar:
         task = bar.add_task("social: guides", total=cfg.timesteps)
         names = {"guides": "social: nine guides", "meta": "social: meta-policy",
                  "behaviour table": "social: behaviour table (training done)"}
-        path = train_social(cfg, out_dir, lambda done, total: bar.update(task, completed=done),
-                            lambda name: bar.update(task, description=names[name]), n_episodes=episodes)
+        train_social(cfg, work, lambda done, total: bar.update(task, completed=done),
+                     lambda name: bar.update(task, description=names[name]), n_episodes=episodes,
+                     checkpoint_every=checkpoint_every or None, resume=resume)
+    SocialCheckpoint(work).remove()
+    for stale in work.rglob(".*.tmp"):
+        stale.unlink()
+    commit_folder(work, out_dir)
+    keep(out_dir)
+    path = out_dir / "social.pt"
     import json
 
     meta = json.loads(path.with_suffix(".json").read_text(encoding="utf-8"))

@@ -36,7 +36,7 @@ from numba import njit
 from isgmt_data.errors import InputError
 from isgmt_train.sim import _kernels, _random
 from isgmt_train.sim.dynamics import FREE_GAP, leaders
-from isgmt_train.sim.multiagent import AGENT_OBS_DIM
+from isgmt_train.sim.multiagent import AGENT_OBS_DIM, BASE_OBS_DIM, world_conflicts
 from isgmt_train.sim.social import SocialCommand, command_from_actions
 from isgmt_train.sim.state import WorldState
 
@@ -46,7 +46,7 @@ __all__ = ["NETWORK_TYPE", "OBSERVATION_VERSION", "LearnedSocial", "load_social_
 #: The sidecar's ``network["type"]`` of a social MLP.
 NETWORK_TYPE = "social-mlp"
 #: Which agent observation layout the network reads (bumped when ``agent_observations`` changes).
-OBSERVATION_VERSION = 1
+OBSERVATION_VERSION = 2
 _ACTIVATIONS = {"tanh": np.tanh, "relu": lambda h: np.maximum(h, 0.0, out=h)}
 #: Salt of the social draws' keys: distinct from the world keys the spawn kernel uses.
 _SALT = np.uint64(0x50C1A1AC7105EED5)
@@ -54,7 +54,7 @@ _SALT = np.uint64(0x50C1A1AC7105EED5)
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _present_observations(valid, route, s, v, yaw, x, y, beta, gap, v_lead, lengths, zone_lo, zone_hi,
-                          R, vref, half, free_gap, out):  # pragma: no cover
+                          n_routes, conf, yields, R, vref, half, free_gap, out):  # pragma: no cover
     """Rows of :func:`agent_observations` for the present social slots, in row-major order.
 
     The same features as the numpy function (equal to float32 rounding), computed only
@@ -92,6 +92,8 @@ def _present_observations(valid, route, s, v, yaw, x, y, beta, gap, v_lead, leng
             out[n, 11] = enz_f
             out[n, 12] = min(g / R, 1.0) if g < free_gap else 1.0
             out[n, 13] = (v_lead[w, i] - v[w, i]) / vref if g < free_gap else 0.0
+            world_conflicts(w, i, valid, route, s, v, n_routes, conf, yields, half, R, vref, out, n,
+                            BASE_OBS_DIM)
             n += 1
     return n
 
@@ -105,7 +107,8 @@ def present_observations(state: WorldState) -> np.ndarray:
     gap, v_lead = leaders(state, cfg.vehicle_length)
     out = np.empty((int(state.valid[:, 1:].sum()), AGENT_OBS_DIM), np.float32)
     _present_observations(state.valid, state.route, state.s, state.v, state.yaw, state.x, state.y, state.beta,
-                          gap, v_lead, lay.lengths, lay.zone_lo, lay.zone_hi, float(cfg.obs_range),
+                          gap, v_lead, lay.lengths, lay.zone_lo, lay.zone_hi, lay.n_routes,
+                          lay.stacked["conf"], lay.stacked["conf_yields"], float(cfg.obs_range),
                           float(lay.v_ref), 0.5 * cfg.vehicle_length, float(FREE_GAP), out)
     return out
 

@@ -9,6 +9,7 @@ reproduction KLs and the interpolation check.
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -21,6 +22,7 @@ from isgmt_train.sim.config import SimConfig
 from isgmt_train.sim.learned_social import LearnedSocial
 from isgmt_train.sim.multiagent import MultiAgentSocialEnv
 from isgmt_train.social.behaviour import behaviour_row, behaviour_table
+from isgmt_train.social.checkpoint import SocialCheckpoint, check_same_run
 from isgmt_train.social.guides import BETA_BARS, DiscreteBetas, GuidePolicies
 from isgmt_train.social.meta import MetaPolicy
 from isgmt_train.social.train import SocialTrainConfig, make_ego, train_guides, train_meta
@@ -136,20 +138,63 @@ def reevaluate(social_pt: str | Path, n_episodes: int = 500) -> Path:
     return save_weights(social_pt, sd, _json_safe(keep), kind="social")
 
 
+def _run_settings(cfg: SocialTrainConfig, n_episodes: int) -> dict[str, Any]:
+    """The settings a checkpoint must agree with to be resumed (JSON-able)."""
+    return json.loads(json.dumps({**asdict(cfg), "hidden": list(cfg.hidden), "n_episodes": int(n_episodes)}))
+
+
+def _checkpoint_writer(ckpt: SocialCheckpoint, every: int | None, phase: str, settings: dict,
+                       tensors: dict, state: dict):
+    """The ``checkpoint`` callback of one training phase: a checkpoint every ``every`` rollouts."""
+
+    def write(snapshot, n_rollouts: int, finished: bool) -> None:
+        if not every or finished or n_rollouts % every:
+            return  # a phase's end is checkpointed by train_social, with its cost
+        s = snapshot()
+        ckpt.save({"model": s["model"], "optimizer": s["optimizer"], "generator": s["generator"],
+                   "torch_rng": s["torch_rng"], **tensors}, s["world"],
+                  {"settings": settings, "phase": phase, "history": s["history"], "counters": s["counters"],
+                   **state})
+
+    return write
+
+
+def _phase_saved(saved: dict | None, phase: str) -> dict | None:
+    """The mid-phase snapshot of a checkpoint, if it stopped inside ``phase``."""
+    if saved is None or saved["state"]["phase"] != phase or "model" not in saved:
+        return None
+    st = saved["state"]
+    return {k: saved[k] for k in ("model", "optimizer", "generator", "torch_rng", "world")} | {
+        "history": st["history"], "counters": st["counters"]}
+
+
 def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_stage=None,
-                 n_episodes: int = 500) -> Path:
+                 n_episodes: int = 500, *, checkpoint_every: int | None = None, resume: bool = False) -> Path:
     """Train guides and meta-policy, measure them, write the policy files; returns ``social.pt``.
 
     Parameters
     ----------
     cfg : SocialTrainConfig
     out_dir : path-like
+        Where the files (and the checkpoint) are written; the CLI passes its ``OUT.partial``.
     progress : callable, optional
         ``(done, total)`` in world steps of training.
     on_stage : callable, optional
         ``(name)`` when a stage starts ("guides", "meta", "behaviour table").
     n_episodes : int
         Episodes per row of the behaviour table.
+    checkpoint_every : int, optional
+        Write ``out_dir/checkpoint.pt`` every this many PPO rollouts (None or 0: only at
+        the end of each phase). The checkpoints only read the run: the files are the
+        same with or without them.
+    resume : bool
+        Continue from ``out_dir/checkpoint.pt`` if there is one (the settings must be the
+        same), to the files an uninterrupted run writes (the sidecars' wall times aside).
+
+    Raises
+    ------
+    InputError
+        ``resume`` with a checkpoint of other settings, or an unreadable one.
     """
     import isgmt_train
     from isgmt_train.weights import save_weights
@@ -157,14 +202,43 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
     torch.set_num_threads(1)  # small matmuls: torch's spinning threads cost more than they give
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
+    ckpt = SocialCheckpoint(out_dir)
+    settings = _run_settings(cfg, n_episodes)
+    saved = ckpt.load() if resume and ckpt.exists() else None
+    if saved is not None:
+        check_same_run(saved["state"]["settings"], settings, out_dir)
+    phase = saved["state"]["phase"] if saved is not None else "guides"
     g_steps, m_steps = cfg.phase_steps()
     stage = on_stage or (lambda name: None)
-    stage("guides")
-    guides, g_hist, g_cost = train_guides(cfg, g_steps, progress, 0, cfg.timesteps)
-    stage("meta")
-    meta, m_hist, m_cost = train_meta(cfg, guides, m_steps, progress, g_cost["world_steps"], cfg.timesteps)
-    train_wall = time.perf_counter() - t0
+    hidden = tuple(cfg.hidden)
+    n_act = len(SimConfig.from_kwargs(scenario=cfg.scenario).social_speeds)
+    if phase == "guides":
+        stage("guides")
+        guides, g_hist, g_cost = train_guides(
+            cfg, g_steps, progress, 0, cfg.timesteps, saved=_phase_saved(saved, "guides"),
+            checkpoint=_checkpoint_writer(ckpt, checkpoint_every, "guides", settings, {}, {}))
+        ckpt.save({"guides": guides.state_dict()}, None,
+                  {"settings": settings, "phase": "meta", "guides_history": g_hist, "guides_cost": g_cost})
+    else:
+        guides = GuidePolicies(hidden, n_act)
+        guides.load_state_dict(saved["guides"])
+        g_hist, g_cost = saved["state"]["guides_history"], saved["state"]["guides_cost"]
+    done_state = {"guides_history": g_hist, "guides_cost": g_cost}
+    if phase in ("guides", "meta"):
+        stage("meta")
+        meta, m_hist, m_cost = train_meta(
+            cfg, guides, m_steps, progress, g_cost["world_steps"], cfg.timesteps,
+            saved=_phase_saved(saved, "meta"),
+            checkpoint=_checkpoint_writer(ckpt, checkpoint_every, "meta", settings,
+                                          {"guides": guides.state_dict()}, done_state))
+        ckpt.save({"guides": guides.state_dict(), "meta": meta.state_dict()}, None,
+                  {"settings": settings, "phase": "trained", **done_state, "meta_history": m_hist,
+                   "meta_cost": m_cost})
+    else:
+        meta = MetaPolicy(hidden, n_act)
+        meta.load_state_dict(saved["meta"])
+        m_hist, m_cost = saved["state"]["meta_history"], saved["state"]["meta_cost"]
+    train_wall = g_cost["wall_time_s"] + m_cost["wall_time_s"]
     stage("behaviour table")
     steps = g_cost["world_steps"] + m_cost["world_steps"]
     agent = g_cost["agent_steps"] + m_cost["agent_steps"]
@@ -184,4 +258,6 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
     t1 = time.perf_counter()
     side.update(evaluate_social(meta, guides, cfg, n_episodes))
     side["evaluation_wall_s"] = time.perf_counter() - t1
-    return save_weights(out_dir / "social.pt", meta.actor.state_dict(), _json_safe(side), kind="social")
+    path = save_weights(out_dir / "social.pt", meta.actor.state_dict(), _json_safe(side), kind="social")
+    ckpt.remove()
+    return path

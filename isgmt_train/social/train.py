@@ -128,11 +128,34 @@ def _env(cfg: SocialTrainConfig, beta: Any, seed: int) -> MultiAgentSocialEnv:
 
 
 def _run(env, model, steps: int, cfg: SocialTrainConfig, gen, progress, done0: int, total: int,
-         extra: Callable | None = None, on_rollout: Callable | None = None) -> tuple[list[dict], dict]:
-    """PPO iterations until ``steps`` world steps; returns the history and the cost."""
+         extra: Callable | None = None, on_rollout: Callable | None = None, saved: dict | None = None,
+         checkpoint: Callable[[Callable[[], dict], int, bool], None] | None = None) -> tuple[list[dict], dict]:
+    """PPO iterations until ``steps`` world steps; returns the history and the cost.
+
+    ``saved`` (a :func:`_snapshot` of an earlier attempt) continues where it stopped: the
+    network, Adam, the generators and the worlds as they were, so the rest of the run is
+    the uninterrupted run's. ``checkpoint(snapshot, n_rollouts, finished)`` is called after every
+    rollout with a function that makes the :func:`_snapshot` (only when it keeps one)
+    and whether the phase is done.
+    """
     opt = torch.optim.Adam(model.parameters(), lr=cfg.ppo.lr)
-    obs, present = env.reset()
-    history, done, t0, slot_steps, agent_steps = [], 0, time.perf_counter(), 0, 0
+    if saved is None:
+        obs, present = env.reset()
+        history, done, slot_steps, agent_steps, wall0 = [], 0, 0, 0, 0.0
+    else:
+        from isgmt_train.sim.multiagent import agent_observations
+        from isgmt_train.social.checkpoint import decode_world
+
+        model.load_state_dict(saved["model"])
+        opt.load_state_dict(saved["optimizer"])
+        gen.set_state(saved["generator"])
+        torch.set_rng_state(saved["torch_rng"])
+        env.state = decode_world(saved["world"], env.config, env.layout)
+        obs, present = agent_observations(env.state), env.state.valid[:, 1:].copy()
+        c = saved["counters"]
+        history, done, slot_steps, agent_steps, wall0 = (list(saved["history"]), c["world_steps"],
+                                                         c["slot_steps"], c["agent_steps"], c["wall_time_s"])
+    t0 = time.perf_counter()
     while done < steps:
         roll, obs, present = collect_rollout(env, obs, present, model.policy, model.value, cfg.ppo, gen)
         xl = extra(roll) if extra is not None else None
@@ -143,17 +166,35 @@ def _run(env, model, steps: int, cfg: SocialTrainConfig, gen, progress, done0: i
         history.append({"world_steps": done, "mean_reward": roll.mean_reward, **stats})
         if on_rollout is not None:
             on_rollout(roll, history[-1])
+        if checkpoint is not None:
+            counters = {"world_steps": done, "slot_steps": slot_steps, "agent_steps": agent_steps,
+                        "wall_time_s": wall0 + time.perf_counter() - t0}
+            checkpoint(lambda counters=counters: _snapshot(model, opt, gen, env, history, counters), len(history),
+                       done >= steps)
         if progress is not None:
             progress(done0 + done, total)
-    wall = time.perf_counter() - t0
+    wall = wall0 + time.perf_counter() - t0
     cost = {"world_steps": done, "agent_steps": agent_steps, "slot_steps": slot_steps, "wall_time_s": wall,
             "world_steps_per_s": done / wall, "agent_steps_per_s": agent_steps / wall}
     return history, cost
 
 
+def _snapshot(model, opt, gen, env, history: list[dict], counters: dict) -> dict:
+    """What :func:`_run` needs to continue (references; the checkpoint writer copies what it keeps)."""
+    from isgmt_train.social.checkpoint import encode_world
+
+    return {"model": model.state_dict(), "optimizer": opt.state_dict(), "generator": gen.get_state(),
+            "torch_rng": torch.get_rng_state(), "world": encode_world(env.state), "history": history,
+            "counters": counters}
+
+
 def train_guides(cfg: SocialTrainConfig, steps: int, progress: ProgressFn | None = None, done0: int = 0,
-                 total: int | None = None):
+                 total: int | None = None, *, saved: dict | None = None,
+                 checkpoint: Callable[[Callable[[], dict], int, bool], None] | None = None):
     """The nine guides on ``steps`` world steps (β per vehicle uniform on B̄).
+
+    ``saved`` / ``checkpoint``: continue a stopped phase / observe its snapshots (see
+    :func:`_run` and :mod:`isgmt_train.social.checkpoint`).
 
     Returns
     -------
@@ -166,13 +207,17 @@ def train_guides(cfg: SocialTrainConfig, steps: int, progress: ProgressFn | None
     gen = torch.Generator().manual_seed(cfg.seed)
     env = _env(cfg, DiscreteBetas(BETA_BARS), cfg.seed)
     guides = GuidePolicies(cfg.hidden, len(env.config.social_speeds))
-    history, cost = _run(env, guides, steps, cfg, gen, progress, done0, total or steps)
+    history, cost = _run(env, guides, steps, cfg, gen, progress, done0, total or steps, saved=saved,
+                         checkpoint=checkpoint)
     return guides, history, cost
 
 
 def train_meta(cfg: SocialTrainConfig, guides: GuidePolicies, steps: int, progress: ProgressFn | None = None,
-               done0: int = 0, total: int | None = None):
+               done0: int = 0, total: int | None = None, *, saved: dict | None = None,
+               checkpoint: Callable[[Callable[[], dict], int, bool], None] | None = None):
     """The meta-policy on ``steps`` world steps, β per vehicle ~ U(−1, 3), with the guide KL.
+
+    ``saved`` / ``checkpoint`` as in :func:`train_guides`.
 
     Returns
     -------
@@ -194,7 +239,7 @@ def train_meta(cfg: SocialTrainConfig, guides: GuidePolicies, steps: int, progre
 
         def loss(idx, logits):
             kl = guide_kl(logits, probs[idx], mask[idx]).mean()
-            kl_log.append(float(kl))
+            kl_log.append(float(kl.detach()))
             return cfg.c * kl
 
         return loss
@@ -203,5 +248,6 @@ def train_meta(cfg: SocialTrainConfig, guides: GuidePolicies, steps: int, progre
         row["guide_kl"] = float(np.mean(kl_log)) if kl_log else None
         kl_log.clear()
 
-    history, cost = _run(env, meta, steps, cfg, gen, progress, done0, total or steps, extra, note)
+    history, cost = _run(env, meta, steps, cfg, gen, progress, done0, total or steps, extra, note, saved=saved,
+                         checkpoint=checkpoint)
     return meta, history, cost

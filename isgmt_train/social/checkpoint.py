@@ -1,0 +1,154 @@
+"""Checkpoints of ``isgmt-train social``: what a stopped run needs to continue to the same files.
+
+A checkpoint is one file, ``<work folder>/checkpoint.pt`` (the name the ego commands
+use, so the CLI's ``OUT.partial`` handling is shared), written atomically after every
+``checkpoint_every`` PPO rollouts and at the end of each phase. It holds
+
+- ``phase``: ``"guides"`` (training the guides), ``"meta"`` (the guides are done,
+  training the meta-policy) or ``"trained"`` (both done: only the measurements are left);
+- ``model`` / ``optimizer``: the phase's network and Adam state; ``guides`` (from the
+  meta phase on) and ``meta`` (``"trained"``): the finished networks;
+- ``generator``: the torch generator of the phase (sampled actions, minibatch shuffles)
+  and torch's global RNG state;
+- ``world``: the simulator's worlds mid-episode (every array of the
+  :class:`~isgmt_train.sim.state.WorldState` and its memoised heading trigonometry and
+  ego observation, as ``.npz`` bytes), so the next rollout continues the same episodes;
+- ``state``: JSON text: the run's settings, the phase's counters (world, slot and agent
+  steps, wall time so far), its history, and the finished phases' histories and costs.
+
+An uninterrupted run computes exactly what a resumed one does: checkpointing only reads.
+The file is read with ``torch.load(weights_only=True)`` (no pickled objects).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from isgmt_data._atomic import write_bytes_atomic
+from isgmt_data.errors import InputError
+from isgmt_data.provenance import json_default
+
+__all__ = ["CHECKPOINT_NAME", "SocialCheckpoint", "check_same_run", "decode_world", "encode_world"]
+
+#: File name of a run's checkpoint in its work folder (as ``isgmt_train.ego.checkpoint``).
+CHECKPOINT_NAME = "checkpoint.pt"
+_FORMAT = "isgmt-social-checkpoint"
+_SCHEMA = 1
+#: Memoised arrays of a state that a step made, kept so a restored state equals it.
+_MEMOS = ("_trig", "_ego_obs")
+
+
+def encode_world(state: Any) -> bytes:
+    """Every array of a :class:`~isgmt_train.sim.state.WorldState` (and its memos) as ``.npz`` bytes."""
+    arrays = {name: getattr(state, name) for name in state.array_fields()}
+    memo = state.__dict__
+    if "_trig" in memo:
+        arrays["_trig_cos"], arrays["_trig_sin"] = memo["_trig"]
+    if "_ego_obs" in memo:
+        arrays["_ego_obs"] = memo["_ego_obs"]
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def decode_world(blob: bytes, config: Any, layout: Any) -> Any:
+    """The state :func:`encode_world` wrote, on the given config and layout (bit-identical arrays)."""
+    from isgmt_train.sim.state import WorldState
+
+    with np.load(io.BytesIO(blob), allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    memo_trig = (arrays.pop("_trig_cos"), arrays.pop("_trig_sin")) if "_trig_cos" in arrays else None
+    memo_obs = arrays.pop("_ego_obs", None)
+    state = WorldState(config=config, layout=layout, **arrays)
+    if memo_trig is not None:
+        object.__setattr__(state, "_trig", memo_trig)
+    if memo_obs is not None:
+        object.__setattr__(state, "_ego_obs", memo_obs)
+    return state
+
+
+class SocialCheckpoint:
+    """The checkpoint file of one social run (``<folder>/checkpoint.pt``).
+
+    Parameters
+    ----------
+    folder : path-like
+        The run's work folder.
+    """
+
+    def __init__(self, folder: str | os.PathLike[str]) -> None:
+        self.path = Path(folder) / CHECKPOINT_NAME
+
+    def exists(self) -> bool:
+        """Whether a checkpoint was written."""
+        return self.path.is_file()
+
+    def save(self, tensors: dict[str, Any], world: bytes | None, state: dict[str, Any]) -> None:
+        """Write the tensors (state dicts, RNG states), the worlds and the JSON-able ``state``, atomically.
+
+        Parameters
+        ----------
+        tensors : dict
+            Values torch saves weights-only (state dicts, ``ByteTensor`` RNG states).
+        world : bytes or None
+            :func:`encode_world` of the phase's worlds (None between phases).
+        state : dict
+            Settings, counters and histories (floats kept exactly).
+        """
+        import torch
+
+        blob: dict[str, Any] = {"format": _FORMAT, "schema": _SCHEMA, **tensors,
+                                "state": json.dumps(state, default=json_default, allow_nan=True)}
+        if world is not None:
+            blob["world"] = torch.frombuffer(bytearray(world), dtype=torch.uint8)
+        buf = io.BytesIO()
+        torch.save(blob, buf)
+        write_bytes_atomic(self.path, buf.getvalue())
+
+    def load(self) -> dict[str, Any]:
+        """The checkpoint's entries; ``state`` parsed, ``world`` as bytes (None if absent).
+
+        Raises
+        ------
+        InputError
+            Not a social checkpoint of this isgmt, or not readable weights-only.
+        """
+        import torch
+
+        try:
+            blob = torch.load(self.path, map_location="cpu", weights_only=True)
+        except Exception as exc:  # anything torch refuses: foreign or damaged bytes
+            raise InputError(f"checkpoint {self.path}: unreadable ({type(exc).__name__}); "
+                             "rerun with --overwrite to start again") from None
+        if not isinstance(blob, dict) or blob.get("format") != _FORMAT or blob.get("schema") != _SCHEMA:
+            raise InputError(f"checkpoint {self.path}: not an isgmt social-training checkpoint of this "
+                             "version; rerun with --overwrite to start again")
+        out = dict(blob)
+        out["state"] = json.loads(blob["state"])
+        out["world"] = blob["world"].numpy().tobytes() if "world" in blob else None
+        return out
+
+    def remove(self) -> None:
+        """Delete the checkpoint (a finished run's folder keeps only its outputs)."""
+        self.path.unlink(missing_ok=True)
+
+
+def check_same_run(saved: dict[str, Any], current: dict[str, Any], where: Path) -> None:
+    """Refuse to resume a checkpoint that other settings started.
+
+    Raises
+    ------
+    InputError
+        Naming the first settings that differ.
+    """
+    diff = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))
+    if diff:
+        shown = "; ".join(f"{k}: {saved.get(k)!r} then, {current.get(k)!r} now" for k in diff[:3])
+        raise InputError(f"--resume: the social run in {where} was started with other settings ({shown}); "
+                         "resume with the same options, or pass --overwrite to start again")
