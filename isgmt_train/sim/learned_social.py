@@ -47,7 +47,7 @@ __all__ = ["NETWORK_TYPE", "OBSERVATION_VERSION", "LearnedSocial", "load_social_
 NETWORK_TYPE = "social-mlp"
 #: Which agent observation layout the network reads (bumped when ``agent_observations`` changes).
 OBSERVATION_VERSION = 2
-_ACTIVATIONS = {"tanh": np.tanh, "relu": lambda h: np.maximum(h, 0.0, out=h)}
+_ACTIVATIONS = {"tanh": lambda h: np.tanh(h, out=h), "relu": lambda h: np.maximum(h, 0.0, out=h)}
 #: Salt of the social draws' keys: distinct from the world keys the spawn kernel uses.
 _SALT = np.uint64(0x50C1A1AC7105EED5)
 
@@ -96,6 +96,26 @@ def _present_observations(valid, route, s, v, yaw, x, y, beta, gap, v_lead, leng
                             BASE_OBS_DIM)
             n += 1
     return n
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _dense(x, w, b, out):  # pragma: no cover
+    """``out = x @ w + b`` row by row (float32; ``w`` of shape (in, out)).
+
+    A compiled loop instead of numpy's matmul: BLAS starts its worker threads on every
+    call, and on a loaded 2-core machine that cost 5-13x the single-threaded time
+    (measured: 35 ms vs 2.6 ms for 4,700 × 24 @ 24 × 32). The inner loop runs over the
+    outputs, contiguous and independent, so it vectorises without reassociating sums.
+    """
+    n, k = x.shape
+    m = w.shape[1]
+    for r in range(n):
+        for j in range(m):
+            out[r, j] = b[j]
+        for i in range(k):
+            xi = x[r, i]
+            for j in range(m):
+                out[r, j] += xi * w[i, j]
 
 
 def present_observations(state: WorldState) -> np.ndarray:
@@ -184,13 +204,12 @@ class LearnedSocial:
 
     def logits(self, obs: np.ndarray) -> np.ndarray:
         """Action logits of shape (n, n_actions), float32, for observations (n, AGENT_OBS_DIM)."""
-        h = np.asarray(obs, np.float32)
+        h = np.ascontiguousarray(obs, np.float32)
         last = len(self.weights) - 1
         for k, (w, b) in enumerate(self.weights):
-            h = h @ w
-            h += b
-            if k < last:
-                h = self._act(h)
+            out = np.empty((len(h), w.shape[1]), np.float32)
+            _dense(h, w, b, out)
+            h = self._act(out) if k < last else out
         return h
 
     def decide(self, state: WorldState) -> np.ndarray:

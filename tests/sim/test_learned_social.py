@@ -207,3 +207,68 @@ def test_present_observations_equal_the_numpy_agent_observations(scenario):
         st, _, te, tr, _ = core.step(st, np.full(64, 2), None)
         st = core.reset_worlds(st, te | tr)
     assert checked > 1000
+
+
+def _reference_conflicts(st, w, i):
+    """The conflict blocks of slot i of world w, by the definition in multiagent's docstring (plain Python)."""
+    lay, cfg = st.layout, st.config
+    half, R, vref = 0.5 * cfg.vehicle_length, cfg.obs_range, lay.v_ref
+    ri, si = st.route[w, i], st.s[w, i]
+    found = []
+    for j in range(1, st.n_vehicles):
+        if j == i or not st.valid[w, j]:
+            continue
+        rj, sj, vj = st.route[w, j], st.s[w, j], st.v[w, j]
+        best = None
+        for k in range(lay.conf_ok.shape[2]):
+            if not lay.conf_ok[ri, rj, k]:
+                continue
+            alo, ahi = np.float32(lay.conf_alo[ri, rj, k]), np.float32(lay.conf_ahi[ri, rj, k])
+            blo, bhi = np.float32(lay.conf_blo[ri, rj, k]), np.float32(lay.conf_bhi[ri, rj, k])
+            d_i, d_j = alo - half - si, blo - half - sj
+            if not (ahi + half - si > 0 and bhi + half - sj > 0 and d_i < R and d_j < R):
+                continue
+            urgency = max(d_j, 0.0) / max(vj, 1.0)
+            if best is None or urgency < best[0]:
+                best = (urgency, d_i, d_j, vj, float(lay.conf_a_yields[ri, rj, k]))
+        if best is not None:
+            found.append((best, j))
+    found.sort(key=lambda f: (f[0][0], f[1]))  # most urgent first, ties in slot order
+    out = np.zeros(10)
+    for n, ((_, d_i, d_j, vj, y), _) in enumerate(found[:2]):
+        out[5 * n:5 * n + 5] = [1.0, np.clip(d_i / R, -1, 1), np.clip(d_j / R, -1, 1), vj / vref, y]
+    return out
+
+
+def test_conflict_blocks_hold_the_most_urgent_conflicting_social_vehicles():
+    from isgmt_train.sim.multiagent import BASE_OBS_DIM
+
+    config = SimConfig.from_kwargs(scenario="roundabout", beta="uniform:-1,3", beta_mode="vehicle")
+    st = core.reset(config, 7, 32)
+    n_checked = n_two = 0
+    for t in range(120):
+        st, _, te, tr, _ = core.step(st, np.full(32, 1), None)
+        st = core.reset_worlds(st, te | tr)
+        if t % 20:
+            continue
+        obs = agent_observations(st)
+        for w in range(st.n_worlds):
+            for i in range(1, st.n_vehicles):
+                if st.valid[w, i]:
+                    ref = _reference_conflicts(st, w, i)
+                    np.testing.assert_allclose(obs[w, i - 1, BASE_OBS_DIM:], ref, rtol=1e-5, atol=1e-5)
+                    n_checked += ref[0] > 0
+                    n_two += ref[5] > 0
+    assert n_checked > 100 and n_two > 20  # the roundabout has circulating traffic to see
+
+
+def test_t_intersection_social_routes_never_conflict():
+    """Its two social routes (E-W, W-E) share no zone: their conflict blocks stay empty."""
+    from isgmt_train.sim.multiagent import BASE_OBS_DIM
+
+    config = SimConfig.from_kwargs(scenario="t-intersection", beta="uniform:-1,3", beta_mode="vehicle")
+    st = core.reset(config, 7, 32)
+    for _ in range(60):
+        st, _, te, tr, _ = core.step(st, np.full(32, 1), None)
+        st = core.reset_worlds(st, te | tr)
+    assert not agent_observations(st)[..., BASE_OBS_DIM:].any()
