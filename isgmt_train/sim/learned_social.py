@@ -8,10 +8,15 @@ every world in one numpy forward pass (float32, no torch: the simulator stays li
 single-threaded), and :func:`command_from_actions` turns the chosen speeds into the
 step's :class:`~isgmt_train.sim.social.SocialCommand`.
 
-Actions are the argmax by default. Sampled actions (``deterministic=False``) draw one
-uniform per slot from the world's own counter-based stream (:mod:`isgmt_train.sim._random`,
-salted so the draws never coincide with the simulator's spawn draws) at the draw index
-``(episode, step)``: a seed gives identical rollouts however the worlds are batched.
+Actions are *sampled* by default: one uniform per slot from the world's own
+counter-based stream (:mod:`isgmt_train.sim._random`, salted so the draws never
+coincide with the simulator's spawn draws) at the draw index ``(episode, step)``, so a
+seed gives identical rollouts however the worlds are batched. The argmax
+(``deterministic=True``, or a policy path ending in ``:argmax``, see
+:func:`split_action_mode`) is available but is not the default: PPO trains π(a | s, β)
+as a distribution, and the argmax of the shipped policies is the same action at almost
+every β (``docs/social.md``, "Deterministic or sampled", measured by
+``benchmarks/social_action_mode.py``).
 
 The policy decides once per policy step (:meth:`LearnedSocial.decide`, called by
 :func:`isgmt_train.sim.core.step`); with ``action_repeat > 1`` the same speeds hold over
@@ -40,9 +45,11 @@ from isgmt_train.sim.multiagent import AGENT_OBS_DIM, BASE_OBS_DIM, world_confli
 from isgmt_train.sim.social import SocialCommand, command_from_actions
 from isgmt_train.sim.state import WorldState
 
-__all__ = ["NETWORK_TYPE", "OBSERVATION_VERSION", "LearnedSocial", "load_social_policy", "network_spec",
-           "present_observations", "social_policy_file", "softmax_sample"]
+__all__ = ["ACTION_MODES", "NETWORK_TYPE", "OBSERVATION_VERSION", "LearnedSocial", "load_social_policy",
+           "network_spec", "present_observations", "social_policy_file", "softmax_sample", "split_action_mode"]
 
+#: Suffixes of a policy path that choose the action mode (``PATH:argmax``); none: sampled.
+ACTION_MODES = {"sampled": False, "argmax": True}
 #: The sidecar's ``network["type"]`` of a social MLP.
 NETWORK_TYPE = "social-mlp"
 #: Which agent observation layout the network reads (bumped when ``agent_observations`` changes).
@@ -177,13 +184,13 @@ class LearnedSocial:
     network : mapping
         The :func:`network_spec` dict the layers follow.
     deterministic : bool
-        Argmax actions (default); False samples from the world streams.
+        Argmax actions; False (default) samples from the world streams.
     meta : mapping, optional
         The policy file's sidecar (provenance; ``content_sha256`` names the policy).
     """
 
     def __init__(self, layers: Sequence[tuple[np.ndarray, np.ndarray]], network: Mapping[str, Any],
-                 *, deterministic: bool = True, meta: Mapping[str, Any] | None = None) -> None:
+                 *, deterministic: bool = False, meta: Mapping[str, Any] | None = None) -> None:
         act = network.get("activation")
         if act not in _ACTIVATIONS:
             raise InputError(f"social policy network: unknown activation {act!r}; expected one of "
@@ -282,21 +289,40 @@ def _layers_from_state(state_dict: Mapping[str, Any], network: Mapping[str, Any]
     return layers
 
 
+def split_action_mode(spec: str | os.PathLike[str]) -> tuple[Path, bool | None]:
+    """A social-policy argument split into its path and action mode.
+
+    ``"runs/s/social.pt:argmax"`` -> ``(Path("runs/s/social.pt"), True)``; ``":sampled"``
+    -> False; no suffix (or a path that exists as given) -> ``(path, None)``: the default,
+    sampled.
+    """
+    text = os.fspath(spec)
+    head, sep, mode = text.rpartition(":")
+    if sep and mode in ACTION_MODES and not Path(text).exists():
+        return Path(head), ACTION_MODES[mode]
+    return Path(text), None
+
+
 def social_policy_file(path: str | os.PathLike[str]) -> Path:
-    """The ``.pt`` file a social-policy argument names: the path, or ``social.pt`` in a folder."""
-    p = Path(path)
+    """The ``.pt`` file a social-policy argument names: the path, or ``social.pt`` in a folder.
+
+    An action-mode suffix (:func:`split_action_mode`) is dropped.
+    """
+    p = split_action_mode(path)[0]
     return p / "social.pt" if p.is_dir() else p
 
 
-def load_social_policy(path: str | os.PathLike[str], *, deterministic: bool = True) -> LearnedSocial:
+def load_social_policy(path: str | os.PathLike[str], *, deterministic: bool | None = None) -> LearnedSocial:
     """Read a social policy file (``social.pt`` + ``social.json``) for the simulator.
 
     Parameters
     ----------
     path : path-like
-        The ``.pt`` file, or a folder holding ``social.pt``.
-    deterministic : bool
-        Argmax actions (default) or sampled from the world streams.
+        The ``.pt`` file, or a folder holding ``social.pt``; ``:argmax`` / ``:sampled``
+        appended chooses the action mode.
+    deterministic : bool, optional
+        Argmax actions (True) or sampled from the world streams (False); overrides the
+        path's suffix. Default: the suffix, else sampled.
 
     Returns
     -------
@@ -312,6 +338,9 @@ def load_social_policy(path: str | os.PathLike[str], *, deterministic: bool = Tr
     """
     from isgmt_train.weights import load_weights
 
+    mode = split_action_mode(path)[1]
+    if deterministic is None:
+        deterministic = bool(mode)
     p = social_policy_file(path)
     state, meta = load_weights(p, kind="social")
     layers = _layers_from_state(state, meta["network"], f"social policy {p}")

@@ -34,7 +34,7 @@ __all__ = ["AUTHORS_ENV_STEPS_PER_S", "as_learned", "evaluate_social", "guide_re
 AUTHORS_ENV_STEPS_PER_S = (200.0, 245.0)
 
 
-def as_learned(meta: MetaPolicy, deterministic: bool = True, meta_info: dict | None = None) -> LearnedSocial:
+def as_learned(meta: MetaPolicy, deterministic: bool = False, meta_info: dict | None = None) -> LearnedSocial:
     """The meta-policy's actor as the simulator's :class:`LearnedSocial` (no file in between)."""
     layers = [(lin.weight.detach().numpy(), lin.bias.detach().numpy()) for lin in meta.actor.layers]
     return LearnedSocial(layers, meta.actor.spec(), deterministic=deterministic, meta=meta_info)

@@ -120,18 +120,26 @@ def test_policy_decides_once_per_policy_step():
 
 
 def test_vector_env_takes_a_policy_file(tmp_path):
-    pol, layers = random_policy()
+    pol, layers = random_policy(deterministic=False, scale=0.3)
     path = save_policy(tmp_path / "social.pt", layers)
     loaded = load_social_policy(tmp_path)  # a folder holding social.pt
     assert loaded.content_sha256 == json.loads((tmp_path / "social.json").read_text())["content_sha256"]
-    runs = []
-    for social in (str(path), path, loaded, pol):
+    assert not loaded.deterministic  # sampled by default
+
+    def run(social):
         env = make_vector_env("t-intersection", 8, seed=2, beta="uniform:-1,3", social=social)
         env.reset()
-        obs = [env.step(np.full(8, 2))[0] for _ in range(30)]
-        runs.append(np.stack(obs))
+        return np.stack([env.step(np.full(8, 2))[0] for _ in range(30)])
+
+    runs = [run(s) for s in (str(path), path, loaded, pol, f"{path}:sampled")]
     for r in runs[1:]:
         np.testing.assert_allclose(r, runs[0], atol=1e-6)
+    argmax = [run(s) for s in (f"{path}:argmax", f"{tmp_path}:argmax", random_policy(deterministic=True, scale=0.3)[0])]
+    assert load_social_policy(f"{path}:argmax").deterministic
+    assert not load_social_policy(f"{path}:argmax", deterministic=False).deterministic
+    for r in argmax[1:]:
+        np.testing.assert_allclose(r, argmax[0], atol=1e-6)
+    assert not np.allclose(argmax[0], runs[0])
     # and it is not the scripted model
     env = make_vector_env("t-intersection", 8, seed=2, beta="uniform:-1,3")
     env.reset()

@@ -33,7 +33,7 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
         torch.nn.init.normal_(lin.weight, std=0.7)
     path = save_weights(tmp_path / "social.pt", meta.actor.state_dict(), {"network": meta.actor.spec()},
                         kind="social")
-    loaded = load_social_policy(path)
+    loaded = load_social_policy(path, deterministic=True)
     config = SimConfig.from_kwargs(scenario="roundabout", beta="uniform:-1,3", beta_mode="vehicle")
     env = MultiAgentSocialEnv(config, 32, seed=4, ego_policy=2)
     obs, present = env.reset()
@@ -44,7 +44,7 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
             want = meta.policy(x).argmax(1).numpy()
         got = loaded.decide(env.state)
         np.testing.assert_array_equal(got[present], want)
-        np.testing.assert_array_equal(as_learned(meta).decide(env.state), got)
+        np.testing.assert_array_equal(as_learned(meta, deterministic=True).decide(env.state), got)
         n += len(want)
         obs, *_ = env.step(got)
         present = env.state.valid[:, 1:]
