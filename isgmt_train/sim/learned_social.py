@@ -54,7 +54,6 @@ ACTION_MODES = {"sampled": False, "argmax": True}
 NETWORK_TYPE = "social-mlp"
 #: Which agent observation layout the network reads (bumped when ``agent_observations`` changes).
 OBSERVATION_VERSION = 2
-_ACTIVATIONS = {"tanh": lambda h: np.tanh(h, out=h), "relu": lambda h: np.maximum(h, 0.0, out=h)}
 #: Salt of the social draws' keys: distinct from the world keys the spawn kernel uses.
 _SALT = np.uint64(0x50C1A1AC7105EED5)
 
@@ -105,14 +104,46 @@ def _present_observations(valid, route, s, v, yaw, x, y, beta, gap, v_lead, leng
     return n
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _dense(x, w, b, out):  # pragma: no cover
-    """``out = x @ w + b`` row by row (float32; ``w`` of shape (in, out)).
+#: Activation codes of :func:`_dense` (0: none, the logits layer).
+_ACT_CODES = {"tanh": 1, "relu": 2}
+# Eigen's float tanh: a 13/6 rational function on [-7.9053, 7.9053] (outside, ±1 to
+# float32 precision), a few ulp from tanh; vectorisable, unlike libm's scalar tanhf.
+_TANH_CLAMP = 7.90531110763549805
+_TANH_A = (4.89352455891786e-03, 6.37261928875436e-04, 1.48572235717979e-05, 5.12229709037114e-08,
+           -8.60467152213735e-11, 2.00018790482477e-13, -2.76076847742355e-16)
+_TANH_B = (4.89352518554385e-03, 2.26843463243900e-03, 1.18534705686654e-04, 1.19825839466702e-06)
 
-    A compiled loop instead of numpy's matmul: BLAS starts its worker threads on every
-    call, and on a loaded 2-core machine that cost 5-13x the single-threaded time
-    (measured: 35 ms vs 2.6 ms for 4,700 × 24 @ 24 × 32). The inner loop runs over the
-    outputs, contiguous and independent, so it vectorises without reassociating sums.
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _tanh32(x):  # pragma: no cover
+    """tanh of a float32 by the rational approximation above (float32 arithmetic)."""
+    f = np.float32
+    x = min(max(x, f(-_TANH_CLAMP)), f(_TANH_CLAMP))
+    x2 = x * x
+    p = f(_TANH_A[6])
+    p = p * x2 + f(_TANH_A[5])
+    p = p * x2 + f(_TANH_A[4])
+    p = p * x2 + f(_TANH_A[3])
+    p = p * x2 + f(_TANH_A[2])
+    p = p * x2 + f(_TANH_A[1])
+    p = p * x2 + f(_TANH_A[0])
+    q = f(_TANH_B[3])
+    q = q * x2 + f(_TANH_B[2])
+    q = q * x2 + f(_TANH_B[1])
+    q = q * x2 + f(_TANH_B[0])
+    return x * p / q
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _dense(x, w, b, act, out):  # pragma: no cover
+    """``out = act(x @ w + b)`` row by row (float32; ``w`` of shape (in, out)).
+
+    A compiled loop instead of numpy's matmul and tanh: BLAS starts its worker threads
+    on every call, which on a loaded 2-core machine cost 5-13x the single-threaded time
+    (measured: 35 ms vs 2.6 ms for 4,700 × 24 @ 24 × 32), and numpy's float32 tanh was
+    the largest single cost of the learned step. The inner loops run over the outputs,
+    contiguous and independent, so they vectorise without reassociating sums.
+    ``act``: 0 none, 1 tanh (:func:`_tanh32`), 2 relu.
     """
     n, k = x.shape
     m = w.shape[1]
@@ -123,6 +154,12 @@ def _dense(x, w, b, out):  # pragma: no cover
             xi = x[r, i]
             for j in range(m):
                 out[r, j] += xi * w[i, j]
+        if act == 1:
+            for j in range(m):
+                out[r, j] = _tanh32(out[r, j])
+        elif act == 2:
+            for j in range(m):
+                out[r, j] = max(out[r, j], np.float32(0.0))
 
 
 def present_observations(state: WorldState) -> np.ndarray:
@@ -192,9 +229,9 @@ class LearnedSocial:
     def __init__(self, layers: Sequence[tuple[np.ndarray, np.ndarray]], network: Mapping[str, Any],
                  *, deterministic: bool = False, meta: Mapping[str, Any] | None = None) -> None:
         act = network.get("activation")
-        if act not in _ACTIVATIONS:
+        if act not in _ACT_CODES:
             raise InputError(f"social policy network: unknown activation {act!r}; expected one of "
-                             f"{sorted(_ACTIVATIONS)}")
+                             f"{sorted(_ACT_CODES)}")
         # transposed once so the forward pass is x @ W (rows = agents)
         self.weights = [(np.ascontiguousarray(np.asarray(w, np.float32).T), np.asarray(b, np.float32))
                         for w, b in layers]
@@ -202,7 +239,7 @@ class LearnedSocial:
         self.n_actions = int(network["n_actions"])
         self.deterministic = bool(deterministic)
         self.meta = dict(meta or {})
-        self._act = _ACTIVATIONS[act]
+        self._act = _ACT_CODES[act]
 
     @property
     def content_sha256(self) -> str | None:
@@ -215,8 +252,8 @@ class LearnedSocial:
         last = len(self.weights) - 1
         for k, (w, b) in enumerate(self.weights):
             out = np.empty((len(h), w.shape[1]), np.float32)
-            _dense(h, w, b, out)
-            h = self._act(out) if k < last else out
+            _dense(h, w, b, self._act if k < last else 0, out)
+            h = out
         return h
 
     def decide(self, state: WorldState) -> np.ndarray:

@@ -280,3 +280,14 @@ def test_t_intersection_social_routes_never_conflict():
         st, _, te, tr, _ = core.step(st, np.full(32, 1), None)
         st = core.reset_worlds(st, te | tr)
     assert not agent_observations(st)[..., BASE_OBS_DIM:].any()
+
+
+def test_compiled_tanh_is_within_float32_rounding_of_tanh():
+    from isgmt_train.sim.learned_social import _dense
+
+    x = np.linspace(-12, 12, 200_001, dtype=np.float32)[:, None]
+    out = np.empty_like(x)
+    _dense(x, np.ones((1, 1), np.float32), np.zeros(1, np.float32), 1, out)
+    exact = np.tanh(x[:, 0].astype(np.float64))
+    assert np.abs(out[:, 0] - exact).max() < 1e-6
+    assert (np.abs(out) <= 1).all() and (np.diff(out[:, 0]) >= 0).all()  # bounded and monotone
