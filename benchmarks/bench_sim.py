@@ -14,11 +14,11 @@ Measures, on this machine and in this process:
   policy over 15 Hz physics, so per-policy-step overhead (observation, autoreset, infos)
   is amortised over ten physics steps. Never the headline number;
 - the learned social model (``social=`` a :class:`~isgmt_train.sim.learned_social.LearnedSocial`
-  MLP of the shipped size, batched over the present social slots, deterministic) at 1024
-  worlds on the T-intersection, beside the scripted model's row of the same run (label
-  ``learned social``; target ≥ 100k env steps/s, issue 11). The shipped default policy
-  when it exists, else a random MLP of the default size (throughput does not depend on
-  the weights);
+  MLP of the shipped size, batched over the present social slots, sampled actions: the
+  default) at 1024 worlds on the T-intersection, beside the scripted model's row of the
+  same run (label ``learned social``; target ≥ 100k env steps/s, issue 11); with
+  ``--social-only`` also its argmax row. The shipped default policy when it exists, else
+  a random MLP of the default size (throughput does not depend on the weights);
 - stable-baselines3 PPO on the isgmt ego task (``Sb3VecEnv``), end to end.
 
 Prints env steps/s, simulated seconds per wall second, and the ratio to the highway-env
@@ -245,7 +245,7 @@ def main(argv=None) -> dict:
 
 def _print_learned(rows) -> None:
     scripted = next((x for x in rows if x["env"] == "isgmt t-intersection" and x["num_envs"] == 1024), None)
-    learned = next((x for x in rows if "learned social" in x["env"]), None)
+    learned = next((x for x in rows if "learned social" in x["env"] and "argmax" not in x["env"]), None)
     if learned is None:
         return
     ok = "meets" if learned["steps_per_s"] >= TARGET_LEARNED_SOCIAL else "MISSES"
@@ -257,11 +257,16 @@ def _print_learned(rows) -> None:
 def social_rows(args, first: float) -> dict:
     """The scripted and the learned social model's rows, alternated (T-intersection, 1024 worlds)."""
     steps = 30 if args.quick else 100
+    import copy
+
     pol, how = learned_social_policy("t-intersection")
+    argmax = copy.copy(pol)
+    argmax.deterministic = True
     rows = []
-    for _ in range(2):  # alternate so a neighbour's burst of load hits both alike
+    for _ in range(3):  # alternate so a neighbour's burst of load hits all alike
         rows.append(bench_isgmt("t-intersection", 1024, steps))
         rows.append(bench_isgmt("t-intersection", 1024, steps, social=pol, social_label=how))
+        rows.append(bench_isgmt("t-intersection", 1024, steps, social=argmax, social_label=f"{how}, argmax"))
     out_rows = []
     for label in {r["env"]: None for r in rows}:
         rs = [r for r in rows if r["env"] == label]
@@ -271,7 +276,9 @@ def social_rows(args, first: float) -> dict:
     for r in out_rows:
         print(f"{r['env']:<60}{r['num_envs']:>7}{r['steps_per_s']:>14,.0f}")
     _print_learned(out_rows)
-    out = {"rows": out_rows, "first_steps_s": first, "policy": how}
+    import os
+
+    out = {"rows": out_rows, "first_steps_s": first, "policy": how, "load_average": list(os.getloadavg())}
     if args.json:
         from isgmt_data._atomic import write_text_atomic
 

@@ -192,6 +192,54 @@ def network_spec(hidden: Sequence[int], n_actions: int, activation: str = "tanh"
             "hidden": [int(h) for h in hidden], "n_actions": int(n_actions), "activation": activation}
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _softmax_rows(logits, u, out):  # pragma: no cover
+    """Inverse-CDF draws from ``softmax(logits[r])`` with ``u[r]`` into ``out[r]`` (float32 CDF)."""
+    n, k = logits.shape
+    cdf = np.empty(k, np.float32)
+    for r in range(n):
+        top = logits[r, 0]
+        for j in range(1, k):
+            top = max(top, logits[r, j])
+        acc = np.float32(0.0)
+        for j in range(k):
+            acc += np.exp(logits[r, j] - top)
+            cdf[j] = acc
+        thresh = u[r] * cdf[k - 1]
+        a = 0
+        for j in range(k):
+            a += cdf[j] < thresh
+        out[r] = min(a, k - 1)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _scatter_present(valid, logits, u, sample, out):  # pragma: no cover
+    """Actions of the present social slots (row-major, as :func:`_present_observations`) into ``out``.
+
+    ``sample``: inverse-CDF draws with the slots' uniforms ``u`` (n_worlds, n_social);
+    else the argmax (first of equal logits, as ``numpy.argmax``).
+    """
+    n_w, n_v = valid.shape
+    k = logits.shape[1]
+    row = np.empty(1, np.int64)
+    n = 0
+    for w in range(n_w):
+        for i in range(1, n_v):
+            if not valid[w, i]:
+                out[w, i - 1] = 0
+                continue
+            if sample:
+                _softmax_rows(logits[n:n + 1], u[w, i - 1:i], row)
+                out[w, i - 1] = row[0]
+            else:
+                best = 0
+                for j in range(1, k):
+                    if logits[n, j] > logits[n, best]:
+                        best = j
+                out[w, i - 1] = best
+            n += 1
+
+
 def softmax_sample(logits: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Inverse-CDF draw from ``softmax(logits)`` row by row with the uniforms ``u``.
 
@@ -204,10 +252,9 @@ def softmax_sample(logits: np.ndarray, u: np.ndarray) -> np.ndarray:
     -------
     ndarray of shape (n,), int64
     """
-    z = logits - logits.max(axis=1, keepdims=True)
-    p = np.exp(z)
-    cdf = np.cumsum(p, axis=1)
-    return np.minimum((cdf < (u * cdf[:, -1])[:, None]).sum(axis=1), logits.shape[1] - 1).astype(np.int64)
+    out = np.empty(len(logits), np.int64)
+    _softmax_rows(np.ascontiguousarray(logits, np.float32), np.ascontiguousarray(u, np.float64), out)
+    return out
 
 
 class LearnedSocial:
@@ -266,16 +313,13 @@ class LearnedSocial:
         if n_speeds != self.n_actions:
             raise InputError(f"social policy has {self.n_actions} speed actions but the simulator "
                              f"config has {n_speeds} social_speeds; use the config it was trained with")
-        present = state.valid[:, 1:]
-        out = np.zeros(present.shape, np.int64)
-        if not present.any():
+        out = np.zeros((state.n_worlds, state.n_vehicles - 1), np.int64)
+        obs = present_observations(state)
+        if not len(obs):
             return out
-        logits = self.logits(present_observations(state))
-        if self.deterministic:
-            out[present] = logits.argmax(axis=1)
-            return out
-        u = self.uniforms(state)[present]
-        out[present] = softmax_sample(logits, u)
+        logits = self.logits(obs)
+        u = self.uniforms(state) if not self.deterministic else np.empty((1, 1))
+        _scatter_present(state.valid, logits, u, not self.deterministic, out)
         return out
 
     @staticmethod
