@@ -81,6 +81,8 @@ def test_a_short_run_improves_the_social_return():
     (["social", "--n-envs", "0"], "--n-envs"),
     (["social", "--c", "-1"], "c (the guide KL weight)"),
     (["social", "--episodes", "0"], "--episodes"),
+    (["social", "--checkpoint-every", "-1"], "--checkpoint-every"),
+    (["social", "--resume", "--overwrite"], "exclude each other"),
 ])
 def test_bad_arguments_exit_2_with_one_line(argv, match, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
