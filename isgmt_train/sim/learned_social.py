@@ -8,10 +8,15 @@ every world in one numpy forward pass (float32, no torch: the simulator stays li
 single-threaded), and :func:`command_from_actions` turns the chosen speeds into the
 step's :class:`~isgmt_train.sim.social.SocialCommand`.
 
-Actions are the argmax by default. Sampled actions (``deterministic=False``) draw one
-uniform per slot from the world's own counter-based stream (:mod:`isgmt_train.sim._random`,
-salted so the draws never coincide with the simulator's spawn draws) at the draw index
-``(episode, step)``: a seed gives identical rollouts however the worlds are batched.
+Actions are *sampled* by default: one uniform per slot from the world's own
+counter-based stream (:mod:`isgmt_train.sim._random`, salted so the draws never
+coincide with the simulator's spawn draws) at the draw index ``(episode, step)``, so a
+seed gives identical rollouts however the worlds are batched. The argmax
+(``deterministic=True``, or a policy path ending in ``:argmax``, see
+:func:`split_action_mode`) is available but is not the default: PPO trains π(a | s, β)
+as a distribution, and the argmax of the shipped policies is the same action at almost
+every β (``docs/social.md``, "Deterministic or sampled", measured by
+``benchmarks/social_action_mode.py``).
 
 The policy decides once per policy step (:meth:`LearnedSocial.decide`, called by
 :func:`isgmt_train.sim.core.step`); with ``action_repeat > 1`` the same speeds hold over
@@ -36,25 +41,26 @@ from numba import njit
 from isgmt_data.errors import InputError
 from isgmt_train.sim import _kernels, _random
 from isgmt_train.sim.dynamics import FREE_GAP, leaders
-from isgmt_train.sim.multiagent import AGENT_OBS_DIM
+from isgmt_train.sim.multiagent import AGENT_OBS_DIM, BASE_OBS_DIM, world_conflicts
 from isgmt_train.sim.social import SocialCommand, command_from_actions
 from isgmt_train.sim.state import WorldState
 
-__all__ = ["NETWORK_TYPE", "OBSERVATION_VERSION", "LearnedSocial", "load_social_policy", "network_spec",
-           "present_observations", "social_policy_file", "softmax_sample"]
+__all__ = ["ACTION_MODES", "NETWORK_TYPE", "OBSERVATION_VERSION", "LearnedSocial", "load_social_policy",
+           "network_spec", "present_observations", "social_policy_file", "softmax_sample", "split_action_mode"]
 
+#: Suffixes of a policy path that choose the action mode (``PATH:argmax``); none: sampled.
+ACTION_MODES = {"sampled": False, "argmax": True}
 #: The sidecar's ``network["type"]`` of a social MLP.
 NETWORK_TYPE = "social-mlp"
 #: Which agent observation layout the network reads (bumped when ``agent_observations`` changes).
-OBSERVATION_VERSION = 1
-_ACTIVATIONS = {"tanh": np.tanh, "relu": lambda h: np.maximum(h, 0.0, out=h)}
+OBSERVATION_VERSION = 2
 #: Salt of the social draws' keys: distinct from the world keys the spawn kernel uses.
 _SALT = np.uint64(0x50C1A1AC7105EED5)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _present_observations(valid, route, s, v, yaw, x, y, beta, gap, v_lead, lengths, zone_lo, zone_hi,
-                          R, vref, half, free_gap, out):  # pragma: no cover
+                          n_routes, conf, yields, R, vref, half, free_gap, out):  # pragma: no cover
     """Rows of :func:`agent_observations` for the present social slots, in row-major order.
 
     The same features as the numpy function (equal to float32 rounding), computed only
@@ -92,8 +98,68 @@ def _present_observations(valid, route, s, v, yaw, x, y, beta, gap, v_lead, leng
             out[n, 11] = enz_f
             out[n, 12] = min(g / R, 1.0) if g < free_gap else 1.0
             out[n, 13] = (v_lead[w, i] - v[w, i]) / vref if g < free_gap else 0.0
+            world_conflicts(w, i, valid, route, s, v, n_routes, conf, yields, half, R, vref, out, n,
+                            BASE_OBS_DIM)
             n += 1
     return n
+
+
+#: Activation codes of :func:`_dense` (0: none, the logits layer).
+_ACT_CODES = {"tanh": 1, "relu": 2}
+# Eigen's float tanh: a 13/6 rational function on [-7.9053, 7.9053] (outside, ±1 to
+# float32 precision), a few ulp from tanh; vectorisable, unlike libm's scalar tanhf.
+_TANH_CLAMP = 7.90531110763549805
+_TANH_A = (4.89352455891786e-03, 6.37261928875436e-04, 1.48572235717979e-05, 5.12229709037114e-08,
+           -8.60467152213735e-11, 2.00018790482477e-13, -2.76076847742355e-16)
+_TANH_B = (4.89352518554385e-03, 2.26843463243900e-03, 1.18534705686654e-04, 1.19825839466702e-06)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _tanh32(x):  # pragma: no cover
+    """tanh of a float32 by the rational approximation above (float32 arithmetic)."""
+    f = np.float32
+    x = min(max(x, f(-_TANH_CLAMP)), f(_TANH_CLAMP))
+    x2 = x * x
+    p = f(_TANH_A[6])
+    p = p * x2 + f(_TANH_A[5])
+    p = p * x2 + f(_TANH_A[4])
+    p = p * x2 + f(_TANH_A[3])
+    p = p * x2 + f(_TANH_A[2])
+    p = p * x2 + f(_TANH_A[1])
+    p = p * x2 + f(_TANH_A[0])
+    q = f(_TANH_B[3])
+    q = q * x2 + f(_TANH_B[2])
+    q = q * x2 + f(_TANH_B[1])
+    q = q * x2 + f(_TANH_B[0])
+    return x * p / q
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _dense(x, w, b, act, out):  # pragma: no cover
+    """``out = act(x @ w + b)`` row by row (float32; ``w`` of shape (in, out)).
+
+    A compiled loop instead of numpy's matmul and tanh: BLAS starts its worker threads
+    on every call, which on a loaded 2-core machine cost 5-13x the single-threaded time
+    (measured: 35 ms vs 2.6 ms for 4,700 × 24 @ 24 × 32), and numpy's float32 tanh was
+    the largest single cost of the learned step. The inner loops run over the outputs,
+    contiguous and independent, so they vectorise without reassociating sums.
+    ``act``: 0 none, 1 tanh (:func:`_tanh32`), 2 relu.
+    """
+    n, k = x.shape
+    m = w.shape[1]
+    for r in range(n):
+        for j in range(m):
+            out[r, j] = b[j]
+        for i in range(k):
+            xi = x[r, i]
+            for j in range(m):
+                out[r, j] += xi * w[i, j]
+        if act == 1:
+            for j in range(m):
+                out[r, j] = _tanh32(out[r, j])
+        elif act == 2:
+            for j in range(m):
+                out[r, j] = max(out[r, j], np.float32(0.0))
 
 
 def present_observations(state: WorldState) -> np.ndarray:
@@ -105,7 +171,8 @@ def present_observations(state: WorldState) -> np.ndarray:
     gap, v_lead = leaders(state, cfg.vehicle_length)
     out = np.empty((int(state.valid[:, 1:].sum()), AGENT_OBS_DIM), np.float32)
     _present_observations(state.valid, state.route, state.s, state.v, state.yaw, state.x, state.y, state.beta,
-                          gap, v_lead, lay.lengths, lay.zone_lo, lay.zone_hi, float(cfg.obs_range),
+                          gap, v_lead, lay.lengths, lay.zone_lo, lay.zone_hi, lay.n_routes,
+                          lay.stacked["conf"], lay.stacked["conf_yields"], float(cfg.obs_range),
                           float(lay.v_ref), 0.5 * cfg.vehicle_length, float(FREE_GAP), out)
     return out
 
@@ -125,6 +192,54 @@ def network_spec(hidden: Sequence[int], n_actions: int, activation: str = "tanh"
             "hidden": [int(h) for h in hidden], "n_actions": int(n_actions), "activation": activation}
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _softmax_rows(logits, u, out):  # pragma: no cover
+    """Inverse-CDF draws from ``softmax(logits[r])`` with ``u[r]`` into ``out[r]`` (float32 CDF)."""
+    n, k = logits.shape
+    cdf = np.empty(k, np.float32)
+    for r in range(n):
+        top = logits[r, 0]
+        for j in range(1, k):
+            top = max(top, logits[r, j])
+        acc = np.float32(0.0)
+        for j in range(k):
+            acc += np.exp(logits[r, j] - top)
+            cdf[j] = acc
+        thresh = u[r] * cdf[k - 1]
+        a = 0
+        for j in range(k):
+            a += cdf[j] < thresh
+        out[r] = min(a, k - 1)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _scatter_present(valid, logits, u, sample, out):  # pragma: no cover
+    """Actions of the present social slots (row-major, as :func:`_present_observations`) into ``out``.
+
+    ``sample``: inverse-CDF draws with the slots' uniforms ``u`` (n_worlds, n_social);
+    else the argmax (first of equal logits, as ``numpy.argmax``).
+    """
+    n_w, n_v = valid.shape
+    k = logits.shape[1]
+    row = np.empty(1, np.int64)
+    n = 0
+    for w in range(n_w):
+        for i in range(1, n_v):
+            if not valid[w, i]:
+                out[w, i - 1] = 0
+                continue
+            if sample:
+                _softmax_rows(logits[n:n + 1], u[w, i - 1:i], row)
+                out[w, i - 1] = row[0]
+            else:
+                best = 0
+                for j in range(1, k):
+                    if logits[n, j] > logits[n, best]:
+                        best = j
+                out[w, i - 1] = best
+            n += 1
+
+
 def softmax_sample(logits: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Inverse-CDF draw from ``softmax(logits)`` row by row with the uniforms ``u``.
 
@@ -137,10 +252,9 @@ def softmax_sample(logits: np.ndarray, u: np.ndarray) -> np.ndarray:
     -------
     ndarray of shape (n,), int64
     """
-    z = logits - logits.max(axis=1, keepdims=True)
-    p = np.exp(z)
-    cdf = np.cumsum(p, axis=1)
-    return np.minimum((cdf < (u * cdf[:, -1])[:, None]).sum(axis=1), logits.shape[1] - 1).astype(np.int64)
+    out = np.empty(len(logits), np.int64)
+    _softmax_rows(np.ascontiguousarray(logits, np.float32), np.ascontiguousarray(u, np.float64), out)
+    return out
 
 
 class LearnedSocial:
@@ -154,17 +268,17 @@ class LearnedSocial:
     network : mapping
         The :func:`network_spec` dict the layers follow.
     deterministic : bool
-        Argmax actions (default); False samples from the world streams.
+        Argmax actions; False (default) samples from the world streams.
     meta : mapping, optional
         The policy file's sidecar (provenance; ``content_sha256`` names the policy).
     """
 
     def __init__(self, layers: Sequence[tuple[np.ndarray, np.ndarray]], network: Mapping[str, Any],
-                 *, deterministic: bool = True, meta: Mapping[str, Any] | None = None) -> None:
+                 *, deterministic: bool = False, meta: Mapping[str, Any] | None = None) -> None:
         act = network.get("activation")
-        if act not in _ACTIVATIONS:
+        if act not in _ACT_CODES:
             raise InputError(f"social policy network: unknown activation {act!r}; expected one of "
-                             f"{sorted(_ACTIVATIONS)}")
+                             f"{sorted(_ACT_CODES)}")
         # transposed once so the forward pass is x @ W (rows = agents)
         self.weights = [(np.ascontiguousarray(np.asarray(w, np.float32).T), np.asarray(b, np.float32))
                         for w, b in layers]
@@ -172,7 +286,7 @@ class LearnedSocial:
         self.n_actions = int(network["n_actions"])
         self.deterministic = bool(deterministic)
         self.meta = dict(meta or {})
-        self._act = _ACTIVATIONS[act]
+        self._act = _ACT_CODES[act]
 
     @property
     def content_sha256(self) -> str | None:
@@ -181,13 +295,12 @@ class LearnedSocial:
 
     def logits(self, obs: np.ndarray) -> np.ndarray:
         """Action logits of shape (n, n_actions), float32, for observations (n, AGENT_OBS_DIM)."""
-        h = np.asarray(obs, np.float32)
+        h = np.ascontiguousarray(obs, np.float32)
         last = len(self.weights) - 1
         for k, (w, b) in enumerate(self.weights):
-            h = h @ w
-            h += b
-            if k < last:
-                h = self._act(h)
+            out = np.empty((len(h), w.shape[1]), np.float32)
+            _dense(h, w, b, self._act if k < last else 0, out)
+            h = out
         return h
 
     def decide(self, state: WorldState) -> np.ndarray:
@@ -200,16 +313,13 @@ class LearnedSocial:
         if n_speeds != self.n_actions:
             raise InputError(f"social policy has {self.n_actions} speed actions but the simulator "
                              f"config has {n_speeds} social_speeds; use the config it was trained with")
-        present = state.valid[:, 1:]
-        out = np.zeros(present.shape, np.int64)
-        if not present.any():
+        out = np.zeros((state.n_worlds, state.n_vehicles - 1), np.int64)
+        obs = present_observations(state)
+        if not len(obs):
             return out
-        logits = self.logits(present_observations(state))
-        if self.deterministic:
-            out[present] = logits.argmax(axis=1)
-            return out
-        u = self.uniforms(state)[present]
-        out[present] = softmax_sample(logits, u)
+        logits = self.logits(obs)
+        u = self.uniforms(state) if not self.deterministic else np.empty((1, 1))
+        _scatter_present(state.valid, logits, u, not self.deterministic, out)
         return out
 
     @staticmethod
@@ -260,21 +370,40 @@ def _layers_from_state(state_dict: Mapping[str, Any], network: Mapping[str, Any]
     return layers
 
 
+def split_action_mode(spec: str | os.PathLike[str]) -> tuple[Path, bool | None]:
+    """A social-policy argument split into its path and action mode.
+
+    ``"runs/s/social.pt:argmax"`` -> ``(Path("runs/s/social.pt"), True)``; ``":sampled"``
+    -> False; no suffix (or a path that exists as given) -> ``(path, None)``: the default,
+    sampled.
+    """
+    text = os.fspath(spec)
+    head, sep, mode = text.rpartition(":")
+    if sep and mode in ACTION_MODES and not Path(text).exists():
+        return Path(head), ACTION_MODES[mode]
+    return Path(text), None
+
+
 def social_policy_file(path: str | os.PathLike[str]) -> Path:
-    """The ``.pt`` file a social-policy argument names: the path, or ``social.pt`` in a folder."""
-    p = Path(path)
+    """The ``.pt`` file a social-policy argument names: the path, or ``social.pt`` in a folder.
+
+    An action-mode suffix (:func:`split_action_mode`) is dropped.
+    """
+    p = split_action_mode(path)[0]
     return p / "social.pt" if p.is_dir() else p
 
 
-def load_social_policy(path: str | os.PathLike[str], *, deterministic: bool = True) -> LearnedSocial:
+def load_social_policy(path: str | os.PathLike[str], *, deterministic: bool | None = None) -> LearnedSocial:
     """Read a social policy file (``social.pt`` + ``social.json``) for the simulator.
 
     Parameters
     ----------
     path : path-like
-        The ``.pt`` file, or a folder holding ``social.pt``.
-    deterministic : bool
-        Argmax actions (default) or sampled from the world streams.
+        The ``.pt`` file, or a folder holding ``social.pt``; ``:argmax`` / ``:sampled``
+        appended chooses the action mode.
+    deterministic : bool, optional
+        Argmax actions (True) or sampled from the world streams (False); overrides the
+        path's suffix. Default: the suffix, else sampled.
 
     Returns
     -------
@@ -290,6 +419,9 @@ def load_social_policy(path: str | os.PathLike[str], *, deterministic: bool = Tr
     """
     from isgmt_train.weights import load_weights
 
+    mode = split_action_mode(path)[1]
+    if deterministic is None:
+        deterministic = bool(mode)
     p = social_policy_file(path)
     state, meta = load_weights(p, kind="social")
     layers = _layers_from_state(state, meta["network"], f"social policy {p}")

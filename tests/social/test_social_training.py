@@ -33,7 +33,7 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
         torch.nn.init.normal_(lin.weight, std=0.7)
     path = save_weights(tmp_path / "social.pt", meta.actor.state_dict(), {"network": meta.actor.spec()},
                         kind="social")
-    loaded = load_social_policy(path)
+    loaded = load_social_policy(path, deterministic=True)
     config = SimConfig.from_kwargs(scenario="roundabout", beta="uniform:-1,3", beta_mode="vehicle")
     env = MultiAgentSocialEnv(config, 32, seed=4, ego_policy=2)
     obs, present = env.reset()
@@ -44,7 +44,7 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
             want = meta.policy(x).argmax(1).numpy()
         got = loaded.decide(env.state)
         np.testing.assert_array_equal(got[present], want)
-        np.testing.assert_array_equal(as_learned(meta).decide(env.state), got)
+        np.testing.assert_array_equal(as_learned(meta, deterministic=True).decide(env.state), got)
         n += len(want)
         obs, *_ = env.step(got)
         present = env.state.valid[:, 1:]
@@ -81,6 +81,8 @@ def test_a_short_run_improves_the_social_return():
     (["social", "--n-envs", "0"], "--n-envs"),
     (["social", "--c", "-1"], "c (the guide KL weight)"),
     (["social", "--episodes", "0"], "--episodes"),
+    (["social", "--checkpoint-every", "-1"], "--checkpoint-every"),
+    (["social", "--resume", "--overwrite"], "exclude each other"),
 ])
 def test_bad_arguments_exit_2_with_one_line(argv, match, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
