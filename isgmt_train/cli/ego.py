@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from isgmt_train.cli._app import app
+from isgmt_train.cli._run_folders import check_resume_flags, partial_folder, prepare_out
 
 NaturalOpt = Annotated[
     str,
@@ -19,7 +20,8 @@ SocialOpt = Annotated[
     str,
     typer.Option(help="Social policy: 'scripted' (β-dependent scripted drivers), or a trained one "
                  "from 'isgmt-train social' (PATH: its social.pt with social.json, or their "
-                 "folder; read weights-only)."),
+                 "folder; read weights-only). Its actions are sampled from seeded per-world "
+                 "streams; PATH:argmax takes the most likely one."),
 ]
 TimestepsOpt = Annotated[int, typer.Option(help="PPO env steps (0.1 s of simulated time each, "
                                            "summed over worlds), the paper's 1e7 per policy; "
@@ -41,39 +43,6 @@ OverwriteOpt = Annotated[bool, typer.Option(
 CheckpointOpt = Annotated[int, typer.Option(
     help="Checkpoint every this many PPO rollouts (0: only between CEIS stages). Part of the "
          "run: each chunk starts from a seeded state, so --resume gives the same policy.")]
-
-
-def partial_folder(out_dir: Path) -> Path:
-    """Where a run into ``out_dir`` writes until it is complete: ``OUT.partial`` beside it."""
-    return out_dir.with_name(out_dir.name + ".partial")
-
-
-def _prepare_out(out_dir: Path, resume: bool, overwrite: bool) -> Path | None:
-    """Refuse or clear what is in the way; the staging folder, or None when nothing is left to do."""
-    from isgmt_data.cli.common import discard_folder
-    from isgmt_data.errors import InputError
-    from isgmt_train.ego.checkpoint import Checkpoint
-
-    if resume and overwrite:
-        raise InputError("--resume and --overwrite exclude each other: continue the run, or start again")
-    partial = partial_folder(out_dir)
-    finished = out_dir.is_dir() and any(out_dir.iterdir())
-    if partial.exists() and not partial.is_dir():
-        raise InputError(f"{partial} is a file; it is where --out {out_dir} is written: remove it")
-    if overwrite:
-        discard_folder(partial)
-    elif partial.is_dir():
-        if not resume:
-            raise InputError(f"--out {out_dir}: an interrupted run is kept in {partial}; pass --resume "
-                             "to continue it or --overwrite to start again")
-        if not Checkpoint(partial).exists():
-            discard_folder(partial)  # stopped before its first checkpoint: nothing to continue
-    elif finished:
-        if not resume:
-            raise InputError(f"--out {out_dir} holds a finished run; pass --overwrite to replace it, "
-                             "or choose another --out")
-        return None
-    return partial
 
 
 def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int, seed: int,
@@ -114,6 +83,7 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
                      if isinstance(s, str) and Path(s).exists()]
     check_output(out_dir, "folder", inputs=density_files)
     check_output(partial_folder(out_dir), "folder", inputs=density_files)
+    check_resume_flags(resume, overwrite)
     if checkpoint_every < 0:
         raise InputError(f"--checkpoint-every must be >= 0, got {checkpoint_every}")
     cfg = EgoTrainConfig(scheme=scheme, scenario=scenario, natural=natural, social=social,
@@ -123,7 +93,7 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
     # every input is checked: from here on this run writes. One run at a time on --out (and
     # its OUT.partial); a second one is refused, naming this one
     claim_output(out_dir)
-    work = _prepare_out(out_dir, resume, overwrite)
+    work = prepare_out(out_dir, resume, overwrite)
     if work is None:
         typer.echo(f"nothing to resume: {out_dir} holds a finished run (no {partial_folder(out_dir).name})")
         return

@@ -35,15 +35,14 @@ def social(
     """Train the nine guides π*_β̄ and the meta-policy π(a|s,β), measure them, write social.pt."""
     from isgmt_data.cli.common import (
         check_output,
+        claim_output,
         commit_folder,
         interrupt_hint,
-        keep,
         progress,
         watch_folder,
     )
     from isgmt_data.errors import InputError
-    from isgmt_train.cli.ego import _prepare_out as prepare_out
-    from isgmt_train.cli.ego import partial_folder
+    from isgmt_train.cli._run_folders import check_resume_flags, partial_folder, prepare_out
     from isgmt_train.sim.config import normalise_scenario
     from isgmt_train.social.ppo import PPOConfig
     from isgmt_train.social.train import DEFAULT_C, SocialTrainConfig
@@ -60,6 +59,8 @@ def social(
     out_dir = out if out is not None else Path("runs") / f"social-{scenario}-s{seed}"
     check_output(out_dir, "folder")
     check_output(partial_folder(out_dir), "folder")
+    check_resume_flags(resume, overwrite)
+    claim_output(out_dir)
     work = prepare_out(out_dir, resume, overwrite)
     if work is None:
         typer.echo(f"nothing to resume: {out_dir} holds a finished run (no {partial_folder(out_dir).name})")
@@ -80,7 +81,6 @@ def social(
     for stale in work.rglob(".*.tmp"):
         stale.unlink()
     commit_folder(work, out_dir)
-    keep(out_dir)
     path = out_dir / "social.pt"
     import json
 

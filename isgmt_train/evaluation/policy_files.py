@@ -342,13 +342,15 @@ def resolve_social(social: str | os.PathLike[str] | None) -> Any:
     ``"scripted"`` (or None) is the simulator's β-dependent scripted model. A path is a
     trained social policy (``social.pt`` + ``social.json`` from ``isgmt-train social``,
     or a folder holding them), loaded weights-only with
-    :func:`isgmt_train.sim.learned_social.load_social_policy` (deterministic actions), so
-    that training and evaluation read it the same way.
+    :func:`isgmt_train.sim.learned_social.load_social_policy`, so that training and
+    evaluation read it the same way: sampled actions from the world streams, or the
+    argmax with ``PATH:argmax`` (``docs/social.md`` measures why sampled is the default).
 
     Parameters
     ----------
     social : str, path-like or None
-        ``"scripted"`` (case-insensitive), None, or the path of a social policy file.
+        ``"scripted"`` (case-insensitive), None, or the path of a social policy file,
+        optionally suffixed ``:argmax`` or ``:sampled``.
 
     Returns
     -------
@@ -364,15 +366,15 @@ def resolve_social(social: str | os.PathLike[str] | None) -> Any:
     """
     if social is None or str(social).strip().lower() == "scripted":
         return "scripted"
-    path = Path(social)
+    from isgmt_train.sim.learned_social import load_social_policy, split_action_mode
+
+    path, _mode = split_action_mode(social)
     if not path.exists():
         raise MissingInputError(
             f"--social {social}: no such file; pass 'scripted' or the path of a trained social "
-            "policy (social.pt from 'isgmt-train social')"
+            "policy (social.pt from 'isgmt-train social', optionally with :argmax or :sampled)"
         )
-    from isgmt_train.sim.learned_social import load_social_policy
-
-    return load_social_policy(path)
+    return load_social_policy(social)
 
 
 def social_record(social: str | os.PathLike[str] | None) -> dict[str, Any]:
@@ -398,9 +400,10 @@ def social_record(social: str | os.PathLike[str] | None) -> dict[str, Any]:
     """
     if social is None or str(social).strip().lower() == "scripted":
         return {"kind": "scripted"}
-    from isgmt_train.sim.learned_social import social_policy_file
+    from isgmt_train.sim.learned_social import social_policy_file, split_action_mode
     from isgmt_train.weights import read_sidecar
 
     path = social_policy_file(social)
     return {"kind": "learned", "file": path.name,
-            "content_sha256": read_sidecar(path, kind="social")["content_sha256"]}
+            "content_sha256": read_sidecar(path, kind="social")["content_sha256"],
+            "actions": "argmax" if split_action_mode(social)[1] else "sampled"}

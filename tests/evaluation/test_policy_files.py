@@ -196,12 +196,17 @@ def test_social_record_names_the_policy_by_content(tmp_path):
     shipped = Path(__file__).resolve().parents[2] / "isgmt_train" / "social" / "data" / "t-intersection"
     assert social_record("scripted") == social_record(None) == {"kind": "scripted"}
     rec = social_record(shipped / "social.pt")
-    assert rec == {"kind": "learned", "file": "social.pt",
+    assert rec == {"kind": "learned", "file": "social.pt", "actions": "sampled",
                    "content_sha256": read_sidecar(shipped / "social.pt", kind="social")["content_sha256"]}
+    assert social_record(f"{shipped / 'social.pt'}:argmax") == {**rec, "actions": "argmax"}
     for f in ("social.pt", "social.json"):  # the same policy elsewhere has the same record
         shutil.copy(shipped / f, tmp_path / f)
     assert social_record(tmp_path / "social.pt") == rec
     assert social_record(tmp_path) == rec  # a folder names its social.pt
+    from isgmt_train.evaluation.policy_files import resolve_social
+
+    assert resolve_social(f"{tmp_path}:argmax").deterministic  # the suffix reaches the loader
+    assert not resolve_social(tmp_path).deterministic
     # the record reads the sidecar only; the weights are checked where they are loaded
     (tmp_path / "social.pt").write_bytes(b"not weights")
     assert social_record(tmp_path / "social.pt") == rec
