@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-#: The checkpoint file a resumable run keeps in its staging folder (ego and social alike).
-CHECKPOINT_FILE = "checkpoint.pt"
+from isgmt_train.checkpoint_file import CHECKPOINT_NAME
 
 
 def partial_folder(out_dir: Path) -> Path:
@@ -68,7 +67,7 @@ def prepare_out(out_dir: Path, resume: bool, overwrite: bool) -> Path | None:
         if not resume:
             raise InputError(f"--out {out_dir}: an interrupted run is kept in {partial}; pass --resume "
                              "to continue it or --overwrite to start again")
-        if not (partial / CHECKPOINT_FILE).is_file():
+        if not (partial / CHECKPOINT_NAME).is_file():
             discard_folder(partial)  # stopped before its first checkpoint: nothing to continue
     elif finished:
         if not resume:

@@ -23,23 +23,18 @@ a spec rounds weights to six digits, and a resumed run must draw the same β.
 
 from __future__ import annotations
 
-import io
 import json
 import os
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from isgmt_data._atomic import write_bytes_atomic
 from isgmt_data.errors import InputError
-from isgmt_data.provenance import json_default
+from isgmt_train.checkpoint_file import CHECKPOINT_NAME, CheckpointFile, check_same_run
 
 __all__ = ["CHECKPOINT_NAME", "Checkpoint", "check_same_run", "decode_density", "encode_density",
            "same_density"]
 
-#: File name of a run's checkpoint inside its output folder.
-CHECKPOINT_NAME = "checkpoint.pt"
 _FORMAT = "isgmt-checkpoint"
 _SCHEMA = 1
 
@@ -94,8 +89,8 @@ def same_density(d: Any) -> Any:
     return decode_density(json.loads(json.dumps(encode_density(d))))
 
 
-class Checkpoint:
-    """The checkpoint file of one run (``<folder>/checkpoint.pt``).
+class Checkpoint(CheckpointFile):
+    """The checkpoint file of one ego run (``<folder>/checkpoint.pt``).
 
     Parameters
     ----------
@@ -104,11 +99,7 @@ class Checkpoint:
     """
 
     def __init__(self, folder: str | os.PathLike[str]) -> None:
-        self.path = Path(folder) / CHECKPOINT_NAME
-
-    def exists(self) -> bool:
-        """Whether a checkpoint was written."""
-        return self.path.is_file()
+        super().__init__(folder, fmt=_FORMAT, schema=_SCHEMA, label="isgmt checkpoint")
 
     def save(self, model: Any, state: dict[str, Any]) -> None:
         """Write ``model``'s policy and optimizer and the JSON-able ``state``, atomically.
@@ -120,17 +111,12 @@ class Checkpoint:
         state : dict
             The run's own state (JSON-able; floats are kept exactly).
         """
-        import torch
-
-        blob: dict[str, Any] = {"format": _FORMAT, "schema": _SCHEMA,
-                                "state": json.dumps(state, default=json_default, allow_nan=True)}
+        entries: dict[str, Any] = {}
         if model is not None:
-            blob["policy"] = {k: v.detach().cpu().clone() for k, v in model.policy.state_dict().items()}
-            blob["optimizer"] = model.policy.optimizer.state_dict()
-            blob["num_timesteps"] = int(model.num_timesteps)
-        buf = io.BytesIO()
-        torch.save(blob, buf)
-        write_bytes_atomic(self.path, buf.getvalue())
+            entries["policy"] = {k: v.detach().cpu().clone() for k, v in model.policy.state_dict().items()}
+            entries["optimizer"] = model.policy.optimizer.state_dict()
+            entries["num_timesteps"] = int(model.num_timesteps)
+        self.write(entries, state)
 
     def load(self) -> dict[str, Any]:
         """The checkpoint: ``state`` (dict), and ``policy``, ``optimizer``, ``num_timesteps`` if saved.
@@ -140,35 +126,4 @@ class Checkpoint:
         InputError
             Not a checkpoint of this isgmt, or not readable weights-only.
         """
-        import torch
-
-        try:
-            blob = torch.load(self.path, map_location="cpu", weights_only=True)
-        except Exception as exc:  # anything torch refuses: foreign or damaged bytes
-            raise InputError(f"checkpoint {self.path}: unreadable ({type(exc).__name__}); "
-                             "rerun with --overwrite to start again") from None
-        if not isinstance(blob, dict) or blob.get("format") != _FORMAT or blob.get("schema") != _SCHEMA:
-            raise InputError(f"checkpoint {self.path}: not an isgmt checkpoint of this version; "
-                             "rerun with --overwrite to start again")
-        out = dict(blob)
-        out["state"] = json.loads(blob["state"])
-        return out
-
-    def remove(self) -> None:
-        """Delete the checkpoint (a finished run's folder keeps only its outputs)."""
-        self.path.unlink(missing_ok=True)
-
-
-def check_same_run(saved: dict[str, Any], current: dict[str, Any], where: Path) -> None:
-    """Refuse to resume a checkpoint that another configuration started.
-
-    Raises
-    ------
-    InputError
-        Naming the first settings that differ.
-    """
-    diff = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))
-    if diff:
-        shown = "; ".join(f"{k}: {saved.get(k)!r} then, {current.get(k)!r} now" for k in diff[:3])
-        raise InputError(f"--resume: the run in {where} was started with other settings ({shown}); "
-                         "resume with the same options, or pass --overwrite to start again")
+        return self.read()

@@ -23,21 +23,14 @@ The file is read with ``torch.load(weights_only=True)`` (no pickled objects).
 from __future__ import annotations
 
 import io
-import json
 import os
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from isgmt_data._atomic import write_bytes_atomic
-from isgmt_data.errors import InputError
-from isgmt_data.provenance import json_default
+from isgmt_train.checkpoint_file import CHECKPOINT_NAME, CheckpointFile, check_same_run
 
 __all__ = ["CHECKPOINT_NAME", "SocialCheckpoint", "check_same_run", "decode_world", "encode_world"]
-
-#: File name of a run's checkpoint in its work folder (as ``isgmt_train.ego.checkpoint``).
-CHECKPOINT_NAME = "checkpoint.pt"
 _FORMAT = "isgmt-social-checkpoint"
 _SCHEMA = 1
 #: Memoised arrays of a state that a step made, kept so a restored state equals it.
@@ -73,7 +66,7 @@ def decode_world(blob: bytes, config: Any, layout: Any) -> Any:
     return state
 
 
-class SocialCheckpoint:
+class SocialCheckpoint(CheckpointFile):
     """The checkpoint file of one social run (``<folder>/checkpoint.pt``).
 
     Parameters
@@ -83,11 +76,7 @@ class SocialCheckpoint:
     """
 
     def __init__(self, folder: str | os.PathLike[str]) -> None:
-        self.path = Path(folder) / CHECKPOINT_NAME
-
-    def exists(self) -> bool:
-        """Whether a checkpoint was written."""
-        return self.path.is_file()
+        super().__init__(folder, fmt=_FORMAT, schema=_SCHEMA, label="isgmt social-training checkpoint")
 
     def save(self, tensors: dict[str, Any], world: bytes | None, state: dict[str, Any]) -> None:
         """Write the tensors (state dicts, RNG states), the worlds and the JSON-able ``state``, atomically.
@@ -103,13 +92,10 @@ class SocialCheckpoint:
         """
         import torch
 
-        blob: dict[str, Any] = {"format": _FORMAT, "schema": _SCHEMA, **tensors,
-                                "state": json.dumps(state, default=json_default, allow_nan=True)}
+        entries = dict(tensors)
         if world is not None:
-            blob["world"] = torch.frombuffer(bytearray(world), dtype=torch.uint8)
-        buf = io.BytesIO()
-        torch.save(blob, buf)
-        write_bytes_atomic(self.path, buf.getvalue())
+            entries["world"] = torch.frombuffer(bytearray(world), dtype=torch.uint8)
+        self.write(entries, state)
 
     def load(self) -> dict[str, Any]:
         """The checkpoint's entries; ``state`` parsed, ``world`` as bytes (None if absent).
@@ -119,36 +105,6 @@ class SocialCheckpoint:
         InputError
             Not a social checkpoint of this isgmt, or not readable weights-only.
         """
-        import torch
-
-        try:
-            blob = torch.load(self.path, map_location="cpu", weights_only=True)
-        except Exception as exc:  # anything torch refuses: foreign or damaged bytes
-            raise InputError(f"checkpoint {self.path}: unreadable ({type(exc).__name__}); "
-                             "rerun with --overwrite to start again") from None
-        if not isinstance(blob, dict) or blob.get("format") != _FORMAT or blob.get("schema") != _SCHEMA:
-            raise InputError(f"checkpoint {self.path}: not an isgmt social-training checkpoint of this "
-                             "version; rerun with --overwrite to start again")
-        out = dict(blob)
-        out["state"] = json.loads(blob["state"])
-        out["world"] = blob["world"].numpy().tobytes() if "world" in blob else None
+        out = self.read()
+        out["world"] = out["world"].numpy().tobytes() if "world" in out else None
         return out
-
-    def remove(self) -> None:
-        """Delete the checkpoint (a finished run's folder keeps only its outputs)."""
-        self.path.unlink(missing_ok=True)
-
-
-def check_same_run(saved: dict[str, Any], current: dict[str, Any], where: Path) -> None:
-    """Refuse to resume a checkpoint that other settings started.
-
-    Raises
-    ------
-    InputError
-        Naming the first settings that differ.
-    """
-    diff = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))
-    if diff:
-        shown = "; ".join(f"{k}: {saved.get(k)!r} then, {current.get(k)!r} now" for k in diff[:3])
-        raise InputError(f"--resume: the social run in {where} was started with other settings ({shown}); "
-                         "resume with the same options, or pass --overwrite to start again")

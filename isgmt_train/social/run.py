@@ -206,7 +206,7 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
     settings = _run_settings(cfg, n_episodes)
     saved = ckpt.load() if resume and ckpt.exists() else None
     if saved is not None:
-        check_same_run(saved["state"]["settings"], settings, out_dir)
+        check_same_run(saved["state"]["settings"], settings, out_dir, what="social run")
     phase = saved["state"]["phase"] if saved is not None else "guides"
     g_steps, m_steps = cfg.phase_steps()
     stage = on_stage or (lambda name: None)
