@@ -478,6 +478,18 @@ def recording_decisions(
     s0 = arc[d_row]
     v0 = spd[d_row]
 
+    # Road users farther from the subject than it could reach a leader or a partner can
+    # be neither (triangle inequality: the conflict point is within reach of both, the
+    # leader within leader_range along the path); dropping them up front changes no
+    # result and spares their projections (a 1 m slack covers the 2 m resampling)
+    t_h = H * DT
+    reach_all = cc.max_reach(v0)
+    near_subject = np.maximum(pc.clear_dist, reach_all + v0 * pc.claim_time + pc.collision_dist)
+    near_leader = pc.leader_range + pc.lane_dist
+    slack = 5.0
+    cached_keys = np.zeros(0, np.int64)
+    cached = (np.zeros(0, bool), np.zeros(0), np.zeros(0))
+
     out_r1, out_r2, out_tr, out_np, out_ch, out_err, out_fr, out_ok = [], [], [], [], [], [], [], []
     for c0 in range(0, len(d_track), chunk):
         c = slice(c0, c0 + chunk)
@@ -486,10 +498,27 @@ def recording_decisions(
         alive[np.arange(len(dt_)), dt_] = False
         ps, po = np.nonzero(alive)
         orow = off[po] + (df_[ps] - init[po])
-        # conflicts of the unique (subject, other) path pairs
+        srow = d_row[c][ps]
+        near_partner = near_subject[c][ps] + pc.conflict_dist + np.maximum(
+            pc.clear_dist, np.maximum(spd[orow], pc.u_floor) * t_h + pc.react_margin
+        )
+        far = np.hypot(x[orow] - x[srow], y[orow] - y[srow]) > np.maximum(near_partner, near_leader) + slack
+        ps, po, orow = ps[~far], po[~far], orow[~far]
+        # conflicts of the unique (subject, other) path pairs; a subject's decisions are
+        # consecutive, so the pairs of the previous chunk are reused, not recomputed
         key = dt_[ps] * len(sel) + po
         ukey, inv = np.unique(key, return_inverse=True)
-        has_u, cs_u, co_u = path_conflicts(table, ukey // len(sel), table, ukey % len(sel), pc.conflict_dist)
+        pos_c = np.minimum(np.searchsorted(cached_keys, ukey), max(len(cached_keys) - 1, 0))
+        known = (cached_keys[pos_c] == ukey) if len(cached_keys) else np.zeros(len(ukey), bool)
+        has_u, cs_u, co_u = np.zeros(len(ukey), bool), np.full(len(ukey), np.nan), np.full(len(ukey), np.nan)
+        for dst, src in zip((has_u, cs_u, co_u), cached, strict=True):
+            dst[known] = src[pos_c[known]]
+        new_k = ukey[~known]
+        if len(new_k):
+            fresh = path_conflicts(table, new_k // len(sel), table, new_k % len(sel), pc.conflict_dist)
+            for dst, src in zip((has_u, cs_u, co_u), fresh, strict=True):
+                dst[~known] = src
+        cached_keys, cached = ukey, (has_u, cs_u, co_u)
         inputs = decision_inputs(
             table, curv, dt_, s0[c], v0[c], length[dt_], v_limit,
             ps, np.stack([x[orow], y[orow]], axis=1), hd[orow], spd[orow], length[po],

@@ -23,7 +23,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from isgmt_data.behaviour import DT
-from isgmt_data.idm import idm_acceleration
 from isgmt_data.scenes.geometry import PathTable
 
 
@@ -328,104 +327,26 @@ def partner_reaction(
         horizon; with ``collision_soft = 0`` it is 1 at the first step of a collision).
     """
     cfg = config or PartnerConfig()
+    ds = np.ascontiguousarray(ds, dtype=np.float64)
+    v = np.ascontiguousarray(v, dtype=np.float64)
     n, K, H1 = ds.shape
     P = partners.valid.shape[1]
-    valid = partners.valid[:, :, None]  # (n, P, 1)
-    u0 = np.broadcast_to(partners.speed[:, :, None], (n, P, K)).copy()
-    u_des = np.maximum(u0, cfg.u_floor)
-    # free driving at the candidates' acceleration, braking at the IDM's
-    idm = dict(
-        accel=cfg.idm_accel, decel=cfg.idm_decel, s0=cfg.idm_s0,
-        time_headway=cfg.idm_time_headway, free_accel=cfg.free_accel,
-    )
-    pos = np.zeros((n, P, K))  # partner distance travelled
     speed = np.zeros((n, P, K, H1))
-    speed[..., 0] = u0
-    coll_any = np.zeros((n, K, H1))
-    degree = np.zeros((n, K))
-    d_s0 = partners.d_subject[:, :, None]
-    d_p0 = partners.d_partner[:, :, None]
-    u = u0
-    # Who goes first under each candidate: the subject's arrival time at the conflict
-    # point (within the horizon, else extrapolated at its final speed) against the
-    # partner's at constant speed. A candidate that gets there first claims the point.
-    t_h = (H1 - 1) * DT
-    reach_step = ds[:, None, :, :] >= d_s0[..., None]  # (n, P, K, H+1)
-    reached = reach_step.any(axis=-1)
-    # arrival time interpolated inside its step, so that it moves continuously with the state
-    i_hit = np.argmax(reach_step, axis=-1)
-    ds_p = ds[:, None, :, :]  # take_along_axis broadcasts it over the partners
-    d_hi = np.take_along_axis(ds_p, i_hit[..., None], axis=-1)[..., 0]
-    d_lo = np.take_along_axis(ds_p, np.maximum(i_hit - 1, 0)[..., None], axis=-1)[..., 0]
-    frac = np.where(i_hit > 0, (d_s0 - d_lo) / np.maximum(d_hi - d_lo, 1e-9), 0.0)
-    t_reach = (np.maximum(i_hit - 1, 0) + np.clip(frac, 0.0, 1.0)) * DT
-    t_extra = t_h + (d_s0 - ds[:, None, :, -1]) / np.maximum(v[:, None, :, -1], 0.5)
-    t_sub = np.where(reached, t_reach, t_extra)
-    # the partner's own arrival: free IDM toward max(u0, u_floor), no obstacle
-    uf = partners.speed.copy()
-    uf_des = np.maximum(uf, cfg.u_floor)
-    pf = np.zeros_like(uf)
-    t_par = np.full(uf.shape, np.inf)
-    for i in range(1, H1):
-        a = idm_acceleration(uf, uf_des, np.inf, 0.0, interaction_weight=0.0, **idm)
-        un = np.maximum(uf + a * DT, 0.0)
-        pf = pf + 0.5 * (uf + un) * DT
-        uf = un
-        t_par = np.where(np.isinf(t_par) & (pf >= partners.d_partner), i * DT, t_par)
-    t_par = np.where(
-        np.isinf(t_par), t_h + (partners.d_partner - pf) / np.maximum(uf, 0.1), t_par
-    )[..., None]
-    # Claiming is a degree too (ramps of claim_soft seconds around both time limits), so a
-    # hair's breadth in arrival time cannot switch a partner between braking and not.
-    if cfg.claim_soft > 0:
-        ramp = lambda x: np.clip(x / cfg.claim_soft + 0.5, 0.0, 1.0)  # noqa: E731
-        claim_w = ramp(t_par - t_sub - cfg.claim_margin) * ramp(t_h + cfg.claim_time - t_sub)
-    else:
-        claim_w = ((t_sub + cfg.claim_margin <= t_par) & (t_sub < t_h + cfg.claim_time)) * 1.0
-    claim_w = claim_w * ((d_s0 > -cfg.clear_dist) & (d_p0 > 0.0))
-    # A yielding candidate still makes the partner cautious: the shorter the time by
-    # which the subject would arrive after it, the harder the partner brakes
-    # (weight exp(−gap / caution_time)), so the partner's loss grows smoothly as the
-    # subject presses on and the optimal candidate moves continuously with β.
-    if cfg.caution_time > 0:
-        lag = np.maximum(t_sub - t_par, 0.0)
-        # Only a partner already driving (at least u_floor) is made cautious: one that
-        # waits at the conflict point would otherwise wait for a subject that waits for
-        # it (a deadlock of two polite drivers).
-        moving = (partners.speed >= cfg.u_floor)[..., None]
-        cautious = moving & (d_s0 > -cfg.clear_dist) & (d_p0 > 0.0)
-        weight = np.maximum(claim_w, np.exp(-lag / cfg.caution_time) * cautious)
-    else:
-        weight = claim_w
-    claim = weight > 0.0
-    for i in range(H1):
-        d_s = d_s0 - ds[:, None, :, i]  # (n, P, K)
-        d_p = d_p0 - pos
-        gap = np.maximum(np.abs(d_s), np.abs(d_p))
-        if cfg.collision_soft > 0:
-            close = np.clip((cfg.collision_dist + cfg.collision_soft - gap) / (2.0 * cfg.collision_soft), 0.0, 1.0)
-        else:
-            close = (gap < cfg.collision_dist) * 1.0
-        close = close * valid
-        if i == 0:
-            # already that close at the decision time: not the candidate's doing (and
-            # penalising every way out would keep the two stuck on each other)
-            close0 = close
-            run = close
-        else:
-            run = np.maximum(run, close)
-            new_degree = np.maximum((run - close0).max(axis=1), degree)
-            coll_any[:, :, i] = new_degree - degree
-            degree = new_degree
-        if i == H1 - 1:
-            break
-        occupied = claim & (d_s > -cfg.clear_dist) & (d_p > 0.0)
-        # the claimed conflict point is a standing obstacle, braked for to the degree claimed
-        a = idm_acceleration(u, u_des, d_p, 0.0, interaction_weight=np.where(occupied, weight, 0.0), **idm)
-        a = np.maximum(a, -cfg.b_max)
-        u_new = np.maximum(u + a * DT, 0.0)
-        pos = pos + 0.5 * (u + u_new) * DT
-        u = u_new
-        speed[..., i + 1] = u
-    speed *= valid[..., None]
-    return speed, coll_any
+    collided = np.zeros((n, K, H1))
+    if n == 0 or K == 0:
+        return speed, collided
+    from isgmt_data.irl._reaction_kernel import reaction_kernel  # numba: imported on first use
+
+    reaction_kernel(
+        ds, v,
+        np.ascontiguousarray(partners.valid, dtype=np.bool_),
+        np.ascontiguousarray(partners.speed, dtype=np.float64),
+        np.ascontiguousarray(partners.d_subject, dtype=np.float64),
+        np.ascontiguousarray(partners.d_partner, dtype=np.float64),
+        float(DT), float(cfg.idm_accel), float(cfg.idm_decel), float(cfg.idm_s0),
+        float(cfg.idm_time_headway), float(cfg.free_accel), float(cfg.b_max), float(cfg.u_floor),
+        float(cfg.claim_time), float(cfg.claim_margin), float(cfg.claim_soft), float(cfg.clear_dist),
+        float(cfg.collision_dist), float(cfg.collision_soft), float(cfg.caution_time),
+        speed, collided,
+    )
+    return speed, collided
