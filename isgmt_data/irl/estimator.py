@@ -479,6 +479,65 @@ def _check_params(est: MaxEntBetaEstimator) -> None:
             raise InputError(f"MaxEntBetaEstimator: {name} must be {expected}, got {value!r}")
 
 
+def _lambda_efficient_scores(
+    dec: _Decisions, beta: np.ndarray, lam: float, info_beta: np.ndarray, prior: tuple[float, float] | None
+) -> tuple[np.ndarray, float]:
+    """Each vehicle's efficient score for λ and the profile's observed information.
+
+    With the relative utilities ``w_k = (R1_k − R1_0) + β·(R2_k − R2_0)`` and ``c_k =
+    R2_k − R2_0`` of each decision and its choice probabilities ``p`` at (λ, β_v):
+    ``∂ log p(0|d)/∂λ = −E_p[w]``, ``∂/∂β = −λ·E_p[c]``, and the observed information
+    ``I_λλ = Σ Var_p[w]``, ``I_λβ = Σ (E_p[c] + λ·Cov_p[w, c])``, ``I_ββ`` = ``info_beta``.
+
+    Parameters
+    ----------
+    dec : _Decisions
+    beta : ndarray of shape (n_vehicles,)
+        β of each vehicle (NaN taken as 0: such a vehicle's decisions carry no β).
+    lam : float
+        λ at which the scores are taken.
+    info_beta : ndarray of shape (n_vehicles,)
+        ``I_ββ`` with the prior's precision (``beta_se_ ** -2``).
+    prior : (mean, sd) or None
+        The β prior, whose gradient joins the β score.
+
+    Returns
+    -------
+    score : ndarray of shape (n_vehicles,)
+        ``S̃_v = S_λ,v − I_λβ,v / I_ββ,v · S_β,v`` (the λ score with the part β explains
+        removed; at an interior β̂ the correction is zero).
+    info : float
+        ``Σ_v (I_λλ,v − I_λβ,v² / I_ββ,v)``: the profile likelihood's information in λ.
+    """
+    n = dec.n_vehicles
+    beta = np.nan_to_num(np.asarray(beta, dtype=np.float64), nan=0.0)
+    s_l, s_b, i_ll, i_lb = (np.zeros(n) for _ in range(4))
+    coef = beta[dec.vehicle]
+    for a in range(0, dec.c.shape[1], _BLOCK):  # blocks of decisions, not vehicles
+        sl = slice(a, a + _BLOCK)
+        c = dec.c[:, sl]
+        valid = np.isfinite(dec.r1[:, sl])
+        w = np.where(valid, dec.r1[:, sl], 0.0) + coef[sl] * c
+        z = np.where(valid, lam * w, -np.inf)
+        z -= z.max(axis=0)
+        pz = np.exp(z)
+        pz /= pz.sum(axis=0)
+        mw = (pz * w).sum(axis=0)
+        mc = (pz * c).sum(axis=0)
+        var_w = (pz * w * w).sum(axis=0) - mw * mw
+        cov_wc = (pz * w * c).sum(axis=0) - mw * mc
+        veh = dec.vehicle[sl]
+        s_l += np.bincount(veh, weights=-mw, minlength=n)
+        s_b += np.bincount(veh, weights=-lam * mc, minlength=n)
+        i_ll += np.bincount(veh, weights=np.maximum(var_w, 0.0), minlength=n)
+        i_lb += np.bincount(veh, weights=mc + lam * cov_wc, minlength=n)
+    if prior is not None:
+        s_b -= (beta - float(prior[0])) / float(prior[1]) ** 2
+    ok = np.isfinite(info_beta) & (info_beta > 0)
+    ratio = np.where(ok, i_lb / np.where(ok, info_beta, 1.0), 0.0)
+    return s_l - ratio * s_b, float(np.sum(i_ll - ratio * i_lb))
+
+
 class MaxEntBetaEstimator:
     """Per-vehicle aggressiveness β by maximum-entropy IRL, all vehicles at once.
 
@@ -625,6 +684,7 @@ class MaxEntBetaEstimator:
             max_iter=int(self.max_iter),
             tol=float(self.tol),
         )
+        self._jackknife = None
         if self.lam is None:
             lam, lam_se, n_evals, beta0 = self._fit_lambda(dec, kw)
         else:
@@ -752,6 +812,8 @@ class MaxEntBetaEstimator:
             lam_j = 2.0 * lam - 0.5 * (halves[0] + halves[1])
             # Keep the plain profile estimate when the correction is not sensible (tiny data).
             if np.isfinite(lam_j) and 0.5 * lam <= lam_j <= 2.0 * lam:
+                # what robust_lambda_se needs to linearise 2·λ̂ − mean(halves)
+                self._jackknife = {"profile": lam, "halves": halves, "early": early}
                 lam = float(min(max(lam_j, self.lambda_bounds[0]), self.lambda_bounds[1]))
                 log_lam = math.log(lam)
         # Curvature of the (full-data) profile in log λ by central differences → se(log λ).
@@ -852,6 +914,55 @@ class MaxEntBetaEstimator:
         df = np.where(blocks > 1, blocks - 1, np.inf).astype(float)
         q = student_t.ppf(0.5 + level / 2, df)
         return self.beta_ - q * se, self.beta_ + q * se
+
+    def robust_lambda_se(self) -> float:
+        """Standard error of λ̂ that stays honest when a driver's decisions are correlated.
+
+        λ̂ is a function of sums over vehicles, so its cluster-robust (sandwich) variance
+        takes each **vehicle** as one independent cluster, with any dependence between its
+        decisions allowed: ``var = G/(G−1) · Σ_v ψ_v²`` over the G vehicles with
+        decisions, ``ψ_v`` the vehicle's influence on λ̂. For the profile estimate
+        ``ψ_v = S̃_v / Ĩ`` (:func:`_lambda_efficient_scores`: the vehicle's λ score with
+        the part β explains removed, and the profile's information); for the split-panel
+        jackknife ``2·λ̂ − ½(λ̂₁ + λ̂₂)`` it is the same combination of the full fit's and
+        the two halves' influences, each at its own estimate. With independent
+        decisions it agrees with the model-based ``lambda_se_`` up to noise; with a
+        choice kept for ``m`` decisions the model-based one is about √m too small.
+
+        Returns
+        -------
+        float
+            Robust standard error of λ̂ (dimensionless, as λ); NaN when λ was given, not
+            estimated, or fewer than two vehicles carry decisions.
+        """
+        if not hasattr(self, "beta_"):
+            raise InputError("MaxEntBetaEstimator is not fitted yet; call fit(features) first")
+        if self.lam is not None:
+            return math.nan
+        dec = self._decisions
+        prior = None if self.prior is None else tuple(self.prior)
+        jk = self._jackknife
+        if jk is None:
+            score, info = _lambda_efficient_scores(dec, self.beta_, self.lambda_, self.beta_se_ ** -2.0, prior)
+            psi = score / info
+        else:
+            kw = dict(bounds=tuple(self.beta_bounds), prior=prior, max_iter=int(self.max_iter), tol=float(self.tol))
+            parts = []
+            for lam_p, rows in ((jk["profile"], None), (jk["halves"][0], np.flatnonzero(jk["early"])),
+                                (jk["halves"][1], np.flatnonzero(~jk["early"]))):
+                d = dec if rows is None else dec.subset(rows)
+                sol = solve_betas(d, lam_p, **kw)
+                info_bb = sol.info  # with the prior's precision, as beta_se_
+                score, info = _lambda_efficient_scores(d, sol.beta, lam_p, info_bb, prior)
+                parts.append(score / info)
+            psi = 2.0 * parts[0] - 0.5 * (parts[1] + parts[2])
+        used = self.n_decisions_ > 0
+        g = int(used.sum())
+        if g < 2 or not np.isfinite(psi[used]).all():
+            return math.nan
+        # each part's influences sum to ~0 at its estimate; centring keeps the residue out
+        pv = psi[used] - psi[used].mean()
+        return float(math.sqrt(g / (g - 1) * float(np.sum(pv**2))))
 
     # ------------------------------------------------------------------ output
     def to_frame(self):

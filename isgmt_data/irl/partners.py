@@ -171,16 +171,25 @@ def find_leaders(
     is_leader = np.zeros(p, dtype=bool)
     if p == 0:
         return gap, speed, is_leader
-    s, off, hd = table.project(subj_path[pair_subject], other_xy)
-    ahead = s - subj_s[pair_subject]
-    ok = (
-        (np.abs(off) < cfg.lane_dist)
-        & (np.abs(_wrap(other_heading - hd)) < np.deg2rad(cfg.lane_heading_deg))
-        & (ahead > 0.0)
-        & (ahead < cfg.leader_range)
-    )
+    # Only road users within leader_range + lane_dist of the subject can be its leader
+    # (the path between s and s + leader_range stays within leader_range of the subject's
+    # point), so only they are projected: the same result for a fraction of the work.
+    here = table.position(subj_path[pair_subject], subj_s[pair_subject])
+    near = np.hypot(other_xy[:, 0] - here[:, 0], other_xy[:, 1] - here[:, 1]) < cfg.leader_range + cfg.lane_dist + 1e-6
     if exclude is not None:
-        ok &= ~np.asarray(exclude, dtype=bool)
+        near &= ~np.asarray(exclude, dtype=bool)
+    idx = np.nonzero(near)[0]
+    ok = np.zeros(p, dtype=bool)
+    ahead = np.zeros(p)
+    if len(idx):
+        s, off, hd = table.project(subj_path[pair_subject[idx]], other_xy[idx])
+        ahead[idx] = s - subj_s[pair_subject[idx]]
+        ok[idx] = (
+            (np.abs(off) < cfg.lane_dist)
+            & (np.abs(_wrap(other_heading[idx] - hd)) < np.deg2rad(cfg.lane_heading_deg))
+            & (ahead[idx] > 0.0)
+            & (ahead[idx] < cfg.leader_range)
+        )
     g = ahead - 0.5 * (subj_length[pair_subject] + other_length)
     cand = np.nonzero(ok)[0]
     if len(cand):

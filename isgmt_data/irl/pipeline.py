@@ -136,7 +136,8 @@ def extract_betas(
         vehicle, identifiable or not; zeros where the decisions say nothing on β).
     provenance : dict
         Plain data: package version, dataset, location, root, recordings, ``lambda``
-        (λ̂ or the given λ), ``lambda_se``, ``lambda_given``, counts, IRL settings
+        (λ̂ or the given λ), ``lambda_se``, ``lambda_se_robust`` (per-vehicle sandwich,
+        ``MaxEntBetaEstimator.robust_lambda_se``), ``lambda_given``, counts, IRL settings
         (features and estimator), seconds per stage.
 
     Raises
@@ -193,6 +194,7 @@ def extract_betas(
     report("estimate", 0, 1)
     est = MaxEntBetaEstimator(lam=lam, **(estimator_params or {})).fit(features)
     curves = est.loglik_curves(CURVE_GRID).astype(np.float32)
+    lam_se_robust = est.robust_lambda_se()  # vehicles as clusters: honest under correlated decisions
     report("estimate", 1, 1)
     t_est = time.perf_counter()
 
@@ -215,6 +217,7 @@ def extract_betas(
         "inputs": _input_records(info.data_dir, rec_ids),
         "lambda": float(est.lambda_),
         "lambda_se": None if not np.isfinite(est.lambda_se_) else float(est.lambda_se_),
+        "lambda_se_robust": None if not np.isfinite(lam_se_robust) else float(lam_se_robust),
         "lambda_given": lam is not None,
         "n_vehicles": int(n),
         "n_identifiable": int(ident.sum()),
