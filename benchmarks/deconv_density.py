@@ -78,9 +78,11 @@ def generate(cache: Path, spec: str) -> None:
         write_betas(table, cache / name / "betas.parquet", prov)
 
 
-def chain(cache: Path, n_bootstrap: int) -> list[dict]:
+def chain(cache: Path, n_bootstrap: int, names: list[str] | None = None) -> list[dict]:
     rows = []
     for betas in sorted(cache.glob("*/betas.parquet")):
+        if names and betas.parent.name not in names:
+            continue
         root = next(betas.parent.glob("*-dataset-v1.1"))
         table, meta = read_betas_file(betas)
         truth, doc = _truth(root)
@@ -107,6 +109,9 @@ def chain(cache: Path, n_bootstrap: int) -> list[dict]:
             "n_identifiable": int(table["identifiable"].sum()),
             "n_informative": dd.n_informative_,
             "lambda_hat": meta.get("isgmt.lambda"),
+            "lambda_se": meta.get("isgmt.lambda_se"),
+            "lambda_se_robust": meta.get("isgmt.lambda_se_robust"),
+            "extract_seconds": meta.get("isgmt.seconds"),
             "tv_kde_identifiable": tv_distance(old, x, p),
             "tv_kde_paper_all_beta_hat": tv_distance(paper, x, p),
             "tv_deconvolution": tv_distance(dd.kde_, x, p),
@@ -225,6 +230,8 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, default=Path("/tmp/deconv_cache"))
     ap.add_argument("--generate", action="append", default=[])
     ap.add_argument("--parts", default="chain,coverage,speed")
+    ap.add_argument("--only", default="", help="chain: these cached datasets (comma list); their rows "
+                    "replace those of the same name in the JSON, the others are kept")
     ap.add_argument("--datasets", type=int, default=20)
     ap.add_argument("--vehicles", type=int, default=600)
     ap.add_argument("--bootstrap", type=int, default=200)
@@ -242,7 +249,10 @@ def main() -> None:
         args.json.write_text(json.dumps(doc, indent=1) + "\n")
 
     if "chain" in parts:
-        doc["chain"] = chain(args.cache, args.bootstrap)
+        names = [x for x in args.only.split(",") if x]
+        rows = chain(args.cache, args.bootstrap, names or None)
+        kept = [r for r in doc.get("chain", []) if names and r["dataset"] not in names]
+        doc["chain"] = sorted(kept + rows, key=lambda r: r["dataset"])
         save()
     if "coverage" in parts:
         doc.setdefault("coverage", {})
