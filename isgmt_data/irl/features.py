@@ -514,13 +514,17 @@ def recording_decisions(
         for dst, src in zip((has_u, cs_u, co_u), cached, strict=True):
             dst[known] = src[pos_c[known]]
         new_k = ukey[~known]
+        # the chunk's subject paths and their partners' paths, each table cut to the
+        # longest of them (the padding of longer paths is never read: same results)
+        sub_table = _narrowed(table, dt_)
         if len(new_k):
-            fresh = path_conflicts(table, new_k // len(sel), table, new_k % len(sel), pc.conflict_dist)
+            fresh = path_conflicts(sub_table, new_k // len(sel), _narrowed(table, new_k % len(sel)), new_k % len(sel),
+                                   pc.conflict_dist)
             for dst, src in zip((has_u, cs_u, co_u), fresh, strict=True):
                 dst[~known] = src
         cached_keys, cached = ukey, (has_u, cs_u, co_u)
         inputs = decision_inputs(
-            table, curv, dt_, s0[c], v0[c], length[dt_], v_limit,
+            sub_table, curv, dt_, s0[c], v0[c], length[dt_], v_limit,
             ps, np.stack([x[orow], y[orow]], axis=1), hd[orow], spd[orow], length[po],
             has_u[inv], cs_u[inv], co_u[inv], arc[orow], config,
         )
@@ -559,6 +563,23 @@ def recording_decisions(
         "match_error": np.concatenate(out_err), "frame": np.concatenate(out_fr),
         "valid": np.concatenate(out_ok),
     }
+
+
+def _narrowed(table: PathTable, paths: np.ndarray) -> PathTable:
+    """``table`` cut to the grid points the paths ``paths`` use, plus two.
+
+    Projections and conflict profiles cost in proportion to the table's width, which the
+    recording's longest path sets. Past a path's last real point its row only repeats
+    that point (segments of zero length, skipped), so a table two points wider than the
+    longest of ``paths`` gives bit-identical lookups on them (the two spare points keep
+    :meth:`PathTable.position` on the same segment at a path's very end).
+    """
+    if len(paths) == 0:
+        return table
+    w = min(table.xy.shape[1], int(table.n_points[np.asarray(paths)].max()) + 2)
+    if w == table.xy.shape[1]:
+        return table
+    return PathTable(ds=table.ds, xy=table.xy[:, :w], yaw=table.yaw[:, :w], lengths=table.lengths)
 
 
 def _subset(inputs: DecisionInputs, keep: np.ndarray) -> DecisionInputs:
