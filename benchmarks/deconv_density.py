@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import time
 from pathlib import Path
@@ -74,8 +75,12 @@ def generate(cache: Path, spec: str) -> None:
         generate_dataset(root, dataset=ds, location=loc, n_recordings=int(n), duration_s=float(dur),
                          seed=int(seed), density=dens)
     if not (cache / name / "betas.parquet").is_file():
+        t0 = time.perf_counter()
         table, prov = extract_betas(root, ds, loc)
         write_betas(table, cache / name / "betas.parquet", prov)
+        # timings stay out of betas.parquet (identical runs write identical bytes): beside it
+        (cache / name / "extract.json").write_text(json.dumps(
+            {"wall_s": round(time.perf_counter() - t0, 2), "seconds": prov["seconds"], "load": os.getloadavg()}))
 
 
 def chain(cache: Path, n_bootstrap: int, names: list[str] | None = None) -> list[dict]:
@@ -111,7 +116,8 @@ def chain(cache: Path, n_bootstrap: int, names: list[str] | None = None) -> list
             "lambda_hat": meta.get("isgmt.lambda"),
             "lambda_se": meta.get("isgmt.lambda_se"),
             "lambda_se_robust": meta.get("isgmt.lambda_se_robust"),
-            "extract_seconds": meta.get("isgmt.seconds"),
+            "extract": (json.loads((betas.parent / "extract.json").read_text())
+                        if (betas.parent / "extract.json").is_file() else None),
             "tv_kde_identifiable": tv_distance(old, x, p),
             "tv_kde_paper_all_beta_hat": tv_distance(paper, x, p),
             "tv_deconvolution": tv_distance(dd.kde_, x, p),

@@ -494,9 +494,13 @@ def recording_decisions(
     for c0 in range(0, len(d_track), chunk):
         c = slice(c0, c0 + chunk)
         dt_, df_ = d_track[c], d_frame[c]
-        alive = (init[None, :] <= df_[:, None]) & (final[None, :] >= df_[:, None])
-        alive[np.arange(len(dt_)), dt_] = False
+        # road users present at each decision frame, among those whose track overlaps the
+        # chunk's frames at all (a few dozen of the recording's thousands; same pairs, same order)
+        cols = np.flatnonzero((init <= df_.max()) & (final >= df_.min()))
+        alive = (init[cols][None, :] <= df_[:, None]) & (final[cols][None, :] >= df_[:, None])
+        alive &= cols[None, :] != dt_[:, None]
         ps, po = np.nonzero(alive)
+        po = cols[po]
         orow = off[po] + (df_[ps] - init[po])
         srow = d_row[c][ps]
         near_partner = near_subject[c][ps] + pc.conflict_dist + np.maximum(
