@@ -6,7 +6,8 @@ recording) alternately with a baseline commit's ``isgmt_data`` (exported with
 (so the numba kernel's load from its disk cache is counted, as a user's ``extract`` pays
 it), ``--repeats`` times each. On a shared machine single timings are noisy, so the report
 is the ratio of the medians of interleaved runs, with the absolute times, CPU times and
-the load beside them. It also checks that both give the same decisions and β̂.
+the load beside them. CPU time is the measure that survives the load: at load L on two
+cores a process gets about 2/L of a core, so its wall time follows the load, not the code. It also checks that both give the same decisions and β̂.
 
 Usage::
 
@@ -99,6 +100,8 @@ def main() -> None:
         "dataset": str(args.root), "baseline": args.baseline, "repeats": args.repeats,
         "n_vehicles": runs["new"][0]["n_vehicles"], "n_decisions": runs["new"][0]["n_decisions"],
         "curves_written": runs["new"][0]["curves"], "same_decisions_and_betas": same,
+        "median_cpu_s": {k: round(med(k, "cpu_s"), 2) for k in runs},
+        "ratio_cpu_new_over_baseline": round(med("new", "cpu_s") / med("baseline", "cpu_s"), 3),
         "median_wall_s": {k: round(med(k, "wall_s"), 2) for k in runs},
         "median_features_s": {k: round(med(k, "", "features"), 2) for k in runs},
         "median_estimate_s": {k: round(med(k, "", "estimate"), 2) for k in runs},
