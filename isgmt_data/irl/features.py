@@ -478,20 +478,57 @@ def recording_decisions(
     s0 = arc[d_row]
     v0 = spd[d_row]
 
+    # Road users farther from the subject than it could reach a leader or a partner can
+    # be neither (triangle inequality: the conflict point is within reach of both, the
+    # leader within leader_range along the path); dropping them up front changes no
+    # result and spares their projections (a 1 m slack covers the 2 m resampling)
+    t_h = H * DT
+    reach_all = cc.max_reach(v0)
+    near_subject = np.maximum(pc.clear_dist, reach_all + v0 * pc.claim_time + pc.collision_dist)
+    near_leader = pc.leader_range + pc.lane_dist
+    slack = 5.0
+    cached_keys = np.zeros(0, np.int64)
+    cached = (np.zeros(0, bool), np.zeros(0), np.zeros(0))
+
     out_r1, out_r2, out_tr, out_np, out_ch, out_err, out_fr, out_ok = [], [], [], [], [], [], [], []
     for c0 in range(0, len(d_track), chunk):
         c = slice(c0, c0 + chunk)
         dt_, df_ = d_track[c], d_frame[c]
-        alive = (init[None, :] <= df_[:, None]) & (final[None, :] >= df_[:, None])
-        alive[np.arange(len(dt_)), dt_] = False
+        # road users present at each decision frame, among those whose track overlaps the
+        # chunk's frames at all (a few dozen of the recording's thousands; same pairs, same order)
+        cols = np.flatnonzero((init <= df_.max()) & (final >= df_.min()))
+        alive = (init[cols][None, :] <= df_[:, None]) & (final[cols][None, :] >= df_[:, None])
+        alive &= cols[None, :] != dt_[:, None]
         ps, po = np.nonzero(alive)
+        po = cols[po]
         orow = off[po] + (df_[ps] - init[po])
-        # conflicts of the unique (subject, other) path pairs
+        srow = d_row[c][ps]
+        near_partner = near_subject[c][ps] + pc.conflict_dist + np.maximum(
+            pc.clear_dist, np.maximum(spd[orow], pc.u_floor) * t_h + pc.react_margin
+        )
+        far = np.hypot(x[orow] - x[srow], y[orow] - y[srow]) > np.maximum(near_partner, near_leader) + slack
+        ps, po, orow = ps[~far], po[~far], orow[~far]
+        # conflicts of the unique (subject, other) path pairs; a subject's decisions are
+        # consecutive, so the pairs of the previous chunk are reused, not recomputed
         key = dt_[ps] * len(sel) + po
         ukey, inv = np.unique(key, return_inverse=True)
-        has_u, cs_u, co_u = path_conflicts(table, ukey // len(sel), table, ukey % len(sel), pc.conflict_dist)
+        pos_c = np.minimum(np.searchsorted(cached_keys, ukey), max(len(cached_keys) - 1, 0))
+        known = (cached_keys[pos_c] == ukey) if len(cached_keys) else np.zeros(len(ukey), bool)
+        has_u, cs_u, co_u = np.zeros(len(ukey), bool), np.full(len(ukey), np.nan), np.full(len(ukey), np.nan)
+        for dst, src in zip((has_u, cs_u, co_u), cached, strict=True):
+            dst[known] = src[pos_c[known]]
+        new_k = ukey[~known]
+        # the chunk's subject paths and their partners' paths, each table cut to the
+        # longest of them (the padding of longer paths is never read: same results)
+        sub_table = _narrowed(table, dt_)
+        if len(new_k):
+            fresh = path_conflicts(sub_table, new_k // len(sel), _narrowed(table, new_k % len(sel)), new_k % len(sel),
+                                   pc.conflict_dist)
+            for dst, src in zip((has_u, cs_u, co_u), fresh, strict=True):
+                dst[~known] = src
+        cached_keys, cached = ukey, (has_u, cs_u, co_u)
         inputs = decision_inputs(
-            table, curv, dt_, s0[c], v0[c], length[dt_], v_limit,
+            sub_table, curv, dt_, s0[c], v0[c], length[dt_], v_limit,
             ps, np.stack([x[orow], y[orow]], axis=1), hd[orow], spd[orow], length[po],
             has_u[inv], cs_u[inv], co_u[inv], arc[orow], config,
         )
@@ -530,6 +567,23 @@ def recording_decisions(
         "match_error": np.concatenate(out_err), "frame": np.concatenate(out_fr),
         "valid": np.concatenate(out_ok),
     }
+
+
+def _narrowed(table: PathTable, paths: np.ndarray) -> PathTable:
+    """``table`` cut to the grid points the paths ``paths`` use, plus two.
+
+    Projections and conflict profiles cost in proportion to the table's width, which the
+    recording's longest path sets. Past a path's last real point its row only repeats
+    that point (segments of zero length, skipped), so a table two points wider than the
+    longest of ``paths`` gives bit-identical lookups on them (the two spare points keep
+    :meth:`PathTable.position` on the same segment at a path's very end).
+    """
+    if len(paths) == 0:
+        return table
+    w = min(table.xy.shape[1], int(table.n_points[np.asarray(paths)].max()) + 2)
+    if w == table.xy.shape[1]:
+        return table
+    return PathTable(ds=table.ds, xy=table.xy[:, :w], yaw=table.yaw[:, :w], lengths=table.lengths)
 
 
 def _subset(inputs: DecisionInputs, keep: np.ndarray) -> DecisionInputs:
