@@ -70,6 +70,11 @@ def extract(
     candidates: Annotated[
         int | None, typer.Option(help="Candidate speed profiles per decision. Default: the features' own.")
     ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option(help="Processes computing the recordings' features in parallel (the result does "
+                     "not depend on it). Default: one per core, at most one per recording."),
+    ] = None,
 ) -> None:
     """Infer each vehicle's aggressiveness β (reward r1 + β·r2) by maximum-entropy IRL.
 
@@ -88,6 +93,8 @@ def extract(
     ids = _parse_recordings(recordings)
     if root is None and os.environ.get("ISGMT_DATA_ROOT"):
         root = Path(os.environ["ISGMT_DATA_ROOT"])
+    if workers is not None and workers < 1:
+        raise InputError(f"--workers must be >= 1, got {workers}")
     check_output(out, "file", inputs=[root] if root is not None else [])
     claim_output(out)  # one run at a time writes --out
     if root is None:
@@ -128,7 +135,8 @@ def extract(
             bar.update(tasks[stage], completed=done, total=total)
 
         table, prov = extract_betas(
-            root, dataset, location, recordings=ids, lam=lam, progress=report, feature_params=feature_params
+            root, dataset, location, recordings=ids, lam=lam, progress=report, feature_params=feature_params,
+            workers=workers or os.cpu_count() or 1,
         )
     path = write_betas(table, out, prov)
     keep(path)

@@ -35,7 +35,7 @@ speed limit (both generator and IRL use it; it only rescales λ).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -595,6 +595,29 @@ def _subset(inputs: DecisionInputs, keep: np.ndarray) -> DecisionInputs:
     )
 
 
+def _recording_part(rec: Any, cfg: FeatureConfig) -> dict[str, Any]:
+    """One recording's decisions with the ids and classes of its selected vehicles."""
+    res = recording_decisions(rec, cfg)
+    sel = res["selected"]
+    return {**res, "recording_id": int(rec.recording_id),
+            "track_id": rec.meta_column("trackId").astype(np.int64)[sel],
+            "vehicle_class": np.asarray(rec.meta_column("class")).astype(str)[sel].astype(object)}
+
+
+def _recording_parts(recordings: list[Any], cfg: FeatureConfig, workers: int) -> Iterator[dict[str, Any]]:
+    """:func:`_recording_part` of each recording, in order: inline, or over a process pool."""
+    if workers == 1 or len(recordings) < 2:
+        for rec in recordings:
+            yield _recording_part(rec, cfg)
+        return
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    # spawn: a fork would copy whatever threads and locks the caller holds
+    with ProcessPoolExecutor(min(workers, len(recordings)), mp_context=mp.get_context("spawn")) as pool:
+        yield from pool.map(_recording_part, recordings, [cfg] * len(recordings))
+
+
 def build_features(
     recordings: Iterable[Any] | Any,
     *,
@@ -602,6 +625,7 @@ def build_features(
     n_candidates: int | None = None,
     config: FeatureConfig | None = None,
     progress: Callable[[int], None] | None = None,
+    workers: int = 1,
 ) -> DecisionFeatures:
     """Decision features of every selected vehicle of the recordings.
 
@@ -617,6 +641,10 @@ def build_features(
         The full model configuration (``horizon_s`` / ``n_candidates`` override it).
     progress : callable, optional
         Called with 1 after each recording (e.g. a progress bar's advance).
+    workers : int, default 1
+        Processes that compute recordings in parallel (a spawn-started pool; each
+        recording's decisions are independent of the others'). The result does not depend
+        on it: recordings are put together in their given order.
 
     Returns
     -------
@@ -628,19 +656,20 @@ def build_features(
     cfg = (config or FeatureConfig()).with_horizon(horizon_s, n_candidates)
     if hasattr(recordings, "tracks_meta"):
         recordings = [recordings]
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InputError(f"workers must be an integer >= 1, got {workers!r}")
     acc = _Acc()
     n_rec = 0
-    for rec in recordings:
+    for part in _recording_parts(list(recordings), cfg, workers):
         n_rec += 1
-        res = recording_decisions(rec, cfg)
-        sel = res["selected"]
-        acc.r1.append(res["r1"])
-        acc.r2.append(res["r2"])
-        acc.valid.append(res["valid"])
-        acc.vehicle.append(res["track"] + acc.n_veh)
-        acc.rec.append(np.full(len(sel), rec.recording_id, dtype=np.int64))
-        acc.tid.append(rec.meta_column("trackId").astype(np.int64)[sel])
-        acc.cls.append(np.asarray(rec.meta_column("class")).astype(str)[sel].astype(object))
+        sel = part["selected"]
+        acc.r1.append(part["r1"])
+        acc.r2.append(part["r2"])
+        acc.valid.append(part["valid"])
+        acc.vehicle.append(part["track"] + acc.n_veh)
+        acc.rec.append(np.full(len(sel), part["recording_id"], dtype=np.int64))
+        acc.tid.append(part["track_id"])
+        acc.cls.append(part["vehicle_class"])
         acc.n_veh += len(sel)
         if progress is not None:
             progress(1)

@@ -100,6 +100,7 @@ def extract_betas(
     *,
     estimator_params: dict[str, Any] | None = None,
     feature_params: dict[str, Any] | None = None,
+    workers: int = 1,
 ) -> tuple[Any, dict[str, Any]]:
     """β̂ of every selected road user of a location's recordings.
 
@@ -124,6 +125,9 @@ def extract_betas(
     feature_params : dict, optional
         Keyword arguments of :func:`~isgmt_data.irl.features.build_features`
         (``horizon_s`` [s], ``n_candidates``, ``config``).
+    workers : int, default 1
+        Processes computing the recordings' features in parallel; the result does not
+        depend on it.
 
     Returns
     -------
@@ -178,7 +182,7 @@ def extract_betas(
         done[0] += 1
         report("features", done[0], len(rec_ids))
 
-    features = build_features(recs, progress=_feature_step, **(feature_params or {}))
+    features = build_features(recs, progress=_feature_step, workers=workers, **(feature_params or {}))
     t_feat = time.perf_counter()
     if features.n_vehicles == 0:
         n_tracks = sum(r.n_tracks for r in recs)

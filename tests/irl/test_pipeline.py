@@ -113,6 +113,15 @@ def test_identical_runs_write_identical_bytes(tmp_path, root, extracted):
     assert first.read_bytes() == second.read_bytes()
 
 
+def test_a_process_pool_gives_the_same_bytes(tmp_path, root, extracted):
+    """Two recordings computed by two worker processes: the same table, byte for byte."""
+    first = write_betas(extracted[0], tmp_path / "betas.parquet", extracted[1])
+    table, prov = extract_betas(root, "inD", "heckstrasse", workers=2)
+    assert first.read_bytes() == write_betas(table, tmp_path / "pooled.parquet", prov).read_bytes()
+    with pytest.raises(InputError, match="workers must be an integer >= 1"):
+        extract_betas(root, "inD", "heckstrasse", workers=0)
+
+
 def test_failed_write_keeps_previous_file(tmp_path, extracted, monkeypatch):
     table, prov = extracted
     path = write_betas(table, tmp_path / "betas.parquet", prov)
