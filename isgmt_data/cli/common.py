@@ -52,6 +52,10 @@ _hints: list[tuple[str, Path | None]] = []
 _claims = contextlib.ExitStack()
 # Signals held back while a commit completes (_signals_deferred); None outside one.
 _deferred: list[int] | None = None
+# The signal whose Interrupted was raised, until run_app ends: an Interrupted raised where
+# Python only prints "Exception ignored" (an import lock's or a weakref's callback, a
+# __del__) is lost there, and raise_if_interrupted raises it again (progress updates call it).
+_interrupted: int | None = None
 
 
 def interrupt_hint(text: str, *, until_committed: str | os.PathLike[str] | None = None) -> None:
@@ -178,9 +182,11 @@ def _install_interrupt_handlers() -> dict[int, object] | None:
     def handler(signum: int, _frame) -> None:
         # a second signal while unwinding falls back to the default (kill at once)
         signal.signal(signum, signal.SIG_DFL)
+        global _interrupted
         if _deferred is not None:  # inside a commit: raised once it is complete
             _deferred.append(signum)
             return
+        _interrupted = signum
         raise Interrupted(signum)
 
     previous = {}
@@ -243,10 +249,12 @@ def run_app(app: typer.Typer, argv: Sequence[str] | None, prog_name: str) -> int
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
     args = [a for a in args if a != "--debug"]
+    global _interrupted
     _kept.clear()
     _watched.clear()
     _hints.clear()
     _claims.close()
+    _interrupted = None
     previous = _install_interrupt_handlers()
     stdout = sys.stdout
     if stdout is sys.__stdout__ and stdout is not None:  # the real one, not a test's capture
@@ -264,6 +272,7 @@ def run_app(app: typer.Typer, argv: Sequence[str] | None, prog_name: str) -> int
         _kept.clear()
         _watched.clear()
         _hints.clear()
+        _interrupted = None
         if isinstance(sys.stdout, _PipeSafeStdout):
             sys.stdout = stdout
         if previous is not None:
@@ -569,6 +578,23 @@ def check_output(
     return path
 
 
+def raise_if_interrupted() -> None:
+    """Raise again an :class:`Interrupted` that was swallowed where it was first raised.
+
+    The SIGINT/SIGTERM handler raises wherever the main thread is. Inside an import lock's
+    callback, a weakref callback or a ``__del__``, Python prints "Exception ignored" and
+    carries on, and the command would run to its end. Progress updates call this, so a
+    long command stops at its next update.
+
+    Raises
+    ------
+    Interrupted
+        A signal was caught in this command.
+    """
+    if _interrupted is not None and _deferred is None:
+        raise Interrupted(_interrupted)
+
+
 def _clamped_progress_class():
     from rich.progress import Progress
 
@@ -586,10 +612,12 @@ def _clamped_progress_class():
                 super().update(task_id, completed=task.total)
 
         def update(self, task_id, **kwargs) -> None:
+            raise_if_interrupted()
             super().update(task_id, **kwargs)
             self._clamp(task_id)
 
         def advance(self, task_id, advance: float = 1) -> None:
+            raise_if_interrupted()
             super().advance(task_id, advance)
             self._clamp(task_id)
 

@@ -73,3 +73,35 @@ def test_message_names_what_was_kept(tmp_path):
     assert msg == (f"prog: interrupted (SIGTERM); kept kde.pkl; 1 complete file(s) in {tmp_path} "
                    "(iter_1/ego.pt); the set is incomplete")
     assert "\n" not in msg
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_an_interrupt_swallowed_in_a_callback_stops_at_the_next_progress_update(capsys):
+    """SIGINT inside a __del__ (or an import lock's callback) is only "ignored" there by
+    Python; the command must still stop, at its next progress update (seen in CI: synth
+    ran on for minutes after a SIGINT that landed in an import)."""
+    app = common.new_app("test")
+    reached = []
+
+    @app.command("work")
+    def work() -> None:
+        class Dropper:
+            def __del__(self):
+                signal.raise_signal(signal.SIGINT)  # the handler's Interrupted is ignored here
+
+        Dropper()
+        reached.append("after the swallowed signal")
+        with common.progress() as bar:
+            task = bar.add_task("work", total=3)
+            bar.advance(task)
+            reached.append("after the update")
+
+    @app.command("other")
+    def other() -> None:
+        """A second command, so that 'work' is a subcommand."""
+
+    assert common.run_app(app, ["work"], "prog") == 130
+    assert reached == ["after the swallowed signal"]
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1] == "prog: interrupted (SIGINT); nothing written"
+    assert common.run_app(app, ["other"], "prog") == 0  # the next command starts clean
