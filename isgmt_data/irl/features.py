@@ -606,7 +606,12 @@ def _recording_part(rec: Any, cfg: FeatureConfig) -> dict[str, Any]:
 
 def _recording_parts(recordings: list[Any], cfg: FeatureConfig, workers: int) -> Iterator[dict[str, Any]]:
     """:func:`_recording_part` of each recording, in order: inline, or over a process pool."""
-    if workers == 1 or len(recordings) < 2:
+    import sys
+
+    # a spawned worker re-imports __main__ by its file: a script read from stdin ("<stdin>")
+    # has none, and its pool would break, so it computes the recordings itself
+    main_file = getattr(sys.modules.get("__main__"), "__file__", None) or ""
+    if workers == 1 or len(recordings) < 2 or main_file.startswith("<"):
         for rec in recordings:
             yield _recording_part(rec, cfg)
         return
