@@ -20,38 +20,7 @@ from isgmt_data.irl.partners import PartnerConfig, PartnerState, partner_reactio
 def _reference(
     ds: np.ndarray, v: np.ndarray, partners: PartnerState, config: PartnerConfig | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Reactive partner speeds under each candidate and the collision flags.
-
-    Each partner drives IDM with desired speed ``max(u0, u_floor)`` (so a moving partner
-    keeps its speed: the free term vanishes at ``u0``), plus a standing obstacle at the
-    conflict point when the subject's candidate claims it (gets there first: its arrival
-    time, extrapolated at the final speed beyond the horizon, is before the partner's when
-    driving freely, and within the horizon plus ``claim_time``), until the subject is
-    ``clear_dist`` past it or the partner has reached it. Toward a candidate that yields,
-    a moving partner brakes for the same obstacle with the interaction scaled by
-    ``exp(−lag / caution_time)`` (``lag``: how much later than the partner the subject
-    arrives). A collision is both being within ``collision_dist`` of the conflict point
-    at the same step, softened into a degree by ``collision_soft``: per partner the
-    closeness ``o_i = clip((collision_dist + soft − max(|d_s|, |d_p|)) / (2·soft), 0, 1)``,
-    its running maximum over steps minus its value at the decision time (contact that
-    already exists is not the candidate's doing), the largest over partners; the step's
-    collision is the increase of that degree, so the steps sum to at most 1.
-
-    Parameters
-    ----------
-    ds, v : ndarray of shape (n, K, H + 1)
-        Subject's candidate profiles (distance since the decision [m], speed [m/s]).
-    partners : PartnerState
-        ``P`` partners per decision.
-
-    Returns
-    -------
-    speed : ndarray of shape (n, P, K, H + 1)
-        Partner speed [m/s] at each step under each candidate (0 for invalid partners).
-    collided : ndarray of shape (n, K, H + 1), float
-        Collision degree added at each step (in [0, 1], summing to at most 1 over the
-        horizon; with ``collision_soft = 0`` it is 1 at the first step of a collision).
-    """
+    """``partner_reaction`` as it was before the kernel (its docstring says what it computes)."""
     cfg = config or PartnerConfig()
     n, K, H1 = ds.shape
     P = partners.valid.shape[1]
