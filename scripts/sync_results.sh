@@ -10,7 +10,11 @@ cd "$src"
 # finished runs only (an interrupted one is a hidden .partial folder), and the tables
 find . -path '*/.*' -prune -o -type f \( -name '*.json' -o -name '*.csv' -o -name '*.md' \
     -o -name '*.pkl' -o -path './*.png' \) -print | while read -r f; do
-  case "$f" in ./runs/*/*.png) continue ;; esac
+  case "$f" in
+    ./runs/*/*.png) continue ;;
+    ./data/*/kde/*) ;;        # table3 / iterations: the fitted densities, not the recordings
+    ./data/*) continue ;;
+  esac
   mkdir -p "$dst/$(dirname "$f")"
   cp -p "$f" "$dst/$f"
 done
