@@ -30,6 +30,44 @@ def _run(argv: list[str]) -> None:
         raise InputError(f"data step failed (exit {code}): isgmt-data {' '.join(argv)}")
 
 
+def site_recordings(site: str, recordings: int, recording_s: float) -> tuple[int, float]:
+    """How many synthetic recordings of how many seconds a site gets for a budget.
+
+    A site has the recording ids of the real dataset (Heckstraße three, 30–32), so a budget
+    of more recordings than that gets as many as there are, each longer, with the same
+    simulated time in total.
+
+    Parameters
+    ----------
+    site : str
+        A key of :data:`DATASET_OF_SITE`.
+    recordings : int
+        The budget's recordings per site.
+    recording_s : float
+        The budget's seconds per recording.
+
+    Returns
+    -------
+    (int, float)
+        Recordings and seconds per recording.
+
+    Raises
+    ------
+    InputError
+        The site has fewer recording ids than the train / eval / test split needs (it
+        splits by whole recordings): Thiergarten has one.
+    """
+    from isgmt_data.ingest import get_location
+
+    ids = get_location(DATASET_OF_SITE[site], site).recording_ids or ()
+    n = min(int(recordings), len(ids))
+    if n < len(SPLITS):
+        raise InputError(f"{site}: {len(ids)} recording id(s), but the {'/'.join(SPLITS)} split is by whole "
+                         f"recordings and needs {len(SPLITS)}; pass --data with densities of {site} "
+                         "split another way")
+    return n, float(recording_s) * int(recordings) / n
+
+
 def prepare_site(site: str, root: str, budget: str, seed: int = 0) -> dict[str, str]:
     """The three KDEs of ``site`` in ``root/data/<site>/kde/``, made if missing.
 
@@ -59,10 +97,11 @@ def prepare_site(site: str, root: str, budget: str, seed: int = 0) -> dict[str, 
     kdes = {f"{site}:{part}": d / "kde" / f"kde-{part}.pkl" for part in SPLITS}
     if not all(p.is_file() for p in kdes.values()):
         dataset = DATASET_OF_SITE[site]
+        n_recordings, duration_s = site_recordings(site, b.recordings, b.recording_s)
         recordings = d / f"{dataset}-dataset-v1.1"
         if not (recordings / "data").is_dir():
             _run(["synth", "--dataset", dataset, "--location", site, "--out", str(recordings),
-                  "--recordings", str(b.recordings), "--duration", f"{b.recording_s:g}", "--seed", str(seed)])
+                  "--recordings", str(n_recordings), "--duration", f"{duration_s:g}", "--seed", str(seed)])
         betas = d / "betas.parquet"
         if not betas.is_file():
             _run(["extract", "--dataset", dataset, "--location", site, "--root", str(recordings),

@@ -148,3 +148,14 @@ def test_data_step_synthesizes_extracts_and_splits_one_site(tmp_path):
     stamp = {p: (tmp_path / "data" / "heckstrasse" / "betas.parquet").stat().st_mtime_ns for p in paths}
     assert prepare_site("heckstrasse", str(tmp_path), "small") == paths  # made once, then reused
     assert stamp == {p: (tmp_path / "data" / "heckstrasse" / "betas.parquet").stat().st_mtime_ns for p in paths}
+
+
+def test_sites_get_their_recording_ids_and_the_same_simulated_time():
+    from isgmt_data.errors import InputError
+    from isgmt_train.experiments.naturalistic import site_recordings
+
+    assert site_recordings("heckstrasse", 6, 900.0) == (3, 1800.0)  # ids 30-32
+    assert site_recordings("aseag", 6, 900.0) == (6, 900.0)  # ids 00-06
+    assert site_recordings("heckstrasse", 3, 300.0) == (3, 300.0)
+    with pytest.raises(InputError, match="thiergarten: 1 recording id"):
+        site_recordings("thiergarten", 6, 900.0)
