@@ -7,6 +7,7 @@ previous finished run or the new one.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 from isgmt_train.checkpoint_file import CHECKPOINT_NAME
@@ -75,3 +76,44 @@ def prepare_out(out_dir: Path, resume: bool, overwrite: bool) -> Path | None:
                              "or choose another --out")
         return None
     return partial
+
+
+def check_run_folder(out_dir: Path, resume: bool, overwrite: bool, inputs: Sequence[Path | str] = ()) -> None:
+    """The up-front checks of a training command's ``--out``, before any work or lock.
+
+    ``--out`` and its ``OUT.partial`` must be creatable folders that are none of ``inputs``
+    (``check_output``), and ``--resume`` / ``--overwrite`` must not both be given.
+
+    Raises
+    ------
+    InputError
+        Any of these fails.
+    """
+    from isgmt_data.cli.common import check_output
+
+    check_output(out_dir, "folder", inputs=list(inputs))
+    check_output(partial_folder(out_dir), "folder", inputs=list(inputs))
+    check_resume_flags(resume, overwrite)
+
+
+def start_run_folder(out_dir: Path, resume: bool, overwrite: bool) -> Path | None:
+    """Lock ``--out`` for this run and return the folder to write into.
+
+    Call it once every input is checked: from here on the run writes. A second run on the
+    same ``--out`` is refused, naming this one (``claim_output``).
+
+    Returns
+    -------
+    Path or None
+        As :func:`prepare_out`; None (with a line on stdout saying so) when ``--resume``
+        finds a finished run.
+    """
+    import typer
+
+    from isgmt_data.cli.common import claim_output
+
+    claim_output(out_dir)
+    work = prepare_out(out_dir, resume, overwrite)
+    if work is None:
+        typer.echo(f"nothing to resume: {out_dir} holds a finished run (no {partial_folder(out_dir).name})")
+    return work

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from isgmt_train.cli._app import app
-from isgmt_train.cli._run_folders import check_resume_flags, partial_folder, prepare_out
+from isgmt_train.cli._run_folders import check_run_folder, start_run_folder
 
 NaturalOpt = Annotated[
     str,
@@ -49,8 +49,6 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
            out: Path | None, n_envs: int, resume: bool = False, overwrite: bool = False,
            checkpoint_every: int = 50, time_limit: float = 50.0, **ceis: object) -> None:
     from isgmt_data.cli.common import (
-        check_output,
-        claim_output,
         commit_folder,
         interrupt_hint,
         progress,
@@ -81,21 +79,15 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
     out_dir = out if out is not None else Path("runs") / f"{scheme}-{scenario}-s{seed}"
     density_files = [s for s in (natural, p0, ceis.get("natural_train"), ceis.get("natural_eval"))
                      if isinstance(s, str) and Path(s).exists()]
-    check_output(out_dir, "folder", inputs=density_files)
-    check_output(partial_folder(out_dir), "folder", inputs=density_files)
-    check_resume_flags(resume, overwrite)
+    check_run_folder(out_dir, resume, overwrite, inputs=density_files)
     if checkpoint_every < 0:
         raise InputError(f"--checkpoint-every must be >= 0, got {checkpoint_every}")
     cfg = EgoTrainConfig(scheme=scheme, scenario=scenario, natural=natural, social=social,
                          timesteps=timesteps, n_envs=n_envs, seed=seed, out_dir=str(out_dir),
                          time_limit=time_limit,
                          **ceis)
-    # every input is checked: from here on this run writes. One run at a time on --out (and
-    # its OUT.partial); a second one is refused, naming this one
-    claim_output(out_dir)
-    work = prepare_out(out_dir, resume, overwrite)
+    work = start_run_folder(out_dir, resume, overwrite)
     if work is None:
-        typer.echo(f"nothing to resume: {out_dir} holds a finished run (no {partial_folder(out_dir).name})")
         return
     every = checkpoint_every or None
 

@@ -34,15 +34,13 @@ def social(
 ) -> None:
     """Train the nine guides π*_β̄ and the meta-policy π(a|s,β), measure them, write social.pt."""
     from isgmt_data.cli.common import (
-        check_output,
-        claim_output,
         commit_folder,
         interrupt_hint,
         progress,
         watch_folder,
     )
     from isgmt_data.errors import InputError
-    from isgmt_train.cli._run_folders import check_resume_flags, partial_folder, prepare_out
+    from isgmt_train.cli._run_folders import check_run_folder, start_run_folder
     from isgmt_train.sim.config import normalise_scenario
     from isgmt_train.social.ppo import PPOConfig
     from isgmt_train.social.train import DEFAULT_C, SocialTrainConfig
@@ -57,13 +55,9 @@ def social(
     if checkpoint_every < 0:
         raise InputError(f"--checkpoint-every must be >= 0, got {checkpoint_every}")
     out_dir = out if out is not None else Path("runs") / f"social-{scenario}-s{seed}"
-    check_output(out_dir, "folder")
-    check_output(partial_folder(out_dir), "folder")
-    check_resume_flags(resume, overwrite)
-    claim_output(out_dir)
-    work = prepare_out(out_dir, resume, overwrite)
+    check_run_folder(out_dir, resume, overwrite)
+    work = start_run_folder(out_dir, resume, overwrite)
     if work is None:
-        typer.echo(f"nothing to resume: {out_dir} holds a finished run (no {partial_folder(out_dir).name})")
         return
     from isgmt_train.social.checkpoint import SocialCheckpoint
     from isgmt_train.social.run import train_social
