@@ -120,8 +120,9 @@ def ego_action_uniforms(state: WorldState) -> np.ndarray:
 def _sampling_actor(sb3_policy: Any) -> Actor:
     import torch
 
+    sb3_policy.set_training_mode(False)  # an actor is made per batch of episodes, after any training
+
     def act(obs: np.ndarray, state: WorldState) -> np.ndarray:
-        sb3_policy.set_training_mode(False)
         with torch.no_grad():
             dist = sb3_policy.get_distribution(sb3_policy.obs_to_tensor(obs)[0]).distribution
         logits = getattr(dist, "logits", None)

@@ -325,10 +325,7 @@ class LearnedSocial:
     @staticmethod
     def uniforms(state: WorldState) -> np.ndarray:
         """One uniform per social slot, shape (n_worlds, n_social), from the world streams."""
-        with np.errstate(over="ignore"):
-            key = _random.splitmix64(state.key ^ _SALT)
-            counter = (state.episode.astype(np.uint64) << np.uint64(32)) | state.t.astype(np.uint64)
-        return _random.uniform(key, counter, state.n_vehicles - 1)
+        return _random.step_uniforms(state.key, state.episode, state.t, _SALT, state.n_vehicles - 1)
 
     def __call__(self, state: WorldState) -> SocialCommand:
         """The step's command (the social-policy signature ``state -> SocialCommand``)."""
