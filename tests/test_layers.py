@@ -28,7 +28,7 @@ STAGES: tuple[tuple[str, int, tuple[str, ...]], ...] = (
     # provenance, the behaviour model (rewards) and the car-following law
     ("foundations", 0, ("isgmt_data", "isgmt_data.errors", "isgmt_data._atomic",
                         "isgmt_data._validate", "isgmt_data.provenance", "isgmt_data.behaviour",
-                        "isgmt_data.idm", "isgmt_data.shapes")),
+                        "isgmt_data.idm", "isgmt_data.shapes", "isgmt_data._pool")),
     ("ingest", 1, ("isgmt_data.ingest",)),
     ("scenes", 2, ("isgmt_data.scenes",)),
     ("irl", 3, ("isgmt_data.irl",)),

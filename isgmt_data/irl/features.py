@@ -606,12 +606,9 @@ def _recording_part(rec: Any, cfg: FeatureConfig) -> dict[str, Any]:
 
 def _recording_parts(recordings: list[Any], cfg: FeatureConfig, workers: int) -> Iterator[dict[str, Any]]:
     """:func:`_recording_part` of each recording, in order: inline, or over a process pool."""
-    import sys
+    from isgmt_data._pool import can_spawn
 
-    # a spawned worker re-imports __main__ by its file: a script read from stdin ("<stdin>")
-    # has none, and its pool would break, so it computes the recordings itself
-    main_file = getattr(sys.modules.get("__main__"), "__file__", None) or ""
-    if workers == 1 or len(recordings) < 2 or main_file.startswith("<"):
+    if workers == 1 or len(recordings) < 2 or not can_spawn():
         for rec in recordings:
             yield _recording_part(rec, cfg)
         return

@@ -35,7 +35,9 @@ class LocalBackend:
 
     def map_unordered(self, fn: Callable[..., Any], args: Sequence[tuple[Any, ...]]) -> Iterator[Any]:
         """Yield ``fn(*a)`` for every ``a`` in ``args``, in the order they finish."""
-        if self.workers == 1 or len(args) <= 1:
+        from isgmt_data._pool import can_spawn
+
+        if self.workers == 1 or len(args) <= 1 or not can_spawn():
             for a in args:
                 yield fn(*a)
             return
