@@ -175,6 +175,15 @@ def fit_kde(
             help="Share of the recordings per --split part, e.g. 0.6,0.2,0.2 (default: equal)."
         ),
     ] = None,
+    split_by: Annotated[
+        str,
+        typer.Option(
+            "--split-by",
+            help="recording: each --split part gets whole recordings (the paper's split) | "
+            "time: each recording is cut into one contiguous time block per part, for a site "
+            "with fewer recordings than parts (rounD's Thiergarten has one).",
+        ),
+    ] = "recording",
     seed: Annotated[
         int, typer.Option(help="Seed of the --holdout-fraction and --split draws.")
     ] = 0,
@@ -261,6 +270,11 @@ def fit_kde(
         raise InputError("give either --split or a --holdout option, not both")
     if split_fractions is not None and split_parts is None:
         raise InputError("--split-fractions needs --split")
+    split_by = split_by.strip().lower()
+    if split_by not in ("recording", "time"):
+        raise InputError(f"--split-by must be recording or time, got {split_by!r}")
+    if split_by != "recording" and split_parts is None:
+        raise InputError("--split-by needs --split")
     fractions = None
     if split_fractions is not None:
         try:
@@ -319,7 +333,7 @@ def fit_kde(
     split = None
     if split_parts is not None:
         rows_by_part, split = fitlib.split_into_parts(
-            selection.table, split_parts.split(","), fractions, seed
+            selection.table, split_parts.split(","), fractions, seed, by=split_by
         )
         parts = [(part, folder / f"kde-{part}.pkl", rows) for part, rows in rows_by_part.items()]
     elif holdout_recordings is not None or holdout_fraction is not None:

@@ -24,6 +24,7 @@ from isgmt_data.irl.types import (
     BETA_TABLE_ROOT_KEY,
     BETA_TABLE_VOLATILE_KEYS,
     CURVE_GRID,
+    INITIAL_FRAME_COLUMN,
     read_betas_file,
     read_curves,
 )
@@ -276,13 +277,21 @@ def split_into_parts(
     parts: list[str],
     fractions: list[float] | None = None,
     seed: int = 0,
+    by: str = "recording",
 ) -> tuple[dict[str, pd.DataFrame], dict[str, Any]]:
-    """Split the rows into disjoint parts by whole recordings (the paper's train/eval/test).
+    """Split the rows into disjoint parts (the paper's train/eval/test).
 
-    The recordings are shuffled with ``numpy.random.default_rng(seed)`` and dealt out in
-    the order of ``parts``: part i gets ``fractions[i]`` of the recordings (largest
-    remainder rounding; a part rounded to none takes one from the largest part), so no
-    recording is in two parts.
+    ``by="recording"`` (the paper's split): the recordings are shuffled with
+    ``numpy.random.default_rng(seed)`` and dealt out in the order of ``parts``: part i
+    gets ``fractions[i]`` of the recordings (largest remainder rounding; a part rounded to
+    none takes one from the largest part), so no recording is in two parts.
+
+    ``by="time"``, for a site with fewer recordings than parts (rounD's Thiergarten has
+    one): every recording's span of track start frames is cut into one contiguous block
+    per part, ``fractions[i]`` of the span each, the blocks in an order of the parts drawn
+    with ``default_rng(seed)``; a vehicle belongs to the block its track starts in. Blocks
+    rather than a shuffle of vehicles, because neighbours in time meet each other and
+    share the traffic: a random split would put those pairs on both sides.
 
     Parameters
     ----------
@@ -294,6 +303,9 @@ def split_into_parts(
         Share of the recordings per part, positive, normalised here. Default: equal
         shares.
     seed : int, default=0
+    by : {"recording", "time"}, default="recording"
+        Split by whole recordings, or into time blocks within each recording (needs the
+        :data:`~isgmt_data.irl.types.INITIAL_FRAME_COLUMN` that ``extract`` writes).
 
     Returns
     -------
@@ -301,12 +313,14 @@ def split_into_parts(
         The rows of each part.
     info : dict
         ``by``, ``parts``, ``fractions``, ``seed`` and ``<part>_recordings`` (lists of
-        "dataset/location/id") for every part.
+        "dataset/location/id") for every part; with ``by="time"`` also
+        ``<part>_frames``: per recording the ``[first, last)`` start frames of its block.
 
     Raises
     ------
     InputError
-        Unknown or repeated parts, bad fractions, fewer recordings than parts.
+        Unknown or repeated parts, bad fractions, fewer recordings than parts (by
+        recording), a table without start frames or a part left empty (by time).
     """
     parts = [str(p).strip().lower() for p in parts]
     unknown = [p for p in parts if p not in SPLIT_PARTS]
@@ -322,13 +336,19 @@ def split_into_parts(
             f"{list(fractions or [])}"
         )
     frac = frac / frac.sum()
+    by = str(by).strip().lower()
+    if by == "time":
+        return _split_into_time_blocks(table, parts, frac, seed)
+    if by != "recording":
+        raise InputError(f"--split-by must be recording or time, got {by!r}")
     keys = _recording_keys(table)
     all_keys = np.array(sorted(keys.unique()), dtype=object)
     n = len(all_keys)
     if n < len(parts):
         raise InputError(
             f"a split into {len(parts)} parts by recording needs at least {len(parts)} "
-            f"recordings, the input has {n}"
+            f"recordings, the input has {n}; --split-by time splits each recording into "
+            "time blocks instead"
         )
     # largest remainder, then a recording for every part from the largest one
     share = frac * n
@@ -351,6 +371,46 @@ def split_into_parts(
         rows[part] = table.loc[keys.isin(chosen).to_numpy()].reset_index(drop=True)
         info[f"{part}_recordings"] = chosen
     return rows, info
+
+
+def _split_into_time_blocks(
+    table: pd.DataFrame, parts: list[str], frac: np.ndarray, seed: int
+) -> tuple[dict[str, pd.DataFrame], dict[str, Any]]:
+    """:func:`split_into_parts` with ``by="time"`` (``frac`` normalised)."""
+    if INITIAL_FRAME_COLUMN not in table:
+        raise InputError(
+            f"--split-by time needs the {INITIAL_FRAME_COLUMN} column of each vehicle, which "
+            "this β table lacks (written by an older extract); re-run 'isgmt-data extract'"
+        )
+    keys = _recording_keys(table).to_numpy()
+    start = pd.to_numeric(table[INITIAL_FRAME_COLUMN], errors="coerce").to_numpy(dtype=np.float64)
+    if not np.isfinite(start).all():
+        raise InputError(f"--split-by time: {INITIAL_FRAME_COLUMN} has missing values; "
+                         "re-run 'isgmt-data extract'")
+    order = np.random.default_rng(seed).permutation(len(parts))  # which part gets which block
+    edges_of = np.concatenate([[0.0], np.cumsum(frac[order])])
+    part_of_row = np.empty(len(table), dtype=np.int64)
+    frames: dict[str, dict[str, list[int]]] = {p: {} for p in parts}
+    for key in sorted(set(keys)):  # one pass per recording, not per vehicle
+        rows = keys == key
+        lo, hi = float(start[rows].min()), float(start[rows].max()) + 1.0
+        cuts = lo + edges_of * (hi - lo)
+        block = np.clip(np.searchsorted(cuts, start[rows], side="right") - 1, 0, len(parts) - 1)
+        part_of_row[rows] = order[block]
+        for b, p_idx in enumerate(order):
+            frames[parts[p_idx]][key] = [int(math.ceil(cuts[b])), int(math.ceil(cuts[b + 1]))]
+    rows_by_part: dict[str, pd.DataFrame] = {}
+    info: dict[str, Any] = {"by": "time", "parts": parts, "fractions": [float(f) for f in frac],
+                            "seed": seed}
+    for i, part in enumerate(parts):
+        mask = part_of_row == i
+        if not mask.any():
+            raise InputError(f"--split-by time leaves the {part} part without usable β; "
+                             "use longer recordings or other --split-fractions")
+        rows_by_part[part] = table.loc[mask].reset_index(drop=True)
+        info[f"{part}_recordings"] = sorted(set(keys[mask].tolist()))
+        info[f"{part}_frames"] = frames[part]
+    return rows_by_part, info
 
 
 def fit_betas(

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from isgmt_data.errors import InputError
-from isgmt_data.irl.types import BETAS_COLUMNS, CURVE_COLUMN, CURVE_GRID
+from isgmt_data.irl.types import BETAS_COLUMNS, CURVE_COLUMN, CURVE_GRID, INITIAL_FRAME_COLUMN
 from isgmt_data.provenance import file_record, package_version
 
 __all__ = ["extract_betas"]
@@ -90,6 +90,22 @@ def _input_records(data_dir: Path, rec_ids: Sequence[int]) -> list[dict[str, str
     return [file_record(p) for p in paths if p.is_file()]
 
 
+def _initial_frames(recs: list[Any], table: Any) -> np.ndarray:
+    """The tracksMeta ``initialFrame`` of every row of ``table`` (by recordingId, trackId)."""
+    import pandas as pd
+
+    meta = pd.concat(
+        [pd.DataFrame({"recordingId": np.full(r.n_tracks, r.recording_id, dtype=np.int64),
+                       "trackId": r.track_ids.astype(np.int64),
+                       INITIAL_FRAME_COLUMN: r.meta_column("initialFrame").astype(np.int64)})
+         for r in recs],
+        ignore_index=True,
+    )
+    keyed = table[["recordingId", "trackId"]].merge(meta, on=["recordingId", "trackId"], how="left",
+                                                    validate="one_to_one")
+    return keyed[INITIAL_FRAME_COLUMN].to_numpy(dtype=np.int64)
+
+
 def extract_betas(
     root: str | os.PathLike[str],
     dataset: str,
@@ -135,7 +151,8 @@ def extract_betas(
         One row per selected road user, columns
         :data:`~isgmt_data.irl.types.BETAS_COLUMNS` typed int64,
         float64, bool and string, then
-        :data:`~isgmt_data.irl.types.CURVE_COLUMN`: each vehicle's data
+        :data:`~isgmt_data.irl.types.INITIAL_FRAME_COLUMN` (the track's first frame)
+        and :data:`~isgmt_data.irl.types.CURVE_COLUMN`: each vehicle's data
         log-likelihood on :data:`~isgmt_data.irl.types.CURVE_GRID` at λ (every
         vehicle, identifiable or not; zeros where the decisions say nothing on β).
     provenance : dict
@@ -207,6 +224,7 @@ def extract_betas(
     frame.insert(0, "location", pd.array([loc.slug] * n, dtype="string"))
     frame.insert(0, "dataset", pd.array([ds] * n, dtype="string"))
     table = frame[list(BETAS_COLUMNS)].reset_index(drop=True)
+    table[INITIAL_FRAME_COLUMN] = _initial_frames(recs, table)
     table[CURVE_COLUMN] = list(curves)
 
     ident = table["identifiable"].to_numpy()

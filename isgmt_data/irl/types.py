@@ -28,6 +28,7 @@ from isgmt_data.provenance import json_default
 
 __all__ = [
     "BETAS_COLUMNS",
+    "INITIAL_FRAME_COLUMN",
     "BETA_TABLE_COLUMNS",
     "BETA_TABLE_EXTRA_COLUMNS",
     "BETA_TABLE_METADATA_PREFIX",
@@ -149,6 +150,10 @@ CURVE_GRID: np.ndarray = np.linspace(-1.5, 3.5, 201)
 #: ``ℓ_v(β) − max ℓ_v`` on :data:`CURVE_GRID` at the fitted λ (fixed-size list of
 #: float32; all zeros when the vehicle's decisions carry no information on β).
 CURVE_COLUMN = "loglik_curve"
+#: Optional column of ``betas.parquet``: the frame the vehicle's track starts in (levelX's
+#: tracksMeta ``initialFrame``, int64), so one recording can be split into time blocks
+#: (``fit-kde --split-by time``) when a site has too few recordings to split by recording.
+INITIAL_FRAME_COLUMN = "initialFrame"
 #: Metadata key holding the curve grid as ``[lo, hi, n]`` (checked when read).
 CURVE_GRID_KEY = BETA_TABLE_METADATA_PREFIX + "curve_grid"
 
@@ -201,7 +206,8 @@ def write_betas(table: Any, path: str | os.PathLike[str], provenance: dict[str, 
     path : path-like
         Output file (its folder is created when missing). A failed write leaves the
         previous file, if any, intact.
-        An optional :data:`CURVE_COLUMN` (one array of :data:`CURVE_GRID`'s length per
+        An optional :data:`INITIAL_FRAME_COLUMN` is written after them, then an optional
+        :data:`CURVE_COLUMN` (one array of :data:`CURVE_GRID`'s length per
         row) is written after them, and the grid as ``isgmt.curve_grid``.
     provenance : dict
         Plain-data provenance; each top-level key ``k`` is stored as ``isgmt.k`` with a
@@ -225,6 +231,11 @@ def write_betas(table: Any, path: str | os.PathLike[str], provenance: dict[str, 
         [(name, _arrow_type(t)) for name, t in BETA_TABLE_COLUMNS + BETA_TABLE_EXTRA_COLUMNS]
     )
     arrow = pa.Table.from_pandas(table[list(BETAS_COLUMNS)], schema=schema, preserve_index=False)
+    if INITIAL_FRAME_COLUMN in table:
+        arrow = arrow.append_column(
+            pa.field(INITIAL_FRAME_COLUMN, pa.int64()),
+            pa.array(np.asarray(table[INITIAL_FRAME_COLUMN], dtype=np.int64)),
+        )
     if CURVE_COLUMN in table:
         curves = np.asarray(np.stack(list(table[CURVE_COLUMN])) if len(table) else
                             np.zeros((0, CURVE_GRID.size)), dtype=np.float32)

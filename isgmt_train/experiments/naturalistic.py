@@ -4,7 +4,8 @@ The paper fits its naturalistic densities to real inD / rounD recordings, split 
 recording into training, intermediate-evaluation and test parts. Here the recordings are
 synthetic (seeded, with ground truth; the licensed data can be put in their place) and go
 through the same commands a user runs: ``isgmt-data synth``, ``extract`` and
-``fit-kde --split train,eval,test``. A site whose three KDEs exist is not prepared again.
+``fit-kde --split train,eval,test`` (by recording; by time blocks at a site with a single
+recording). A site whose three KDEs exist is not prepared again.
 """
 
 from __future__ import annotations
@@ -30,12 +31,13 @@ def _run(argv: list[str]) -> None:
         raise InputError(f"data step failed (exit {code}): isgmt-data {' '.join(argv)}")
 
 
-def site_recordings(site: str, recordings: int, recording_s: float) -> tuple[int, float]:
-    """How many synthetic recordings of how many seconds a site gets for a budget.
+def site_recordings(site: str, recordings: int, recording_s: float) -> tuple[int, float, str]:
+    """How many synthetic recordings of how many seconds a site gets, and how they split.
 
     A site has the recording ids of the real dataset (Heckstraße three, 30–32), so a budget
     of more recordings than that gets as many as there are, each longer, with the same
-    simulated time in total.
+    simulated time in total. A site with fewer ids than the train / eval / test parts
+    (rounD's Thiergarten has one) gets one long recording, split into time blocks.
 
     Parameters
     ----------
@@ -48,24 +50,18 @@ def site_recordings(site: str, recordings: int, recording_s: float) -> tuple[int
 
     Returns
     -------
-    (int, float)
-        Recordings and seconds per recording.
-
-    Raises
-    ------
-    InputError
-        The site has fewer recording ids than the train / eval / test split needs (it
-        splits by whole recordings): Thiergarten has one.
+    (int, float, str)
+        Recordings, seconds per recording, and ``fit-kde --split-by`` (``recording`` or
+        ``time``).
     """
     from isgmt_data.ingest import get_location
 
     ids = get_location(DATASET_OF_SITE[site], site).recording_ids or ()
-    n = min(int(recordings), len(ids))
-    if n < len(SPLITS):
-        raise InputError(f"{site}: {len(ids)} recording id(s), but the {'/'.join(SPLITS)} split is by whole "
-                         f"recordings and needs {len(SPLITS)}; pass --data with densities of {site} "
-                         "split another way")
-    return n, float(recording_s) * int(recordings) / n
+    n = max(1, min(int(recordings), len(ids)))
+    split_by = "recording" if n >= len(SPLITS) else "time"
+    if split_by == "time":
+        n = 1
+    return n, float(recording_s) * int(recordings) / n, split_by
 
 
 def prepare_site(site: str, root: str, budget: str, seed: int = 0) -> dict[str, str]:
@@ -97,7 +93,7 @@ def prepare_site(site: str, root: str, budget: str, seed: int = 0) -> dict[str, 
     kdes = {f"{site}:{part}": d / "kde" / f"kde-{part}.pkl" for part in SPLITS}
     if not all(p.is_file() for p in kdes.values()):
         dataset = DATASET_OF_SITE[site]
-        n_recordings, duration_s = site_recordings(site, b.recordings, b.recording_s)
+        n_recordings, duration_s, split_by = site_recordings(site, b.recordings, b.recording_s)
         recordings = d / f"{dataset}-dataset-v1.1"
         if not (recordings / "data").is_dir():
             _run(["synth", "--dataset", dataset, "--location", site, "--out", str(recordings),
@@ -108,5 +104,5 @@ def prepare_site(site: str, root: str, budget: str, seed: int = 0) -> dict[str, 
                   "--out", str(betas)])
         # --overwrite: a split folder without all three parts is from another --split
         _run(["fit-kde", str(betas), "--out", str(d / "kde"), "--split", ",".join(SPLITS),
-              "--seed", str(seed), "--overwrite"])
+              "--split-by", split_by, "--seed", str(seed), "--overwrite"])
     return {k: str(p) for k, p in kdes.items()}

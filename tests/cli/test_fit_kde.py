@@ -183,6 +183,29 @@ def test_split_train_eval_test_writes_three_disjoint_kdes(workdir, capsys):
     assert sorted(p.name for p in workdir.iterdir()) == ["b", "betas.parquet", "kde"]  # no leftovers
 
 
+def test_split_by_time_splits_a_single_recording(workdir, capsys):
+    table = make_betas_table(600, recordings=(0,), seed=8)
+    table["initialFrame"] = np.arange(len(table)) * 200  # one vehicle every 8 s
+    write_betas(workdir / "betas.parquet", table)
+    args = ["fit-kde", "--split", "train,eval,test", "--method", "kde", "--out", "kde"]
+    assert run(args) == 2  # by recording, one recording cannot make three parts
+    assert "--split-by time" in capsys.readouterr().err
+    assert run([*args, "--split-by", "time"]) == 0
+    manifest = json.loads(Path("kde/split.json").read_text())
+    assert manifest["split"]["by"] == "time"
+    n = {p: m["n_vehicles"] for p, m in manifest["parts"].items()}
+    # equal thirds of the span, one vehicle every 8 s: equal thirds of the usable vehicles
+    assert sum(n.values()) > 500 and max(n.values()) - min(n.values()) <= 0.1 * sum(n.values()) / 3
+    blocks = sorted(tuple(manifest["split"][f"{p}_frames"]["inD/heckstrasse/0"]) for p in n)
+    assert blocks[0][0] < blocks[0][1] == blocks[1][0] and blocks[1][1] == blocks[2][0]
+    capsys.readouterr()
+    for bad, needle in ((["--split-by", "vehicle"], "recording or time"),
+                        (["fit-kde", "--split-by", "time", "-o", "k.pkl"], "--split-by needs --split")):
+        assert run(bad if bad[0] == "fit-kde" else [*args, "--overwrite", *bad]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and needle in err
+
+
 SPLIT = ["fit-kde", "--split", "train,eval,test", "--method", "kde", "--out", "parts"]
 
 

@@ -132,6 +132,38 @@ def test_split_into_three_parts_is_disjoint_seeded_and_complete():
         fitlib.split_into_parts(df, ["train", "test"], [1.0, 0.0])
 
 
+def test_split_by_time_cuts_each_recording_into_contiguous_seeded_blocks():
+    df = make_betas_table(600, recordings=(0,), seed=7)
+    rng = np.random.default_rng(0)
+    df["initialFrame"] = np.sort(rng.integers(0, 135_000, len(df)))  # 5400 s at 25 Hz
+    rows, info = fitlib.split_into_parts(df, ["train", "eval", "test"], [0.6, 0.2, 0.2], seed=1,
+                                         by="time")
+    assert sum(len(r) for r in rows.values()) == len(df) and info["by"] == "time"
+    spans = {p: (rows[p]["initialFrame"].min(), rows[p]["initialFrame"].max()) for p in rows}
+    # contiguous, non-overlapping blocks whose lengths follow the fractions
+    lo_sorted = sorted(spans.values())
+    assert all(a[1] < b[0] for a, b in zip(lo_sorted, lo_sorted[1:], strict=False))
+    width = {p: np.diff(info[f"{p}_frames"]["inD/heckstrasse/0"])[0] for p in rows}
+    total = df["initialFrame"].max() + 1 - df["initialFrame"].min()
+    assert abs(width["train"] / total - 0.6) < 1e-3 and abs(width["test"] / total - 0.2) < 1e-3
+    for p in rows:  # every row lies in its part's recorded frame range
+        a, b = info[f"{p}_frames"]["inD/heckstrasse/0"]
+        assert ((rows[p]["initialFrame"] >= a) & (rows[p]["initialFrame"] < b)).all()
+    again, _ = fitlib.split_into_parts(df, ["train", "eval", "test"], [0.6, 0.2, 0.2], seed=1, by="time")
+    assert all(rows[p].equals(again[p]) for p in rows)
+    orders = {tuple(sorted(spans, key=lambda p: spans[p][0]))}
+    for seed in range(2, 8):  # the seed decides which part gets which block
+        r, _ = fitlib.split_into_parts(df, ["train", "eval", "test"], [0.6, 0.2, 0.2], seed=seed, by="time")
+        orders.add(tuple(sorted(r, key=lambda p: r[p]["initialFrame"].min())))
+    assert len(orders) > 1
+    with pytest.raises(InputError, match="re-run 'isgmt-data extract'"):
+        fitlib.split_into_parts(df.drop(columns="initialFrame"), ["train", "test"], by="time")
+    with pytest.raises(InputError, match="recording or time"):
+        fitlib.split_into_parts(df, ["train", "test"], by="vehicle")
+    with pytest.raises(InputError, match="--split-by time"):  # the by-recording hint
+        fitlib.split_into_parts(df, ["train", "eval", "test"])
+
+
 def test_se_weights_fit_refits_bandwidth_with_weights():
     df = fitlib.select_betas(make_betas_table(300, seed=6), support=(-1, 3)).table
     plain = fitlib.fit_betas(df, support=(-1, 3))

@@ -151,11 +151,10 @@ def test_data_step_synthesizes_extracts_and_splits_one_site(tmp_path):
 
 
 def test_sites_get_their_recording_ids_and_the_same_simulated_time():
-    from isgmt_data.errors import InputError
     from isgmt_train.experiments.naturalistic import site_recordings
 
-    assert site_recordings("heckstrasse", 6, 900.0) == (3, 1800.0)  # ids 30-32
-    assert site_recordings("aseag", 6, 900.0) == (6, 900.0)  # ids 00-06
-    assert site_recordings("heckstrasse", 3, 300.0) == (3, 300.0)
-    with pytest.raises(InputError, match="thiergarten: 1 recording id"):
-        site_recordings("thiergarten", 6, 900.0)
+    assert site_recordings("heckstrasse", 6, 900.0) == (3, 1800.0, "recording")  # ids 30-32
+    assert site_recordings("aseag", 6, 900.0) == (6, 900.0, "recording")  # ids 00-06
+    assert site_recordings("heckstrasse", 3, 300.0) == (3, 300.0, "recording")
+    # rounD's Thiergarten has one recording id: one recording as long, split into time blocks
+    assert site_recordings("thiergarten", 6, 900.0) == (1, 5400.0, "time")

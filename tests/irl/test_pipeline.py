@@ -16,6 +16,7 @@ from isgmt_data.irl.pipeline import extract_betas
 from isgmt_data.irl.types import (
     BETAS_COLUMNS,
     CURVE_COLUMN,
+    INITIAL_FRAME_COLUMN,
     CURVE_GRID,
     read_betas_metadata,
     read_curves,
@@ -52,7 +53,13 @@ def extracted(root):
 
 def test_table_has_one_typed_row_per_selected_vehicle(root, extracted):
     table, prov = extracted
-    assert tuple(table.columns) == (*BETAS_COLUMNS, CURVE_COLUMN)
+    assert tuple(table.columns) == (*BETAS_COLUMNS, INITIAL_FRAME_COLUMN, CURVE_COLUMN)
+    # each row's start frame is its track's tracksMeta initialFrame
+    for rid in (30, 31):
+        rec = read_recording(root / "data", rid)
+        rows = table[table["recordingId"] == rid]
+        meta = dict(zip(rec.track_ids.tolist(), rec.meta_column("initialFrame").tolist(), strict=True))
+        assert rows[INITIAL_FRAME_COLUMN].tolist() == [meta[t] for t in rows["trackId"]]
     # every vehicle has its log-likelihood curve (maximum 0), identifiable or not
     curves = read_curves(table)
     assert curves.shape == (len(table), CURVE_GRID.size) and np.all(curves.max(axis=1) == 0)
