@@ -37,6 +37,10 @@ def experiment(
                                               "DIR/<site>'). "
                                               "Default: synthesize each site's recordings and fit "
                                               "them into OUT/data/.")] = None,
+    sites: Annotated[str | None, typer.Option(help="table3 / iterations: only these sites' columns, "
+                                              "comma-separated (heckstrasse, aseag, neuweiler, "
+                                              "thiergarten); a later run with all of them reuses "
+                                              "the finished runs. Default: all.")] = None,
     tables_only: Annotated[bool, typer.Option("--tables-only", help="Train nothing: write the "
                                               "tables from the runs finished so far in --out "
                                               "(an experiment that spans several sessions).")] = False,
@@ -63,7 +67,8 @@ def experiment(
         raise InputError(f"--backend {backend}: choose one of {', '.join(BACKENDS)}")
     if workers is not None and workers < 1:
         raise InputError(f"--workers must be >= 1, got {workers}")
-    total = len(experiment_runs(name, seeds, budget_named(budget), budget))
+    site_list = None if sites is None else sites.split(",")
+    total = len(experiment_runs(name, seeds, budget_named(budget), budget, sites=site_list))
     out = claim_output(check_output(out or Path("results") / name, "folder"))
     with progress() as bar:
         task = bar.add_task(f"{name}: runs", total=total)
@@ -75,7 +80,8 @@ def experiment(
                        description=f"{name}: {spec['column']} {spec['method']} seed {spec['seed']} ({how})")
 
         summary = run_experiment(name, out, seeds=seeds, budget=budget, backend=backend, workers=workers,
-                                 address=address, data=data, on_run=on_run, tables_only=tables_only)
+                                 address=address, data=data, on_run=on_run, tables_only=tables_only,
+                                 sites=site_list)
     skipped = sum(r["skipped"] for r in summary["runs"])
     typer.echo((out / f"{name}.md").read_text(encoding="utf-8"))
     typer.echo(f"wrote {out / (name + '.csv')}, {name}.md, {name}.png, {name}.json "

@@ -91,7 +91,7 @@ def run_experiment(name: str, out: str | Path, *, seeds: int = 5, budget: str = 
                    workers: int | None = None, address: str | None = None,
                    data: str | Path | dict[str, str] | None = None,
                    on_run: Callable[[dict[str, Any], int, int], None] | None = None,
-                   tables_only: bool = False) -> dict[str, Any]:
+                   tables_only: bool = False, sites: list[str] | None = None) -> dict[str, Any]:
     """Run experiment ``name`` into ``out`` and write its tables; return the summary.
 
     Parameters
@@ -116,6 +116,8 @@ def run_experiment(name: str, out: str | Path, *, seeds: int = 5, budget: str = 
     tables_only : bool, default False
         Train nothing: write the tables of the runs finished so far (an experiment that
         spans several sessions); the summary's ``finished`` says how many of all.
+    sites : list of str, optional
+        Table III / iterations: only these sites' columns (see :func:`experiment_runs`).
 
     Returns
     -------
@@ -124,7 +126,7 @@ def run_experiment(name: str, out: str | Path, *, seeds: int = 5, budget: str = 
     """
     out = Path(out)
     b = budget_named(budget)
-    specs = experiment_runs(name, seeds, b, budget)
+    specs = experiment_runs(name, seeds, b, budget, sites=sites)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     sites = _sites(specs)
@@ -165,7 +167,7 @@ def run_experiment(name: str, out: str | Path, *, seeds: int = 5, budget: str = 
     _copy_proposal_figures(out, results)
     summary = {
         "experiment": name, "title": title, "seeds": seeds, "budget": budget, "budget_values": b.to_dict(),
-        "backend": backend, "package_version": package_version(),
+        "backend": backend, "sites": _sites(specs), "package_version": package_version(),
         "runs": [{"key": RunSpec.from_dict(r["spec"]).key(), "wall_time_s": r["wall_time_s"],
                   "skipped": bool(r.get("skipped"))} for r in sorted(results, key=lambda r: json.dumps(r["spec"]))],
         "finished": f"{len(results)}/{len(specs)}",

@@ -165,16 +165,40 @@ EXPERIMENTS = {
 }
 
 
-def experiment_runs(name: str, seeds: int, budget: Budget, budget_name: str) -> list[RunSpec]:
+def experiment_runs(name: str, seeds: int, budget: Budget, budget_name: str,
+                    sites: list[str] | None = None) -> list[RunSpec]:
     """Every run of experiment ``name`` for seeds ``0 .. seeds-1``.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`EXPERIMENTS`.
+    seeds : int
+        Training seeds per method.
+    budget : Budget
+    budget_name : str
+    sites : list of str, optional
+        Table III / iterations: only the columns of these sites (keys of :data:`SITES`),
+        e.g. while one site's data are being remade; a later run with every site reuses
+        the finished runs. Default: all of the experiment's sites.
 
     Raises
     ------
     InputError
-        An unknown experiment or fewer than one seed.
+        An unknown experiment, fewer than one seed, or ``sites`` that the experiment does
+        not have.
     """
     if name not in EXPERIMENTS:
         raise InputError(f"unknown experiment {name!r}; choose one of {', '.join(EXPERIMENTS)}")
     if not isinstance(seeds, int) or seeds < 1:
         raise InputError(f"--seeds must be an integer >= 1, got {seeds!r}")
-    return EXPERIMENTS[name][1](range(seeds), budget, budget_name)
+    specs = EXPERIMENTS[name][1](range(seeds), budget, budget_name)
+    if sites is None:
+        return specs
+    have = sorted({s.column.split("/", 1)[1] for s in specs if "/" in s.column})
+    wanted = [str(x).strip().lower() for x in sites if str(x).strip()]
+    unknown = [x for x in wanted if x not in have]
+    if not have or unknown or not wanted:
+        raise InputError(f"--sites {','.join(sites)}: {name} has "
+                         f"{'the sites ' + ','.join(have) if have else 'no sites (it is synthetic)'}")
+    return [s for s in specs if s.column.split("/", 1)[-1] in wanted]

@@ -47,6 +47,22 @@ def test_paper_budget_and_rounds():
     assert {s.p0 for s in t2} == {f"normal:{m:g},{s:g}" for m in (-0.5, 0.5, 1.5, 2.5) for s in (0.5, 0.75, 1.0)}
 
 
+def test_sites_select_columns_and_keep_the_run_keys():
+    every = experiment_runs("table3", 2, BUDGETS["paper"], "paper")
+    some = experiment_runs("table3", 2, BUDGETS["paper"], "paper", sites=["heckstrasse", "Neuweiler"])
+    assert {s.column for s in some} == {"t-intersection/heckstrasse", "roundabout/neuweiler"}
+    # the same runs as in the full experiment (same folders), so a later full run reuses them
+    assert {s.key() for s in some} == {s.key() for s in every
+                                       if s.column.endswith(("heckstrasse", "neuweiler"))}
+    assert len(experiment_runs("iterations", 1, BUDGETS["paper"], "paper", sites=["neuweiler"])) == 1
+    with pytest.raises(InputError, match="table3 has the sites aseag,heckstrasse,neuweiler,thiergarten"):
+        experiment_runs("table3", 1, BUDGETS["paper"], "paper", sites=["kackertstrasse"])
+    with pytest.raises(InputError, match="iterations has the sites heckstrasse,neuweiler"):
+        experiment_runs("iterations", 1, BUDGETS["paper"], "paper", sites=["aseag"])
+    with pytest.raises(InputError, match="no sites"):
+        experiment_runs("table1", 1, BUDGETS["paper"], "paper", sites=["heckstrasse"])
+
+
 def test_keys_are_stable_and_depend_on_every_field():
     a = experiment_runs("table1", 1, BUDGETS["small"], "small")[0]
     assert a.key() == RunSpec.from_dict(a.to_dict()).key()
