@@ -27,11 +27,13 @@ stops a vehicle whose next step would make two boxes intersect.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from isgmt_data.scenes.boxes import boxes_overlap
+from isgmt_data.synth.contact_zones import ContactZone
 
 __all__ = ["RightOfWayConfig", "ZoneTable", "allowed_candidates", "hold_overlaps", "stop_limits", "zone_table"]
 
@@ -75,6 +77,10 @@ class RightOfWayConfig:
         Below this speed a vehicle stands [m/s].
     margin : float
         :func:`hold_overlaps` grows every box by this on each side [m].
+    contact_size : tuple of float or None
+        (length, width) [m] of the vehicle whose box contacts between routes whose lanes
+        never meet become zones (:func:`~isgmt_data.synth.contact_zones.contact_zones`);
+        None: no contact zones.
     """
 
     enabled: bool = False
@@ -90,6 +96,7 @@ class RightOfWayConfig:
     standstill_s: float = 8.0
     stand_speed: float = 0.3
     margin: float = 0.3
+    contact_size: tuple[float, float] | None = (5.0, 2.0)
 
 
 @dataclass(frozen=True)
@@ -126,8 +133,19 @@ class ZoneTable:
     on_route_out: np.ndarray
 
 
-def zone_table(scene, names: list[str], merge_clear: float = 2.0) -> ZoneTable:
-    """The :class:`ZoneTable` of a scene's routes in the order ``names``."""
+def zone_table(scene, names: list[str], merge_clear: float = 2.0, contacts: Sequence[ContactZone] = ()) -> ZoneTable:
+    """The :class:`ZoneTable` of a scene's routes in the order ``names``.
+
+    Parameters
+    ----------
+    scene : Scene
+    names : list of str
+    merge_clear : float
+        A merge zone ends this far past the joining point [m].
+    contacts : sequence of ContactZone
+        Places where boxes touch without a conflict of the scene
+        (:func:`~isgmt_data.synth.contact_zones.contact_zones`): zones with their own slot.
+    """
     R = len(names)
     idx = {n: i for i, n in enumerate(names)}
     zones = [c for c in scene.conflicts if c.kind != "diverge"]
@@ -136,6 +154,12 @@ def zone_table(scene, names: list[str], merge_clear: float = 2.0) -> ZoneTable:
     for c in zones:  # conflicts of one scene (at most ~100), not vehicles
         i, j = idx[c.route_a], idx[c.route_b]
         slot.append(count[i, j])
+        count[i, j] += 1
+        count[j, i] += 1
+    slot_c = []
+    for c in contacts:  # contact zones of one scene (at most ~100)
+        i, j = idx[c.route_a], idx[c.route_b]
+        slot_c.append(count[i, j])
         count[i, j] += 1
         count[j, i] += 1
     Z = max(int(count.max(initial=0)), 1)
@@ -152,6 +176,13 @@ def zone_table(scene, names: list[str], merge_clear: float = 2.0) -> ZoneTable:
             s_out[i, j, z] = cc.s_a[1] if cc.kind == "cross" else min(cc.s_a[1], cc.point_a + merge_clear)
             a_y[i, j, z] = cc.yielder == cc.route_a
             b_y[i, j, z] = cc.yielder == cc.route_b
+    for c, z in zip(contacts, slot_c, strict=True):
+        for a, b, sa in ((c.route_a, c.route_b, c.s_a), (c.route_b, c.route_a, c.s_b)):
+            i, j = idx[a], idx[b]
+            has[i, j, z] = True
+            s_in[i, j, z], s_out[i, j, z] = sa
+            a_y[i, j, z] = c.yielder == a
+            b_y[i, j, z] = c.yielder == b
     ref = np.full((R, R), np.nan)
     np.fill_diagonal(ref, 0.0)
     for a in names:
@@ -179,6 +210,19 @@ def _time_to_cover(dist: np.ndarray, v: np.ndarray, a: float, v_cap: np.ndarray)
     d1 = v * t1 + 0.5 * a * t1 * t1
     t_acc = (-v + np.sqrt(v * v + 2.0 * a * dist)) / a
     return np.where(dist <= d1, t_acc, t1 + (dist - d1) / vc)
+
+
+def _in_box(zones: ZoneTable, cfg: RightOfWayConfig, r: np.ndarray, front: np.ndarray, rear: np.ndarray,
+            zin: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """Road users inside an earlier zone of their route that holds the stop line of ``zin``.
+
+    Per pair entry: the vehicle's box is in a zone of its route that starts before
+    ``zin`` [m] and ends after the rear bumper's place at the stop line of ``zin``.
+    """
+    on_in, on_out = zones.on_route_in[r], zones.on_route_out[r]
+    inside = (front[:, None] > on_in - 0.5 * cfg.stop_buffer) & (rear[:, None] < on_out)
+    holds_line = (on_in < zin[:, None]) & (on_out > (zin - cfg.stop_buffer - length)[:, None])
+    return (inside & holds_line).any(axis=1)
 
 
 def stop_limits(
@@ -238,7 +282,7 @@ def stop_limits(
     keep = (po != di) & zones.has[rd, ro, pz]
     pd, po, pz, di, rd, ro = pd[keep], po[keep], pz[keep], di[keep], rd[keep], ro[keep]
     if len(pd) == 0:
-        return limit, forced
+        return limit, standing_s[dec] >= cfg.standstill_s
     front_d = s[di] + 0.5 * length[di]
     rear_d = s[di] - 0.5 * length[di]
     front_o = s[po] + 0.5 * length[po]
@@ -250,6 +294,14 @@ def stop_limits(
     o_in = (front_o > zin_o) & ~o_cleared
     dist_o = zin_o - front_o
     o_committed = ~o_cleared & (v[po] > 0.5) & (dist_o < v[po] ** 2 / (2.0 * cfg.commit_decel) + 0.5)
+    # in the box: a road user inside an earlier zone of its route that it could not
+    # leave before this one (its stop line would fall in it) goes through; it is
+    # committed, whatever its speed, and does not stop for this zone (it would block
+    # the zone it is in: a car from the minor road that had crossed the near lane and
+    # stopped for the far one held the main road and the far one's queue for good)
+    d_boxed = _in_box(zones, cfg, rd, front_d, rear_d, zin_d, length[di])
+    o_boxed = _in_box(zones, cfg, ro, front_o, rear_o, zin_o, length[po])
+    o_committed |= o_boxed & ~o_cleared
     d_yields = zones.a_yields[rd, ro, pz]
     o_yields = zones.b_yields[rd, ro, pz]
     d_cleared = rear_d > zout_d
@@ -262,9 +314,20 @@ def stop_limits(
     wait_priority = d_yields & approaching & (t_o < t_d_clear + gap)
     first_o = (t_o < t_d_arrive) | ((t_o == t_d_arrive) & (arrival_rank[po] < arrival_rank[di]))
     wait_equal = equal & approaching & first_o & (t_o < t_d_clear + cfg.gap_min)
-    wait_committed = o_yields & o_committed & ~o_in
-    occupied = o_in | (o_committed & ~o_yields)
+    # an occupied zone matters only if the driver would get there before the occupant
+    # has left it (a standing occupant may stay: it always matters). Without this a
+    # zone far down the route closes it, and at a roundabout, where the ring's zones
+    # follow each other, "never wait in a zone" pulls that stop line back to the entry:
+    # a car entering in the north waited for one leaving the ring in the south
+    v_o = v[po]
+    t_o_gone = np.where(v_o < cfg.stand_speed, np.inf, np.maximum(zout_o - rear_o, 0.0) / np.maximum(v_o, 1e-6))
+    before_gone = t_d_arrive < t_o_gone + cfg.gap_min
+    wait_committed = o_yields & o_committed & ~o_in & before_gone
+    occupied = (o_in | (o_committed & ~o_yields)) & before_gone
     waits = d_outside & ~d_cleared & (occupied | wait_priority | wait_equal | wait_committed)
+    # a driver in the box waits only for one in the zone itself, or for one in the box
+    # that it yields to
+    waits &= ~d_boxed | o_in | (o_boxed & ~o_yields)
     # deadlock breaker: a long-standing driver stops waiting for standing road users it
     # has right of way over (or, between equals, that arrived after it)
     stand = cfg.standstill_s
@@ -294,6 +357,9 @@ def stop_limits(
         back = np.where(inside, zones.on_route_in[lim_r], np.inf).min(axis=1) - half - cfg.stop_buffer
         limit = np.minimum(limit, back)
     forced &= ~np.isfinite(limit)
+    # nor does a driver wait by its own choice for good: one that has stood
+    # ``standstill_s`` with nothing closed to it goes (its leader still caps it)
+    forced |= ~np.isfinite(limit) & (standing_s[dec] >= stand)
     return limit, forced
 
 
@@ -381,11 +447,18 @@ def hold_overlaps(
         xy, hd = pose(r, s_cur)
         near = np.nonzero(np.sum((xy[ia] - xy[ib]) ** 2, axis=1) < (reach[ia] + reach[ib]) ** 2)[0]
         a, b = ia[near], ib[near]
+        pre_near = before[near]
         hit = boxes_overlap(xy[a], hd[a], L[a], W[a], xy[b], hd[b], L[b], W[b], margin)
-        # boxes within the margin before the step (grown boxes touching): the one ahead
-        # may move on (it separates them); only the one behind is held
-        hit &= ~(before[near] & (held[a] | held[b]))
-        a, b, pre = a[hit], b[hit], before[near][hit]
+        # boxes already within the margin before the step (grown boxes touching) hold
+        # only on contact of the boxes themselves: with the margin, two vehicles that
+        # graze each other on a turn would hold each other for good
+        if pre_near.any():
+            p = np.nonzero(pre_near & hit)[0]
+            hit[p] = boxes_overlap(xy[a[p]], hd[a[p]], L[a[p]], W[a[p]], xy[b[p]], hd[b[p]], L[b[p]], W[b[p]], 0.0)
+        # of touching boxes the one ahead may move on (it separates them); only the one
+        # behind is held
+        hit &= ~(pre_near & (held[a] | held[b]))
+        a, b, pre = a[hit], b[hit], pre_near[hit]
         if len(a) == 0:
             break
         prog_a = s_cur[a] - np.nan_to_num(zones.ref[r[a], r[b]], nan=0.0)

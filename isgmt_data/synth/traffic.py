@@ -35,6 +35,7 @@ from isgmt_data.irl.features import (
     speed_cap,
 )
 from isgmt_data.scenes.conflicts import path_conflicts
+from isgmt_data.synth.contact_zones import contact_zones
 from isgmt_data.synth.right_of_way import (
     RightOfWayConfig,
     allowed_candidates,
@@ -49,6 +50,9 @@ DEFAULT_LAMBDA: float = 100.0
 
 #: :func:`simulate_traffic` reports progress every this many model steps (5 s simulated).
 PROGRESS_EVERY: int = 50
+
+#: Uniform range of truck widths [m].
+TRUCK_WIDTH: tuple[float, float] = (2.4, 2.6)
 
 #: Default arrivals per second on each entry arm with right of way, by scene kind [1/s].
 DEFAULT_ARRIVAL_RATE: dict[str, float] = {"t-intersection": 0.1, "4-way": 0.07, "roundabout": 0.08}
@@ -214,7 +218,11 @@ def simulate_traffic(
     has, ca, cb = has.reshape(R, R), ca.reshape(R, R), cb.reshape(R, R)
     has[np.arange(R), np.arange(R)] = False
     row = cfg.right_of_way
-    zones = zone_table(scene, names, row.merge_clear)
+    t_len = cfg.truck_length or ((7.0, 9.0) if cfg.right_of_way.enabled else (8.0, 12.0))
+    # where the largest boxes touch although the lanes do not meet: zones of their own
+    contacts = [] if not row.enabled or row.contact_size is None else \
+        contact_zones(scene, names, *row.contact_size, row.margin)
+    zones = zone_table(scene, names, row.merge_clear, contacts)
     v_free = float(max(v_limit, scene.v_ref))
 
     # poses for the overlap check from a 5-cm table per route (one gather instead of a
@@ -255,9 +263,8 @@ def simulate_traffic(
         m = e_arr == e
         route[m] = opts[np.minimum((u_route[m] * len(opts)).astype(np.int64), len(opts) - 1)]
     is_truck = rng.uniform(size=N) < cfg.truck_share
-    t_len = cfg.truck_length or ((7.0, 9.0) if cfg.right_of_way.enabled else (8.0, 12.0))
     length = np.where(is_truck, rng.uniform(t_len[0], t_len[1], N), rng.uniform(4.0, 5.0, N))
-    width = np.where(is_truck, rng.uniform(2.4, 2.6, N), rng.uniform(1.7, 2.0, N))
+    width = np.where(is_truck, rng.uniform(*TRUCK_WIDTH, N), rng.uniform(1.7, 2.0, N))
     beta = dens.sample(rng, N)
     u_speed = rng.uniform(cfg.spawn_speed[0], cfg.spawn_speed[1], N)
     arr_step = np.round(t_arr / DT).astype(np.int64)

@@ -104,16 +104,41 @@ def test_deadlock_breaker_lets_the_right_of_way_vehicle_go(heck):
     sc, names = heck
     z = zone_table(sc, names)
     cfg = RightOfWayConfig(standstill_s=8.0)
-    # E-S (left turn from the main road) stands in the W-E zone... W-S, which it yields
-    # to at their merge, stands too; after 8 s E-S is not released (W-S has right of way),
-    # but once W-S has stood 8 s as well, the earlier arrival goes
-    zin = z.s_in[names.index("E-S"), names.index("W-S"), 0]
+    # E-S (left turn from the main road) stands before the W-E zone, its stop line for
+    # the merge with W-S moved back before it; W-S, which it yields to at their merge,
+    # stands too; after 8 s E-S is not released (W-S has right of way), but once W-S has
+    # stood 8 s as well, the earlier arrival goes
+    zin = z.s_in[names.index("E-S"), names.index("W-E"), 0]
     for st_es, st_ws, want in ((9.0, 0.0, False), (9.0, 9.0, True), (3.0, 9.0, False)):
-        r, s, v, L, b, st = _state(names, [("E-S", zin - 8.0, 0.0, 4.5, 0.5, st_es),
+        r, s, v, L, b, st = _state(names, [("E-S", zin - 4.0, 0.0, 4.5, 0.5, st_es),
                                            ("W-S", 14.0, 0.0, 4.5, 0.5, st_ws)])
         lim, forced = stop_limits(z, cfg, np.array([0]), np.array([0, 1]), r, s, v, L, b,
                                   np.array([5.2]), st, np.arange(2), 13.9)
         assert forced[0] == want and np.isinf(lim[0]) == want
+
+
+def test_a_driver_in_the_box_goes_through_and_the_main_road_waits(heck):
+    sc, names = heck
+    z = zone_table(sc, names)
+    cfg = RightOfWayConfig()
+    iw, ie = names.index("S-W"), names.index("E-W")
+    merge = next(k for k in range(z.has.shape[2]) if z.has[iw, ie, k])
+    cross = next(c for c in sc.conflicts_of("S-W") if c.route_b == "W-E")
+    # S-W has crossed into the W-E lane (front past the crossing's start) and stands; E-W,
+    # which S-W yields to at their merge, comes at 8 m/s 30 m before the merge
+    s_sw = cross.s_a[0] + 1.0
+    s_ew = z.s_in[ie, iw, merge] - 30.0
+    r, s, v, L, b, st = _state(names, [("S-W", s_sw, 0.0, 4.5, 0.5, 0.0), ("E-W", s_ew, 8.0, 4.5, 0.5, 0.0)])
+    lim, _ = stop_limits(z, cfg, np.array([0, 1]), np.array([0, 1]), r, s, v, L, b,
+                         np.array([5.0, 13.9]), st, np.arange(2), 13.9)
+    assert np.isinf(lim[0])  # S-W does not stop in the box for the merge
+    assert lim[1] <= z.s_in[ie, iw, merge] - 0.5 * 4.5  # E-W stops before it
+    # outside the box, before its first zone, the same S-W waits for E-W
+    first = z.on_route_in[iw].min()
+    s[0] = first - 4.0
+    lim, _ = stop_limits(z, cfg, np.array([0]), np.array([0, 1]), r, s, v, L, b,
+                         np.array([5.0]), st, np.arange(2), 13.9)
+    assert lim[0] <= first - 0.5 * 4.5
 
 
 def test_allowed_candidates_stop_before_the_line():
@@ -159,14 +184,17 @@ def test_hold_keeps_boxes_apart_and_lets_the_one_ahead_pass(heck):
 _DUR = 240.0
 
 
-@pytest.fixture(scope="module", params=["heckstrasse", "neuweiler"])
+@pytest.fixture(scope="module", params=[("heckstrasse", 11), ("neuweiler", 11), ("neuweiler", 5),
+                                        ("kackertstrasse", 11), ("kackertstrasse", 5),
+                                        ("thiergarten", 11), ("thiergarten", 1)], ids=str)
 def row_traffic(request):
     from isgmt_data.synth.traffic import TrafficConfig, simulate_traffic
 
-    sc = get_scene(request.param)
-    tr = simulate_traffic(sc, duration_s=_DUR, seed=11,
+    loc, seed = request.param
+    sc = get_scene(loc)
+    tr = simulate_traffic(sc, duration_s=_DUR, seed=seed,
                           config=TrafficConfig(right_of_way=RightOfWayConfig(enabled=True)))
-    return request.param, sc, tr
+    return loc, sc, tr
 
 
 def test_simulated_traffic_never_overlaps(row_traffic):
@@ -187,12 +215,9 @@ def test_simulated_traffic_never_overlaps(row_traffic):
     assert hit.sum() == 0 and len(nst) > 30
 
 
-def test_simulated_traffic_always_leaves(row_traffic, request):
+def test_simulated_traffic_always_leaves(row_traffic):
+    # every roundabout and the T-intersection, several seeds: nobody waits for good
     loc, _, tr = row_traffic
-    if loc == "neuweiler":
-        # known: the ring locks with right of way on (docs/synthetic-data.md); strict, so
-        # that the fix shows up as an unexpected pass
-        request.applymarker(pytest.mark.xfail(strict=True, reason="the Neuweiler ring locks"))
     nst = np.diff(tr.offsets)
     end = tr.spawn_step + nst
     early = tr.spawn_step * 0.1 < _DUR - 90.0
