@@ -36,7 +36,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 OUT_MD = HERE / "synth_realism.md"
 #: each part writes its own file (parts can run at the same time); the table reads all
-PARTS = ("realism", "realism_right_of_way", "timing", "recovery")
+PARTS = ("realism", "realism_right_of_way", "timing", "recovery", "irl")
 LOCATIONS = (("inD", "heckstrasse"), ("inD", "neukoellner"), ("inD", "bendplatz"), ("inD", "frankenburg"),
              ("rounD", "neuweiler"), ("rounD", "kackertstrasse"), ("rounD", "thiergarten"))
 
@@ -51,7 +51,7 @@ def _save(part: str, result) -> None:
     OUT_MD.write_text(markdown(doc))
 
 
-def realism(duration: float, locations: list[str], seed: int, right_of_way: bool) -> list[dict]:
+def realism(duration: float, locations: list[str], seed: int, right_of_way: bool, on_row=None) -> list[dict]:
     """Realism report of one recording of ``duration`` s per location."""
     from isgmt_data.ingest import read_recording
     from isgmt_data.realism import recording_realism
@@ -61,9 +61,9 @@ def realism(duration: float, locations: list[str], seed: int, right_of_way: bool
     from isgmt_data.synth.traffic import DEFAULT_ARRIVAL_RATE, FREE_ARRIVAL_RATE, TrafficConfig
 
     rows = []
-    for ds, loc in LOCATIONS:
-        if loc not in locations:
-            continue
+    dataset_of = {loc: ds for ds, loc in LOCATIONS}
+    for loc in locations:  # in the order asked
+        ds = dataset_of[loc]
         scene = get_scene(loc)
         rate = (DEFAULT_ARRIVAL_RATE if right_of_way else FREE_ARRIVAL_RATE)[scene.kind]
         traffic = TrafficConfig(right_of_way=RightOfWayConfig(enabled=right_of_way))
@@ -87,6 +87,8 @@ def realism(duration: float, locations: list[str], seed: int, right_of_way: bool
             "speed": rep["speed"], "acceleration": rep["acceleration"], "pet": rep["pet"], "ttc": rep["ttc"],
         })
         print(json.dumps(rows[-1]), flush=True)
+        if on_row is not None:  # the table so far (a long run keeps what it has measured)
+            on_row(rows)
     return rows
 
 
@@ -99,17 +101,19 @@ def timing(duration: float, seed: int) -> dict:
     scene = get_scene("heckstrasse")
     out = {"duration_s": duration, "seed": seed}
     for name, row in (("before (no right of way)", RightOfWayConfig(enabled=False)), ("after", RightOfWayConfig(enabled=True))):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         # the same traffic for both (rate and truck sizes of the right-of-way defaults):
         # only the rules differ
         cfg = TrafficConfig(right_of_way=row, arrival_rate=0.1, truck_length=(7.0, 9.0))
         tr = simulate_traffic(scene, duration_s=duration, seed=seed, config=cfg)
-        sec = time.perf_counter() - t0
+        sec, cpu = time.perf_counter() - t0, time.process_time() - c0
         out[name] = {"seconds": round(sec, 1), "s_per_sim_hour": round(sec * 3600.0 / duration, 1),
+                     "cpu_seconds": round(cpu, 1), "cpu_s_per_sim_hour": round(cpu * 3600.0 / duration, 1),
                      "vehicles": int(len(tr.route)), "holds": int(tr.n_holds),
                      "forced": int(tr.decisions["forced"].sum())}
         print(name, out[name], flush=True)
     out["ratio_after_before"] = round(out["after"]["seconds"] / out["before (no right of way)"]["seconds"], 2)
+    out["cpu_ratio_after_before"] = round(out["after"]["cpu_seconds"] / out["before (no right of way)"]["cpu_seconds"], 2)
     return out
 
 
@@ -144,13 +148,50 @@ def recovery(duration: float, noise: list[float], seeds: list[int], recordings: 
     return rows
 
 
+def irl_before_after(duration: float, seed: int, locations: list[str]) -> list[dict]:
+    """β recovery from exact tracks with the right of way off (before) and on (after).
+
+    The chain of ``tests/irl/test_recovery.py`` (files written and read back, features,
+    :class:`~isgmt_data.irl.estimator.MaxEntBetaEstimator`), one recording per location.
+    """
+    sys.path.insert(0, str(HERE.parent / "tests" / "irl"))
+    from scipy.stats import spearmanr
+    from test_recovery import _recover
+
+    from isgmt_data.synth import generate_dataset
+    from isgmt_data.synth.right_of_way import RightOfWayConfig
+    from isgmt_data.synth.traffic import TrafficConfig
+
+    rows = []
+    for ds, loc in LOCATIONS:
+        if loc not in locations:
+            continue
+        for name, on in (("before (no right of way)", False), ("after (right of way)", True)):
+            traffic = TrafficConfig(right_of_way=RightOfWayConfig(enabled=on))
+            with tempfile.TemporaryDirectory() as tmp:
+                root = generate_dataset(Path(tmp) / f"{ds}-dataset-v1.1", dataset=ds, location=loc,
+                                        n_recordings=1, duration_s=duration, seed=seed, traffic=traffic)
+                rid = int(sorted(p.name[:2] for p in (root / "data").glob("*_tracks.csv"))[0])
+                feats, est, beta = _recover(root, [rid])
+            idf = est.identifiable_ & est.converged_ & np.isfinite(beta)
+            b, bh, se = beta[idf], est.beta_[idf], est.beta_se_[idf]
+            rows.append({"location": loc, "setting": name, "duration_s": duration, "seed": seed,
+                         "vehicles": int(len(beta)), "identifiable": int(idf.sum()),
+                         "lambda_hat": round(float(est.lambda_), 2),
+                         "spearman": round(float(spearmanr(bh, b)[0]), 3) if idf.sum() > 2 else None,
+                         "rmse": round(float(np.sqrt(np.mean((bh - b) ** 2))), 3) if idf.sum() else None,
+                         "coverage90": round(float(np.mean(np.abs(bh - b) <= 1.645 * se)), 3) if idf.sum() else None})
+            print(json.dumps(rows[-1]), flush=True)
+    return rows
+
+
 def markdown(doc: dict) -> str:
     """The committed tables."""
     lines = ["# Synthetic realism (benchmarks/synth_realism.py)", ""]
     for key in ("realism", "realism_right_of_way"):
         if key not in doc:
             continue
-        lines += [f"Right of way {'on' if key.endswith('way') else 'off (the default)'}:", "","| location | h | vehicles | overlapping pairs | standing > 60 s (longest s) | "
+        lines += [f"Right of way {'on (the default)' if key.endswith('way') else 'off'}:", "", "| location | h | vehicles | overlapping pairs | standing > 60 s (longest s) | "
                   "throughput / configured rate − 1 per entry | speed p50 [m/s] | PET p5 / p50 [s] | TTC p5 [s] |",
                   "|---|---|---|---|---|---|---|---|---|"]
         for r in doc[key]:
@@ -163,9 +204,20 @@ def markdown(doc: dict) -> str:
     if "timing" in doc:
         t = doc["timing"]
         b, a = t["before (no right of way)"], t["after"]
-        lines += [f"Timing, Heckstraße {t['duration_s']:g} s, seed {t['seed']}: before {b['s_per_sim_hour']} s "
-                  f"per simulated hour, after {a['s_per_sim_hour']} s (ratio {t['ratio_after_before']}); "
-                  f"after: {a['holds']} overlap holds, {a['forced']} deadlock-breaker decisions.", ""]
+        cpu = (f" CPU (time.process_time): before {b['cpu_s_per_sim_hour']} s, after {a['cpu_s_per_sim_hour']} s "
+               f"per simulated hour (ratio {t['cpu_ratio_after_before']})." if "cpu_seconds" in a else "")
+        lines += [f"Timing, Heckstraße {t['duration_s']:g} s, seed {t['seed']}: wall before {b['s_per_sim_hour']} s "
+                  f"per simulated hour, after {a['s_per_sim_hour']} s (ratio {t['ratio_after_before']});{cpu} "
+                  f"After: {a['holds']} overlap holds, {a['forced']} deadlock-breaker decisions.", ""]
+    if "irl" in doc:
+        lines += ["IRL recovery from exact tracks, one recording, before / after the right of way "
+                  "(`python benchmarks/synth_realism.py irl`):", "",
+                  "| location | setting | s | seed | vehicles | identifiable | λ̂ | Spearman | RMSE | 90 % coverage |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in doc["irl"]:
+            lines.append(f"| {r['location']} | {r['setting']} | {r['duration_s']:g} | {r['seed']} | {r['vehicles']} | "
+                         f"{r['identifiable']} | {r['lambda_hat']} | {r['spearman']} | {r['rmse']} | {r['coverage90']} |")
+        lines.append("")
     if "recovery" in doc:
         lines += ["| noise [m] | location | seed | identifiable | Spearman | RMSE | 90 % coverage | λ̂ |",
                   "|---|---|---|---|---|---|---|---|"]
@@ -189,6 +241,10 @@ def main() -> None:
     p = sub.add_parser("timing")
     p.add_argument("--duration", type=float, default=600.0)
     p.add_argument("--seed", type=int, default=0)
+    p = sub.add_parser("irl")
+    p.add_argument("--duration", type=float, default=600.0)
+    p.add_argument("--seed", type=int, default=21)
+    p.add_argument("--locations", default="heckstrasse")
     p = sub.add_parser("recovery")
     p.add_argument("--duration", type=float, default=1800.0)
     p.add_argument("--recordings", type=int, default=1)
@@ -197,7 +253,10 @@ def main() -> None:
     a = ap.parse_args()
     if a.part == "realism":
         key = "realism_right_of_way" if a.right_of_way else "realism"
-        _save(key, realism(a.duration, a.locations.split(","), a.seed, a.right_of_way))
+        _save(key, realism(a.duration, a.locations.split(","), a.seed, a.right_of_way,
+                           on_row=lambda rows: _save(key, rows)))
+    elif a.part == "irl":
+        _save("irl", irl_before_after(a.duration, a.seed, a.locations.split(",")))
     elif a.part == "timing":
         _save("timing", timing(a.duration, a.seed))
     else:

@@ -54,6 +54,15 @@ def synth(
             "mid-traffic, tracks cut at the image border (off by default: the IRL does not cope with it yet, docs/synthetic-data.md).",
         ),
     ] = False,
+    right_of_way: Annotated[
+        bool,
+        typer.Option(
+            "--right-of-way/--no-right-of-way",
+            help="Stop lines, right of way from the scene, the deadlock breaker and the "
+            "no-overlap hold (on by default; off: the earlier model, whose boxes overlap and "
+            "whose roundabouts can lock, docs/synthetic-data.md).",
+        ),
+    ] = True,
 ) -> None:
     """Write synthetic drone recordings whose drivers have known aggressiveness β.
 
@@ -64,7 +73,9 @@ def synth(
     from isgmt_data.cli.common import check_output, claim_output, progress, watch_folder
     from isgmt_data.synth import check_request, dataset_root, generate_dataset
     from isgmt_data.synth.measurement import MeasurementConfig
+    from isgmt_data.synth.right_of_way import RightOfWayConfig
     from isgmt_data.synth.standins import density_for
+    from isgmt_data.synth.traffic import TrafficConfig
 
     ds, _loc, _lam = check_request(dataset, location, recordings, duration, lam)
     density_for(density, _loc.slug)  # an unknown name fails before anything is written
@@ -89,6 +100,7 @@ def synth(
             progress=lambda k: bar.advance(task, k),
             density=density,
             measurement=MeasurementConfig() if measured else None,
+            traffic=None if right_of_way else TrafficConfig(right_of_way=RightOfWayConfig(enabled=False)),
         )
     print(
         f"wrote {recordings} synthetic recording(s) to {root / 'data'} "

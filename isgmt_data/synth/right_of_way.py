@@ -45,10 +45,9 @@ class RightOfWayConfig:
     Attributes
     ----------
     enabled : bool
-        True: stop lines, right of way, the deadlock breaker and the overlap hold.
-        **Off by default**: with it on, the Neuweiler ring still locks after ≈ 7 min
-        (``docs/synthetic-data.md``), so the default stays the earlier model until that
-        is solved.
+        True (default): stop lines, right of way, the deadlock breaker and the overlap
+        hold. False: the earlier model (boxes pass through each other, roundabouts can
+        lock; ``docs/synthetic-data.md``).
     gap_base, gap_slope : float
         Accepted margin [s] between clearing a zone and the arrival of a road user with
         right of way: ``max(gap_min, gap_base + gap_slope·β)``.
@@ -83,7 +82,7 @@ class RightOfWayConfig:
         None: no contact zones.
     """
 
-    enabled: bool = False
+    enabled: bool = True
     gap_base: float = 1.0
     gap_slope: float = 0.5
     gap_min: float = 0.2
@@ -266,7 +265,9 @@ def stop_limits(
     limit : ndarray of shape (nd,)
         Stop line (centre arc length) [m]; ``inf`` when no zone is closed.
     forced : ndarray of shape (nd,), bool
-        The deadlock breaker released a wait of this driver.
+        The deadlock breaker released a wait of this driver, or the driver has stood
+        ``standstill_s`` with nothing closed to it: it takes the candidate that goes
+        farthest.
     """
     nd = len(dec)
     limit = np.full(nd, np.inf)
