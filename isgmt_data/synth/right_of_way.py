@@ -8,16 +8,20 @@ stops a vehicle whose next step would make two boxes intersect.
   zone that is not a diverge (:attr:`Scene.conflicts`, computed in
   :mod:`isgmt_data.scenes.conflicts`), its extent on the first route and who yields
   (:attr:`Conflict.yielder`: the minor road to the main road at T-intersections and
-  4-ways, entering to circulating traffic at roundabouts).
+  4-ways, entering to circulating traffic at roundabouts), and the contact zones where
+  boxes touch although the lanes never meet (:mod:`isgmt_data.synth.contact_zones`).
 - :func:`stop_limits`: at a decision, the farthest arc length the driver may plan to
   reach. A zone is closed to the driver while another road user occupies it, while a
   road user with right of way would reach it before the driver has cleared it plus the
   driver's accepted margin ``gap_base + gap_slope·β`` (β sets the margin: aggressive
   drivers force short gaps, cooperative ones wait for long ones), and, between equal
-  ranks, while the other gets there first. The deadlock breaker: a driver standing for
+  ranks, while the other gets there first. A zone occupied far ahead closes it only if
+  the driver would get there before the occupant has left. Don't block the box: a
+  driver inside an earlier zone that holds a later zone's stop line goes through, and
+  the later zone's traffic counts it as committed. The deadlock breaker: a driver standing for
   ``standstill_s`` stops waiting for road users that stand too and over which it has
   right of way (or, between equals, that arrived later), so the right-of-way vehicle
-  proceeds.
+  proceeds; one that has stood that long with nothing closed to it goes too.
 - :func:`allowed_candidates`: the candidates that can still stop before that limit
   (end of the horizon plus the braking distance at ``b_stop``).
 - :func:`hold_overlaps`: after each step, a vehicle whose box would intersect another's
