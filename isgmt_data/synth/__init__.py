@@ -10,7 +10,9 @@
 - :func:`sample_decision_features` (:mod:`~isgmt_data.synth.decisions`) — decision
   features drawn from the IRL's choice model, for the estimator's tests and benchmarks.
 - :class:`RightOfWayConfig` (:mod:`~isgmt_data.synth.right_of_way`) — stop lines from the
-  scene's right of way, the deadlock breaker and the no-overlap hold (off by default).
+  scene's right of way (plus the contact zones of :mod:`~isgmt_data.synth.contact_zones`,
+  where boxes touch although the lanes never meet), the deadlock breaker and the
+  no-overlap hold (on by default).
 - :class:`MeasurementConfig` (:mod:`~isgmt_data.synth.measurement`) — position noise, RTS
   smoothing, start mid-traffic and border cuts (``generate_dataset(measurement=...)``).
 - :func:`random_recording` (:mod:`~isgmt_data.synth.random_tracks`) — kinematically

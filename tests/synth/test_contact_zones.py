@@ -1,0 +1,50 @@
+"""Contact zones: where boxes of two routes touch although their lanes never meet."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from isgmt_data.scenes import get_scene
+from isgmt_data.scenes.boxes import boxes_overlap
+from isgmt_data.synth.contact_zones import contact_zones
+
+_TRUCK = (9.0, 2.6)
+_MARGIN = 0.3
+
+
+@pytest.fixture(scope="module", params=["heckstrasse", "neuweiler"])
+def zones(request):
+    sc = get_scene(request.param)
+    return sc, contact_zones(sc, sc.route_names(), *_TRUCK, _MARGIN)
+
+
+def test_the_boxes_touch_at_the_start_of_every_contact_zone(zones):
+    sc, zs = zones
+    assert zs
+    half = 0.5 * _TRUCK[0]
+    for z in zs:
+        a, b = sc.routes[z.route_a], sc.routes[z.route_b]
+        assert a.entry != b.entry
+        # bumper terms back to box centres: the first contact on a, anywhere on b's run
+        ca = np.array([z.s_a[0] - half])
+        cb = np.linspace(z.s_b[0] - half, max(z.s_b[1] - half, z.s_b[0] - half) + 0.5, 20)
+        cb = np.clip(cb, 0.0, b.path.length)
+        n = len(cb)
+        hit = boxes_overlap(np.repeat(a.path.position(ca), n, axis=0), np.repeat(a.path.heading(ca), n),
+                            np.full(n, _TRUCK[0]), np.full(n, _TRUCK[1]),
+                            b.path.position(cb), b.path.heading(np.minimum(cb, b.path.length - 1e-9)),
+                            np.full(n, _TRUCK[0]), np.full(n, _TRUCK[1]), _MARGIN)
+        assert hit.any(), z
+
+
+def test_who_yields_at_a_contact_zone(zones):
+    sc, zs = zones
+    if sc.kind == "roundabout":
+        # a car waiting on the E entry beside one leaving the ring at the E exit
+        z = next(z for z in zs if {z.route_a, z.route_b} == {"E-N", "N-E"} and min(z.s_a) < 50.0)
+        assert z.yielder == "E-N"  # the entering one yields to the leaving one
+    else:
+        # a truck turning right into the stem and the car waiting at the stem's line
+        z = next(z for z in zs if {z.route_a, z.route_b} == {"S-W", "W-S"})
+        assert z.yielder == "S-W"  # the minor road yields
