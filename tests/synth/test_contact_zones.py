@@ -27,14 +27,16 @@ def test_the_boxes_touch_at_the_start_of_every_contact_zone(zones):
         a, b = sc.routes[z.route_a], sc.routes[z.route_b]
         assert a.entry != b.entry
         # bumper terms back to box centres: the first contact on a, anywhere on b's run
+        # (its centre range ends at s_b[1] + half, or within a length of its start when
+        # the run is shorter than the vehicle); found on 0.5-m samples, checked on 5 cm
         ca = np.array([z.s_a[0] - half])
-        cb = np.linspace(z.s_b[0] - half, max(z.s_b[1] - half, z.s_b[0] - half) + 0.5, 20)
-        cb = np.clip(cb, 0.0, b.path.length)
+        hi = z.s_b[1] + half if z.s_b[1] > z.s_b[0] else z.s_b[0] + half
+        cb = np.clip(np.arange(z.s_b[0] - half - 0.5, hi + 0.5, 0.05), 0.0, b.path.length)
         n = len(cb)
         hit = boxes_overlap(np.repeat(a.path.position(ca), n, axis=0), np.repeat(a.path.heading(ca), n),
                             np.full(n, _TRUCK[0]), np.full(n, _TRUCK[1]),
                             b.path.position(cb), b.path.heading(np.minimum(cb, b.path.length - 1e-9)),
-                            np.full(n, _TRUCK[0]), np.full(n, _TRUCK[1]), _MARGIN)
+                            np.full(n, _TRUCK[0]), np.full(n, _TRUCK[1]), _MARGIN + 0.05)
         assert hit.any(), z
 
 
