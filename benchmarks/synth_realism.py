@@ -191,7 +191,7 @@ def markdown(doc: dict) -> str:
     for key in ("realism", "realism_right_of_way"):
         if key not in doc:
             continue
-        lines += [f"Right of way {'on (the default)' if key.endswith('way') else 'off'}:", "", "| location | h | vehicles | overlapping pairs | standing > 60 s (longest s) | "
+        lines += [f"Right of way {'on' if key.endswith('way') else 'off (the default)'}:", "", "| location | h | vehicles | overlapping pairs | standing > 60 s (longest s) | "
                   "throughput / configured rate − 1 per entry | speed p50 [m/s] | PET p5 / p50 [s] | TTC p5 [s] |",
                   "|---|---|---|---|---|---|---|---|---|"]
         for r in doc[key]:

@@ -59,10 +59,10 @@ def synth(
         typer.Option(
             "--right-of-way/--no-right-of-way",
             help="Stop lines, right of way from the scene, the deadlock breaker and the "
-            "no-overlap hold (on by default; off: the earlier model, whose boxes overlap and "
+            "no-overlap hold (off by default: the earlier model, whose boxes overlap and "
             "whose roundabouts can lock, docs/synthetic-data.md).",
         ),
-    ] = True,
+    ] = False,
 ) -> None:
     """Write synthetic drone recordings whose drivers have known aggressiveness β.
 
@@ -100,7 +100,7 @@ def synth(
             progress=lambda k: bar.advance(task, k),
             density=density,
             measurement=MeasurementConfig() if measured else None,
-            traffic=None if right_of_way else TrafficConfig(right_of_way=RightOfWayConfig(enabled=False)),
+            traffic=TrafficConfig(right_of_way=RightOfWayConfig(enabled=right_of_way)),
         )
     print(
         f"wrote {recordings} synthetic recording(s) to {root / 'data'} "

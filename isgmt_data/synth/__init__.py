@@ -12,7 +12,7 @@
 - :class:`RightOfWayConfig` (:mod:`~isgmt_data.synth.right_of_way`) — stop lines from the
   scene's right of way (plus the contact zones of :mod:`~isgmt_data.synth.contact_zones`,
   where boxes touch although the lanes never meet), the deadlock breaker and the
-  no-overlap hold (on by default).
+  no-overlap hold (off by default until the must-show runs pass).
 - :class:`MeasurementConfig` (:mod:`~isgmt_data.synth.measurement`) — position noise, RTS
   smoothing, start mid-traffic and border cuts (``generate_dataset(measurement=...)``).
 - :func:`random_recording` (:mod:`~isgmt_data.synth.random_tracks`) — kinematically

@@ -49,9 +49,11 @@ class RightOfWayConfig:
     Attributes
     ----------
     enabled : bool
-        True (default): stop lines, right of way, the deadlock breaker and the overlap
-        hold. False: the earlier model (boxes pass through each other, roundabouts can
-        lock; ``docs/synthetic-data.md``).
+        True: stop lines, right of way, the deadlock breaker and the overlap hold.
+        False (still the default): the earlier model (boxes pass through each other,
+        roundabouts can lock). The lock-ups with it on are fixed, but the runs that would
+        show it at every location did not finish yet (``docs/synthetic-data.md``): turn it
+        on by default once ``tests/synth/test_right_of_way.py`` and the 600-s probe pass.
     gap_base, gap_slope : float
         Accepted margin [s] between clearing a zone and the arrival of a road user with
         right of way: ``max(gap_min, gap_base + gap_slope·β)``.
@@ -86,7 +88,7 @@ class RightOfWayConfig:
         None: no contact zones.
     """
 
-    enabled: bool = True
+    enabled: bool = False
     gap_base: float = 1.0
     gap_slope: float = 0.5
     gap_min: float = 0.2
