@@ -88,5 +88,7 @@ def social(
 
     for ego, ch in meta["behaviour_table"]["checks"].items():
         typer.echo(f"  vs {ego}: yielding Spearman {num(ch['yield_spearman'], '+.2f')}, ego collision "
-                   f"Spearman {num(ch['collision_spearman'], '+.2f')}, social-social collision rate "
-                   f"{num(ch['mean_social_collision_rate'], '.4f')}")
+                   f"Spearman {num(ch['collision_spearman'], '+.2f')}, ego deadlock Spearman "
+                   f"{num(ch.get('deadlock_spearman'), '+.2f')}, social-social collision rate "
+                   f"{num(ch['mean_social_collision_rate'], '.4f')}, social deadlock rate "
+                   f"{num(ch.get('mean_social_deadlock_rate'), '.4f')}")

@@ -11,10 +11,20 @@ Columns:
   (front bumper before the zone's entry, at most ``MEET_DISTANCE`` m from it) at the
   same step. It resolves when the first of the two enters the zone; the social vehicle
   *yielded* when the ego entered first. ``yield_rate`` = yielded / resolved meetings;
-- ``ego_collision_rate``: episodes that ended in an ego collision (or deadlock) / episodes;
+- ``ego_collision_rate``: episodes that ended in a *contact* of the ego with a social
+  vehicle / episodes;
+- ``ego_deadlock_rate``: episodes that ended by the simulator's deadlock rule (the ego
+  stood, below 0.1 m/s, inside a conflict zone for ``deadlock_time`` = 5 s) / episodes.
+  The simulator reports both as the outcome "collision" (and the ego's reward treats
+  them alike); they are separate columns here because they mean opposite things about
+  the traffic: a contact is traffic that did not yield, a deadlock is traffic (or an ego)
+  that yielded until nothing moved;
 - ``ego_time_to_goal_s`` [s]: mean episode duration of the successful episodes;
-- ``social_collision_rate``: social vehicles that collided in a step where the ego did
-  not (a social–social contact) / social vehicles that took part.
+- ``social_collision_rate``: social vehicles in a contact during a step without an ego
+  contact (a social–social contact) / social vehicles that took part;
+- ``social_deadlock_rate``: social vehicles that stood (below 0.1 m/s) inside one of
+  their conflict zones for ``deadlock_time`` without interruption — the ego's deadlock
+  rule applied to them; they are not removed — / social vehicles that took part.
 """
 
 from __future__ import annotations
@@ -34,8 +44,8 @@ __all__ = ["MEET_DISTANCE", "behaviour_row", "behaviour_table", "spearman"]
 
 #: A meeting starts when both vehicles are at most this far before the zone entry [m].
 MEET_DISTANCE = 20.0
-_COLUMNS = ("social_mean_speed", "yield_rate", "ego_collision_rate", "ego_time_to_goal_s",
-            "social_collision_rate")
+_COLUMNS = ("social_mean_speed", "yield_rate", "ego_collision_rate", "ego_deadlock_rate", "ego_time_to_goal_s",
+            "social_collision_rate", "social_deadlock_rate")
 
 
 def behaviour_row(social: Any, scenario: str, beta: float, ego: str, n_episodes: int = 500,
@@ -71,7 +81,11 @@ def behaviour_row(social: Any, scenario: str, beta: float, ego: str, n_episodes:
     vid = st.vehicle_id[:, 1:].copy()
     yielded = resolved = 0
     n_vehicles = 0
-    soc_col = 0
+    soc_col = soc_dead = 0
+    ego_dead = np.zeros(W, bool)
+    stand = np.zeros((W, S))  # time each slot's vehicle has stood inside a zone [s]
+    stuck = np.zeros((W, S), bool)  # that vehicle reached deadlock_time (counted once)
+    step_s = DT * cfg.action_repeat
     for _ in range(cfg.max_steps + 1):
         if not running.any():
             break
@@ -99,10 +113,19 @@ def behaviour_row(social: Any, scenario: str, beta: float, ego: str, n_episodes:
         speed_sum += float(st.v[:, 1:][pres].sum())
         speed_n += int(pres.sum())
         st, _, term, trunc, info = core.step(st, drive(core.ego_observation(st)), soc)
-        ego_hit = (info["outcome"] == COLLISION)
+        ego_hit = (info["outcome"] == COLLISION) & ~info["deadlock"]  # a contact, not the deadlock rule
         soc_col += int((info["social_collided"] & running[:, None] & ~ego_hit[:, None]).sum())
+        same = st.valid[:, 1:] & (st.vehicle_id[:, 1:] == vid)  # slots still holding their vehicle
+        inside = core._next_zone(lay, st.route[:, 1:], st.s[:, 1:], half) <= 0.0
+        standing = same & inside & (st.v[:, 1:] < core.STANDING_SPEED)
+        stand = np.where(standing, stand + step_s, 0.0)
+        stuck &= same
+        now_stuck = (stand >= cfg.deadlock_time - 1e-9) & ~stuck & running[:, None]
+        soc_dead += int(now_stuck.sum())
+        stuck |= now_stuck
         end = (term | trunc) & running
         outcome[end] = info["outcome"][end]
+        ego_dead[end] = info["deadlock"][end]
         n_vehicles += int(st.n_spawned[end].sum())  # ids 1..n_spawned took part
         length[running] += 1
         running &= ~end
@@ -113,10 +136,12 @@ def behaviour_row(social: Any, scenario: str, beta: float, ego: str, n_episodes:
         "social_mean_speed": speed_sum / max(speed_n, 1),
         "yield_rate": yielded / resolved if resolved else float("nan"),
         "meetings": resolved,
-        "ego_collision_rate": float((outcome == COLLISION).mean()),
+        "ego_collision_rate": float(((outcome == COLLISION) & ~ego_dead).mean()),
+        "ego_deadlock_rate": float(((outcome == COLLISION) & ego_dead).mean()),
         "ego_time_to_goal_s": float(length[succ].mean() * DT * cfg.action_repeat) if succ.any() else float("nan"),
         "ego_success_rate": float(succ.mean()),
         "social_collision_rate": soc_col / max(n_vehicles, 1),
+        "social_deadlock_rate": soc_dead / max(n_vehicles, 1),
         "social_vehicles": n_vehicles,
     }
 
@@ -136,9 +161,9 @@ def behaviour_table(social: Any, scenario: str, betas, egos=("scripted-careful",
     -------
     dict
         ``rows`` (list of :func:`behaviour_row` dicts) and ``checks`` per ego:
-        ``yield_spearman`` (yield rate vs β), ``fast_collision_spearman`` (the
-        always-fast ego's collision rate vs β; negative when it falls),
-        ``mean_social_collision_rate``.
+        ``yield_spearman`` (yield rate vs β), ``collision_spearman`` (the ego's contact
+        rate vs β; negative when it falls), ``deadlock_spearman`` (the ego's deadlock
+        rate vs β), ``mean_social_collision_rate``, ``mean_social_deadlock_rate``.
     """
     rows = [behaviour_row(social, scenario, b, e, n_episodes, seed) for e in egos for b in betas]
     checks = {}
@@ -147,5 +172,7 @@ def behaviour_table(social: Any, scenario: str, betas, egos=("scripted-careful",
         b = [r["beta"] for r in rs]
         checks[e] = {"yield_spearman": spearman(b, [r["yield_rate"] for r in rs]),
                      "collision_spearman": spearman(b, [r["ego_collision_rate"] for r in rs]),
-                     "mean_social_collision_rate": float(np.mean([r["social_collision_rate"] for r in rs]))}
+                     "deadlock_spearman": spearman(b, [r["ego_deadlock_rate"] for r in rs]),
+                     "mean_social_collision_rate": float(np.mean([r["social_collision_rate"] for r in rs])),
+                     "mean_social_deadlock_rate": float(np.mean([r["social_deadlock_rate"] for r in rs]))}
     return {"rows": rows, "checks": checks, "columns": list(_COLUMNS), "n_episodes": n_episodes}
