@@ -45,7 +45,7 @@ from isgmt_train.sim.multiagent import AGENT_OBS_DIM, BASE_OBS_DIM, world_confli
 from isgmt_train.sim.social import SocialCommand, command_from_actions
 from isgmt_train.sim.state import WorldState
 
-__all__ = ["ACTION_MODES", "NETWORK_TYPE", "OBSERVATION_VERSION", "LearnedSocial", "load_social_policy",
+__all__ = ["ACTION_MODES", "NETWORK_TYPE", "OBSERVATION_VERSION", "LearnedSocial", "action_uniforms", "load_social_policy",
            "network_spec", "present_observations", "social_policy_file", "softmax_sample", "split_action_mode"]
 
 #: Suffixes of a policy path that choose the action mode (``PATH:argmax``); none: sampled.
@@ -134,32 +134,98 @@ def _tanh32(x):  # pragma: no cover
     return x * p / q
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _dense(x, w, b, act, out):  # pragma: no cover
-    """``out = act(x @ w + b)`` row by row (float32; ``w`` of shape (in, out)).
+#: Agents per block of the column-major MLP (:func:`_mlp_columns`): a block's activations
+#: (width × block float32) stay in the L1 / L2 cache.
+_MLP_BLOCK = 256
 
-    A compiled loop instead of numpy's matmul and tanh: BLAS starts its worker threads
-    on every call, which on a loaded 2-core machine cost 5-13x the single-threaded time
-    (measured: 35 ms vs 2.6 ms for 4,700 × 24 @ 24 × 32), and numpy's float32 tanh was
-    the largest single cost of the learned step. The inner loops run over the outputs,
-    contiguous and independent, so they vectorise without reassociating sums.
-    ``act``: 0 none, 1 tanh (:func:`_tanh32`), 2 relu.
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _dense_columns(xt, w, b, act, out, nb, active, n_active):  # pragma: no cover
+    """``out[:, :nb] = act(w @ xt[:, :nb] + b)`` for one block of agents in columns (float32).
+
+    ``xt``: (in, block), ``w``: (out, in) (torch's layout), ``out``: (out, block). Only
+    the inputs ``active[:n_active]`` (in increasing order) are read: the others are zero
+    in this block (the T-intersection's conflict blocks always are), and adding zeros
+    changes no sum. The innermost loop runs over the block's agents, contiguous and
+    independent: it vectorises (AVX2: 8 agents per instruction) without reassociating
+    any sum, so every agent's result is the same whatever the batch. ``act``: 0 none, 1
+    tanh (:func:`_tanh32`), 2 relu.
     """
-    n, k = x.shape
-    m = w.shape[1]
-    for r in range(n):
-        for j in range(m):
-            out[r, j] = b[j]
-        for i in range(k):
-            xi = x[r, i]
-            for j in range(m):
-                out[r, j] += xi * w[i, j]
+    n4 = n_active - n_active % 4
+    for j in range(w.shape[0]):
+        row = out[j]
+        bj = b[j]
+        for c in range(nb):
+            row[c] = bj
+        # four inputs per pass over the block: a quarter of the loads and stores of ``row``;
+        # ``((row + a) + b) + ...`` is the order of one input at a time, so the sums are unchanged
+        for q in range(0, n4, 4):
+            i0, i1, i2, i3 = active[q], active[q + 1], active[q + 2], active[q + 3]
+            w0, w1, w2, w3 = w[j, i0], w[j, i1], w[j, i2], w[j, i3]
+            x0, x1, x2, x3 = xt[i0], xt[i1], xt[i2], xt[i3]
+            for c in range(nb):
+                row[c] = row[c] + w0 * x0[c] + w1 * x1[c] + w2 * x2[c] + w3 * x3[c]
+        for q in range(n4, n_active):
+            i = active[q]
+            wji = w[j, i]
+            xr = xt[i]
+            for c in range(nb):
+                row[c] += wji * xr[c]
         if act == 1:
-            for j in range(m):
-                out[r, j] = _tanh32(out[r, j])
+            for c in range(nb):
+                row[c] = _tanh32(row[c])
         elif act == 2:
-            for j in range(m):
-                out[r, j] = max(out[r, j], np.float32(0.0))
+            for c in range(nb):
+                row[c] = max(row[c], np.float32(0.0))
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _mlp_columns(x, wflat, layout, act, block, out):  # pragma: no cover
+    """Logits ``out`` (n, n_actions) of the MLP packed in ``wflat`` for the rows of ``x`` (n, in).
+
+    ``layout`` (n_layers, 4) int64: per linear layer the offsets of its weight (out, in)
+    and bias in ``wflat`` and its in / out widths. Hidden layers use ``act``; the last
+    layer none. The agents go through in blocks of ``block`` columns (transposed once
+    here): a compiled loop instead of numpy's matmul, whose BLAS threads cost more than
+    they gave on this shared 2-core machine, and instead of row-by-row loops, which do
+    not vectorise over the 32 outputs of a layer as well as over the agents. Input
+    features that are zero for every agent of a block are skipped.
+    """
+    n, d = x.shape
+    n_layers = layout.shape[0]
+    width = d
+    for li in range(n_layers):
+        width = max(width, layout[li, 3])
+    a = np.empty((width, block), np.float32)
+    bbuf = np.empty((width, block), np.float32)
+    every = np.arange(width)
+    active = np.empty(d, np.int64)
+    for lo in range(0, n, block):
+        nb = min(block, n - lo)
+        for c in range(nb):
+            for i in range(d):
+                a[i, c] = x[lo + c, i]
+        n_active = 0
+        for i in range(d):
+            nonzero = False
+            for c in range(nb):
+                if a[i, c] != 0.0:
+                    nonzero = True
+                    break
+            if nonzero:
+                active[n_active] = i
+                n_active += 1
+        src, dst = a, bbuf
+        for li in range(n_layers):
+            wo, bo, n_in, n_out = layout[li, 0], layout[li, 1], layout[li, 2], layout[li, 3]
+            w = wflat[wo:wo + n_in * n_out].reshape((n_out, n_in))
+            _dense_columns(src, w, wflat[bo:bo + n_out], act if li < n_layers - 1 else 0, dst, nb,
+                           active if li == 0 else every, n_active if li == 0 else n_in)
+            src, dst = dst, src
+        n_act = layout[n_layers - 1, 3]
+        for c in range(nb):
+            for j in range(n_act):
+                out[lo + c, j] = src[j, c]
 
 
 def present_observations(state: WorldState) -> np.ndarray:
@@ -177,7 +243,8 @@ def present_observations(state: WorldState) -> np.ndarray:
     return out
 
 
-def network_spec(hidden: Sequence[int], n_actions: int, activation: str = "tanh") -> dict[str, Any]:
+def network_spec(hidden: Sequence[int], n_actions: int, activation: str = "tanh",
+                 sample_block_steps: int = 1) -> dict[str, Any]:
     """The sidecar ``network`` entry of a social MLP.
 
     Parameters
@@ -187,29 +254,56 @@ def network_spec(hidden: Sequence[int], n_actions: int, activation: str = "tanh"
     n_actions : int
         Number of discrete target speeds (``len(SimConfig.social_speeds)``).
     activation : {"tanh", "relu"}
+    sample_block_steps : int
+        Policy steps that share one sampling uniform per vehicle (:func:`action_uniforms`):
+        the policy was trained with this temporally coherent sampling and is run with it.
     """
     return {"type": NETWORK_TYPE, "obs_dim": AGENT_OBS_DIM, "observation_version": OBSERVATION_VERSION,
-            "hidden": [int(h) for h in hidden], "n_actions": int(n_actions), "activation": activation}
+            "hidden": [int(h) for h in hidden], "n_actions": int(n_actions), "activation": activation,
+            "sample_block_steps": int(sample_block_steps)}
+
+
+def action_uniforms(state: WorldState, block: int = 1) -> np.ndarray:
+    """The sampling uniforms of the social slots, shape (n_worlds, n_social), from the world streams.
+
+    Parameters
+    ----------
+    state : WorldState
+    block : int
+        Consecutive policy steps ``t // block`` of an episode share their uniforms, so a
+        sampled action is drawn at the same quantile of π(·|s_t, β) for ``block`` steps
+        (0.1 s each): exploration that holds a choice (brake, go) long enough to change
+        what happens, where independent draws every 0.1 s average out (docs/social.md,
+        "Coherent sampling"). The training rollouts and the simulator draw the same numbers.
+    """
+    t = state.t if block == 1 else state.t // int(block)
+    return _random.step_uniforms(state.key, state.episode, t, _SALT, state.n_vehicles - 1)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _softmax_draw(logits, r, u, cdf):  # pragma: no cover
+    """Inverse-CDF draw from ``softmax(logits[r])`` with the uniform ``u`` (float32 CDF in ``cdf``)."""
+    k = logits.shape[1]
+    top = logits[r, 0]
+    for j in range(1, k):
+        top = max(top, logits[r, j])
+    acc = np.float32(0.0)
+    for j in range(k):
+        acc += np.exp(logits[r, j] - top)
+        cdf[j] = acc
+    thresh = u * cdf[k - 1]
+    a = 0
+    for j in range(k):
+        a += cdf[j] < thresh
+    return min(a, k - 1)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _softmax_rows(logits, u, out):  # pragma: no cover
     """Inverse-CDF draws from ``softmax(logits[r])`` with ``u[r]`` into ``out[r]`` (float32 CDF)."""
-    n, k = logits.shape
-    cdf = np.empty(k, np.float32)
-    for r in range(n):
-        top = logits[r, 0]
-        for j in range(1, k):
-            top = max(top, logits[r, j])
-        acc = np.float32(0.0)
-        for j in range(k):
-            acc += np.exp(logits[r, j] - top)
-            cdf[j] = acc
-        thresh = u[r] * cdf[k - 1]
-        a = 0
-        for j in range(k):
-            a += cdf[j] < thresh
-        out[r] = min(a, k - 1)
+    cdf = np.empty(logits.shape[1], np.float32)
+    for r in range(logits.shape[0]):
+        out[r] = _softmax_draw(logits, r, u[r], cdf)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -221,7 +315,7 @@ def _scatter_present(valid, logits, u, sample, out):  # pragma: no cover
     """
     n_w, n_v = valid.shape
     k = logits.shape[1]
-    row = np.empty(1, np.int64)
+    cdf = np.empty(k, np.float32)
     n = 0
     for w in range(n_w):
         for i in range(1, n_v):
@@ -229,8 +323,7 @@ def _scatter_present(valid, logits, u, sample, out):  # pragma: no cover
                 out[w, i - 1] = 0
                 continue
             if sample:
-                _softmax_rows(logits[n:n + 1], u[w, i - 1:i], row)
-                out[w, i - 1] = row[0]
+                out[w, i - 1] = _softmax_draw(logits, n, u[w, i - 1], cdf)
             else:
                 best = 0
                 for j in range(1, k):
@@ -279,12 +372,23 @@ class LearnedSocial:
         if act not in _ACT_CODES:
             raise InputError(f"social policy network: unknown activation {act!r}; expected one of "
                              f"{sorted(_ACT_CODES)}")
-        # transposed once so the forward pass is x @ W (rows = agents)
-        self.weights = [(np.ascontiguousarray(np.asarray(w, np.float32).T), np.asarray(b, np.float32))
-                        for w, b in layers]
+        self.weights = [(np.ascontiguousarray(w, np.float32), np.ascontiguousarray(b, np.float32))
+                        for w, b in layers]  # (out, in), (out,): torch's layout
+        # one flat float32 buffer for the compiled forward pass (:func:`_mlp_columns`)
+        parts, rows, off = [], [], 0
+        for w, b in self.weights:
+            rows.append((off, off + w.size, w.shape[1], w.shape[0]))
+            parts += [w.ravel(), b]
+            off += w.size + b.size
+        self._flat = np.concatenate(parts).astype(np.float32)
+        self._layout = np.asarray(rows, np.int64)
         self.network = dict(network)
         self.n_actions = int(network["n_actions"])
         self.deterministic = bool(deterministic)
+        # files written before coherent sampling were trained with one uniform per step
+        self.sample_block = int(network.get("sample_block_steps", 1))
+        if self.sample_block < 1:
+            raise InputError(f"social policy network: sample_block_steps must be >= 1, got {self.sample_block}")
         self.meta = dict(meta or {})
         self._act = _ACT_CODES[act]
 
@@ -295,13 +399,10 @@ class LearnedSocial:
 
     def logits(self, obs: np.ndarray) -> np.ndarray:
         """Action logits of shape (n, n_actions), float32, for observations (n, AGENT_OBS_DIM)."""
-        h = np.ascontiguousarray(obs, np.float32)
-        last = len(self.weights) - 1
-        for k, (w, b) in enumerate(self.weights):
-            out = np.empty((len(h), w.shape[1]), np.float32)
-            _dense(h, w, b, self._act if k < last else 0, out)
-            h = out
-        return h
+        x = np.ascontiguousarray(obs, np.float32)
+        out = np.empty((len(x), self.n_actions), np.float32)
+        _mlp_columns(x, self._flat, self._layout, self._act, _MLP_BLOCK, out)
+        return out
 
     def decide(self, state: WorldState) -> np.ndarray:
         """Speed action indices of shape (n_worlds, n_social), int64 (0 for empty slots).
@@ -322,10 +423,9 @@ class LearnedSocial:
         _scatter_present(state.valid, logits, u, not self.deterministic, out)
         return out
 
-    @staticmethod
-    def uniforms(state: WorldState) -> np.ndarray:
-        """One uniform per social slot, shape (n_worlds, n_social), from the world streams."""
-        return _random.step_uniforms(state.key, state.episode, state.t, _SALT, state.n_vehicles - 1)
+    def uniforms(self, state: WorldState) -> np.ndarray:
+        """One uniform per social slot, shape (n_worlds, n_social): :func:`action_uniforms` with the policy's block."""
+        return action_uniforms(state, self.sample_block)
 
     def __call__(self, state: WorldState) -> SocialCommand:
         """The step's command (the social-policy signature ``state -> SocialCommand``)."""

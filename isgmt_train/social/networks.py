@@ -41,6 +41,11 @@ class SocialMLP(nn.Module):
     out_gain : float
         Orthogonal-init gain of the last layer (0.01 for policy logits: a near-uniform
         start; 1 for values).
+
+    Attributes
+    ----------
+    sample_block_steps : int
+        How the actor's actions are sampled (recorded in :meth:`spec`; set by training).
     """
 
     def __init__(self, hidden: Sequence[int] = (64, 64), n_out: int = 3, activation: str = "tanh",
@@ -49,6 +54,7 @@ class SocialMLP(nn.Module):
         self.hidden = [int(h) for h in hidden]
         self.n_out = int(n_out)
         self.activation = activation
+        self.sample_block_steps = 1
         sizes = [AGENT_OBS_DIM, *self.hidden, self.n_out]
         self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:], strict=True))
         self._act = _ACT[activation]()
@@ -67,7 +73,7 @@ class SocialMLP(nn.Module):
 
     def spec(self) -> dict:
         """The sidecar ``network`` entry (:func:`isgmt_train.sim.learned_social.network_spec`)."""
-        return network_spec(self.hidden, self.n_out, self.activation)
+        return network_spec(self.hidden, self.n_out, self.activation, self.sample_block_steps)
 
 
 def head_logits(out: torch.Tensor, head: torch.Tensor, n_actions: int) -> torch.Tensor:

@@ -26,6 +26,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
+from isgmt_train.sim.learned_social import action_uniforms
 from isgmt_train.sim.multiagent import MultiAgentSocialEnv
 
 __all__ = ["PPOConfig", "Rollout", "collect_rollout", "gae", "ppo_update"]
@@ -49,6 +50,10 @@ class PPOConfig:
         Passes over a rollout and agent samples per gradient step.
     clip, vf_coef, ent_coef, max_grad_norm : float
         PPO clip range, value and entropy weights, gradient clipping.
+    sample_block : int
+        Policy steps per vehicle that share one sampling uniform
+        (:func:`isgmt_train.sim.learned_social.action_uniforms`; docs/social.md,
+        "Coherent sampling").
     """
 
     n_envs: int = 128
@@ -62,6 +67,7 @@ class PPOConfig:
     vf_coef: float = 0.5
     ent_coef: float = 0.005
     max_grad_norm: float = 0.5
+    sample_block: int = 1
 
 
 class Rollout(NamedTuple):
@@ -138,7 +144,10 @@ def collect_rollout(env: MultiAgentSocialEnv, obs: np.ndarray, present: np.ndarr
         ``obs (n, D) -> logits (n, n_actions)`` and ``obs (n, D) -> values (n,)``.
     cfg : PPOConfig
     gen : torch.Generator
-        Source of the sampled actions (seeded by the caller).
+        Source of the sampled actions with ``cfg.sample_block == 1`` (seeded by the
+        caller). With a block > 1 the actions are drawn by inverse CDF with the world
+        streams' uniforms (:func:`action_uniforms`), the numbers the simulator draws for
+        a learned policy, so one uniform holds per vehicle for the block's steps.
 
     Returns
     -------
@@ -165,7 +174,12 @@ def collect_rollout(env: MultiAgentSocialEnv, obs: np.ndarray, present: np.ndarr
             with torch.no_grad():
                 logits = policy(x)
                 lp = torch.log_softmax(logits, dim=-1)
-                pick = torch.multinomial(lp.exp(), 1, generator=gen).squeeze(1)
+                if cfg.sample_block == 1:  # independent draws (what the shipped policies were trained with)
+                    pick = torch.multinomial(lp.exp(), 1, generator=gen).squeeze(1)
+                else:  # one uniform per vehicle and block of steps: the simulator's numbers
+                    u = torch.from_numpy(action_uniforms(env.state, cfg.sample_block)[present])
+                    cdf = lp.exp().double().cumsum(-1)
+                    pick = (cdf < u[:, None] * cdf[:, -1:]).sum(-1).clamp(max=logits.shape[1] - 1)
                 val_b[t][present] = value(x).numpy()
             a[present] = pick.numpy()
             logp_b[t][present] = lp.gather(1, pick[:, None]).squeeze(1).numpy()

@@ -25,6 +25,7 @@ from isgmt_train.social.behaviour import behaviour_row, behaviour_table
 from isgmt_train.social.checkpoint import SocialCheckpoint, check_same_run
 from isgmt_train.social.guides import BETA_BARS, DiscreteBetas, GuidePolicies
 from isgmt_train.social.meta import MetaPolicy
+from isgmt_train.social.ppo import PPOConfig
 from isgmt_train.social.train import SocialTrainConfig, make_ego, train_guides, train_meta
 
 __all__ = ["AUTHORS_ENV_STEPS_PER_S", "as_learned", "evaluate_social", "guide_reproduction", "interpolation", "reevaluate",
@@ -128,8 +129,10 @@ def reevaluate(social_pt: str | Path, n_episodes: int = 500) -> Path:
     meta, guides = MetaPolicy(hidden), GuidePolicies(hidden)
     meta.actor.load_state_dict(sd)
     guides.actor.load_state_dict(gsd)
+    block = int(side["network"].get("sample_block_steps", 1))
+    meta.actor.sample_block_steps = guides.actor.sample_block_steps = block
     cfg = SocialTrainConfig(scenario=side["scenario"], timesteps=side["steps"], seed=side["seed"], c=side["c"],
-                            d=side["d"], hidden=hidden, ego=side["ego"])
+                            d=side["d"], hidden=hidden, ego=side["ego"], ppo=PPOConfig(sample_block=block))
     t1 = time.perf_counter()
     keep = {k: v for k, v in side.items() if k not in ("format", "schema", "kind", "weights_sha256",
                                                        "content_sha256")}
@@ -221,6 +224,7 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
                   {"settings": settings, "phase": "meta", "guides_history": g_hist, "guides_cost": g_cost})
     else:
         guides = GuidePolicies(hidden, n_act)
+        guides.actor.sample_block_steps = cfg.ppo.sample_block
         guides.load_state_dict(saved["guides"])
         g_hist, g_cost = saved["state"]["guides_history"], saved["state"]["guides_cost"]
     done_state = {"guides_history": g_hist, "guides_cost": g_cost}
@@ -236,6 +240,7 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
                    "meta_cost": m_cost})
     else:
         meta = MetaPolicy(hidden, n_act)
+        meta.actor.sample_block_steps = cfg.ppo.sample_block
         meta.load_state_dict(saved["meta"])
         m_hist, m_cost = saved["state"]["meta_history"], saved["state"]["meta_cost"]
     train_wall = g_cost["wall_time_s"] + m_cost["wall_time_s"]

@@ -207,6 +207,7 @@ def train_guides(cfg: SocialTrainConfig, steps: int, progress: ProgressFn | None
     gen = torch.Generator().manual_seed(cfg.seed)
     env = _env(cfg, DiscreteBetas(BETA_BARS), cfg.seed)
     guides = GuidePolicies(cfg.hidden, len(env.config.social_speeds))
+    guides.actor.sample_block_steps = cfg.ppo.sample_block
     history, cost = _run(env, guides, steps, cfg, gen, progress, done0, total or steps, saved=saved,
                          checkpoint=checkpoint)
     return guides, history, cost
@@ -230,6 +231,7 @@ def train_meta(cfg: SocialTrainConfig, guides: GuidePolicies, steps: int, progre
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     env = _env(cfg, "uniform:-1,3", cfg.seed + 1)
     meta = MetaPolicy(cfg.hidden, len(env.config.social_speeds))
+    meta.actor.sample_block_steps = cfg.ppo.sample_block
     kl_log: list[float] = []
 
     def extra(roll):

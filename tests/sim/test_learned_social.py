@@ -283,11 +283,12 @@ def test_t_intersection_social_routes_never_conflict():
 
 
 def test_compiled_tanh_is_within_float32_rounding_of_tanh():
-    from isgmt_train.sim.learned_social import _dense
+    from isgmt_train.sim.learned_social import _dense_columns
 
-    x = np.linspace(-12, 12, 200_001, dtype=np.float32)[:, None]
+    x = np.linspace(-12, 12, 200_001, dtype=np.float32)[None, :]  # one input, agents in columns
     out = np.empty_like(x)
-    _dense(x, np.ones((1, 1), np.float32), np.zeros(1, np.float32), 1, out)
-    exact = np.tanh(x[:, 0].astype(np.float64))
-    assert np.abs(out[:, 0] - exact).max() < 1e-6
+    _dense_columns(x, np.ones((1, 1), np.float32), np.zeros(1, np.float32), 1, out, x.shape[1],
+                   np.zeros(1, np.int64), 1)
+    exact = np.tanh(x[0].astype(np.float64))
+    assert np.abs(out[0] - exact).max() < 1e-6
     assert (np.abs(out) <= 1).all()  # bounded (not monotone to the ulp: a rational approximation)

@@ -69,7 +69,7 @@ def _recount(social, scenario, beta, ego, n_episodes, seed):
                 key = (w, int(st.vehicle_id[w, i]))
                 lo, hi = lay.zone_lo[st.route[w, i]], lay.zone_hi[st.route[w, i]]
                 front, rear = st.s[w, i] + half, st.s[w, i] - half
-                inside = any(front >= a and rear <= b for a, b in zip(lo, hi) if a == a)
+                inside = any(front >= a and rear <= b for a, b in zip(lo, hi, strict=True) if a == a)
                 stood[key] = stood.get(key, 0.0) + DT if inside and st.v[w, i] < 0.1 else 0.0
                 if stood[key] >= cfg.deadlock_time - 1e-9:
                     stuck.add(key)

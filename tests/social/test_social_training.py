@@ -51,6 +51,49 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
     assert n > 200
 
 
+@pytest.mark.parametrize("block", [5, 10])
+def test_training_rollouts_draw_the_actions_the_simulator_draws(block):
+    """With coherent sampling collect_rollout draws by inverse CDF with the simulator's own numbers."""
+    from isgmt_train.social.ppo import collect_rollout
+
+    torch.manual_seed(1)
+    meta = MetaPolicy((32, 32))
+    for lin in meta.actor.layers:
+        torch.nn.init.normal_(lin.weight, std=0.7)  # far from uniform: the draws differ by action
+    meta.actor.sample_block_steps = block
+    sim = as_learned(meta, deterministic=False)
+    assert sim.sample_block == block
+    config = SimConfig.from_kwargs(scenario="roundabout", beta="uniform:-1,3", beta_mode="vehicle")
+    cfg = PPOConfig(n_envs=16, n_steps=1, sample_block=block)
+    env = MultiAgentSocialEnv(config, cfg.n_envs, seed=8, ego_policy=2)
+    obs, present = env.reset()
+    gen = torch.Generator().manual_seed(0)
+    seen = 0
+    for _ in range(40):
+        want = sim.decide(env.state)[present]
+        roll, obs, new_present = collect_rollout(env, obs, present, meta.policy, meta.value, cfg, gen)
+        np.testing.assert_array_equal(roll.actions, want)
+        seen += len(want)
+        present = new_present
+    assert seen > 300
+
+
+def test_coherent_sampling_holds_the_uniforms_for_a_block_of_steps():
+    from isgmt_train.sim import core
+    from isgmt_train.sim.learned_social import action_uniforms
+
+    config = SimConfig.from_kwargs(scenario="t-intersection")
+    st = core.reset(config, 3, 8)
+    draws = []
+    for _ in range(25):
+        draws.append(action_uniforms(st, 10))
+        st, *_ = core.step(st, np.full(8, 1), None)
+    for t in range(25):  # no episode ends in 2.5 s
+        assert np.array_equal(draws[t], draws[10 * (t // 10)])
+    assert not np.array_equal(draws[9], draws[10]) and not np.array_equal(draws[19], draws[20])
+    np.testing.assert_array_equal(action_uniforms(st, 1), as_learned(MetaPolicy((8,))).uniforms(st))
+
+
 def _mean_return(policy, scenario, seed=99, n_worlds=64, steps=150):
     """Mean reward per present agent step of ``policy`` (sampled) from a fixed-seed start."""
     config = SimConfig.from_kwargs(scenario=scenario, beta="uniform:-1,3", beta_mode="vehicle")
