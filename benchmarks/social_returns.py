@@ -22,7 +22,7 @@ which shows what the policy class can reach).
 
 Usage::
 
-    python benchmarks/social_returns.py --scenario roundabout --worlds 128 --steps 300 --betas=-1,0,1,3 \
+    python benchmarks/social_returns.py --scenario roundabout --worlds 128 --steps 300 --betas=0,3 \
         --behaviours scripted,learned,fast,rule --json benchmarks/social_returns.json
 """
 
