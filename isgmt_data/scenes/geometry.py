@@ -111,28 +111,8 @@ def arc(
 
 
 #: Above this many (point, segment) pairs on one polyline, candidate segments come from a
-#: k-d tree of its vertices instead of a ranking of all segments.
+#: k-d tree of its vertices instead of the compiled pass over all segments.
 _BRUTE_FORCE_MAX = 20_000
-
-
-def _ranked_candidates(pts, a, d, divisor, usable, len2):
-    """The best segment by the squared distance expanded into dot products, and its neighbours.
-
-    The expansion needs no (b, p, m, 2) temporaries; its rounding can only confuse
-    segments that are equally near, which meet at a shared vertex, so the exact distance
-    decides among the best one and its two neighbours.
-    """
-    pd = np.matmul(pts, d.transpose(0, 2, 1))  # pts · d  (b, p, m - 1)
-    proj = pd - np.einsum("bmk,bmk->bm", a, d)[:, None, :]
-    rel2 = (
-        np.einsum("bpk,bpk->bp", pts, pts)[..., None]
-        - 2.0 * np.matmul(pts, a.transpose(0, 2, 1))
-        + np.einsum("bmk,bmk->bm", a, a)[:, None, :]
-    )
-    tt = np.clip(proj / divisor[:, None, :], 0.0, 1.0)
-    approx = np.where(usable[:, None, :], rel2 - tt * (2.0 * proj - tt * len2[:, None, :]), np.inf)
-    j = np.argmin(approx, axis=2)  # (b, p)
-    return [np.maximum(j - 1, 0), j, np.minimum(j + 1, a.shape[1] - 1)]
 
 
 def _evaluate(pts, a, d, divisor, usable, candidates):
@@ -240,6 +220,17 @@ def project_to_polylines(
     vertices = np.asarray(vertices, dtype=np.float64)
     arcs = np.asarray(arcs, dtype=np.float64)
     b, m = vertices.shape[:2]
+    p = pts.shape[1]
+    if not (b == 1 and p * (m - 1) > _BRUTE_FORCE_MAX):
+        # numba is imported on first use only
+        from isgmt_data.scenes._projection_kernel import project_kernel
+
+        # one compiled pass over the segments of each point's polyline
+        n_real = np.full(b, m, np.int64) if n_vertices is None else np.asarray(n_vertices, np.int64).reshape(b)
+        s, offset, dx, dy = project_kernel(np.ascontiguousarray(pts), np.ascontiguousarray(vertices),
+                                           np.ascontiguousarray(arcs), n_real)
+        return s, offset, np.arctan2(dy, dx)
+    # one long polyline and many points: candidate segments from a k-d tree
     a = vertices[:, :-1]  # segment starts (b, m - 1, 2)
     d = vertices[:, 1:] - a
     len2 = np.einsum("bmk,bmk->bm", d, d)
@@ -247,12 +238,7 @@ def project_to_polylines(
     if n_vertices is not None:
         usable &= np.arange(m - 1)[None, :] < np.asarray(n_vertices)[:, None] - 1
     divisor = np.where(usable, len2, 1.0)
-    p = pts.shape[1]
-    if b == 1 and p * (m - 1) > _BRUTE_FORCE_MAX:
-        best = _nearest_by_tree(pts, vertices, a, d, divisor, usable, len2)
-    else:
-        best = _evaluate(pts, a, d, divisor, usable, _ranked_candidates(pts, a, d, divisor, usable, len2))
-    dist2, seg, t, d_s, rel = best
+    dist2, seg, t, d_s, rel = _nearest_by_tree(pts, vertices, a, d, divisor, usable, len2)
     bi = np.arange(b)[:, None]
     # a polyline without any usable segment (a single point): its first vertex
     dist2 = np.where(np.isinf(dist2), np.sum(rel**2, axis=-1), dist2)

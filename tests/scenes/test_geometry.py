@@ -160,3 +160,37 @@ def test_projection_matches_a_plain_search_over_all_segments(n_points):
     np.testing.assert_allclose(np.abs(off[0]), dist[np.arange(n_points), j], atol=1e-12)
     np.testing.assert_allclose(s[0], arcs[j] + t[np.arange(n_points), j] * np.diff(arcs)[j], atol=1e-9)
     np.testing.assert_allclose(hd[0], np.arctan2(d[j, 1], d[j, 0]), atol=1e-12)
+
+
+def test_batched_projection_is_the_plain_search_exactly():
+    # many padded polylines at once (the compiled pass): every usable segment tried, the
+    # same float64 numbers as a plain array search over all segments, lowest segment on ties
+    rng = np.random.default_rng(7)
+    b, m, p = 40, 30, 5
+    v = np.cumsum(rng.normal(0.0, 3.0, (b, m, 2)), axis=1)  # wander and cross themselves
+    n_v = rng.integers(1, m + 1, b)
+    n_v[:2] = 1  # no segment at all
+    for i in range(b):
+        v[i, n_v[i]:] = v[i, n_v[i] - 1]  # padding repeats the end
+    arcs = np.concatenate([np.zeros((b, 1)), np.cumsum(np.linalg.norm(np.diff(v, axis=1), axis=2), axis=1)], axis=1)
+    pts = rng.normal(0.0, 8.0, (b, p, 2))
+    pts[:, 0] = v[:, 2]  # exactly on a vertex: two equally near segments
+    s, off, hd = project_to_polylines(pts, v, arcs, n_v)
+    a, d = v[:, :-1], np.diff(v, axis=1)
+    len2 = np.einsum("bmk,bmk->bm", d, d)
+    usable = (len2 > 0) & (np.arange(m - 1)[None] < n_v[:, None] - 1)
+    rel = pts[:, :, None] - a[:, None]
+    t = np.clip(np.einsum("bpmk,bmk->bpm", rel, d) / np.where(usable, len2, 1.0)[:, None], 0.0, 1.0)
+    dist2 = np.sum((pts[:, :, None] - (a[:, None] + t[..., None] * d[:, None])) ** 2, axis=-1)
+    dist2 = np.where(usable[:, None], dist2, np.inf)
+    j = np.argmin(dist2, axis=2)  # the first of equal minima
+    bi, pi = np.arange(b)[:, None], np.arange(p)[None]
+    lone = ~usable.any(axis=1)  # a single point: its first vertex
+    assert lone.any() and (~lone).sum() > 30
+    t_j = t[bi, pi, j]
+    np.testing.assert_array_equal(s[~lone], (arcs[bi, j] + t_j * (arcs[bi, j + 1] - arcs[bi, j]))[~lone])
+    np.testing.assert_array_equal(np.abs(off)[~lone], np.sqrt(dist2[bi, pi, j])[~lone])
+    np.testing.assert_array_equal(hd[~lone], np.arctan2(d[bi, j, 1], d[bi, j, 0])[~lone])
+    np.testing.assert_array_equal(np.abs(off)[lone], np.linalg.norm(pts - v[:, :1], axis=2)[lone])
+    side = np.sign(d[bi, j, 0] * rel[bi, pi, j, 1] - d[bi, j, 1] * rel[bi, pi, j, 0])
+    np.testing.assert_array_equal(off[~lone], np.where(side < 0, -np.abs(off), np.abs(off))[~lone])
