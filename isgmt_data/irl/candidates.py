@@ -38,7 +38,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from isgmt_data.behaviour import DT
-from isgmt_data.idm import idm_acceleration
 
 
 @dataclass(frozen=True)
@@ -204,43 +203,26 @@ def candidate_profiles(
     vmax = np.broadcast_to(np.asarray(v_max, dtype=np.float64), (n,))
     accel = cfg.law == "accel"
     target = None if accel else cfg.targets(v0, vmax)  # (n, K)
-    levels = cfg.accelerations()[None, :] if accel else None
     if leader_gap is None:
         gap0 = np.full(n, np.inf)
         u_lead = np.zeros(n)
     else:
         gap0 = np.asarray(leader_gap, dtype=np.float64).reshape(n)
         u_lead = np.nan_to_num(np.asarray(leader_speed, dtype=np.float64).reshape(n), nan=0.0)
-    has_leader = np.isfinite(gap0)[:, None]
-    gap0f = np.where(np.isfinite(gap0), gap0, 0.0)[:, None]
 
-    H, K = cfg.horizon_steps, cfg.n_candidates
-    v = np.empty((n, K, H + 1))
-    ds = np.empty((n, K, H + 1))
-    v[:, :, 0] = v0[:, None]
-    ds[:, :, 0] = 0.0
-    vi = np.repeat(v0[:, None], K, axis=1)
-    si = np.zeros((n, K))
-    for i in range(1, H + 1):
-        if accel:
-            # accelerate up to v_max, never beyond; braking levels stay as they are
-            a = np.where(levels > 0, np.minimum(levels, np.maximum(vmax[:, None] - vi, 0.0) / DT), levels)
-        else:
-            a = np.clip((target - vi) / (cfg.relax_time or DT), -cfg.a_dec, cfg.a_acc)
-        if np.any(has_leader):
-            gap = gap0f + u_lead[:, None] * (i - 1) * DT - si
-            # free term 1 (v_des = inf): the candidate's own law is the free part
-            a_int = idm_acceleration(
-                vi, np.inf, gap, u_lead[:, None], accel=cfg.idm_accel, decel=cfg.idm_decel,
-                s0=cfg.idm_s0, time_headway=cfg.idm_time_headway,
-            )
-            a = np.where(has_leader, np.minimum(a, a_int), a)
-        a = np.maximum(a, -cfg.b_max)
-        v_new = np.maximum(vi + a * DT, 0.0)
-        si = si + 0.5 * (vi + v_new) * DT
-        vi = v_new
-        v[:, :, i] = vi
-        ds[:, :, i] = si
+    # numba is imported on first use only
+    from isgmt_data.irl._candidates_kernel import profiles_kernel
+
+    # one compiled pass per decision and candidate over the steps (the arithmetic of the
+    # array version it replaced, the IDM leader term included)
+    levels = cfg.accelerations() if accel else np.zeros(0)
+    v, ds = profiles_kernel(
+        np.ascontiguousarray(v0), np.ascontiguousarray(vmax, dtype=np.float64), np.ascontiguousarray(gap0),
+        np.ascontiguousarray(u_lead), accel,
+        levels, np.zeros((n, 0)) if accel else np.ascontiguousarray(target), float(cfg.relax_time or DT),
+        DT, cfg.a_dec, cfg.a_acc, cfg.b_max, cfg.idm_accel, cfg.idm_decel, cfg.idm_s0,
+        cfg.idm_time_headway, cfg.horizon_steps,
+    )
     return Profiles(v=v, ds=ds)
 
 
@@ -276,12 +258,11 @@ def distinct_prefixes(profiles: Profiles, steps: int, tol: float) -> np.ndarray:
     ndarray of shape (n, K), bool
         False for a candidate that is a twin of an earlier one (candidate 0 is always True).
     """
+    from isgmt_data.irl._candidates_kernel import distinct_kernel
+
     end = _committed_end(profiles, steps)
-    diff = np.abs(end[:, :, None, :] - end[:, None, :, :]).max(axis=-1)  # (n, K, K)
-    K = end.shape[1]
-    earlier = np.tri(K, K, -1, dtype=bool).T  # [j, k]: j < k
-    twin = (diff < tol) & earlier[None]
-    return ~twin.any(axis=1)
+    # compiled: every pair of candidates once, without the (n, K, K, 2) temporaries
+    return distinct_kernel(np.ascontiguousarray(end[..., 0]), np.ascontiguousarray(end[..., 1]), float(tol))
 
 
 def match_prefix(
