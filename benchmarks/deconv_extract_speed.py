@@ -12,7 +12,7 @@ cores a process gets about 2/L of a core, so its wall time follows the load, not
 Usage::
 
     python benchmarks/deconv_extract_speed.py --root /tmp/deconv-data/hour/inD-dataset-v1.1 \\
-        [--baseline 989ec86] [--repeats 3] [--json benchmarks/deconv_extract_speed.json]
+        [--baseline 989ec86] [--repeats 3] [--warmup-root SMALL_ROOT] [--json benchmarks/deconv_extract_speed.json]
 
 The dataset is generated when missing (``generate_dataset(..., n_recordings=1,
 duration_s=3600, seed=0)``).
@@ -42,7 +42,9 @@ from isgmt_data.irl import extract_betas
 table, prov = extract_betas(sys.argv[1], sys.argv[2], sys.argv[3])
 wall = time.perf_counter() - t0; cpu = time.process_time() - c0
 import isgmt_data
-np.savez(sys.argv[4], beta=table["beta"].to_numpy(float), n=table["n_decisions"].to_numpy(float))
+from isgmt_data.irl.types import read_curves
+np.savez(sys.argv[4], beta=table["beta"].to_numpy(float), n=table["n_decisions"].to_numpy(float),
+         se=table["beta_se"].to_numpy(float), curves=read_curves(table), lam=float(prov.get("lambda") or np.nan))
 print(json.dumps({"wall_s": wall, "cpu_s": cpu, "seconds": prov["seconds"],
                   "n_vehicles": prov["n_vehicles"], "n_decisions": prov["n_decisions"],
                   "curves": "loglik_curve" in table.columns, "lambda": prov.get("lambda"),
@@ -64,6 +66,9 @@ def main() -> None:
     ap.add_argument("--location", default="heckstrasse")
     ap.add_argument("--baseline", default="989ec86", help="commit before the speed-up")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--warmup-root", type=Path, default=None,
+                    help="a small dataset extracted once per tree first (not timed), so that "
+                    "numba's compilation is not in the timings")
     ap.add_argument("--json", type=Path, default=Path(__file__).with_name("deconv_extract_speed.json"))
     args = ap.parse_args()
 
@@ -83,6 +88,9 @@ def main() -> None:
                                  capture_output=True, check=True).stdout
         subprocess.run(["tar", "-x", "-C", str(base)], input=archive, check=True)
         runs: dict[str, list[dict]] = {"baseline": [], "new": []}
+        if args.warmup_root is not None:  # compile each tree's numba kernels into its cache first
+            for tree in (base, REPO):
+                _run(tree, args.warmup_root, args.dataset, args.location, Path(tmp) / "warmup.npz")
         for r in range(args.repeats):
             for name, tree in (("baseline", base), ("new", REPO)):
                 res = _run(tree, args.root, args.dataset, args.location, Path(tmp) / f"{name}.npz")
@@ -91,6 +99,7 @@ def main() -> None:
         a, b = np.load(Path(tmp) / "baseline.npz"), np.load(Path(tmp) / "new.npz")
         same = bool(np.array_equal(a["n"], b["n"]) and np.allclose(a["beta"], b["beta"], equal_nan=True,
                                                                        rtol=0, atol=1e-9))
+        identical = bool(all(np.array_equal(a[k], b[k], equal_nan=True) for k in ("n", "beta", "se", "curves", "lam")))
 
     def med(name: str, key: str, stage: str | None = None) -> float:
         vals = [x["seconds"][stage] if stage else x[key] for x in runs[name]]
@@ -100,6 +109,7 @@ def main() -> None:
         "dataset": str(args.root), "baseline": args.baseline, "repeats": args.repeats,
         "n_vehicles": runs["new"][0]["n_vehicles"], "n_decisions": runs["new"][0]["n_decisions"],
         "curves_written": runs["new"][0]["curves"], "same_decisions_and_betas": same,
+        "identical_betas_se_curves_lambda": identical,
         "median_cpu_s": {k: round(med(k, "cpu_s"), 2) for k in runs},
         "ratio_cpu_new_over_baseline": round(med("new", "cpu_s") / med("baseline", "cpu_s"), 3),
         "median_wall_s": {k: round(med(k, "wall_s"), 2) for k in runs},
