@@ -4,11 +4,12 @@ Every vehicle ``i`` contributes its data likelihood ``L_i(β)`` (the curve ``ext
 writes, :data:`isgmt_data.irl.types.CURVE_GRID`), identifiable or not. The population
 density ``g`` maximises the penalised marginal log-likelihood ::
 
-    F(θ) = Σ_i w_i log Σ_j L_i(b_j) g_j − κ/2 · ‖Δ²θ‖²,      g = softmax(θ)
+    F(θ) = Σ_i w_i log Σ_j L_i(b_j) g_j − κ/2 · ‖Δᵏθ‖²,      g = softmax(θ)
 
 over the masses ``g_j`` of ``J`` nodes ``b_j`` spaced ``δ`` on the support (a discretised
-log-density with a second-difference roughness penalty: κ → ∞ gives a log-linear
-density, κ → 0 the NPMLE). A vehicle whose decisions say nothing on β has a flat curve
+log-density with a roughness penalty on the k-th differences, k = ``penalty_order``: with
+k = 2, the default, κ → ∞ gives a log-linear density, with k = 3 a Gaussian; κ → 0 the
+NPMLE). A vehicle whose decisions say nothing on β has a flat curve
 and contributes a constant; a one-sided curve ("β below 0.5") contributes exactly what it
 says. The smoothing κ is chosen by the held-out marginal log-likelihood of whole
 recordings (``groups``), the uncertainty by a bootstrap over recordings and over vehicles
@@ -28,11 +29,17 @@ from scipy import optimize, special
 from isgmt_data.density.kde import GaussianKDE, NotFittedError
 from isgmt_data.errors import InputError
 
-__all__ = ["DEFAULT_SMOOTHING_GRID", "DeconvolvedDensity", "bootstrap_counts"]
+__all__ = ["DEFAULT_SMOOTHING_GRID", "DeconvolvedDensity", "bootstrap_counts", "smoothing_grid_for"]
 
 #: Candidate penalties κ (log-spaced, half decades): from nearly the NPMLE to a
-#: log-linear density for thousands of vehicles.
+#: log-linear density for thousands of vehicles (penalty order 2; each further order
+#: multiplies the grid by 100, as a k-th difference of a smooth θ is ~δ times the (k−1)-th).
 DEFAULT_SMOOTHING_GRID: tuple[float, ...] = tuple(float(v) for v in 10.0 ** np.arange(0.0, 6.01, 0.5))
+
+
+def smoothing_grid_for(order: int) -> tuple[float, ...]:
+    """The default κ candidates of a penalty on the ``order``-th differences (1, 2 or 3)."""
+    return tuple(v * 100.0 ** (order - 2) for v in DEFAULT_SMOOTHING_GRID)
 #: Quantile levels whose bootstrap intervals are reported [%].
 BAND_QUANTILES = (5, 25, 50, 75, 95)
 #: Points of the grid on which the band and the functionals are evaluated.
@@ -92,11 +99,11 @@ def bootstrap_counts(
 class _Problem:
     """Likelihood matrix of the informative vehicles on the nodes, and the penalty."""
 
-    def __init__(self, lik: np.ndarray, kappa: float, n_nodes: int) -> None:
+    def __init__(self, lik: np.ndarray, kappa: float, n_nodes: int, order: int = 2) -> None:
         self.lik = lik  # (n, J), each row's maximum 1
         self.kappa = float(kappa)
-        d2 = np.diff(np.eye(n_nodes), n=2, axis=0)
-        self.penalty = d2.T @ d2  # Δ²ᵀΔ²
+        dk = np.diff(np.eye(n_nodes), n=order, axis=0)
+        self.penalty = dk.T @ dk  # ΔᵏᵀΔᵏ
         # ½(Σθ)² fixes the softmax's free constant (it does not change g)
         self.curv = self.kappa * self.penalty + np.ones((n_nodes, n_nodes))
 
@@ -152,6 +159,9 @@ class DeconvolvedDensity:
         Level of the pointwise band and the intervals.
     random_state : int or None, default 0
         Seed of the folds and the bootstrap draws.
+    penalty_order : {1, 2, 3}, default 2
+        Order k of the differences Δᵏθ the roughness penalty acts on (κ → ∞: a uniform,
+        log-linear or Gaussian density). ``docs/density.md`` compares them.
     band_undersmoothing : float, default 10
         The bootstrap replicates are fitted with ``κ / band_undersmoothing``: the band of
         a less smoothed fit, whose smoothing bias is small against its spread (the usual
@@ -203,6 +213,7 @@ class DeconvolvedDensity:
         level: float = 0.9,
         random_state: int | None = 0,
         band_undersmoothing: float = 10.0,
+        penalty_order: int = 2,
     ) -> None:
         self.support = support
         self.node_spacing = node_spacing
@@ -213,6 +224,7 @@ class DeconvolvedDensity:
         self.level = level
         self.random_state = random_state
         self.band_undersmoothing = band_undersmoothing
+        self.penalty_order = penalty_order
 
     # ------------------------------------------------------------------ checks
     def _validate_params(self) -> None:
@@ -236,6 +248,8 @@ class DeconvolvedDensity:
             raise InputError(
                 f"DeconvolvedDensity: band_undersmoothing must be a number >= 1, got {self.band_undersmoothing!r}"
             )
+        if self.penalty_order not in (1, 2, 3) or isinstance(self.penalty_order, bool):
+            raise InputError(f"DeconvolvedDensity: penalty_order must be 1, 2 or 3, got {self.penalty_order!r}")
         if not (np.isscalar(self.level) and 0 < self.level < 1):
             raise InputError(f"DeconvolvedDensity: level must lie in (0, 1), got {self.level!r}")
 
@@ -328,7 +342,7 @@ class DeconvolvedDensity:
         else:
             kappa, self.cv_scores_ = float(self.smoothing), None
         self.smoothing_ = kappa
-        prob = _Problem(lik, kappa, n_nodes)
+        prob = _Problem(lik, kappa, n_nodes, self.penalty_order)
         theta = prob.fit(w_inf, theta0)
         self._theta = theta
         self.masses_ = special.softmax(theta)
@@ -343,7 +357,7 @@ class DeconvolvedDensity:
             f = float(self.band_undersmoothing)
             self.band_smoothing_ = kappa / f
             if f != 1.0:  # the replicates of a less smoothed fit (smaller bias in the band)
-                prob = _Problem(lik, kappa / f, n_nodes)
+                prob = _Problem(lik, kappa / f, n_nodes, self.penalty_order)
                 theta = prob.fit(w_inf, theta)
             self._band_theta = theta
             self.bootstrap_masses_ = self._bootstrap(prob, theta, counts)
@@ -355,7 +369,8 @@ class DeconvolvedDensity:
     ) -> tuple[float, dict[str, Any]]:
         """κ maximising the held-out marginal log-likelihood (recordings as folds)."""
         kappas = np.asarray(
-            DEFAULT_SMOOTHING_GRID if self.smoothing_grid is None else self.smoothing_grid, dtype=float
+            smoothing_grid_for(self.penalty_order) if self.smoothing_grid is None else self.smoothing_grid,
+            dtype=float,
         )
         labels, fold = np.unique(groups, return_inverse=True)
         by = "recordings"
@@ -370,7 +385,7 @@ class DeconvolvedDensity:
             train, test = fold != f, fold == f
             theta = np.zeros(n_nodes)
             for k in np.argsort(-kappas):  # from the smoothest down: warm starts
-                prob = _Problem(lik[train], kappas[k], n_nodes)
+                prob = _Problem(lik[train], kappas[k], n_nodes, self.penalty_order)
                 theta = prob.fit(w[train], theta)
                 contrib[k, test] = w[test] * prob.log_marginal(theta, lik[test])
         scores = contrib.sum(axis=1)

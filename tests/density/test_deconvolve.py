@@ -9,7 +9,7 @@ import pytest
 from scipy import stats
 
 from isgmt_data.density import GaussianKDE, load_kde, save_kde, tv_distance
-from isgmt_data.density.deconvolve import DeconvolvedDensity, _Problem, bootstrap_counts
+from isgmt_data.density.deconvolve import DeconvolvedDensity, _Problem, bootstrap_counts, smoothing_grid_for
 from isgmt_data.density.kde import NotFittedError
 from isgmt_data.errors import InputError
 from isgmt_data.irl.types import CURVE_GRID
@@ -136,7 +136,7 @@ def test_sklearn_shape_and_errors():
     with pytest.raises(InputError, match="does not cover the support"):
         DeconvolvedDensity(support=(-2.0, 3.0)).fit(curves, CURVE_GRID)
     for bad in ({"smoothing": -1.0}, {"node_spacing": 0.0}, {"level": 1.5}, {"n_bootstrap": -2},
-                {"band_undersmoothing": 0.5}):
+                {"band_undersmoothing": 0.5}, {"penalty_order": 4}):
         with pytest.raises(InputError, match=next(iter(bad))):
             DeconvolvedDensity(**bad).fit(curves, CURVE_GRID)
 
@@ -177,3 +177,19 @@ def test_test_densities_for_synth():
     assert sk.mean > sk.mode + 0.3  # a long right tail
     with pytest.raises(InputError, match="--density must be one of standin, bimodal, skewed"):
         density_for("uniform", "heckstrasse")
+
+
+@pytest.mark.parametrize("order", [1, 2, 3])
+def test_heavy_penalty_leaves_the_null_space_of_its_differences(order):
+    # κ → ∞ pins Δᵏ log g to 0: order 1 a uniform, 2 a log-linear, 3 a Gaussian density;
+    # the data (β near N(0.8, 0.4²), precise) decide the rest
+    rng = np.random.default_rng(3)
+    beta = rng.normal(0.8, 0.4, 1500)
+    curves, _ = _gaussian_curves(beta, np.full(beta.size, 0.1), rng)
+    dd = DeconvolvedDensity(n_bootstrap=0, smoothing=1e9, penalty_order=order).fit(curves, CURVE_GRID)
+    log_g = np.log(dd.masses_)
+    assert np.abs(np.diff(log_g, n=order)).max() < 1e-3
+    if order == 3:  # a Gaussian: fitted mean and spread near the population's
+        coef = np.polyfit(dd.nodes_, log_g, 2)
+        assert -0.5 / coef[0] == pytest.approx(0.4**2, rel=0.2) and -coef[1] / (2 * coef[0]) == pytest.approx(0.8, abs=0.05)
+    assert smoothing_grid_for(order) == tuple(v * 100.0 ** (order - 2) for v in smoothing_grid_for(2))
