@@ -9,7 +9,12 @@ import pytest
 from scipy import stats
 
 from isgmt_data.density import GaussianKDE, load_kde, save_kde, tv_distance
-from isgmt_data.density.deconvolve import DeconvolvedDensity, _Problem, bootstrap_counts, smoothing_grid_for
+from isgmt_data.density.deconvolve import (
+    DeconvolvedDensity,
+    _Problem,
+    bootstrap_counts,
+    smoothing_grid_for,
+)
 from isgmt_data.density.kde import NotFittedError
 from isgmt_data.errors import InputError
 from isgmt_data.irl.types import CURVE_GRID
