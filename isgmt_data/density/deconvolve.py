@@ -146,7 +146,7 @@ class DeconvolvedDensity:
     node_spacing : float, default 0.05
         Distance δ between nodes (β units); also the bandwidth of the exported KDE.
     smoothing : "cv" or float, default "cv"
-        Roughness penalty κ on the second differences of the log masses; ``"cv"``
+        Roughness penalty κ on the differences of the log masses (of order ``penalty_order``); ``"cv"``
         picks it from ``smoothing_grid`` by the held-out marginal log-likelihood.
     smoothing_grid : sequence of float, optional
         Candidates for κ (default :data:`DEFAULT_SMOOTHING_GRID`).
