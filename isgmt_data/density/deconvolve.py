@@ -149,7 +149,7 @@ class DeconvolvedDensity:
         Roughness penalty κ on the differences of the log masses (of order ``penalty_order``); ``"cv"``
         picks it from ``smoothing_grid`` by the held-out marginal log-likelihood.
     smoothing_grid : sequence of float, optional
-        Candidates for κ (default :data:`DEFAULT_SMOOTHING_GRID`).
+        Candidates for κ (default :func:`smoothing_grid_for` of ``penalty_order``).
     n_folds : int, default 5
         Folds of random vehicles used for ``"cv"`` when the data hold fewer than two
         recordings (otherwise every recording is one fold).
