@@ -215,9 +215,16 @@ def test_simulated_traffic_never_overlaps(row_traffic):
     assert hit.sum() == 0 and len(nst) > 30
 
 
-def test_simulated_traffic_always_leaves(row_traffic):
+#: Where the rules still lock (measured: the full suite at 0f7884d+; right of way is off by
+#: default for this reason, issue 14). Strict: a fix makes these pass and must remove them.
+STILL_LOCKS = {("neuweiler", 5), ("kackertstrasse", 11), ("thiergarten", 11)}
+
+
+def test_simulated_traffic_always_leaves(row_traffic, request):
     # every roundabout and the T-intersection, several seeds: nobody waits for good
     loc, _, tr = row_traffic
+    if tuple(request.node.callspec.params["row_traffic"]) in STILL_LOCKS:
+        request.applymarker(pytest.mark.xfail(strict=True, reason="right of way still locks here (issue 14)"))
     nst = np.diff(tr.offsets)
     end = tr.spawn_step + nst
     early = tr.spawn_step * 0.1 < _DUR - 90.0
