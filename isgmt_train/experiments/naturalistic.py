@@ -57,11 +57,11 @@ def site_recordings(site: str, recordings: int, recording_s: float) -> tuple[int
     from isgmt_data.ingest import get_location
 
     ids = get_location(DATASET_OF_SITE[site], site).recording_ids or ()
-    n = max(1, min(int(recordings), len(ids)))
-    split_by = "recording" if n >= len(SPLITS) else "time"
-    if split_by == "time":
-        n = 1
-    return n, float(recording_s) * int(recordings) / n, split_by
+    total_s = float(recording_s) * int(recordings)
+    n = min(int(recordings), len(ids))
+    if n < len(SPLITS):
+        return 1, total_s, "time"
+    return n, total_s / n, "recording"
 
 
 def prepare_site(site: str, root: str, budget: str, seed: int = 0) -> dict[str, str]:
