@@ -270,10 +270,8 @@ def fit_kde(
         raise InputError("give either --split or a --holdout option, not both")
     if split_fractions is not None and split_parts is None:
         raise InputError("--split-fractions needs --split")
-    split_by = split_by.strip().lower()
-    if split_by not in ("recording", "time"):
-        raise InputError(f"--split-by must be recording or time, got {split_by!r}")
-    if split_by != "recording" and split_parts is None:
+    # its value is checked by split_into_parts, the one home of the split kinds
+    if split_by.strip().lower() != "recording" and split_parts is None:
         raise InputError("--split-by needs --split")
     fractions = None
     if split_fractions is not None:

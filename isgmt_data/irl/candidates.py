@@ -170,6 +170,21 @@ class Profiles:
         return tuple(self.v.shape)  # type: ignore[return-value]
 
 
+def _profile_inputs(
+    v0: np.ndarray, v_max: np.ndarray | float, leader_gap: np.ndarray | None, leader_speed: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`candidate_profiles`' inputs as float64 arrays of shape (n,): speed, speed
+    limit, leader gap (``inf``: no leader) and leader speed (0 where unknown)."""
+    v0 = np.asarray(v0, dtype=np.float64).reshape(-1)
+    n = len(v0)
+    vmax = np.broadcast_to(np.asarray(v_max, dtype=np.float64), (n,))
+    if leader_gap is None:
+        return v0, vmax, np.full(n, np.inf), np.zeros(n)
+    gap0 = np.asarray(leader_gap, dtype=np.float64).reshape(n)
+    u_lead = np.nan_to_num(np.asarray(leader_speed, dtype=np.float64).reshape(n), nan=0.0)
+    return v0, vmax, gap0, u_lead
+
+
 def candidate_profiles(
     v0: np.ndarray,
     v_max: np.ndarray | float,
@@ -198,17 +213,10 @@ def candidate_profiles(
         ``v`` and ``ds`` of shape ``(n, K, H + 1)``.
     """
     cfg = config or CandidateConfig()
-    v0 = np.asarray(v0, dtype=np.float64).reshape(-1)
+    v0, vmax, gap0, u_lead = _profile_inputs(v0, v_max, leader_gap, leader_speed)
     n = len(v0)
-    vmax = np.broadcast_to(np.asarray(v_max, dtype=np.float64), (n,))
     accel = cfg.law == "accel"
     target = None if accel else cfg.targets(v0, vmax)  # (n, K)
-    if leader_gap is None:
-        gap0 = np.full(n, np.inf)
-        u_lead = np.zeros(n)
-    else:
-        gap0 = np.asarray(leader_gap, dtype=np.float64).reshape(n)
-        u_lead = np.nan_to_num(np.asarray(leader_speed, dtype=np.float64).reshape(n), nan=0.0)
 
     # numba is imported on first use only
     from isgmt_data.irl._candidates_kernel import profiles_kernel

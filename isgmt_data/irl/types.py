@@ -28,7 +28,6 @@ from isgmt_data.provenance import json_default
 
 __all__ = [
     "BETAS_COLUMNS",
-    "INITIAL_FRAME_COLUMN",
     "BETA_TABLE_COLUMNS",
     "BETA_TABLE_EXTRA_COLUMNS",
     "BETA_TABLE_METADATA_PREFIX",
@@ -38,6 +37,7 @@ __all__ = [
     "CURVE_GRID",
     "CURVE_GRID_KEY",
     "DecisionFeatures",
+    "INITIAL_FRAME_COLUMN",
     "chosen_first",
     "decode_betas_metadata",
     "read_betas_file",

@@ -2,8 +2,9 @@
 
 ``candidate_profiles`` and ``distinct_prefixes`` are shared by the synthetic drivers and
 the IRL; their kernels (issue 13: extract of one hour < 60 s) must compute what the array
-versions computed, bit for bit. The references below are those versions, verbatim
-(commit e6efb14), run on random states with and without leaders, both candidate laws,
+versions computed, bit for bit. The references below are those versions' arithmetic,
+verbatim (commit e6efb14; the input normalisation and the committed end are the module's
+own, which the kernels do not replace), run on random states with and without leaders, both candidate laws,
 standing and fast vehicles, touching leaders and nearly equal candidates.
 """
 
@@ -17,6 +18,8 @@ from isgmt_data.idm import idm_acceleration
 from isgmt_data.irl.candidates import (
     CandidateConfig,
     Profiles,
+    _committed_end,
+    _profile_inputs,
     candidate_profiles,
     distinct_prefixes,
 )
@@ -24,18 +27,11 @@ from isgmt_data.irl.candidates import (
 
 def _reference_profiles(v0, v_max, leader_gap=None, leader_speed=None, config=None):
     cfg = config or CandidateConfig()
-    v0 = np.asarray(v0, dtype=np.float64).reshape(-1)
+    v0, vmax, gap0, u_lead = _profile_inputs(v0, v_max, leader_gap, leader_speed)  # shared, not under test
     n = len(v0)
-    vmax = np.broadcast_to(np.asarray(v_max, dtype=np.float64), (n,))
     accel = cfg.law == "accel"
     target = None if accel else cfg.targets(v0, vmax)  # (n, K)
     levels = cfg.accelerations()[None, :] if accel else None
-    if leader_gap is None:
-        gap0 = np.full(n, np.inf)
-        u_lead = np.zeros(n)
-    else:
-        gap0 = np.asarray(leader_gap, dtype=np.float64).reshape(n)
-        u_lead = np.nan_to_num(np.asarray(leader_speed, dtype=np.float64).reshape(n), nan=0.0)
     has_leader = np.isfinite(gap0)[:, None]
     gap0f = np.where(np.isfinite(gap0), gap0, 0.0)[:, None]
 
@@ -68,7 +64,7 @@ def _reference_profiles(v0, v_max, leader_gap=None, leader_speed=None, config=No
 
 
 def _reference_distinct(profiles, steps, tol):
-    end = np.stack([profiles.v[:, :, steps], profiles.ds[:, :, steps] / (steps * DT)], axis=-1)
+    end = _committed_end(profiles, steps)  # shared, not under test
     diff = np.abs(end[:, :, None, :] - end[:, None, :, :]).max(axis=-1)  # (n, K, K)
     K = end.shape[1]
     earlier = np.tri(K, K, -1, dtype=bool).T  # [j, k]: j < k

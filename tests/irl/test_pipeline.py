@@ -16,8 +16,8 @@ from isgmt_data.irl.pipeline import extract_betas
 from isgmt_data.irl.types import (
     BETAS_COLUMNS,
     CURVE_COLUMN,
-    INITIAL_FRAME_COLUMN,
     CURVE_GRID,
+    INITIAL_FRAME_COLUMN,
     read_betas_metadata,
     read_curves,
     write_betas,
