@@ -95,7 +95,8 @@ def contact_zones(
     -------
     list of ContactZone
         Pairs of routes from different entries; one per run of contact along the first
-        route, unless a crossing or merge zone of the same pair overlaps it on both routes.
+        route, unless a crossing, merge or diverge of the same pair overlaps it on both
+        routes.
     """
     routes = [scene.routes[n] for n in names]
     s = [np.linspace(0.0, r.path.length, max(int(np.ceil(r.path.length / ds)), 1) + 1) for r in routes]
@@ -103,10 +104,13 @@ def contact_zones(
     hd = [r.path.heading(np.minimum(si, r.path.length - 1e-9)) for r, si in zip(routes, s, strict=True)]
     reach = 2.0 * (0.5 * np.hypot(length, width) + margin)
     known: dict[tuple[str, str], list[tuple[tuple[float, float], tuple[float, float]]]] = {}
+    # diverges too: two routes that split there shared a lane up to it, where car
+    # following orders them, as on the lanes of one entry. A contact zone at the split
+    # made the one ahead yield to the one behind it in the same lane, which could not
+    # pass it (measured: the Neuweiler ring locked, seed 5, after 133 s)
     for c in scene.conflicts:  # a scene's conflicts (≤ ~100), not vehicles
-        if c.kind != "diverge":
-            known.setdefault((c.route_a, c.route_b), []).append((c.s_a, c.s_b))
-            known.setdefault((c.route_b, c.route_a), []).append((c.s_b, c.s_a))
+        known.setdefault((c.route_a, c.route_b), []).append((c.s_a, c.s_b))
+        known.setdefault((c.route_b, c.route_a), []).append((c.s_b, c.s_a))
     half = 0.5 * length
     out: list[ContactZone] = []
     for i in range(len(routes)):  # pairs of routes of one scene, not vehicles
@@ -140,7 +144,7 @@ def contact_zones(
                 if any(k[0][0] <= ca[1] + half and ca[0] - half <= k[0][1]
                        and k[1][0] <= cb[1] + half and cb[0] - half <= k[1][1]
                        for k in known.get((a.name, b.name), [])):
-                    continue  # a crossing or merge of the pair is already there
+                    continue  # a crossing, merge or diverge of the pair is already there
                 if a.priority != b.priority:
                     y = b.name if a.priority else a.name
                 else:

@@ -117,8 +117,10 @@ def generate_dataset(
     background = render_background(scene)
     dens = density_for(density, loc.slug)
     speed_limit = float(loc.speed_limit or scene.speed_limit)
-    lat, lon = scene.lat_lon
-    utm = loc.utm_origin or scene.utm_origin
+    # Bendplatz, Frankenburg and Kackertstraße: the reference gives no position, and
+    # none is made up; the columns stay, empty (NaN), as the reader accepts
+    lat, lon = scene.lat_lon or (np.nan, np.nan)
+    utm = loc.utm_origin or scene.utm_origin or (np.nan, np.nan)
     from isgmt_data.synth.measurement import EXACT, measure
 
     meas = EXACT if measurement is None else measurement

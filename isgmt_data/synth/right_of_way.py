@@ -82,6 +82,9 @@ class RightOfWayConfig:
         Below this speed a vehicle stands [m/s].
     margin : float
         :func:`hold_overlaps` grows every box by this on each side [m].
+    stalemate_s : float
+        Two vehicles that have both stood this long [s] are held only by contact of the
+        boxes themselves, not of the grown ones (:func:`hold_overlaps`).
     contact_size : tuple of float or None
         (length, width) [m] of the vehicle whose box contacts between routes whose lanes
         never meet become zones (:func:`~isgmt_data.synth.contact_zones.contact_zones`);
@@ -101,6 +104,7 @@ class RightOfWayConfig:
     standstill_s: float = 8.0
     stand_speed: float = 0.3
     margin: float = 0.3
+    stalemate_s: float = 3.0
     contact_size: tuple[float, float] | None = (5.0, 2.0)
 
 
@@ -415,6 +419,8 @@ def hold_overlaps(
     pose,
     margin: float,
     max_passes: int = 6,
+    standing: np.ndarray | None = None,
+    stalemate_s: float = np.inf,
 ) -> np.ndarray:
     """Vehicles that must stay where they were so that no two boxes intersect.
 
@@ -430,6 +436,11 @@ def hold_overlaps(
         ``pose(route_idx, s) -> (xy (n, 2), heading (n,))`` on the routes.
     margin : float
         Boxes grown by this on every side [m].
+    standing : ndarray of shape (m,), optional
+        How long each vehicle has stood [s].
+    stalemate_s : float
+        Two vehicles that have both stood this long [s] keep apart by the boxes
+        themselves, without ``margin``.
 
     Returns
     -------
@@ -444,18 +455,24 @@ def hold_overlaps(
     L, W = length[ids], width[ids]
     reach = 0.5 * np.hypot(L, W) + margin
     ia, ib = np.triu_indices(m, 1)
+    # a stalemate: two boxes just outside each other's margin, each of which the margin
+    # stops as soon as either moves (two trucks beside each other at a roundabout entry
+    # held each other for good); without the margin the one that goes on separates them
+    pair_margin = np.full(len(ia), float(margin))
+    if standing is not None:
+        pair_margin[(standing[ia] >= stalemate_s) & (standing[ib] >= stalemate_s)] = 0.0
     xy0, hd0 = pose(r, s_prev)
     near0 = np.sum((xy0[ia] - xy0[ib]) ** 2, axis=1) < (reach[ia] + reach[ib]) ** 2
     before = np.zeros(len(ia), bool)
     before[near0] = boxes_overlap(xy0[ia[near0]], hd0[ia[near0]], L[ia[near0]], W[ia[near0]],
-                                  xy0[ib[near0]], hd0[ib[near0]], L[ib[near0]], W[ib[near0]], margin)
+                                  xy0[ib[near0]], hd0[ib[near0]], L[ib[near0]], W[ib[near0]], pair_margin[near0])
     for _ in range(max_passes):
         s_cur = np.where(held, s_prev, s_new)
         xy, hd = pose(r, s_cur)
         near = np.nonzero(np.sum((xy[ia] - xy[ib]) ** 2, axis=1) < (reach[ia] + reach[ib]) ** 2)[0]
         a, b = ia[near], ib[near]
         pre_near = before[near]
-        hit = boxes_overlap(xy[a], hd[a], L[a], W[a], xy[b], hd[b], L[b], W[b], margin)
+        hit = boxes_overlap(xy[a], hd[a], L[a], W[a], xy[b], hd[b], L[b], W[b], pair_margin[near])
         # boxes already within the margin before the step (grown boxes touching) hold
         # only on contact of the boxes themselves: with the margin, two vehicles that
         # graze each other on a turn would hold each other for good

@@ -395,7 +395,8 @@ def simulate_traffic(
         s_new = plan_s0[ids] + plan_ds[ids, i_plan]
         v_new = plan_v[ids, i_plan]
         if row.enabled:
-            held = hold_overlaps(zones, ids, route, s_prev, s_new, length, width, pose, row.margin)
+            held = hold_overlaps(zones, ids, route, s_prev, s_new, length, width, pose, row.margin,
+                                 standing=standing[ids], stalemate_s=row.stalemate_s)
             if held.any():  # the last resort: stay, and stand until the next decision
                 h = ids[held]
                 n_holds += len(h)

@@ -8,6 +8,7 @@ import pytest
 from isgmt_data.scenes import get_scene
 from isgmt_data.scenes.boxes import boxes_overlap
 from isgmt_data.synth.contact_zones import contact_zones
+from isgmt_data.synth.right_of_way import RightOfWayConfig
 
 _TRUCK = (9.0, 2.6)
 _MARGIN = 0.3
@@ -50,3 +51,23 @@ def test_who_yields_at_a_contact_zone(zones):
         # a truck turning right into the stem and the car waiting at the stem's line
         z = next(z for z in zs if {z.route_a, z.route_b} == {"S-W", "W-S"})
         assert z.yielder == "S-W"  # the minor road yields
+
+
+def test_no_contact_zone_where_two_routes_split_from_a_shared_lane(zones):
+    # past a diverge the two were in one lane, ordered by car following; a contact zone
+    # at the split made the one ahead yield to the one behind it, which could not pass
+    # (the Neuweiler ring locked, seed 5, after 133 s)
+    sc, zs = zones
+    size = RightOfWayConfig().contact_size
+    zs = contact_zones(sc, sc.route_names(), *size, _MARGIN)  # the drivers' own zones
+    half = 0.5 * size[0]
+    for z in zs:
+        for c in sc.conflicts:
+            if c.kind != "diverge" or {c.route_a, c.route_b} != {z.route_a, z.route_b}:
+                continue
+            sa, sb = (c.s_a, c.s_b) if c.route_a == z.route_a else (c.s_b, c.s_a)
+            on_a = sa[0] <= z.s_a[1] and z.s_a[0] - 2 * half <= sa[1]
+            on_b = sb[0] <= z.s_b[1] and z.s_b[0] - 2 * half <= sb[1]
+            assert not (on_a and on_b), (z, c)
+    if sc.kind == "roundabout":
+        assert not any({z.route_a, z.route_b} == {"N-E", "E-S"} for z in zs)

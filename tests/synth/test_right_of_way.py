@@ -215,19 +215,54 @@ def test_simulated_traffic_never_overlaps(row_traffic):
     assert hit.sum() == 0 and len(nst) > 30
 
 
-#: Where the rules still lock (measured: the full suite at 0f7884d+; right of way is off by
-#: default for this reason, issue 14). Strict: a fix makes these pass and must remove them.
-STILL_LOCKS = {("neuweiler", 5), ("kackertstrasse", 11), ("thiergarten", 11)}
-
-
-def test_simulated_traffic_always_leaves(row_traffic, request):
+def test_simulated_traffic_always_leaves(row_traffic):
     # every roundabout and the T-intersection, several seeds: nobody waits for good
+    # (Neuweiler 5, Kackertstraße 11 and Thiergarten 11 locked before the stalemate rule
+    # of the hold and the contact zones at diverges)
     loc, _, tr = row_traffic
-    if tuple(request.node.callspec.params["row_traffic"]) in STILL_LOCKS:
-        request.applymarker(pytest.mark.xfail(strict=True, reason="right of way still locks here (issue 14)"))
     nst = np.diff(tr.offsets)
     end = tr.spawn_step + nst
     early = tr.spawn_step * 0.1 < _DUR - 90.0
     # every vehicle that arrived more than 90 s before the end has left, within 90 s
     assert (end[early] < int(_DUR / 0.1) - 1).all()
     assert (nst[early] * 0.1 < 90.0).all()
+
+
+def test_two_standing_vehicles_in_a_stalemate_are_held_by_their_boxes_only(heck):
+    # two lanes converging at 10°, the boxes just outside each other's margin: any step
+    # of either brings the grown boxes together, so the margin alone would hold both for
+    # good (two trucks at a Neuweiler entry did); once both have stood stalemate_s, only
+    # contact of the boxes themselves holds, and the one that goes separates them
+    sc, names = heck
+    z = zone_table(sc, names)
+    cfg = RightOfWayConfig()
+    theta = np.radians(10.0)
+    L, W = np.array([4.5, 4.5]), np.array([1.8, 1.8])
+
+    def make_pose(y0):
+        def pose(r, s):
+            r, s = np.asarray(r), np.asarray(s, float)
+            x = np.where(r == 0, s, s * np.cos(theta))
+            y = np.where(r == 0, 0.0, y0 - s * np.sin(theta))
+            return np.stack([x, y], axis=1), np.where(r == 0, 0.0, -theta)
+        return pose
+
+    def grown_touch(y0):
+        xy, hd = make_pose(y0)(np.array([0, 1]), np.array([10.0, 10.0]))
+        return boxes_overlap(xy[:1], hd[:1], L[:1], W[:1], xy[1:], hd[1:], L[1:], W[1:], cfg.margin)[0]
+
+    lo, hi = 1.8, 6.0  # lateral offset where the grown boxes just stop touching
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if grown_touch(mid) else (lo, mid)
+    pose = make_pose(hi + 0.005)
+    route, ids = np.array([0, 1]), np.array([0, 1])
+    s_prev, s_new = np.array([10.0, 10.0]), np.array([10.1, 10.1])
+    fresh = hold_overlaps(z, ids, route, s_prev, s_new, L, W, pose, cfg.margin,
+                          standing=np.zeros(2), stalemate_s=cfg.stalemate_s)
+    assert fresh.tolist() == [True, True]  # the stalemate the rule is for
+    long = hold_overlaps(z, ids, route, s_prev, s_new, L, W, pose, cfg.margin,
+                         standing=np.full(2, cfg.stalemate_s), stalemate_s=cfg.stalemate_s)
+    assert not long.all()
+    xy, hd = pose(route, np.where(long, s_prev, s_new))
+    assert not boxes_overlap(xy[:1], hd[:1], L[:1], W[:1], xy[1:], hd[1:], L[1:], W[1:])[0]

@@ -142,6 +142,20 @@ def test_root_naming_and_roundabout(tmp_path):
     assert "nothing published" in doc["description"]
 
 
+@pytest.mark.parametrize(("dataset", "location", "rid"), [("rounD", "kackertstrasse", 0), ("inD", "bendplatz", 7)])
+def test_sites_without_a_published_position_write_empty_position_columns(tmp_path, dataset, location, rid):
+    # the reference gives no UTM origin for these: synth crashed (no lat/lon) and now
+    # leaves the columns empty instead of making a position up
+    from isgmt_data.ingest import read_recording
+
+    root = generate_dataset(tmp_path, dataset=dataset, location=location, n_recordings=1, duration_s=30.0, seed=0)
+    rec = read_recording(root / "data", rid, cache=False)
+    assert rec.warnings == ()
+    m = rec.recording_meta
+    assert all(np.isnan(m[k]) for k in ("latLocation", "lonLocation", "xUtmOrigin", "yUtmOrigin"))
+    assert m["locationId"] == 1  # Kackertstraße in rounD, Bendplatz in inD
+
+
 def test_bad_input_is_refused(tmp_path):
     from isgmt_data.errors import InputError
 
