@@ -344,6 +344,12 @@ class NormalMixture(_Base):
         return math.sqrt(max(second - m * m, 0.0))
 
 
+#: Points of a mixture's tabulated CDF (brackets of its quantiles), and the safeguarded
+#: Newton steps from there: from a bracket of width range/4096 they reach ~1e-12.
+_PPF_GRID = 4097
+_PPF_STEPS = 6
+
+
 class Mixture(_Base):
     """Mixture of arbitrary densities (e.g. CE proposals plus a defensive KDE component).
 
@@ -360,8 +366,9 @@ class Mixture(_Base):
         if not self.components:
             raise InputError("a mixture needs at least one component")
         self.weights = _normalise_weights(weights, len(self.components))
-        los = [getattr(c, "support", (-math.inf, math.inf))[0] for c in self.components]
-        his = [getattr(c, "support", (-math.inf, math.inf))[1] for c in self.components]
+        # a KDE fitted without bounds has support None: unbounded
+        sup = [getattr(c, "support", None) or (-math.inf, math.inf) for c in self.components]
+        los, his = [s[0] for s in sup], [s[1] for s in sup]
         self.support = (min(los), max(his))
 
     @property
@@ -386,16 +393,44 @@ class Mixture(_Base):
         x = _as_1d(x)
         return np.stack([c.cdf(x) for c in self.components], axis=1) @ self.weights
 
+    def _cdf_grid(self) -> tuple[np.ndarray, np.ndarray]:
+        """The mixture's CDF on :data:`_PPF_GRID` points over its mass, built once."""
+        grid = getattr(self, "_ppf_grid", None)
+        if grid is None:
+            lo = min(
+                float(c.ppf([1e-15])[0]) if hasattr(c, "ppf") else c.mean() - 40 * c.std()
+                for c in self.components
+            )
+            hi = max(
+                float(c.ppf([1 - 1e-15])[0]) if hasattr(c, "ppf") else c.mean() + 40 * c.std()
+                for c in self.components
+            )
+            xg = np.linspace(lo, hi, _PPF_GRID)
+            grid = self._ppf_grid = (xg, np.maximum.accumulate(self.cdf(xg)))
+        return grid
+
     def ppf(self, q: Any) -> np.ndarray:
-        lo = min(
-            float(c.ppf([1e-15])[0]) if hasattr(c, "ppf") else c.mean() - 40 * c.std()
-            for c in self.components
-        )
-        hi = max(
-            float(c.ppf([1 - 1e-15])[0]) if hasattr(c, "ppf") else c.mean() + 40 * c.std()
-            for c in self.components
-        )
-        return _bisect_ppf(self, _as_1d(q, "q"), lo, hi)
+        # A bracket from the tabulated CDF, then Newton steps kept inside it (a step
+        # that would leave it bisects instead). Bisection of the whole range took ~40
+        # CDF evaluations per call; a CEIS training mixture with a KDE in it spent ~30 %
+        # of its env steps drawing β's that way (sampled with py-spy, table3 runs).
+        q = _as_1d(q, "q")
+        if np.any((q < 0) | (q > 1)) or np.isnan(q).any():
+            raise InputError("quantile probabilities must lie in [0, 1]")
+        xg, cg = self._cdf_grid()
+        j = np.clip(np.searchsorted(cg, q, side="left") - 1, 0, xg.size - 2)
+        a, b = xg[j], xg[j + 1]
+        span = cg[j + 1] - cg[j]
+        x = a + (b - a) * np.clip(np.where(span > 0, (q - cg[j]) / np.where(span > 0, span, 1.0), 0.5), 0.0, 1.0)
+        for _ in range(_PPF_STEPS):
+            f = self.cdf(x) - q
+            if np.all(np.abs(f) <= 1e-15):
+                break
+            a, b = np.where(f < 0, x, a), np.where(f < 0, b, x)
+            dens = self.pdf(x)
+            xn = x - f / np.where(dens > 0, dens, np.nan)
+            x = np.where((xn >= a) & (xn <= b), xn, 0.5 * (a + b))
+        return x
 
     def sample(self, n_samples: int = 1, random_state: Any = None) -> np.ndarray:
         n = _check_n(n_samples)

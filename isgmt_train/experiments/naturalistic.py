@@ -22,6 +22,12 @@ DATASET_OF_SITE = {"heckstrasse": "inD", "aseag": "inD", "neuweiler": "rounD", "
 #: The parts of the recordings, in the order ``fit-kde --split`` takes them.
 SPLITS = ("train", "eval", "test")
 
+#: Sites whose synthetic recordings are made with the right-of-way rules
+#: (``synth --right-of-way``), still off by default (issue 14): Thiergarten's one long
+#: recording froze after ≈ 1830 s without them (29 vehicles standing > 60 s, seed 0).
+#: The other sites' densities were fitted on recordings without them and stay so.
+RIGHT_OF_WAY_SITES = frozenset({"thiergarten"})
+
 
 def _run(argv: list[str]) -> None:
     from isgmt_data.cli import run
@@ -97,7 +103,8 @@ def prepare_site(site: str, root: str, budget: str, seed: int = 0) -> dict[str, 
         recordings = d / f"{dataset}-dataset-v1.1"
         if not (recordings / "data").is_dir():
             _run(["synth", "--dataset", dataset, "--location", site, "--out", str(recordings),
-                  "--recordings", str(n_recordings), "--duration", f"{duration_s:g}", "--seed", str(seed)])
+                  "--recordings", str(n_recordings), "--duration", f"{duration_s:g}", "--seed", str(seed),
+                  "--right-of-way" if site in RIGHT_OF_WAY_SITES else "--no-right-of-way"])
         betas = d / "betas.parquet"
         if not betas.is_file():
             _run(["extract", "--dataset", dataset, "--location", site, "--root", str(recordings),

@@ -179,3 +179,18 @@ def test_tv_distance_with_a_kde_and_invalid_grid():
 def test_invalid_parameters(factory):
     with pytest.raises(InputError):
         factory()
+
+
+def test_mixture_ppf_inverts_the_cdf_across_spikes_kinks_and_tails():
+    # a wide normal, a spike (σ 0.02, steep CDF) and a uniform (kinks at its ends), and a
+    # KDE: the tabulated bracket plus safeguarded Newton meets the CDF to ~1e-15, where
+    # the bisection it replaced stopped at a bracket width of 1e-11
+    kde = GaussianKDE(bandwidth=0.3).fit(np.random.default_rng(0).normal(0.5, 0.7, size=300))
+    m = Mixture([parse_spec("normal:1.5,0.5"), parse_spec("normal:2.8,0.02"), parse_spec("uniform:-1,3"), kde],
+                [0.2, 0.3, 0.3, 0.2])
+    q = np.r_[np.random.default_rng(1).uniform(size=5000), 1e-12, 1 - 1e-12, 0.3 * 0.5 + 0.5 * 0.3]
+    x = m.ppf(q)
+    np.testing.assert_allclose(m.cdf(x), q, atol=1e-13, rtol=0)
+    assert np.all(np.diff(x[np.argsort(q)]) >= 0)  # a quantile function: monotone
+    with pytest.raises(InputError):
+        m.ppf([1.5])
