@@ -100,7 +100,9 @@ def timing(duration: float, seed: int) -> dict:
 
     scene = get_scene("heckstrasse")
     out = {"duration_s": duration, "seed": seed}
-    for name, row in (("before (no right of way)", RightOfWayConfig(enabled=False)), ("after", RightOfWayConfig(enabled=True))):
+    for name, row in (("before (no right of way)", RightOfWayConfig(enabled=False)),
+                      ("right of way, hold only (no re-plan)", RightOfWayConfig(enabled=True, replan=False)),
+                      ("after", RightOfWayConfig(enabled=True))):
         t0, c0 = time.perf_counter(), time.process_time()
         # the same traffic for both (rate and truck sizes of the right-of-way defaults):
         # only the rules differ
@@ -208,7 +210,13 @@ def markdown(doc: dict) -> str:
                f"per simulated hour (ratio {t['cpu_ratio_after_before']})." if "cpu_seconds" in a else "")
         lines += [f"Timing, Heckstraße {t['duration_s']:g} s, seed {t['seed']}: wall before {b['s_per_sim_hour']} s "
                   f"per simulated hour, after {a['s_per_sim_hour']} s (ratio {t['ratio_after_before']});{cpu} "
-                  f"After: {a['holds']} overlap holds, {a['forced']} deadlock-breaker decisions.", ""]
+                  f"After: {a['holds']} overlap holds, {a['forced']} deadlock-breaker decisions."]
+        h = t.get("right of way, hold only (no re-plan)")
+        if h is not None:
+            lines += [f"Without the re-plan (hold only): {h['cpu_s_per_sim_hour']} s CPU per simulated hour, "
+                      f"{h['holds']} overlap holds (the re-plan's cost: CPU ratio "
+                      f"{a['cpu_seconds'] / max(h['cpu_seconds'], 1e-9):.2f})."]
+        lines += [""]
     if "irl" in doc:
         lines += ["IRL recovery from exact tracks, one recording, before / after the right of way "
                   "(`python benchmarks/synth_realism.py irl`):", "",

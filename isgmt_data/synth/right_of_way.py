@@ -24,6 +24,10 @@ stops a vehicle whose next step would make two boxes intersect.
   proceeds; one that has stood that long with nothing closed to it goes too.
 - :func:`allowed_candidates`: the candidates that can still stop before that limit
   (end of the horizon plus the braking distance at ``b_stop``).
+- :func:`plan_overlaps`: candidates whose box would, over the horizon, intersect that of
+  another road user following its current plan: a driver re-plans around them (the
+  one that brakes hardest when every candidate would), instead of being stopped dead
+  by the hold a step before contact.
 - :func:`hold_overlaps`: after each step, a vehicle whose box would intersect another's
   (grown by ``margin``) stays where it was, the one with less progress through the
   pair's conflict yielding; repeated until no box intersects.
@@ -39,7 +43,8 @@ import numpy as np
 from isgmt_data.scenes.boxes import boxes_overlap
 from isgmt_data.synth.contact_zones import ContactZone
 
-__all__ = ["RightOfWayConfig", "ZoneTable", "allowed_candidates", "hold_overlaps", "stop_limits", "zone_table"]
+__all__ = ["RightOfWayConfig", "ZoneTable", "allowed_candidates", "hold_overlaps", "plan_overlaps", "stop_limits",
+           "zone_table"]
 
 
 @dataclass(frozen=True)
@@ -81,7 +86,12 @@ class RightOfWayConfig:
     stand_speed : float
         Below this speed a vehicle stands [m/s].
     margin : float
-        :func:`hold_overlaps` grows every box by this on each side [m].
+        :func:`hold_overlaps` and :func:`plan_overlaps` grow every box by this on each
+        side [m].
+    replan : bool
+        Drivers leave out candidates that would meet another road user's plan over the
+        horizon (:func:`plan_overlaps`); False: only the hold keeps boxes apart (it stops
+        a vehicle dead, ≈ 100 m/s² from 10 m/s).
     stalemate_s : float
         Two vehicles that have both stood this long [s] are held only by contact of the
         boxes themselves, not of the grown ones (:func:`hold_overlaps`).
@@ -104,6 +114,7 @@ class RightOfWayConfig:
     standstill_s: float = 8.0
     stand_speed: float = 0.3
     margin: float = 0.3
+    replan: bool = True
     stalemate_s: float = 3.0
     contact_size: tuple[float, float] | None = (5.0, 2.0)
 
@@ -406,6 +417,93 @@ def allowed_candidates(
         k = np.argmin(short, axis=1)
         ok[np.nonzero(none)[0], k] = True
     return ok
+
+
+def plan_overlaps(
+    dec: np.ndarray,
+    ds: np.ndarray,
+    others: np.ndarray,
+    s_pred: np.ndarray,
+    route: np.ndarray,
+    s: np.ndarray,
+    length: np.ndarray,
+    width: np.ndarray,
+    pose,
+    margin: float,
+    every: int = 2,
+    radius: float = 60.0,
+    check: np.ndarray | None = None,
+) -> np.ndarray:
+    """Candidates whose box would intersect another road user's over the horizon.
+
+    The other road users are predicted along their current plans (what they committed
+    to at their last decision). Pairs whose grown boxes touch already are left to
+    :func:`hold_overlaps`, which lets the one ahead slide away.
+
+    Parameters
+    ----------
+    dec : ndarray of shape (nd,), int
+        Deciding vehicles.
+    ds : ndarray of shape (nd, K, H + 1)
+        Their candidates' distance from the decision point [m], step 0 = now.
+    others : ndarray of shape (m,), int
+        Vehicles present (the deciding ones among them).
+    s_pred : ndarray of shape (m, H + 1)
+        Arc length of each of ``others`` at the same steps, from its current plan [m].
+    route, s, length, width : ndarray of shape (N,)
+        Per vehicle: route index, arc length now [m], box length and width [m].
+    pose : callable
+        ``pose(route_idx, s) -> (xy (n, 2), heading (n,))`` on the routes.
+    margin : float
+        Boxes grown by this on every side [m].
+    every : int
+        Check every this many steps of the horizon.
+    radius : float
+        Only pairs whose centres are this close now are checked [m] (two vehicles at
+        50 km/h close 28 m in 2 s).
+    check : ndarray of shape (nd, K), bool, optional
+        Only these candidates (e.g. those the stop line allows); default all.
+
+    Returns
+    -------
+    ndarray of shape (nd, K), bool
+        True where the candidate meets another's plan (False for unchecked ones).
+    """
+    nd, K, H1 = ds.shape
+    unsafe = np.zeros((nd, K), bool)
+    if nd == 0 or len(others) < 2:
+        return unsafe
+    pd = np.repeat(np.arange(nd), len(others))
+    po = np.tile(np.arange(len(others)), nd)
+    di, oi = dec[pd], others[po]
+    keep = di != oi
+    pd, po, di, oi = pd[keep], po[keep], di[keep], oi[keep]
+    xy_d, hd_d = pose(route[di], s[di])
+    xy_o, hd_o = pose(route[oi], s_pred[po, 0])
+    # the two can meet only if their centres are within both reaches plus what each
+    # travels over the horizon
+    travel = ds[pd, :, -1].max(axis=1) + np.abs(s_pred[po, -1] - s_pred[po, 0])
+    reach = 0.5 * (np.hypot(length[di], width[di]) + np.hypot(length[oi], width[oi])) + 2.0 * margin
+    near = np.sum((xy_d - xy_o) ** 2, axis=1) < np.minimum(reach + travel, radius) ** 2
+    touching = boxes_overlap(xy_d, hd_d, length[di], width[di], xy_o, hd_o, length[oi], width[oi], margin)
+    keep = near & ~touching
+    pd, po, di, oi = pd[keep], po[keep], di[keep], oi[keep]
+    if len(pd) == 0:
+        return unsafe
+    steps = np.arange(every, H1, every)
+    T = len(steps)
+    # one row per (pair, candidate to check), T times each
+    pk, kk = np.nonzero(np.ones((len(pd), K), bool) if check is None else check[pd])
+    if len(pk) == 0:
+        return unsafe
+    pd, po, di, oi = pd[pk], po[pk], di[pk], oi[pk]
+    s_d = s[di][:, None] + ds[pd, kk][:, steps]
+    xy_c, hd_c = pose(np.repeat(route[di], T), s_d.ravel())
+    xy_p, hd_p = pose(np.repeat(route[oi], T), s_pred[po][:, steps].ravel())
+    hit = boxes_overlap(xy_c, hd_c, np.repeat(length[di], T), np.repeat(width[di], T),
+                        xy_p, hd_p, np.repeat(length[oi], T), np.repeat(width[oi], T), margin)
+    np.logical_or.at(unsafe, (pd, kk), hit.reshape(-1, T).any(axis=1))
+    return unsafe
 
 
 def hold_overlaps(

@@ -40,6 +40,7 @@ from isgmt_data.synth.right_of_way import (
     RightOfWayConfig,
     allowed_candidates,
     hold_overlaps,
+    plan_overlaps,
     stop_limits,
     zone_table,
 )
@@ -360,6 +361,19 @@ def simulate_traffic(
                     standing, arrival_rank, v_free,
                 )
                 allowed = allowed_candidates(prof.ds, prof.v, s[deciding], limit, ok, row.b_stop)
+                if row.replan:
+                    # re-plan around the others' plans; where every candidate would meet one,
+                    # the one that brakes hardest (the hold stays the last resort)
+                    step_of = np.minimum(n - plan_t0[ids][:, None] + np.arange(H + 1)[None, :], H)
+                    s_pred = plan_s0[ids][:, None] + np.take_along_axis(plan_ds[ids], step_of, axis=1)
+                    unsafe = plan_overlaps(deciding, prof.ds, ids, s_pred, route, s, length, width, pose, row.margin,
+                                           check=allowed)
+                    safe = allowed & ~unsafe
+                    none = ~safe.any(axis=1)
+                    if none.any():
+                        reach = np.where(allowed[none], prof.ds[none, :, -1], np.inf)
+                        safe[np.nonzero(none)[0], np.argmin(reach, axis=1)] = True
+                    allowed = safe
             else:
                 forced = np.zeros(nd, bool)
                 allowed = ok
