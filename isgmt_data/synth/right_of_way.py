@@ -433,12 +433,15 @@ def plan_overlaps(
     every: int = 2,
     radius: float = 60.0,
     check: np.ndarray | None = None,
+    standing: np.ndarray | None = None,
+    stalemate_s: float = np.inf,
 ) -> np.ndarray:
     """Candidates whose box would intersect another road user's over the horizon.
 
     The other road users are predicted along their current plans (what they committed
-    to at their last decision). Pairs whose grown boxes touch already are left to
-    :func:`hold_overlaps`, which lets the one ahead slide away.
+    to at their last decision). Pairs whose grown boxes touch already, and pairs that
+    have both stood ``stalemate_s``, are left to :func:`hold_overlaps` (which lets the
+    one ahead slide away, and holds a stalemate by contact only).
 
     Parameters
     ----------
@@ -463,6 +466,11 @@ def plan_overlaps(
         50 km/h close 28 m in 2 s).
     check : ndarray of shape (nd, K), bool, optional
         Only these candidates (e.g. those the stop line allows); default all.
+    standing : ndarray of shape (N,), optional
+        How long each vehicle has stood [s].
+    stalemate_s : float
+        See above [s]: two standing vehicles, each in the other's path, would otherwise
+        each leave out every candidate that moves (a Frankenburg 4-way locked so).
 
     Returns
     -------
@@ -487,6 +495,8 @@ def plan_overlaps(
     near = np.sum((xy_d - xy_o) ** 2, axis=1) < np.minimum(reach + travel, radius) ** 2
     touching = boxes_overlap(xy_d, hd_d, length[di], width[di], xy_o, hd_o, length[oi], width[oi], margin)
     keep = near & ~touching
+    if standing is not None:
+        keep &= ~((standing[di] >= stalemate_s) & (standing[oi] >= stalemate_s))
     pd, po, di, oi = pd[keep], po[keep], di[keep], oi[keep]
     if len(pd) == 0:
         return unsafe

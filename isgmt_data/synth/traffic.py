@@ -56,7 +56,10 @@ PROGRESS_EVERY: int = 50
 TRUCK_WIDTH: tuple[float, float] = (2.4, 2.6)
 
 #: Default arrivals per second on each entry arm with right of way, by scene kind [1/s].
-DEFAULT_ARRIVAL_RATE: dict[str, float] = {"t-intersection": 0.1, "4-way": 0.07, "roundabout": 0.08}
+#: Within the minor arms' capacity under the gap rules: at a 4-way 0.07 left Frankenburg's
+#: minor arms queueing (seed 1, 1800 s: 7 vehicles standing > 60 s, the longest 119 s);
+#: 0.05 does not (seeds 0 and 1).
+DEFAULT_ARRIVAL_RATE: dict[str, float] = {"t-intersection": 0.1, "4-way": 0.05, "roundabout": 0.08}
 #: Default arrivals per second on each entry arm without right of way (the earlier model).
 FREE_ARRIVAL_RATE: dict[str, float] = {"t-intersection": 0.2, "4-way": 0.2, "roundabout": 0.1}
 
@@ -367,7 +370,7 @@ def simulate_traffic(
                     step_of = np.minimum(n - plan_t0[ids][:, None] + np.arange(H + 1)[None, :], H)
                     s_pred = plan_s0[ids][:, None] + np.take_along_axis(plan_ds[ids], step_of, axis=1)
                     unsafe = plan_overlaps(deciding, prof.ds, ids, s_pred, route, s, length, width, pose, row.margin,
-                                           check=allowed)
+                                           check=allowed, standing=standing, stalemate_s=row.stalemate_s)
                     safe = allowed & ~unsafe
                     none = ~safe.any(axis=1)
                     if none.any():
