@@ -433,15 +433,15 @@ def plan_overlaps(
     every: int = 2,
     radius: float = 60.0,
     check: np.ndarray | None = None,
-    standing: np.ndarray | None = None,
+    slow_s: np.ndarray | None = None,
     stalemate_s: float = np.inf,
 ) -> np.ndarray:
     """Candidates whose box would intersect another road user's over the horizon.
 
     The other road users are predicted along their current plans (what they committed
     to at their last decision). Pairs whose grown boxes touch already, and pairs that
-    have both stood ``stalemate_s``, are left to :func:`hold_overlaps` (which lets the
-    one ahead slide away, and holds a stalemate by contact only).
+    have both been slow for ``stalemate_s``, are left to :func:`hold_overlaps` (which
+    lets the one ahead slide away, and holds a stalemate by contact only).
 
     Parameters
     ----------
@@ -466,11 +466,14 @@ def plan_overlaps(
         50 km/h close 28 m in 2 s).
     check : ndarray of shape (nd, K), bool, optional
         Only these candidates (e.g. those the stop line allows); default all.
-    standing : ndarray of shape (N,), optional
-        How long each vehicle has stood [s].
+    slow_s : ndarray of shape (N,), optional
+        How long each vehicle has been slow [s] (below
+        :data:`isgmt_data.synth.traffic.SLOW_SPEED`).
     stalemate_s : float
-        See above [s]: two standing vehicles, each in the other's path, would otherwise
-        each leave out every candidate that moves (a Frankenburg 4-way locked so).
+        See above [s]: two slow vehicles, each in the other's path, would otherwise each
+        leave out every candidate that moves on (a Frankenburg 4-way locked so, and at
+        Heckstraße a right turner leaving the stem and a left turner entering it crept
+        towards each other for good).
 
     Returns
     -------
@@ -495,8 +498,8 @@ def plan_overlaps(
     near = np.sum((xy_d - xy_o) ** 2, axis=1) < np.minimum(reach + travel, radius) ** 2
     touching = boxes_overlap(xy_d, hd_d, length[di], width[di], xy_o, hd_o, length[oi], width[oi], margin)
     keep = near & ~touching
-    if standing is not None:
-        keep &= ~((standing[di] >= stalemate_s) & (standing[oi] >= stalemate_s))
+    if slow_s is not None:
+        keep &= ~((slow_s[di] >= stalemate_s) & (slow_s[oi] >= stalemate_s))
     pd, po, di, oi = pd[keep], po[keep], di[keep], oi[keep]
     if len(pd) == 0:
         return unsafe

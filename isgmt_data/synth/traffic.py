@@ -52,6 +52,11 @@ DEFAULT_LAMBDA: float = 100.0
 #: :func:`simulate_traffic` reports progress every this many model steps (5 s simulated).
 PROGRESS_EVERY: int = 50
 
+#: Below this speed [m/s] a vehicle is slow: two that have both been slow for
+#: ``RightOfWayConfig.stalemate_s`` stop re-planning around each other (a creeping car
+#: is not standing, but it is as stuck).
+SLOW_SPEED: float = 1.0
+
 #: Uniform range of truck widths [m].
 TRUCK_WIDTH: tuple[float, float] = (2.4, 2.6)
 
@@ -290,6 +295,7 @@ def simulate_traffic(
     pending = 0  # arrivals are sorted by time; those not yet spawned wait in order per entry
     waiting = np.zeros(N, dtype=bool)
     standing = np.zeros(N)  # how long each vehicle has stood [s]
+    slow = np.zeros(N)  # how long each vehicle has been slower than SLOW_SPEED [s]
     arrival_rank = np.arange(N)  # arrivals are sorted by time
     dec_allowed, dec_forced = [], []
     n_holds = 0
@@ -370,7 +376,7 @@ def simulate_traffic(
                     step_of = np.minimum(n - plan_t0[ids][:, None] + np.arange(H + 1)[None, :], H)
                     s_pred = plan_s0[ids][:, None] + np.take_along_axis(plan_ds[ids], step_of, axis=1)
                     unsafe = plan_overlaps(deciding, prof.ds, ids, s_pred, route, s, length, width, pose, row.margin,
-                                           check=allowed, standing=standing, stalemate_s=row.stalemate_s)
+                                           check=allowed, slow_s=slow, stalemate_s=row.stalemate_s)
                     safe = allowed & ~unsafe
                     none = ~safe.any(axis=1)
                     if none.any():
@@ -425,6 +431,7 @@ def simulate_traffic(
         s[ids] = s_new
         v[ids] = v_new
         standing[ids] = np.where(v_new < row.stand_speed, standing[ids] + DT, 0.0)
+        slow[ids] = np.where(v_new < SLOW_SPEED, slow[ids] + DT, 0.0)
         gone = ids[s[ids] > lengths_r[route[ids]]]
         alive[gone] = False
         done[gone] = True
