@@ -19,7 +19,7 @@ Usage::
 
     python benchmarks/synth_realism.py realism [--duration 7200] [--locations a,b]
     python benchmarks/synth_realism.py timing [--duration 600]
-    python benchmarks/synth_realism.py recovery [--duration 1800] [--noise 0,0.05]
+    python benchmarks/synth_realism.py recovery [--duration 1800] [--noise 0,0.05] [--append]
 """
 
 from __future__ import annotations
@@ -117,34 +117,70 @@ def timing(duration: float, seed: int) -> dict:
     return out
 
 
-def recovery(duration: float, noise: list[float], seeds: list[int], recordings: int) -> list[dict]:
-    """IRL recovery on measured recordings, per noise level [m], site and seed."""
+def recovery(duration: float, noise: list[float], seeds: list[int], recordings: int, on_row=None,
+             sites: tuple[str, ...] = ("heckstrasse", "neuweiler")) -> list[dict]:
+    """IRL recovery on measured recordings, per noise level [m], site and seed.
+
+    Each recording is generated once; its features (``build_features``, as ``extract``)
+    are fitted twice in the same process: the nearest candidate taken as the choice
+    (``observation="nearest"``, the IRL before issue 14's observation model) and the
+    default (``"auto"``: the Gaussian observation model on measured tracks, the nearest
+    candidate on exact ones). Metrics over the identifiable, converged vehicles with a
+    ground-truth β (the metrics of ``benchmarks/irl_recovery.py``).
+    """
     sys.path.insert(0, str(HERE))
     from irl_recovery import load_truth, recovery_metrics
 
-    from isgmt_data.irl.pipeline import extract_betas
+    from isgmt_data.ingest import read_recording
+    from isgmt_data.irl.estimator import MaxEntBetaEstimator
+    from isgmt_data.irl.features import build_features
     from isgmt_data.synth import generate_dataset
     from isgmt_data.synth.measurement import MeasurementConfig
 
+    dataset_of = {loc: ds for ds, loc in LOCATIONS}
     rows = []
     for sd in noise:
         meas = MeasurementConfig(noise_m=sd, jitter_m=0.6 * sd, smooth=sd > 0)
-        for ds, loc in (("inD", "heckstrasse"), ("rounD", "neuweiler")):
+        for loc in sites:
+            ds = dataset_of[loc]
             for seed in seeds:
                 with tempfile.TemporaryDirectory() as tmp:
+                    t0 = time.perf_counter()
                     root = Path(generate_dataset(Path(tmp) / f"{ds}-dataset-v1.1", dataset=ds, location=loc,
                                                  n_recordings=recordings, duration_s=duration, seed=seed,
                                                  measurement=meas))
-                    table, prov = extract_betas(root, ds, loc)
+                    t_gen = time.perf_counter() - t0
+                    rids = sorted(int(p.name[:2]) for p in (root / "data").glob("*_tracks.csv"))
+                    recs = [read_recording(root / "data", r, cache=False) for r in rids]
+                    c0 = time.process_time()
+                    feats = build_features(recs)
+                    t_feat = time.process_time() - c0
                     truth, _ = load_truth(root)
-                j = table.merge(truth, on=["recordingId", "trackId"], how="left")
-                j = j[j["beta_true"].notna()]
-                ok = j["identifiable"] & j["converged"]
-                rows.append({"noise_m": sd, "jitter_m": 0.6 * sd, "location": loc, "seed": seed,
-                             "recordings": recordings, "duration_s": duration,
-                             "n_identifiable": int(ok.sum()), "lambda_hat": prov["lambda"],
-                             **{k: v for k, v in recovery_metrics(j[ok]).items()}})
-                print(json.dumps(rows[-1]), flush=True)
+                for model in ("nearest", "auto"):
+                    c0 = time.process_time()
+                    est = MaxEntBetaEstimator(observation=model).fit(feats)
+                    t_fit = time.process_time() - c0
+                    table = est.to_frame()
+                    j = table.merge(truth, on=["recordingId", "trackId"], how="left")
+                    j = j[j["beta_true"].notna()]
+                    ok = j["identifiable"] & j["converged"]
+                    cov = est.observation_cov_
+                    rows.append({"noise_m": sd, "jitter_m": 0.6 * sd, "location": loc, "seed": seed,
+                                 "recordings": recordings, "duration_s": duration, "model": model,
+                                 "observation": est.observation_,
+                                 "observation_sd": None if cov is None else [round(float(np.sqrt(cov[0, 0])), 4),
+                                                                              round(float(np.sqrt(cov[1, 1])), 4)],
+                                 "observation_corr": None if cov is None else
+                                 round(float(cov[0, 1] / np.sqrt(cov[0, 0] * cov[1, 1])), 3),
+                                 "em_rounds": len(est.observation_em_),
+                                 "vehicles": int(len(table)), "decisions": int(feats.n_decisions),
+                                 "n_identifiable": int(ok.sum()), "lambda_hat": float(est.lambda_),
+                                 "generate_s": round(t_gen, 1), "features_cpu_s": round(t_feat, 1),
+                                 "fit_cpu_s": round(t_fit, 1),
+                                 **{k: v for k, v in recovery_metrics(j[ok]).items()}})
+                    print(json.dumps(rows[-1]), flush=True)
+                    if on_row is not None:  # a long run keeps what it has measured
+                        on_row(rows)
     return rows
 
 
@@ -219,14 +255,21 @@ def markdown(doc: dict) -> str:
                          f"{r['identifiable']} | {r['lambda_hat']} | {r['spearman']} | {r['rmse']} | {r['coverage90']} |")
         lines.append("")
     if "recovery" in doc:
-        lines += ["| noise [m] | location | seed | identifiable | Spearman | RMSE | 90 % coverage | λ̂ |",
-                  "|---|---|---|---|---|---|---|---|"]
+        lines += ["IRL recovery on measured recordings (`python benchmarks/synth_realism.py recovery`; "
+                  "model: `nearest` = the nearest candidate taken as the choice, `auto` = the default, "
+                  "the Gaussian observation model on measured tracks):", "",
+                  "| noise [m] | location | seed | s | model | identifiable | Spearman | RMSE | 90 % coverage | λ̂ |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
         for r in doc["recovery"]:
             def f(k, r=r):
                 return "–" if r.get(k) is None else f"{r[k]:.3f}"
 
-            lines.append(f"| {r['noise_m']:g} | {r['location']} | {r['seed']} | {r['n_identifiable']} | "
-                         f"{f('spearman')} | {f('rmse')} | {f('coverage90')} | {r['lambda_hat']:.1f} |")
+            model = r.get("model", "nearest")
+            if model == "auto":
+                model = f"auto ({r.get('observation')})"
+            lines.append(f"| {r['noise_m']:g} | {r['location']} | {r['seed']} | {r['duration_s']:g} | {model} | "
+                         f"{r['n_identifiable']} | {f('spearman')} | {f('rmse')} | {f('coverage90')} | "
+                         f"{r['lambda_hat']:.1f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -250,6 +293,8 @@ def main() -> None:
     p.add_argument("--recordings", type=int, default=1)
     p.add_argument("--noise", default="0.05")
     p.add_argument("--seeds", default="0,1")
+    p.add_argument("--sites", default="heckstrasse,neuweiler")
+    p.add_argument("--append", action="store_true", help="add the rows to the saved ones instead of replacing them")
     a = ap.parse_args()
     if a.part == "realism":
         key = "realism_right_of_way" if a.right_of_way else "realism"
@@ -260,8 +305,11 @@ def main() -> None:
     elif a.part == "timing":
         _save("timing", timing(a.duration, a.seed))
     else:
-        _save("recovery", recovery(a.duration, [float(x) for x in a.noise.split(",")],
-                                   [int(x) for x in a.seeds.split(",")], a.recordings))
+        kept = json.loads(_path("recovery").read_text()) if a.append and _path("recovery").is_file() else []
+        _save("recovery", kept + recovery(a.duration, [float(x) for x in a.noise.split(",")],
+                                          [int(x) for x in a.seeds.split(",")], a.recordings,
+                                          on_row=lambda rows: _save("recovery", kept + rows),
+                                          sites=tuple(a.sites.split(","))))
 
 
 if __name__ == "__main__":

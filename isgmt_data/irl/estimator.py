@@ -65,7 +65,7 @@ class _Decisions:
     ``(n_candidates, n_decisions)``.
     """
 
-    __slots__ = ("r1", "c", "r1_gap", "c_abs", "vehicle", "n_vehicles")
+    __slots__ = ("r1", "c", "r1_gap", "c_abs", "vehicle", "n_vehicles", "w")
 
     def __init__(
         self,
@@ -74,6 +74,7 @@ class _Decisions:
         valid: np.ndarray,
         vehicle: np.ndarray,
         n_vehicles: int,
+        w: np.ndarray | None = None,
     ):
         # Stored candidate-major, shape (n_candidates, n_decisions): reductions over the
         # few candidates become elementwise operations on long contiguous rows, which is
@@ -88,17 +89,55 @@ class _Decisions:
         self.c_abs = np.maximum(self.c.max(axis=0), -self.c.min(axis=0))
         self.vehicle = vehicle
         self.n_vehicles = n_vehicles
+        # observation weights p(track | k) / max_k p(track | k), candidate-major (K, n),
+        # 0 at invalid candidates; None: the observed candidate 0 is the choice, exactly
+        self.w = w
 
-    def subset(self, rows: np.ndarray, *, with_r1: bool = True) -> _Decisions:
-        """The decisions ``rows`` (``with_r1=False``: without R1, for callers that hold
-        ``λ·R1`` themselves)."""
+    def subset(self, rows: np.ndarray | None = None, *, with_r1: bool = True, with_obs: bool = True) -> _Decisions:
+        """The decisions ``rows`` (all when None; ``with_r1=False``: without R1, for
+        callers that hold ``λ·R1`` themselves; ``with_obs=False``: without the
+        observation weights, i.e. as if candidate 0 were known to be the choice)."""
         out = object.__new__(_Decisions)
+        rows = slice(None) if rows is None else rows
         out.r1 = self.r1[:, rows] if with_r1 else None
         out.c = self.c[:, rows]
         out.r1_gap, out.c_abs = self.r1_gap[rows], self.c_abs[rows]
         out.vehicle = self.vehicle[rows]
         out.n_vehicles = self.n_vehicles
+        out.w = self.w[:, rows] if (with_obs and self.w is not None) else None
         return out
+
+    def with_weights(self, w: np.ndarray | None) -> _Decisions:
+        """The same decisions with other observation weights (K, n) (None: exact choices)."""
+        out = self.subset()
+        out.w = w
+        return out
+
+
+#: Below this median miss of the nearest candidate [m/s] (the larger of its end-speed and
+#: mean-speed misses) the tracks count as exact: a synthetic recording's own drivers miss
+#: by the CSV's rounding, a few 1e-4 m/s (the median: a track cut at the image border
+#: off its driver's 0.2-s schedule misses by up to 0.35 m/s), tracks measured at 2–5 cm
+#: by ≈ 0.02–0.03 m/s. ``observation="auto"`` then takes the nearest candidate as the choice.
+EXACT_MISS = 5e-3
+
+
+def observation_weights(residual: np.ndarray, valid: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """Gaussian observation weights of every candidate, candidate-major, shape (K, n).
+
+    ``w_dk = exp(−½ r_dkᵀ Σ⁻¹ r_dk) / max_j exp(−½ r_djᵀ Σ⁻¹ r_dj)`` with ``r`` the
+    candidate's miss of the observed stretch (``DecisionFeatures.residual``: end speed,
+    mean speed [m/s]) and ``Σ`` the 2 × 2 covariance of the miss of the true candidate
+    [m²/s²]; 0 at invalid candidates. Each row's largest weight is 1, so that the
+    weighted normaliser of a decision cannot underflow (the common factor cancels from
+    every β and λ derivative).
+    """
+    prec = np.linalg.inv(np.asarray(cov, dtype=np.float64))
+    r = np.asarray(residual, dtype=np.float64)
+    m = np.einsum("nki,ij,nkj->nk", r, prec, r)
+    m = np.where(valid, m, np.inf)
+    m -= m.min(axis=1, keepdims=True)
+    return np.ascontiguousarray(np.exp(-0.5 * m).T)
 
 
 #: Decisions per block in :func:`_evaluate`: a block's arrays (≈ 9 × 8192 × 8 B each)
@@ -111,7 +150,13 @@ def _decision_stats(
     dec: _Decisions, beta: np.ndarray, lam: float, lam_r1: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per decision: ``log p(0 | d)``, ``E_p[c_d]`` and ``Var_p[c_d]`` at each vehicle's β
-    (``c = R2 − R2_0``), shape (n_decisions,) each; see :func:`_evaluate`."""
+    (``c = R2 − R2_0``), shape (n_decisions,) each; see :func:`_evaluate`.
+
+    With observation weights ``w`` (``dec.w``): ``log Σ_k w_k p(k | d)``, ``E_p[c] − E_q[c]``
+    and ``Var_p[c] − Var_q[c]`` with ``q_k ∝ w_k p(k | d)`` the posterior of the choice
+    given the track (so that the β score is ``−λ·`` the second either way)."""
+    if dec.w is not None:
+        return _decision_stats_soft(dec, beta, lam, lam_r1)
     n_dec = dec.c.shape[1]
     coef = (lam * beta)[dec.vehicle]
     ll_d = np.empty(n_dec)
@@ -142,6 +187,52 @@ def _decision_stats(
     return ll_d, mean_c, var_c
 
 
+def _decision_stats_soft(
+    dec: _Decisions, beta: np.ndarray, lam: float, lam_r1: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_decision_stats` under the observation weights ``dec.w`` (the choice itself
+    unknown): the likelihood of the track is summed over the candidates."""
+    n_dec = dec.c.shape[1]
+    coef = (lam * beta)[dec.vehicle]
+    ll_d = np.empty(n_dec)
+    mean_c = np.empty(n_dec)
+    var_c = np.empty(n_dec)
+    for a in range(0, n_dec, _BLOCK):  # blocks of decisions, not vehicles
+        s = slice(a, a + _BLOCK)
+        c = dec.c[:, s]
+        w = dec.w[:, s]
+        z = c * coef[s]
+        z += lam_r1[:, s]
+        safe = float(np.max(lam * dec.r1_gap[s] + np.abs(coef[s]) * dec.c_abs[s])) < 600.0
+        if safe:
+            # exp cannot overflow and, as every logit is > −600 and the largest weight is
+            # 1, Σ w·exp(z) > 1e-261 cannot underflow: no shifts needed
+            e = np.exp(z)
+            norm = e.sum(axis=0)
+            eq = e * w
+            norm_q = eq.sum(axis=0)
+            ll_d[s] = np.log(norm_q) - np.log(norm)
+        else:
+            zmax = z.max(axis=0)
+            e = np.exp(z - zmax)
+            norm = e.sum(axis=0)
+            with np.errstate(divide="ignore"):
+                zq = z + np.log(w)
+            zqmax = zq.max(axis=0)
+            eq = np.exp(zq - zqmax)
+            norm_q = eq.sum(axis=0)
+            ll_d[s] = (zqmax + np.log(norm_q)) - (zmax + np.log(norm))
+        ec = e * c
+        eqc = eq * c
+        mp = ec.sum(axis=0) / norm
+        mq = eqc.sum(axis=0) / norm_q
+        vp = (ec * c).sum(axis=0) / norm - mp * mp
+        vq = (eqc * c).sum(axis=0) / norm_q - mq * mq
+        mean_c[s] = mp - mq
+        var_c[s] = vp - vq
+    return ll_d, mean_c, var_c
+
+
 def _evaluate(
     dec: _Decisions, beta: np.ndarray, lam: float, lam_r1: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -165,6 +256,10 @@ def _evaluate(
     -------
     loglik, grad, info : ndarray of shape (n_vehicles,)
         ``Σ_d log p(0 | d)``, its derivative in β and ``λ² Σ_d Var_p[R2_d]`` (no prior).
+        With observation weights (``dec.w``): ``Σ_d log Σ_k w_dk p(k | d)``, its
+        derivative and the observed information ``λ² Σ_d (Var_p − Var_q)[R2_d]``
+        (Louis' formula: the choice model's information less what the unknown choice
+        takes away; it can be < 0 away from the maximum).
     """
     if lam_r1 is None:
         lam_r1 = lam * dec.r1
@@ -172,7 +267,10 @@ def _evaluate(
     n = dec.n_vehicles
     ll = np.bincount(dec.vehicle, weights=ll_d, minlength=n)
     grad = -lam * np.bincount(dec.vehicle, weights=mean_c, minlength=n)
-    info = lam * lam * np.bincount(dec.vehicle, weights=np.maximum(var_c, 0.0), minlength=n)
+    # exact choices: a variance, clipped against rounding; soft: a difference of two
+    if dec.w is None:
+        var_c = np.maximum(var_c, 0.0)
+    info = lam * lam * np.bincount(dec.vehicle, weights=var_c, minlength=n)
     return ll, grad, info
 
 
@@ -221,7 +319,9 @@ def support_information(
         if len(rows) == 0:
             break
         if sub is None or len(rows) < sub.c.shape[1]:  # re-gather only when vehicles dropped out
-            sub = dec.subset(rows)
+            # the choice model's information (without the observation weights): a
+            # function of the candidate sets, never of the tracks
+            sub = dec.subset(rows, with_obs=False)
             lam_r1 = lam * sub.r1
             live = np.bincount(sub.vehicle, minlength=dec.n_vehicles) > 0
         _, _, info = _evaluate(sub, np.full(dec.n_vehicles, b), lam, lam_r1)
@@ -277,11 +377,19 @@ def loglik_curves(dec: _Decisions, lam: float, grid: np.ndarray) -> np.ndarray:
     c32 = sub.c.astype(np.float32)
     lam_grid = (lam * grid)[None, :, None].astype(np.float32)
     big = float(lam * np.max(np.abs(grid)))
+    with np.errstate(divide="ignore"):
+        log_w = None if sub.w is None else np.log(sub.w).astype(np.float32)
     n_dec = rows.size
     for a in range(0, n_dec, _CURVE_BLOCK):  # blocks of decisions, not vehicles
         s = slice(a, a + _CURVE_BLOCK)
         z = c32[:, None, s] * lam_grid
         z += lam_r1[:, None, s]
+        if log_w is not None:  # the track's likelihood summed over the candidates
+            zq = z + log_w[:, None, s]
+            zq_max = zq.max(axis=0)
+            zq -= zq_max
+            np.exp(zq, out=zq)
+            ll_obs = zq_max + np.log(zq.sum(axis=0, dtype=np.float64))
         # the observed logit is 0, so log p(observed) = −logsumexp_k z_k; the max-shift
         # is needed only where a logit could overflow float32 (> 80)
         if float(np.max(lam * sub.r1_gap[s] + big * sub.c_abs[s])) < 80.0:
@@ -292,6 +400,8 @@ def loglik_curves(dec: _Decisions, lam: float, grid: np.ndarray) -> np.ndarray:
             z -= zmax
             np.exp(z, out=z)
             ll = -(zmax + np.log(z.sum(axis=0, dtype=np.float64)))  # (n_grid, n_block)
+        if log_w is not None:
+            ll = ll + ll_obs
         veh = sub.vehicle[s]
         starts = np.flatnonzero(np.r_[True, veh[1:] != veh[:-1]])
         out[veh[starts]] += np.add.reduceat(ll, starts, axis=1).T
@@ -319,6 +429,11 @@ class BetaSolution:
     def __init__(self, **kw: Any) -> None:
         for k, v in kw.items():
             setattr(self, k, v)
+
+
+#: Grid points of the support on which :func:`solve_betas` starts each vehicle under the
+#: observation model (spacing 0.25 on [−1, 3]).
+_SOFT_GRID = 17
 
 
 def solve_betas(
@@ -375,6 +490,26 @@ def solve_betas(
     hi = np.full(n, hi_b)
     lo_tested = np.zeros(n, bool)
     hi_tested = np.zeros(n, bool)
+    if dec.w is not None:
+        # Summed over the candidates, the likelihood is no longer concave (a vehicle can
+        # have a second mode at the collision wall near β = −1): start each vehicle at the
+        # best point of a grid and keep it within the neighbouring grid points
+        grid = np.linspace(lo_b, hi_b, _SOFT_GRID)
+        best = np.full(n, -np.inf)
+        at = np.zeros(n, np.int64)
+        # decisions whose R2 is the same for every candidate add a constant in β
+        g_dec = dec.subset(np.flatnonzero(dec.c.max(axis=0) - dec.c.min(axis=0) > R2_SPREAD_TOL))
+        g_lam_r1 = lam * g_dec.r1
+        for i, b in enumerate(grid):  # grid points, not vehicles
+            ll_g, _, _ = _evaluate(g_dec, np.full(n, b), lam, g_lam_r1)
+            obj = ll_g - 0.5 * prec0 * (b - mu0) ** 2
+            better = obj > best
+            best = np.where(better, obj, best)
+            at = np.where(better, i, at)
+        beta = grid[at]
+        lo, hi = grid[np.maximum(at - 1, 0)], grid[np.minimum(at + 1, _SOFT_GRID - 1)]
+        # interior neighbours are worse than the start: never land on them
+        lo_tested, hi_tested = at > 0, at < _SOFT_GRID - 1
     active = np.ones(n, bool)
     converged = np.zeros(n, bool)
     n_iter = 0
@@ -432,7 +567,8 @@ def solve_betas(
         beta=beta,
         loglik=ll_at,
         objective=ll_at + prior_term,
-        info=h_at + prec0,
+        # (the soft likelihood's observed information can dip below 0 at a bound)
+        info=np.maximum(h_at, 0.0) + prec0,
         grad=g_at - prec0 * (beta - mu0),
         converged=converged,
         at_bound=(beta <= lo_b) | (beta >= hi_b),
@@ -468,6 +604,14 @@ def _check_params(est: MaxEntBetaEstimator) -> None:
         ("min_information", lambda x: np.isscalar(x) and x >= 0, "a number >= 0"),
         ("information_at", lambda x: x in ("support", "estimate"), "'support' or 'estimate'"),
         ("lambda_method", lambda x: x in ("jackknife", "profile"), "'jackknife' or 'profile'"),
+        ("observation", lambda x: x in ("auto", "nearest", "gaussian"), "'auto', 'nearest' or 'gaussian'"),
+        (
+            "observation_cov",
+            lambda x: x is None or (np.shape(x) == (2, 2) and np.all(np.isfinite(x))
+                                    and np.all(np.linalg.eigvalsh(np.asarray(x, float)) > 0)),
+            "None or a positive definite 2 x 2 covariance [m²/s²]",
+        ),
+        ("max_em", lambda x: isinstance(x, int | np.integer) and x >= 1, "an integer >= 1"),
     ]
     for name, ok, expected in table:
         value = getattr(est, name)
@@ -513,29 +657,74 @@ def _lambda_efficient_scores(
     beta = np.nan_to_num(np.asarray(beta, dtype=np.float64), nan=0.0)
     s_l, s_b, i_ll, i_lb = (np.zeros(n) for _ in range(4))
     coef = beta[dec.vehicle]
+
+    def moments(z: np.ndarray, w: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, ...]:
+        z = z - z.max(axis=0)
+        pz = np.exp(z)
+        pz /= pz.sum(axis=0)
+        mw = (pz * w).sum(axis=0)
+        mc = (pz * c).sum(axis=0)
+        return mw, mc, (pz * w * w).sum(axis=0) - mw * mw, (pz * w * c).sum(axis=0) - mw * mc
+
     for a in range(0, dec.c.shape[1], _BLOCK):  # blocks of decisions, not vehicles
         sl = slice(a, a + _BLOCK)
         c = dec.c[:, sl]
         valid = np.isfinite(dec.r1[:, sl])
         w = np.where(valid, dec.r1[:, sl], 0.0) + coef[sl] * c
         z = np.where(valid, lam * w, -np.inf)
-        z -= z.max(axis=0)
-        pz = np.exp(z)
-        pz /= pz.sum(axis=0)
-        mw = (pz * w).sum(axis=0)
-        mc = (pz * c).sum(axis=0)
-        var_w = (pz * w * w).sum(axis=0) - mw * mw
-        cov_wc = (pz * w * c).sum(axis=0) - mw * mc
+        mw, mc, var_w, cov_wc = moments(z, w, c)
+        if dec.w is not None:
+            # the choice unknown: the observed candidate's terms become expectations under
+            # the posterior q ∝ w_obs·p, and the information loses Var_q (Louis' formula)
+            with np.errstate(divide="ignore"):
+                qw, qc, qvar_w, qcov_wc = moments(z + np.log(dec.w[:, sl]), w, c)
+            mw, mc, var_w, cov_wc = mw - qw, mc - qc, var_w - qvar_w, cov_wc - qcov_wc
         veh = dec.vehicle[sl]
         s_l += np.bincount(veh, weights=-mw, minlength=n)
         s_b += np.bincount(veh, weights=-lam * mc, minlength=n)
-        i_ll += np.bincount(veh, weights=np.maximum(var_w, 0.0), minlength=n)
+        i_ll += np.bincount(veh, weights=np.maximum(var_w, 0.0) if dec.w is None else var_w, minlength=n)
         i_lb += np.bincount(veh, weights=mc + lam * cov_wc, minlength=n)
     if prior is not None:
         s_b -= (beta - float(prior[0])) / float(prior[1]) ** 2
     ok = np.isfinite(info_beta) & (info_beta > 0)
     ratio = np.where(ok, i_lb / np.where(ok, info_beta, 1.0), 0.0)
     return s_l - ratio * s_b, float(np.sum(i_ll - ratio * i_lb))
+
+
+def _profile_lambda(
+    dec: _Decisions, kw: dict, lo: float, hi: float, beta0: np.ndarray | None, xatol: float = 1e-3
+) -> tuple[float, np.ndarray]:
+    """λ̂ maximising the profile log-likelihood over ``log λ ∈ [lo, hi]`` and its β̂'s."""
+    from scipy.optimize import minimize_scalar
+
+    state: dict[str, Any] = {"beta": beta0}
+
+    def neg_profile(log_lam: float) -> float:
+        sol = solve_betas(dec, math.exp(log_lam), beta0=state["beta"], **kw)
+        state["beta"] = sol.beta
+        return -float(sol.objective.sum())
+
+    res = minimize_scalar(neg_profile, bounds=(lo, hi), method="bounded", options={"xatol": xatol})
+    lam = math.exp(float(res.x))
+    return lam, solve_betas(dec, lam, beta0=state["beta"], **kw).beta
+
+
+def _posterior_moment(dec: _Decisions, beta: np.ndarray, lam: float, residual: np.ndarray) -> np.ndarray:
+    """Mean over decisions of ``Σ_k q_dk r_dk r_dkᵀ`` (2 × 2) [m²/s²]: the EM update of the
+    observation covariance, ``q ∝ w_obs · p(k | d)`` the posterior of the choice."""
+    n_dec = dec.c.shape[1]
+    out = np.zeros((2, 2))
+    coef = (lam * np.nan_to_num(beta, nan=0.0))[dec.vehicle]
+    for a in range(0, n_dec, _BLOCK):  # blocks of decisions, not vehicles
+        s = slice(a, a + _BLOCK)
+        with np.errstate(divide="ignore"):
+            z = lam * dec.r1[:, s] + coef[s] * dec.c[:, s] + np.log(dec.w[:, s])
+        z -= z.max(axis=0)
+        q = np.exp(z)
+        q /= q.sum(axis=0)
+        r = residual[s]  # (n, K, 2)
+        out += np.einsum("kn,nki,nkj->ij", q, r, r)
+    return out / max(n_dec, 1)
 
 
 class MaxEntBetaEstimator:
@@ -584,6 +773,25 @@ class MaxEntBetaEstimator:
         second half of each vehicle's decisions, which removes that leading bias (three
         profile fits instead of one).
 
+    observation : {"auto", "nearest", "gaussian"}, default "auto"
+        How the chosen candidate is read from the track. ``"nearest"``: the candidate
+        whose committed stretch ends nearest the observed one (candidate 0) is the
+        choice, exactly. ``"gaussian"``: the track is a noisy observation of the
+        candidates: the miss ``r_dk`` of every candidate
+        (:attr:`DecisionFeatures.residual`: end speed, mean speed [m/s]) is weighed by a
+        Gaussian ``N(r; 0, Σ)`` and the likelihood of a decision is ``Σ_k N(r_dk; 0, Σ)·
+        p(k | d)``, summed over the candidates. ``"auto"``: ``"gaussian"`` when the
+        features carry residuals whose nearest candidates miss by more than
+        :data:`EXACT_MISS` (median), ``"nearest"`` otherwise (exact
+        tracks: a synthetic recording's own drivers, or features without residuals).
+    observation_cov : ndarray of shape (2, 2) or None, default None
+        ``Σ`` [m²/s²] for ``"gaussian"``. None: estimated from the data by maximum
+        likelihood, alternating with λ and β (EM in Σ: the mean of ``q_dk r_dk r_dkᵀ``
+        over decisions and candidates, ``q`` the posterior of the choice; λ̂ and β̂ by
+        the profile at each Σ) until Σ changes by < 1 % or ``max_em`` rounds.
+    max_em : int, default 8
+        Rounds of that alternation at most.
+
     Attributes
     ----------
     lambda_ : float
@@ -623,6 +831,12 @@ class MaxEntBetaEstimator:
     vehicle_log_likelihood_ : ndarray of shape (n_vehicles,)
     n_iter_ : int
         Newton iterations of the final β solve.
+    observation_ : str
+        ``"nearest"`` or ``"gaussian"``: the observation model used.
+    observation_cov_ : ndarray of shape (2, 2) or None
+        ``Σ`` used (given or estimated) [m²/s²]; None with ``"nearest"``.
+    observation_em_ : list of dict
+        Per round of the Σ estimation: λ̂ (profile), Σ before the round (rounded).
     n_lambda_evals_ : int
         Profile evaluations used to estimate λ (0 when given).
 
@@ -646,6 +860,9 @@ class MaxEntBetaEstimator:
         min_information: float = 1.0,
         lambda_method: str = "jackknife",
         information_at: str = "support",
+        observation: str = "auto",
+        observation_cov: np.ndarray | None = None,
+        max_em: int = 8,
     ) -> None:
         self.lam = lam
         self.beta_bounds = beta_bounds
@@ -656,6 +873,9 @@ class MaxEntBetaEstimator:
         self.min_information = min_information
         self.lambda_method = lambda_method
         self.information_at = information_at
+        self.observation = observation
+        self.observation_cov = observation_cov
+        self.max_em = max_em
 
     # ------------------------------------------------------------------ fitting
     def fit(self, features: DecisionFeatures) -> MaxEntBetaEstimator:
@@ -685,6 +905,9 @@ class MaxEntBetaEstimator:
             tol=float(self.tol),
         )
         self._jackknife = None
+        self.observation_, self.observation_cov_, self.observation_em_ = "nearest", None, []
+        if self._soft(features):
+            dec = self._observe(dec, features, kw)
         if self.lam is None:
             lam, lam_se, n_evals, beta0 = self._fit_lambda(dec, kw)
         else:
@@ -769,6 +992,53 @@ class MaxEntBetaEstimator:
             )
         vehicle = np.asarray(features.vehicle, dtype=np.int64)
         return _Decisions(r1, r2, valid, vehicle, features.n_vehicles)
+
+    def _soft(self, features: DecisionFeatures) -> bool:
+        """Whether the choices are read through the Gaussian observation model."""
+        if self.observation == "nearest":
+            return False
+        if features.residual is None:
+            if self.observation == "gaussian":
+                raise InputError("observation='gaussian' needs features with residuals (build_features)")
+            return False
+        if self.observation == "gaussian":
+            return True
+        miss = np.abs(features.residual[:, 0, :]).max(axis=-1)
+        return bool(np.median(miss) > EXACT_MISS)
+
+    def _observe(self, dec: _Decisions, features: DecisionFeatures, kw: dict) -> _Decisions:
+        """The decisions with observation weights; Σ given or estimated (EM, see the class)."""
+        res = np.asarray(features.residual, dtype=np.float64)
+        valid = np.asarray(features.valid, dtype=bool)
+        self.observation_ = "gaussian"
+        if self.observation_cov is not None:
+            cov = np.asarray(self.observation_cov, dtype=np.float64)
+            self.observation_cov_ = cov
+            return dec.with_weights(observation_weights(res, valid, cov))
+        # start: the nearest candidates' misses (an underestimate: the nearest of several
+        # candidates is nearer than the true one), doubled; a floor keeps Σ invertible
+        miss = res[:, 0, :]
+        floor = (0.1 * EXACT_MISS) ** 2 * np.eye(2)
+        cov = 2.0 * (miss.T @ miss) / len(miss) + floor
+        lam = None if self.lam is None else float(self.lam)
+        beta0 = None
+        lo, hi = (math.log(x) for x in self.lambda_bounds)
+        for _ in range(int(self.max_em)):
+            d = dec.with_weights(observation_weights(res, valid, cov))
+            if self.lam is None:
+                lam, beta0 = _profile_lambda(d, kw, lo, hi, beta0)
+                # later rounds move λ̂ little: search near it
+                lo, hi = max(lo, math.log(lam / 4.0)), min(hi, math.log(lam * 4.0))
+            else:
+                beta0 = solve_betas(d, lam, beta0=beta0, **kw).beta
+            new = _posterior_moment(d, beta0, lam, res) + floor
+            self.observation_em_.append({"lambda": round(lam, 4), "cov": np.round(cov, 8).tolist()})
+            change = float(np.max(np.abs(new - cov)) / np.max(np.abs(cov)))
+            cov = new
+            if change < 0.01:
+                break
+        self.observation_cov_ = cov
+        return dec.with_weights(observation_weights(res, valid, cov))
 
     def _fit_lambda(self, dec: _Decisions, kw: dict) -> tuple[float, float, int, np.ndarray]:
         """λ̂: profile maximum likelihood over log λ, optionally split-panel jackknifed."""
@@ -1010,4 +1280,6 @@ class MaxEntBetaEstimator:
             "min_information": float(self.min_information),
             "information_at": self.information_at,
             "lambda_method": self.lambda_method,
+            "observation": self.observation_,
+            "observation_cov": None if self.observation_cov_ is None else np.round(self.observation_cov_, 8).tolist(),
         }

@@ -46,6 +46,7 @@ from isgmt_data.errors import InputError
 from isgmt_data.irl.candidates import (
     CandidateConfig,
     Profiles,
+    _committed_end,
     candidate_profiles,
     distinct_prefixes,
     match_prefix,
@@ -343,14 +344,40 @@ def _recording_columns(recording: Any) -> dict[str, np.ndarray]:
     }
 
 
-def _track_arc(x: np.ndarray, y: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """Cumulative distance along each track [m], restarting at 0 at each track's first row."""
-    step = np.r_[0.0, np.hypot(np.diff(x), np.diff(y))]
+def _track_arc(x: np.ndarray, y: np.ndarray, offsets: np.ndarray, heading: np.ndarray | None = None) -> np.ndarray:
+    """Distance along each track [m], restarting at 0 at each track's first row.
+
+    The sum of the distances between consecutive positions; with ``heading`` [rad] a step
+    against the heading counts negative. Exact tracks never step backwards, so the sign
+    changes nothing there; on a measured track a standing vehicle's positions jitter by
+    centimetres every frame, and unsigned steps would add up to metres of travel that
+    never happened (≈ 3 m a minute at 5 cm noise), while signed ones cancel.
+    """
+    dx, dy = np.diff(x), np.diff(y)
+    step = np.r_[0.0, np.hypot(dx, dy)]
+    if heading is not None and len(x) > 1:
+        back = dx * np.cos(heading[1:]) + dy * np.sin(heading[1:]) < 0.0
+        step[1:] = np.where(back, -step[1:], step[1:])
     step[offsets[:-1][offsets[:-1] < len(x)]] = 0.0
     c = np.cumsum(step)
     starts = offsets[:-1]
     sizes = np.diff(offsets)
     return c - np.repeat(c[np.minimum(starts, max(len(c) - 1, 0))], sizes)
+
+
+def _path_points(arc: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """Rows that reach farther along their track than any before them, shape (n_rows,) bool.
+
+    The path of a track is drawn through these: a measured standing vehicle's jitter
+    (forwards, backwards) would otherwise make a zig-zag whose length the arc of
+    :func:`_track_arc` does not have. Every row of an exact track (its arc never
+    decreases) is such a row.
+    """
+    owner = np.repeat(np.arange(len(sizes)), sizes)
+    # one running maximum over all tracks: each track is lifted above the previous ones
+    lift = 2.0 * float(np.max(np.abs(arc), initial=0.0)) + 1.0
+    a = arc + owner * lift
+    return a >= np.maximum.accumulate(a)
 
 
 def select_vehicles(recording: Any, *, min_path_length: float = 10.0) -> np.ndarray:
@@ -385,6 +412,7 @@ class _Acc:
     r2: list = field(default_factory=list)
     valid: list = field(default_factory=list)
     vehicle: list = field(default_factory=list)
+    residual: list = field(default_factory=list)
     rec: list = field(default_factory=list)
     tid: list = field(default_factory=list)
     cls: list = field(default_factory=list)
@@ -410,7 +438,9 @@ def recording_decisions(
         (n_selected,) track positions of the selected vehicles, ``n_partners``
         (n_decisions,), ``choice`` (n_decisions,) the chosen candidate's index among the
         generated ones, ``match_error`` (n_decisions,) its distance to the observation
-        (largest difference of speed and mean speed over the stretch) [m/s], ``frame`` (n_decisions,) the decision frame.
+        (largest difference of speed and mean speed over the stretch) [m/s], ``frame`` (n_decisions,) the decision frame,
+        ``residual`` (n_decisions, K, 2) each candidate's end speed and mean speed over the
+        committed stretch minus the observed ones [m/s], in the order of ``r1``.
     """
     cc, pc = config.candidates, config.partners
     H, M = cc.horizon_steps, cc.commit
@@ -434,7 +464,7 @@ def recording_decisions(
         "r1": np.zeros((0, cc.n_candidates)), "r2": np.zeros((0, cc.n_candidates)),
         "track": np.zeros(0, np.int64), "selected": sel, "n_partners": np.zeros(0, np.int64),
         "choice": np.zeros(0, np.int64), "match_error": np.zeros(0), "frame": np.zeros(0, np.int64),
-        "valid": np.zeros((0, cc.n_candidates), bool),
+        "valid": np.zeros((0, cc.n_candidates), bool), "residual": np.zeros((0, cc.n_candidates, 2)),
     }
     if len(sel) == 0:
         return empty
@@ -448,7 +478,7 @@ def recording_decisions(
     spd = np.hypot(cols["vx"][rows], cols["vy"][rows])
     hd = np.deg2rad(cols["heading_deg"][rows])
     off = np.r_[0, np.cumsum(size)]
-    arc = _track_arc(x, y, off)
+    arc = _track_arc(x, y, off, hd)
     init = recording.meta_column("initialFrame").astype(np.int64)[sel]
     final = init + size - 1
     length = recording.meta_column("length").astype(np.float64)[sel]
@@ -457,7 +487,13 @@ def recording_decisions(
     last_frame = int(recording.meta_column("finalFrame").max())
     cut = final >= last_frame
     end_margin_s = 15.0
-    table = PathTable.from_flat(np.stack([x, y], axis=1), size, config.path_ds)
+    ahead = _path_points(arc, size)
+    if ahead.all():  # exact tracks
+        table = PathTable.from_flat(np.stack([x, y], axis=1), size, config.path_ds)
+    else:
+        owner = np.repeat(np.arange(len(sel)), size)
+        table = PathTable.from_flat(np.stack([x[ahead], y[ahead]], axis=1),
+                                    np.bincount(owner[ahead], minlength=len(sel)), config.path_ds)
     curv = path_curvature(table, config.curvature_smoothing)
 
     # decision points: every M steps from the first frame, where the committed stretch is
@@ -491,6 +527,7 @@ def recording_decisions(
     cached = (np.zeros(0, bool), np.zeros(0), np.zeros(0))
 
     out_r1, out_r2, out_tr, out_np, out_ch, out_err, out_fr, out_ok = [], [], [], [], [], [], [], []
+    out_res = []
     for c0 in range(0, len(d_track), chunk):
         c = slice(c0, c0 + chunk)
         dt_, df_ = d_track[c], d_frame[c]
@@ -548,8 +585,12 @@ def recording_decisions(
         prof = Profiles(prof.v[keep], prof.ds[keep])
         ok = distinct_prefixes(prof, M, cc.prefix_tol)
         choice, err = match_prefix(prof, ok, obs_v_end[c][keep], obs_ds_end[c][keep], M)
+        # every candidate's miss of the observed stretch (the estimator's observation model)
+        obs = np.stack([obs_v_end[c][keep], obs_ds_end[c][keep] / (M * DT)], axis=-1)
         R1, R2 = score_profiles(prof, inputs, params, config)
-        R1, R2, ok = chosen_first(choice, R1, R2, ok)
+        res = _committed_end(prof, M) - obs[:, None, :]
+        R1, R2, ok, res_v, res_m = chosen_first(choice, R1, R2, ok, res[..., 0], res[..., 1])
+        out_res.append(np.stack([res_v, res_m], axis=-1))
         out_r1.append(R1)
         out_r2.append(R2)
         out_ok.append(ok)
@@ -565,7 +606,7 @@ def recording_decisions(
         "track": np.concatenate(out_tr), "selected": sel,
         "n_partners": np.concatenate(out_np), "choice": np.concatenate(out_ch),
         "match_error": np.concatenate(out_err), "frame": np.concatenate(out_fr),
-        "valid": np.concatenate(out_ok),
+        "valid": np.concatenate(out_ok), "residual": np.concatenate(out_res),
     }
 
 
@@ -668,6 +709,7 @@ def build_features(
         acc.r1.append(part["r1"])
         acc.r2.append(part["r2"])
         acc.valid.append(part["valid"])
+        acc.residual.append(part["residual"])
         acc.vehicle.append(part["track"] + acc.n_veh)
         acc.rec.append(np.full(len(sel), part["recording_id"], dtype=np.int64))
         acc.tid.append(part["track_id"])
@@ -681,6 +723,7 @@ def build_features(
     r1a = np.concatenate(acc.r1) if acc.r1 else np.zeros((0, K))
     r2a = np.concatenate(acc.r2) if acc.r2 else np.zeros((0, K))
     oka = np.concatenate(acc.valid) if acc.valid else np.zeros((0, K), bool)
+    res = np.concatenate(acc.residual) if acc.residual else np.zeros((0, K, 2))
     veh = np.concatenate(acc.vehicle).astype(np.int64)
     order = np.argsort(veh, kind="stable")
     return DecisionFeatures(
@@ -692,4 +735,5 @@ def build_features(
         track_id=np.concatenate(acc.tid),
         vehicle_class=np.concatenate(acc.cls) if acc.cls else np.zeros(0, object),
         settings=cfg.settings(),
+        residual=res[order],
     )

@@ -69,6 +69,13 @@ class DecisionFeatures:
     settings : dict
         Plain-data description of how the candidates were built (horizon [s], number of
         candidates, partner model, …), carried into the artifacts' provenance.
+    residual : ndarray of shape (n_decisions, n_candidates, 2), float64, optional
+        How far each candidate's committed stretch ends from the observed one: speed at
+        the end and mean speed over the stretch, candidate minus observation [m/s]
+        (column 0: the nearest candidate, the one taken as chosen). The estimator's
+        observation model (``MaxEntBetaEstimator(observation=...)``) reads it to weigh
+        every candidate by how well it explains a noisy track; None (features drawn
+        from the choice model) means the choice is known exactly.
     """
 
     r1: np.ndarray
@@ -79,11 +86,14 @@ class DecisionFeatures:
     track_id: np.ndarray
     vehicle_class: np.ndarray
     settings: dict[str, Any] = field(default_factory=dict)
+    residual: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n_dec, n_cand = np.shape(self.r1)
         if np.shape(self.r2) != (n_dec, n_cand) or np.shape(self.valid) != (n_dec, n_cand):
             raise ValueError("r1, r2 and valid must share the shape (n_decisions, n_candidates)")
+        if self.residual is not None and np.shape(self.residual) != (n_dec, n_cand, 2):
+            raise ValueError("residual must have shape (n_decisions, n_candidates, 2)")
         if np.shape(self.vehicle) != (n_dec,):
             raise ValueError("vehicle must have shape (n_decisions,)")
         n_veh = len(self.track_id)
