@@ -217,12 +217,16 @@ def measure(
             e = rng.normal(0.0, cfg.jitter_m * np.sqrt(1 - phi * phi), z.shape)
             start = offsets[:-1]
             e[start] = rng.normal(0.0, cfg.jitter_m, (n_tr, 2))
-            # the recursion j_k = φ j_{k-1} + e_k within each track, as a scaled cumsum
+            # the recursion j_k = φ j_{k-1} + e_k within each track: one filter over all
+            # rows (J), less what the previous tracks carry in, φ^(k−s+1)·J_{s−1}. (A
+            # cumsum scaled by φ^(−k) overflowed past ~17,700 frames, 12 min, and its
+            # huge sums wiped out the jitter of every later track.)
+            from scipy.signal import lfilter
+
+            J = lfilter([1.0], [1.0, -phi], e, axis=0)
             loc = _local_index(offsets).astype(np.float64)
-            w = phi ** (-loc)[:, None]
-            c = np.cumsum(e * w, axis=0)
-            base = np.repeat(c[start] - (e * w)[start], nf, axis=0)
-            z = z + (c - base) * phi ** loc[:, None]
+            before = np.repeat(np.where(start[:, None] > 0, J[np.maximum(start - 1, 0)], 0.0), nf, axis=0)
+            z = z + J - phi ** (loc + 1.0)[:, None] * before
         if cfg.noise_m > 0:
             z = z + rng.normal(0.0, cfg.noise_m, z.shape)
         if cfg.smooth:
