@@ -7,14 +7,19 @@ The reference is the setting without noise and smoothing but with the same cuts
 error is the CSV rounding, ~1e-4 m/s). Decisions are joined on (driver, frame), the
 driver identified by its ground-truth β (unique to 6 decimals).
 
-Reports per setting: the share of decisions on the generator's 0.2-s schedule
-(frame ≡ 0 mod 5; a track cut at the image border starts at any frame), the share
-whose matched candidate equals the reference's, and the spread of the true
-candidate's miss (speed at the end, mean speed; m/s).
+Reports per noisy setting: the share of decisions whose matched (nearest) candidate is
+the reference's, how far off the others are (in candidate levels), the spread of the
+true candidate's miss (end speed, mean speed; m/s) and three fits of the noisy features
+of the joined decisions (λ estimated; identifiable, converged vehicles): the nearest
+candidate as the choice, the **true** candidate as the choice (what a perfect reading of
+the choice would give: the remaining error is that of the rewards computed from the
+noisy states) and the Gaussian observation model (the default).
 
 Usage::
 
-    python benchmarks/irl_noise_match.py [--site heckstrasse] [--duration 300] [--seed 0]
+    python benchmarks/irl_noise_match.py [--site heckstrasse] [--duration 300] [--seed 0] [--noise 0,0.02,0.05]
+
+Writes ``benchmarks/irl_noise_match_<site>.json``.
 """
 
 from __future__ import annotations
@@ -30,7 +35,9 @@ import pandas as pd
 HERE = Path(__file__).resolve().parent
 
 
-def decisions(root: Path, rid: int) -> pd.DataFrame:
+def decisions(root: Path, rid: int) -> tuple[pd.DataFrame, dict, np.ndarray]:
+    """Decisions of a recording (``recording_decisions``, residuals back in the generated
+    order) and each selected vehicle's true β."""
     from isgmt_data.ingest import read_recording
     from isgmt_data.irl.features import FeatureConfig, recording_decisions
     from isgmt_data.irl.types import chosen_first
@@ -38,16 +45,44 @@ def decisions(root: Path, rid: int) -> pd.DataFrame:
     rec = read_recording(root / "data", rid, cache=False)
     res = recording_decisions(rec, FeatureConfig())
     # back to the generated order (chosen_first is its own inverse)
-    rv, rm = chosen_first(res["choice"], res["residual"][..., 0], res["residual"][..., 1])
-    res["residual"] = np.stack([rv, rm], axis=-1)
+    r1, r2, ok, rv, rm = chosen_first(res["choice"], res["r1"], res["r2"], res["valid"],
+                                      res["residual"][..., 0], res["residual"][..., 1])
+    res |= {"r1": r1, "r2": r2, "valid": ok, "residual": np.stack([rv, rm], axis=-1)}
     gt = pd.read_csv(root / "groundtruth" / f"{rid:02d}_groundtruth.csv")
-    tid = rec.meta_column("trackId").astype(np.int64)[res["selected"]][res["track"]]
-    beta = gt.set_index("trackId")["beta"].reindex(tid).to_numpy()
-    n = len(res["choice"])
-    return pd.DataFrame({
-        "beta": np.round(beta, 6), "frame": res["frame"], "choice": res["choice"],
-        "n_valid": res["valid"].sum(axis=1), "idx": np.arange(n),
-    }), res
+    tid = rec.meta_column("trackId").astype(np.int64)[res["selected"]]
+    beta_v = gt.set_index("trackId")["beta"].reindex(tid).to_numpy()
+    df = pd.DataFrame({"beta": np.round(beta_v[res["track"]], 6), "frame": res["frame"],
+                       "choice": res["choice"], "idx": np.arange(len(res["choice"]))})
+    return df, res, beta_v
+
+
+def fits(res: dict, rows: np.ndarray, chosen: np.ndarray, beta_v: np.ndarray) -> dict:
+    """λ̂ and the β metrics of three readings of the choice on the decisions ``rows``."""
+    from scipy.stats import spearmanr
+
+    from isgmt_data.irl.estimator import MaxEntBetaEstimator
+    from isgmt_data.irl.types import DecisionFeatures, chosen_first
+
+    veh = res["track"][rows]
+    order = np.argsort(veh, kind="stable")
+    rows, veh = rows[order], veh[order]
+    n_sel = len(res["selected"])
+    out = {}
+    for name, pick, model in (("nearest", res["choice"][rows], "nearest"), ("true choice", chosen[order], "nearest"),
+                              ("gaussian", res["choice"][rows], "gaussian")):
+        r1, r2, ok, rv, rm = chosen_first(pick, res["r1"][rows], res["r2"][rows], res["valid"][rows],
+                                          res["residual"][rows, :, 0], res["residual"][rows, :, 1])
+        f = DecisionFeatures(r1=r1, r2=r2, valid=ok, vehicle=veh, recording_id=np.zeros(n_sel, np.int64),
+                             track_id=np.arange(n_sel), vehicle_class=np.array(["car"] * n_sel, object),
+                             residual=np.stack([rv, rm], axis=-1))
+        est = MaxEntBetaEstimator(observation=model).fit(f)
+        sel = est.identifiable_ & est.converged_ & np.isfinite(beta_v)
+        b, bh, se = beta_v[sel], est.beta_[sel], est.beta_se_[sel]
+        out[name] = {"lambda_hat": round(float(est.lambda_), 2), "n": int(sel.sum()),
+                     "spearman": round(float(spearmanr(bh, b)[0]), 3) if sel.sum() > 2 else None,
+                     "rmse": round(float(np.sqrt(np.mean((bh - b) ** 2))), 3) if sel.any() else None,
+                     "coverage90": round(float(np.mean(np.abs(bh - b) <= 1.645 * se)), 3) if sel.any() else None}
+    return out
 
 
 def main() -> None:
@@ -55,7 +90,7 @@ def main() -> None:
     ap.add_argument("--site", default="heckstrasse")
     ap.add_argument("--duration", type=float, default=300.0)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--noise", default="0,0.02,0.05")
+    ap.add_argument("--noise", default="0,0.02,0.05", help="noise levels [m]; the first is the reference (0)")
     a = ap.parse_args()
     from isgmt_data.synth import generate_dataset
     from isgmt_data.synth.measurement import MeasurementConfig
@@ -69,30 +104,29 @@ def main() -> None:
             root = Path(generate_dataset(Path(tmp) / f"{ds}-dataset-v1.1", dataset=ds, location=a.site,
                                          n_recordings=1, duration_s=a.duration, seed=a.seed, measurement=meas))
             rid = int(sorted(p.name[:2] for p in (root / "data").glob("*_tracks.csv"))[0])
-            df, res = decisions(root, rid)
-        row = {"noise_m": sd, "decisions": len(df), "on_schedule": float(np.mean(df["frame"] % 5 == 0))}
+            df, res, beta_v = decisions(root, rid)
+        row = {"noise_m": sd, "decisions": len(df), "on_schedule": round(float(np.mean(df["frame"] % 5 == 0)), 4)}
         if ref is None:
-            ref = (df, res)
+            ref = df
+            miss = res["residual"][np.arange(len(df)), df["choice"].to_numpy()]
+            row["reference_median_miss"] = float(np.median(np.abs(miss).max(axis=-1))) if len(df) else None
         else:
-            rdf, rres = ref
-            j = df.merge(rdf, on=["beta", "frame"], suffixes=("", "_ref"))
-            on = j["frame"] % 5 == 0
-            same = j["choice"] == j["choice_ref"]
-            # the reference choice's miss in this setting: the observation error of the true candidate
-            miss = res["residual"][j["idx"].to_numpy(), j["choice_ref"].to_numpy()]
-            off = np.abs(j["choice"] - j["choice_ref"])
+            j = df.merge(ref, on=["beta", "frame"], suffixes=("", "_ref"))
+            idx, true_k = j["idx"].to_numpy(), j["choice_ref"].to_numpy()
+            # the true candidate may be a twin (invalid) in the noisy candidate set
+            usable = res["valid"][idx, true_k]
+            same = (j["choice"] == j["choice_ref"]).to_numpy()
+            off = np.abs(j["choice"] - j["choice_ref"]).to_numpy()
+            miss = res["residual"][idx[usable], true_k[usable]]
             row |= {
-                "joined": len(j), "joined_on_schedule": int(on.sum()),
-                "match_equals_truth": float(same.mean()),
-                "match_equals_truth_on_schedule": float(same[on].mean()),
-                "match_off_by_1": float((off == 1)[on].mean()), "match_off_by_2plus": float((off >= 2)[on].mean()),
-                "true_miss_sd_v_end": float(np.std(miss[on.to_numpy(), 0])),
-                "true_miss_sd_v_mean": float(np.std(miss[on.to_numpy(), 1])),
-                "true_miss_corr": float(np.corrcoef(miss[on.to_numpy()].T)[0, 1]),
+                "joined": len(j), "true_candidate_valid": round(float(usable.mean()), 4),
+                "match_equals_truth": round(float(same.mean()), 4),
+                "match_off_by_1": round(float((off == 1).mean()), 4),
+                "match_off_by_2plus": round(float((off >= 2).mean()), 4),
+                "true_miss_sd": [round(float(x), 4) for x in miss.std(axis=0)],
+                "true_miss_corr": round(float(np.corrcoef(miss.T)[0, 1]), 3),
+                "fits": fits(res, idx[usable], true_k[usable], beta_v),
             }
-        if ref is not None and ref[0] is df:  # the reference: its own miss (CSV rounding) and schedule
-            miss0 = res["residual"][np.arange(len(df)), df["choice"].to_numpy()]
-            row |= {"ref_miss_max": float(np.abs(miss0).max()) if len(df) else None}
         out["settings"].append(row)
         print(json.dumps(row), flush=True)
     (HERE / f"irl_noise_match_{a.site}.json").write_text(json.dumps(out, indent=1) + "\n")

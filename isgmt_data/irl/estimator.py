@@ -1280,6 +1280,8 @@ class MaxEntBetaEstimator:
             "min_information": float(self.min_information),
             "information_at": self.information_at,
             "lambda_method": self.lambda_method,
-            "observation": self.observation_,
-            "observation_cov": None if self.observation_cov_ is None else np.round(self.observation_cov_, 8).tolist(),
+            # the model used and its Σ [m²/s²] once fitted, the requested ones before
+            "observation": getattr(self, "observation_", self.observation),
+            "observation_cov": None if getattr(self, "observation_cov_", self.observation_cov) is None
+            else np.round(np.asarray(getattr(self, "observation_cov_", self.observation_cov)), 8).tolist(),
         }
