@@ -18,8 +18,9 @@ noisy states) and the Gaussian observation model (the default).
 Usage::
 
     python benchmarks/irl_noise_match.py [--site heckstrasse] [--duration 300] [--seed 0] [--noise 0,0.02,0.05]
+        [--no-smooth]
 
-Writes ``benchmarks/irl_noise_match_<site>.json``.
+Writes ``benchmarks/irl_noise_match_<site>.json`` (``…_no_smooth.json``).
 """
 
 from __future__ import annotations
@@ -91,15 +92,17 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=300.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--noise", default="0,0.02,0.05", help="noise levels [m]; the first is the reference (0)")
+    ap.add_argument("--no-smooth", action="store_true",
+                    help="noisy positions without the RTS smoothing (speeds stay exact): what the smoother adds")
     a = ap.parse_args()
     from isgmt_data.synth import generate_dataset
     from isgmt_data.synth.measurement import MeasurementConfig
 
     ds = "rounD" if a.site in ("neuweiler", "kackertstrasse", "thiergarten") else "inD"
-    out = {"site": a.site, "duration_s": a.duration, "seed": a.seed, "settings": []}
+    out = {"site": a.site, "duration_s": a.duration, "seed": a.seed, "smooth": not a.no_smooth, "settings": []}
     ref = None
     for sd in [float(x) for x in a.noise.split(",")]:
-        meas = MeasurementConfig(noise_m=sd, jitter_m=0.6 * sd, smooth=sd > 0)
+        meas = MeasurementConfig(noise_m=sd, jitter_m=0.6 * sd, smooth=sd > 0 and not a.no_smooth)
         with tempfile.TemporaryDirectory() as tmp:
             root = Path(generate_dataset(Path(tmp) / f"{ds}-dataset-v1.1", dataset=ds, location=a.site,
                                          n_recordings=1, duration_s=a.duration, seed=a.seed, measurement=meas))
@@ -110,6 +113,8 @@ def main() -> None:
             ref = df
             miss = res["residual"][np.arange(len(df)), df["choice"].to_numpy()]
             row["reference_median_miss"] = float(np.median(np.abs(miss).max(axis=-1))) if len(df) else None
+            # the exact tracks' own fit (the nearest candidate is the choice there): the baseline
+            row["fits"] = {"exact": fits(res, np.arange(len(df)), df["choice"].to_numpy(), beta_v)["true choice"]}
         else:
             j = df.merge(ref, on=["beta", "frame"], suffixes=("", "_ref"))
             idx, true_k = j["idx"].to_numpy(), j["choice_ref"].to_numpy()
@@ -129,7 +134,8 @@ def main() -> None:
             }
         out["settings"].append(row)
         print(json.dumps(row), flush=True)
-    (HERE / f"irl_noise_match_{a.site}.json").write_text(json.dumps(out, indent=1) + "\n")
+    name = f"irl_noise_match_{a.site}" + ("_no_smooth" if a.no_smooth else "")
+    (HERE / f"{name}.json").write_text(json.dumps(out, indent=1) + "\n")
 
 
 if __name__ == "__main__":
