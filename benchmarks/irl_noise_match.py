@@ -13,7 +13,8 @@ true candidate's miss (end speed, mean speed; m/s) and three fits of the noisy f
 of the joined decisions (λ estimated; identifiable, converged vehicles): the nearest
 candidate as the choice, the **true** candidate as the choice (what a perfect reading of
 the choice would give: the remaining error is that of the rewards computed from the
-noisy states) and the Gaussian observation model (the default).
+noisy states) and the Gaussian observation model (the default); and how far the
+measured state moves the candidates' R1 and R2 (:func:`reward_drift`).
 
 Usage::
 
@@ -86,6 +87,34 @@ def fits(res: dict, rows: np.ndarray, chosen: np.ndarray, beta_v: np.ndarray) ->
     return out
 
 
+def reward_drift(res: dict, res0: dict, idx: np.ndarray, idx0: np.ndarray, lam: float = 100.0) -> dict:
+    """How far the measured state moves the candidates' rewards, against the exact ones.
+
+    Per joined decision, R1 and R2 of the candidates valid in both sets, each centred on
+    its decision's mean (a shift common to all candidates does not change the choice);
+    ``lam`` × the largest change is the change of a logit at the generator's λ.
+    """
+    both = res["valid"][idx] & res0["valid"][idx0]
+
+    def centred(x: np.ndarray) -> np.ndarray:
+        m = np.where(both, x, np.nan)
+        return m - np.nanmean(m, axis=1, keepdims=True)
+
+    r2_0 = np.where(res0["valid"][idx0], res0["r2"][idx0], np.nan)
+    informative = np.nanmax(r2_0, axis=1) - np.nanmin(r2_0, axis=1) > 1e-9
+    d1 = np.nanmax(np.abs(centred(res["r1"][idx]) - centred(res0["r1"][idx0])), axis=1)
+    d2 = np.nanmax(np.abs(centred(res["r2"][idx]) - centred(res0["r2"][idx0])), axis=1)
+    spread2 = (np.nanmax(r2_0, axis=1) - np.nanmin(r2_0, axis=1))[informative]
+    return {
+        "valid_set_differs": round(float(np.mean((res["valid"][idx] != res0["valid"][idx0]).any(axis=1))), 4),
+        "informative_share": round(float(informative.mean()), 4),
+        "r2_change_p50_p90_informative": [round(float(np.nanpercentile(d2[informative], q)), 4) for q in (50, 90)],
+        "r2_spread_p50_informative": round(float(np.median(spread2)), 4),
+        "logit_change_over_1_r2_informative": round(float(np.mean(lam * d2[informative] > 1.0)), 4),
+        "logit_change_over_1_r1": round(float(np.mean(lam * d1 > 1.0)), 4),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--site", default="heckstrasse")
@@ -110,7 +139,7 @@ def main() -> None:
             df, res, beta_v = decisions(root, rid)
         row = {"noise_m": sd, "decisions": len(df), "on_schedule": round(float(np.mean(df["frame"] % 5 == 0)), 4)}
         if ref is None:
-            ref = df
+            ref, ref_res = df, res
             miss = res["residual"][np.arange(len(df)), df["choice"].to_numpy()]
             row["reference_median_miss"] = float(np.median(np.abs(miss).max(axis=-1))) if len(df) else None
             # the exact tracks' own fit (the nearest candidate is the choice there): the baseline
@@ -130,6 +159,7 @@ def main() -> None:
                 "match_off_by_2plus": round(float((off >= 2).mean()), 4),
                 "true_miss_sd": [round(float(x), 4) for x in miss.std(axis=0)],
                 "true_miss_corr": round(float(np.corrcoef(miss.T)[0, 1]), 3),
+                "rewards": reward_drift(res, ref_res, idx, j["idx_ref"].to_numpy()),
                 "fits": fits(res, idx[usable], true_k[usable], beta_v),
             }
         out["settings"].append(row)
