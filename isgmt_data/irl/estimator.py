@@ -17,6 +17,11 @@ are solved at once: one safeguarded Newton iteration evaluates the softmax of th
 flat decision array and reduces per vehicle with :func:`numpy.bincount`; the loop runs
 over iterations only, never over vehicles.
 
+On measured tracks (``observation="gaussian"``, chosen by ``"auto"`` when the features'
+misses say the tracks are noisy) candidate 0 is not known to be the choice: each
+decision's likelihood is ``Σ_k N(r_dk; 0, Σ)·p(k | d)`` over the candidates' misses ``r``
+of the observed stretch, with Σ estimated by EM (see :class:`MaxEntBetaEstimator`).
+
 The shared rationality scale λ is, unless given, the maximiser of the profile
 (penalised) log-likelihood ``Σ_v max_β ℓ_v(β; λ)`` over ``log λ``, bias-corrected by a
 split-panel jackknife over the two halves of each vehicle's decisions (see

@@ -24,7 +24,10 @@ From recordings (:func:`build_features`), without any map:
 4. The end of the observed committed stretch (speed and distance travelled at the frame
    ``commit_steps`` model steps after the decision) tells which candidate was chosen
    (:func:`~isgmt_data.irl.candidates.match_prefix`); it goes to column 0, and twins
-   (:func:`~isgmt_data.irl.candidates.distinct_prefixes`) are marked invalid.
+   (:func:`~isgmt_data.irl.candidates.distinct_prefixes`) are marked invalid. Every
+   candidate's miss of the observation is kept (``DecisionFeatures.residual``): on
+   measured tracks the nearest candidate is often a neighbour of the true one, and the
+   estimator then reads the choice through an observation model (docs/irl.md).
 5. Partners and leaders from the other vehicles present at the decision frame
    (:mod:`isgmt_data.irl.partners`), conflict points from the paths
    (:func:`isgmt_data.scenes.conflicts.path_conflicts`).
