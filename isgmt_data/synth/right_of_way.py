@@ -43,8 +43,8 @@ import numpy as np
 from isgmt_data.scenes.boxes import boxes_overlap
 from isgmt_data.synth.contact_zones import ContactZone
 
-__all__ = ["RightOfWayConfig", "ZoneTable", "allowed_candidates", "hold_overlaps", "plan_overlaps", "stop_limits",
-           "zone_table"]
+__all__ = ["RightOfWayConfig", "ZoneTable", "allowed_candidates", "hold_overlaps", "or_shortest", "plan_overlaps",
+           "stop_limits", "stopping_reach", "zone_table"]
 
 
 @dataclass(frozen=True)
@@ -409,13 +409,21 @@ def allowed_candidates(
         Valid candidates whose end of horizon plus braking distance stays before the
         line; where none does, the valid candidate that ends shortest.
     """
-    reach = ds[:, :, -1] + v[:, :, -1] ** 2 / (2.0 * b_stop)
-    ok = valid & (reach <= (limit - s0)[:, None])
+    reach = stopping_reach(ds, v, b_stop)
+    return or_shortest(valid & (reach <= (limit - s0)[:, None]), valid, reach)
+
+
+def stopping_reach(ds: np.ndarray, v: np.ndarray, b_stop: float) -> np.ndarray:
+    """Where each candidate could stop: end of its horizon plus braking at ``b_stop`` [m], (n, K)."""
+    return ds[:, :, -1] + v[:, :, -1] ** 2 / (2.0 * b_stop)
+
+
+def or_shortest(ok: np.ndarray, pool: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """``ok``, and in each row with none, the ``pool`` candidate of least ``reach``, (n, K)."""
+    ok = ok.copy()
     none = ~ok.any(axis=1)
     if none.any():
-        short = np.where(valid[none], reach[none], np.inf)
-        k = np.argmin(short, axis=1)
-        ok[np.nonzero(none)[0], k] = True
+        ok[np.nonzero(none)[0], np.argmin(np.where(pool[none], reach[none], np.inf), axis=1)] = True
     return ok
 
 

@@ -40,8 +40,10 @@ from isgmt_data.synth.right_of_way import (
     RightOfWayConfig,
     allowed_candidates,
     hold_overlaps,
+    or_shortest,
     plan_overlaps,
     stop_limits,
+    stopping_reach,
     zone_table,
 )
 
@@ -377,12 +379,7 @@ def simulate_traffic(
                     s_pred = plan_s0[ids][:, None] + np.take_along_axis(plan_ds[ids], step_of, axis=1)
                     unsafe = plan_overlaps(deciding, prof.ds, ids, s_pred, route, s, length, width, pose, row.margin,
                                            check=allowed, slow_s=slow, stalemate_s=row.stalemate_s)
-                    safe = allowed & ~unsafe
-                    none = ~safe.any(axis=1)
-                    if none.any():
-                        reach = np.where(allowed[none], prof.ds[none, :, -1], np.inf)
-                        safe[np.nonzero(none)[0], np.argmin(reach, axis=1)] = True
-                    allowed = safe
+                    allowed = or_shortest(allowed & ~unsafe, allowed, stopping_reach(prof.ds, prof.v, row.b_stop))
             else:
                 forced = np.zeros(nd, bool)
                 allowed = ok
