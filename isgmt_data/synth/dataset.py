@@ -86,8 +86,9 @@ def generate_dataset(
     measurement : MeasurementConfig, optional
         The drone's measurement (:mod:`isgmt_data.synth.measurement`: position noise and
         jitter, the RTS smoothing, a start mid-traffic, tracks cut at the image border);
-        default none (exact tracks from frame 0; the sample leaves it off too, because
-        the IRL does not cope with it yet: docs/synthetic-data.md).
+        default none (exact tracks from frame 0; the sample leaves it off too: on
+        measured tracks the IRL misses its recovery targets even with its Gaussian
+        observation model, docs/irl.md, docs/synthetic-data.md).
     traffic : TrafficConfig, optional
         The traffic model (:class:`~isgmt_data.synth.traffic.TrafficConfig`: arrivals,
         right of way); default its defaults.
