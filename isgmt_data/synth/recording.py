@@ -63,6 +63,13 @@ def driver_columns(traffic, scene) -> dict[str, np.ndarray]:
     nxt = np.minimum(base + 1, traffic.offsets[1:][owner] - 1)
     a_i = (traffic.v[nxt] - v_i) / DT
     s = s_i + v_i * tau + 0.5 * a_i * tau * tau
+    # between two steps a vehicle stays between its two positions: a step the overlap
+    # hold stopped (v_i > 0, s_{i+1} = s_i) would otherwise carry it past s_i at the
+    # 25-Hz frames in between, into the box it was held from (the one overlapping pair
+    # in 2 h at six locations with the right of way on); elsewhere a no-op (s_{i+1} is
+    # the trapezoid of v_i, v_{i+1})
+    s_j = traffic.s[nxt]
+    s = np.clip(s, np.minimum(s_i, s_j), np.maximum(s_i, s_j))
     v = np.maximum(v_i + a_i * tau, 0.0)
     names = traffic.route_names
     route = traffic.route[owner]

@@ -47,6 +47,13 @@ __all__ = ["RightOfWayConfig", "ZoneTable", "allowed_candidates", "hold_overlaps
            "stop_limits", "stopping_reach", "zone_table"]
 
 
+#: "Contact of the boxes themselves" in :func:`hold_overlaps` keeps this much [m]: the
+#: hold sees poses from a 5-cm table at the 10-Hz steps, the recording exact ones at the
+#: 25-Hz frames between them; at 0 a truck held against a passing car overlapped it by
+#: millimetres in the recording (the one overlapping pair in 2 h at Heckstraße).
+CONTACT_MARGIN: float = 0.05
+
+
 @dataclass(frozen=True)
 class RightOfWayConfig:
     """Right-of-way and safety rules of the synthetic drivers.
@@ -579,7 +586,7 @@ def hold_overlaps(
     # held each other for good); without the margin the one that goes on separates them
     pair_margin = np.full(len(ia), float(margin))
     if standing is not None:
-        pair_margin[(standing[ia] >= stalemate_s) & (standing[ib] >= stalemate_s)] = 0.0
+        pair_margin[(standing[ia] >= stalemate_s) & (standing[ib] >= stalemate_s)] = CONTACT_MARGIN
     xy0, hd0 = pose(r, s_prev)
     near0 = np.sum((xy0[ia] - xy0[ib]) ** 2, axis=1) < (reach[ia] + reach[ib]) ** 2
     before = np.zeros(len(ia), bool)
@@ -597,7 +604,8 @@ def hold_overlaps(
         # graze each other on a turn would hold each other for good
         if pre_near.any():
             p = np.nonzero(pre_near & hit)[0]
-            hit[p] = boxes_overlap(xy[a[p]], hd[a[p]], L[a[p]], W[a[p]], xy[b[p]], hd[b[p]], L[b[p]], W[b[p]], 0.0)
+            hit[p] = boxes_overlap(xy[a[p]], hd[a[p]], L[a[p]], W[a[p]], xy[b[p]], hd[b[p]], L[b[p]], W[b[p]],
+                                   CONTACT_MARGIN)
         # of touching boxes the one ahead may move on (it separates them); only the one
         # behind is held
         hit &= ~(pre_near & (held[a] | held[b]))
