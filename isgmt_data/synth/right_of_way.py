@@ -101,7 +101,9 @@ class RightOfWayConfig:
         a vehicle dead, ≈ 100 m/s² from 10 m/s).
     stalemate_s : float
         Two vehicles that have both stood this long [s] are held only by contact of the
-        boxes themselves, not of the grown ones (:func:`hold_overlaps`).
+        boxes themselves, not of the grown ones (:func:`hold_overlaps`), and two that
+        have both been slow this long stop re-planning around each other
+        (:func:`plan_overlaps`).
     contact_size : tuple of float or None
         (length, width) [m] of the vehicle whose box contacts between routes whose lanes
         never meet become zones (:func:`~isgmt_data.synth.contact_zones.contact_zones`);
@@ -566,7 +568,7 @@ def hold_overlaps(
         How long each vehicle has stood [s].
     stalemate_s : float
         Two vehicles that have both stood this long [s] keep apart by the boxes
-        themselves, without ``margin``.
+        themselves (grown by :data:`CONTACT_MARGIN` only, not ``margin``).
 
     Returns
     -------
@@ -584,6 +586,7 @@ def hold_overlaps(
     # a stalemate: two boxes just outside each other's margin, each of which the margin
     # stops as soon as either moves (two trucks beside each other at a roundabout entry
     # held each other for good); without the margin the one that goes on separates them
+    # (CONTACT_MARGIN: the recording's exact poses between the steps)
     pair_margin = np.full(len(ia), float(margin))
     if standing is not None:
         pair_margin[(standing[ia] >= stalemate_s) & (standing[ib] >= stalemate_s)] = CONTACT_MARGIN
