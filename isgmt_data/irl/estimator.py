@@ -151,6 +151,27 @@ def observation_weights(residual: np.ndarray, valid: np.ndarray, cov: np.ndarray
 _BLOCK = 8192
 
 
+def _blocks(dec: _Decisions, beta: np.ndarray, lam: float, lam_r1: np.ndarray):
+    """The outputs of :func:`_decision_stats` (empty, per decision) and its blocks.
+
+    Each block is ``(s, c, z, safe)``: the slice of decisions, their ``c``, the logits
+    ``z = λ·R1 + λβ·c`` (a fresh array, free to overwrite) and whether ``exp(z)`` cannot
+    overflow (no shift needed, ``z_d0 = 0``).
+    """
+    n_dec = dec.c.shape[1]
+    coef = (lam * beta)[dec.vehicle]
+
+    def gen():
+        for a in range(0, n_dec, _BLOCK):  # blocks of decisions, not vehicles
+            s = slice(a, a + _BLOCK)
+            c = dec.c[:, s]
+            z = c * coef[s]
+            z += lam_r1[:, s]
+            yield s, c, z, float(np.max(lam * dec.r1_gap[s] + np.abs(coef[s]) * dec.c_abs[s])) < 600.0
+
+    return np.empty(n_dec), np.empty(n_dec), np.empty(n_dec), gen()
+
+
 def _decision_stats(
     dec: _Decisions, beta: np.ndarray, lam: float, lam_r1: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -162,17 +183,8 @@ def _decision_stats(
     given the track (so that the β score is ``−λ·`` the second either way)."""
     if dec.w is not None:
         return _decision_stats_soft(dec, beta, lam, lam_r1)
-    n_dec = dec.c.shape[1]
-    coef = (lam * beta)[dec.vehicle]
-    ll_d = np.empty(n_dec)
-    mean_c = np.empty(n_dec)
-    var_c = np.empty(n_dec)
-    for a in range(0, n_dec, _BLOCK):  # blocks of decisions, not vehicles
-        s = slice(a, a + _BLOCK)
-        c = dec.c[:, s]
-        z = c * coef[s]
-        z += lam_r1[:, s]
-        safe = float(np.max(lam * dec.r1_gap[s] + np.abs(coef[s]) * dec.c_abs[s])) < 600.0
+    ll_d, mean_c, var_c, blocks = _blocks(dec, beta, lam, lam_r1)
+    for s, c, z, safe in blocks:
         if safe:  # exp cannot overflow: no shift needed (z_d0 = 0)
             np.exp(z, out=z)  # z now holds the unnormalised probabilities
             norm = z.sum(axis=0)
@@ -197,18 +209,9 @@ def _decision_stats_soft(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`_decision_stats` under the observation weights ``dec.w`` (the choice itself
     unknown): the likelihood of the track is summed over the candidates."""
-    n_dec = dec.c.shape[1]
-    coef = (lam * beta)[dec.vehicle]
-    ll_d = np.empty(n_dec)
-    mean_c = np.empty(n_dec)
-    var_c = np.empty(n_dec)
-    for a in range(0, n_dec, _BLOCK):  # blocks of decisions, not vehicles
-        s = slice(a, a + _BLOCK)
-        c = dec.c[:, s]
+    ll_d, mean_c, var_c, blocks = _blocks(dec, beta, lam, lam_r1)
+    for s, c, z, safe in blocks:
         w = dec.w[:, s]
-        z = c * coef[s]
-        z += lam_r1[:, s]
-        safe = float(np.max(lam * dec.r1_gap[s] + np.abs(coef[s]) * dec.c_abs[s])) < 600.0
         if safe:
             # exp cannot overflow and, as every logit is > −600 and the largest weight is
             # 1, Σ w·exp(z) > 1e-261 cannot underflow: no shifts needed
