@@ -135,6 +135,10 @@ def find_leaders(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Nearest road user ahead on each subject's lane.
 
+    A road user is ahead when it projects ahead of the subject onto the subject's path,
+    near it and heading along it, and the subject is behind it along its own heading
+    (so that two vehicles side by side on converging lanes never lead each other).
+
     Parameters
     ----------
     table : PathTable
@@ -184,11 +188,17 @@ def find_leaders(
     if len(idx):
         s, off, hd = table.project(subj_path[pair_subject[idx]], other_xy[idx])
         ahead[idx] = s - subj_s[pair_subject[idx]]
+        # ... and the subject is behind it in its own heading: on converging lanes two
+        # vehicles side by side each project ahead onto the other's path, and as each
+        # other's leaders they would wait for each other for good
+        rel = other_xy[idx] - here[idx]
+        behind_it = rel[:, 0] * np.cos(other_heading[idx]) + rel[:, 1] * np.sin(other_heading[idx]) > 0.0
         ok[idx] = (
             (np.abs(off) < cfg.lane_dist)
             & (np.abs(_wrap(other_heading[idx] - hd)) < np.deg2rad(cfg.lane_heading_deg))
             & (ahead[idx] > 0.0)
             & (ahead[idx] < cfg.leader_range)
+            & behind_it
         )
     g = ahead - 0.5 * (subj_length[pair_subject] + other_length)
     cand = np.nonzero(ok)[0]

@@ -45,6 +45,34 @@ def test_leaders_are_ahead_on_the_lane_and_not_merging_partners():
     np.testing.assert_array_equal(is_leader, [True, False, False, False])
 
 
+def test_two_vehicles_side_by_side_on_converging_lanes_are_not_each_others_leader():
+    # Two lanes meet at (50, 0) at ±20°: vehicles side by side, 1 m before the merge
+    # point, each project ahead onto the other's path. As each other's leaders (bumper
+    # gap 0) they stood for good (Heckstraße, skewed density, seed 1:
+    # docs/synthetic-data.md); one ahead of the other by 3 m still leads it.
+    a = np.deg2rad(20.0)
+    upper = np.array([[50.0 - 50 * np.cos(a), 50 * np.sin(a)], [50.0, 0.0], [100.0, 0.0]])
+    lower = np.array([[50.0 - 50 * np.cos(a), -50 * np.sin(a)], [50.0, 0.0], [100.0, 0.0]])
+    table = PathTable.from_polylines([upper, lower], ds=0.1)
+    cfg = PartnerConfig(lane_dist=2.0, lane_heading_deg=45.0)
+    heading = np.array([-a, a])  # each along its own lane, toward the merge point
+
+    def leaders(s0, s1):
+        s = np.array([s0, s1])
+        here = table.position(np.array([0, 1]), s)
+        gap, _, is_leader = find_leaders(
+            table, np.array([0, 1]), s, np.array([4.0, 4.0]), np.array([0, 1]), here[::-1], heading[::-1],
+            np.array([0.0, 0.0]), np.array([4.0, 4.0]), config=cfg,
+        )
+        return gap, is_leader
+
+    gap, is_leader = leaders(49.0, 48.8)
+    assert is_leader.sum() <= 1, gap
+    gap, is_leader = leaders(52.0, 49.0)  # 0 is on the merged lane 3 m ahead
+    np.testing.assert_array_equal(is_leader, [False, True])
+    assert np.isinf(gap[0])
+
+
 def _one_partner(d_s, d_p, u):
     return PartnerState(
         valid=np.array([[True]]), d_subject=np.array([[d_s]]), d_partner=np.array([[d_p]]),
