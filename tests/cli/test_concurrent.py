@@ -53,11 +53,14 @@ def _hold(target: Path, fork_child: bool = False) -> subprocess.Popen:
             if {fork_child!r} and os.fork() == 0:
                 time.sleep(600)  # a worker that outlives its parent
                 os._exit(0)
+            print("ready", flush=True)
             time.sleep(600)
     """)
     proc = subprocess.Popen([sys.executable, "-c", code], env=ENV, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
     _wait_for_holder(target, proc)
+    # the lock shows before the fork: a holder killed in between had no child to test
+    assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
     return proc
 
 
