@@ -16,7 +16,7 @@ mid-route at the reset), so every behaviour is scored on whole trajectories.
 Behaviours: ``scripted`` (IDM + β-dependent gap acceptance), ``learned`` (a shipped or
 given meta-policy, sampled), ``learned-argmax``, ``fast`` (action 2 = 9 m/s for every
 vehicle: IDM car following without any gap acceptance), ``medium`` (action 1 = 4.5 m/s),
-``rule`` (:class:`GapRule`: a five-line rule on the learned policy's own observation and
+``rule`` (:class:`isgmt_train.social.imitation.GapRule`: a five-line rule on the learned policy's own observation and
 speed actions — stop when a conflicting vehicle has priority or gets there first —,
 which shows what the policy class can reach).
 
@@ -34,46 +34,11 @@ import time
 
 import numpy as np
 
+from isgmt_train.social.imitation import GapRule  # noqa: F401  (re-exported: benchmarks import it from here)
+
 SEED = 4242
 BETAS = (-1.0, 0.0, 1.0, 2.0, 3.0)
 GAMMAS = (0.99, 0.999)
-
-
-class GapRule:
-    """A hand-written social policy on the agent observation: brake to a stop before a conflict, else go.
-
-    Per conflict block of :func:`isgmt_train.sim.multiagent.agent_observations`: a vehicle
-    whose front bumper is less than ``horizon`` m before the shared zone brakes (action 0)
-    when the other vehicle has the right of way there or reaches the entry first, and
-    would reach it within 3 s of itself; otherwise it drives at the top speed (action 2).
-    Same inputs and actions as a learned policy; β is not used.
-    """
-
-    def __init__(self, horizon: float = 15.0) -> None:
-        self.horizon = horizon
-
-    def decide(self, state) -> np.ndarray:
-        """Speed actions (n_worlds, n_social)."""
-        from isgmt_train.sim.multiagent import (
-            BASE_OBS_DIM,
-            CONFLICT_FEATURES,
-            N_CONFLICTING,
-            agent_observations,
-        )
-
-        R, vref = state.config.obs_range, state.layout.v_ref
-        o = agent_observations(state)
-        a = np.full(o.shape[:2], 2, np.int64)
-        t_own_v = np.maximum(o[..., 2] * vref, 1.0)
-        for b in range(N_CONFLICTING):
-            c = BASE_OBS_DIM + CONFLICT_FEATURES * b
-            has, d_own, d_other, v_other, gives_way = (o[..., c + k] for k in range(CONFLICT_FEATURES))
-            t_own = np.maximum(d_own * R, 0) / t_own_v
-            t_other = np.maximum(d_other * R, 0) / np.maximum(v_other * vref, 1.0)
-            wait = ((has > 0) & (d_own > 0) & (d_own * R < self.horizon)
-                    & ((gives_way > 0) | (t_other < t_own)) & (t_other < t_own + 3.0))
-            a = np.where(wait, 0, a)
-        return a
 
 
 def social_returns(social, scenario: str, beta: float, ego: str, n_worlds: int, n_steps: int,

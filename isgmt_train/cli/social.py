@@ -28,6 +28,10 @@ def social(
     overwrite: Annotated[bool, typer.Option(
         help="Replace a finished --out (and drop an interrupted run's OUT.partial). The old --out "
              "stays whole until the new run is complete.")] = False,
+    init: Annotated[str, typer.Option(
+        "--init", help="Starting weights of the guides and the meta-policy: random, or imitation "
+        "(behaviour cloning of the scripted β-model's discretised decisions before PPO; the "
+        "objective is unchanged).")] = "random",
     checkpoint_every: Annotated[int, typer.Option(
         help="Checkpoint every this many PPO rollouts (0: only at the end of each phase). The "
              "checkpoints do not change the result.")] = 20,
@@ -51,7 +55,7 @@ def social(
     if episodes < 1:
         raise InputError(f"--episodes must be >= 1, got {episodes}")
     cfg = SocialTrainConfig(scenario=scenario, timesteps=timesteps, seed=seed,
-                            c=DEFAULT_C if c is None else c, ppo=PPOConfig(n_envs=n_envs))
+                            c=DEFAULT_C if c is None else c, ppo=PPOConfig(n_envs=n_envs), init=init)
     if checkpoint_every < 0:
         raise InputError(f"--checkpoint-every must be >= 0, got {checkpoint_every}")
     out_dir = out if out is not None else Path("runs") / f"social-{scenario}-s{seed}"

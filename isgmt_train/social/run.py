@@ -3,7 +3,8 @@
 Writes ``DIR/social.pt`` + ``social.json`` (the meta-policy: what the simulator loads
 with ``--social DIR/social.pt``) and ``DIR/guides.pt`` + ``guides.json`` (the nine
 guides, kind ``"social-guides"``, for inspection). ``social.json`` holds the scenario,
-B̄, d, c, steps, seed, package version, training cost, the behaviour table, the guide
+B̄, d, c, steps, seed, package version, the initialisation (``init``: random, or
+``imitation`` with its expert), training cost, the behaviour table, the guide
 reproduction KLs and the interpolation check.
 """
 
@@ -254,7 +255,10 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
             "vs_authors": steps / train_wall / AUTHORS_ENV_STEPS_PER_S[1]}
     common = {"scenario": cfg.scenario, "beta_bars": BETA_BARS.tolist(), "d": cfg.d, "c": cfg.c,
               "steps": steps, "seed": cfg.seed, "package_version": isgmt_train.__version__,
-              "ego": cfg.ego, "ppo": asdict(cfg.ppo), "hidden": list(cfg.hidden)}
+              "ego": cfg.ego, "ppo": asdict(cfg.ppo), "hidden": list(cfg.hidden), "init": cfg.init}
+    if cfg.init == "imitation":  # how the networks were warm-started (their BC histories: training_cost)
+        common["imitation"] = {"expert": cfg.imitation_expert, "steps": cfg.imitation_steps,
+                               "epochs": cfg.imitation_epochs, "horizon_m": cfg.imitation_horizon}
     gpath = save_weights(out_dir / "guides.pt", guides.actor.state_dict(),
                          {"network": {**guides.actor.spec(), "heads": len(BETA_BARS)}, **common,
                           "training_cost": g_cost, "history": _json_safe(g_hist)}, kind="social-guides")

@@ -26,6 +26,13 @@ from isgmt_train.sim.config import SimConfig, normalise_scenario
 from isgmt_train.sim.multiagent import MultiAgentSocialEnv
 from isgmt_train.sim.scripted_ego import SCRIPTED_EGOS, scripted_ego
 from isgmt_train.social.guides import BETA_BARS, DiscreteBetas, GuidePolicies
+from isgmt_train.social.imitation import (
+    EXPERTS,
+    INITS,
+    behaviour_cloning,
+    collect_demonstrations,
+    make_expert,
+)
 from isgmt_train.social.meta import MetaPolicy, guide_kl, guide_targets
 from isgmt_train.social.ppo import PPOConfig, collect_rollout, ppo_update
 
@@ -92,6 +99,18 @@ class SocialTrainConfig:
         ``"mix"`` (default), ``"scripted-careful"`` or ``"always-fast"``.
     guide_share : float
     ppo : PPOConfig
+    init : {"random", "imitation"}
+        Starting weights of each phase's network: PyTorch's random initialisation, or
+        behaviour cloning of ``imitation_expert`` on its own rollouts
+        (:mod:`isgmt_train.social.imitation`; the PPO objective is unchanged).
+    imitation_expert : {"scripted", "gap-rule"}
+    imitation_steps : int
+        Policy steps of the expert's demonstration rollout (``ppo.n_envs`` worlds).
+    imitation_epochs : int
+        Passes of behaviour cloning over the demonstrations (minibatch ``ppo.minibatch``,
+        learning rate ``ppo.lr``).
+    imitation_horizon : float
+        Distance to a zone entry [m] within which the expert's "wait" is a "stop".
     """
 
     scenario: str = "t-intersection"
@@ -103,6 +122,11 @@ class SocialTrainConfig:
     ego: str = "mix"
     guide_share: float = 0.5
     ppo: PPOConfig = field(default_factory=PPOConfig)
+    init: str = "random"
+    imitation_expert: str = "scripted"
+    imitation_steps: int = 400
+    imitation_epochs: int = 10
+    imitation_horizon: float = 15.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scenario", normalise_scenario(self.scenario))
@@ -114,6 +138,13 @@ class SocialTrainConfig:
             raise InputError(f"d (the guide window) must be >= 0, got {self.d}")
         if not 0 < self.guide_share < 1:
             raise InputError(f"guide_share must lie in (0, 1), got {self.guide_share}")
+        if self.init not in INITS:
+            raise InputError(f"--init must be one of {', '.join(INITS)}, got {self.init!r}")
+        if self.imitation_expert not in EXPERTS:
+            raise InputError(f"imitation expert must be one of {', '.join(EXPERTS)}, got {self.imitation_expert!r}")
+        if self.imitation_steps < 1 or self.imitation_epochs < 0:
+            raise InputError(f"imitation_steps must be >= 1 and imitation_epochs >= 0, got "
+                             f"{self.imitation_steps} / {self.imitation_epochs}")
 
     def phase_steps(self) -> tuple[int, int]:
         """World steps of the guide phase and of the meta phase."""
@@ -127,10 +158,28 @@ def _env(cfg: SocialTrainConfig, beta: Any, seed: int) -> MultiAgentSocialEnv:
                                ego_policy=make_ego(cfg.ego, config, cfg.ppo.n_envs))
 
 
+def _imitate(cfg: SocialTrainConfig, model, beta: Any, seed: int, gen: torch.Generator) -> list[dict] | None:
+    """Behaviour cloning of the expert into ``model`` when ``cfg.init == "imitation"`` (else None).
+
+    The demonstrations come from their own worlds (seed ``seed``), so the PPO rollouts
+    that follow start from the same worlds as without imitation.
+    """
+    if cfg.init != "imitation":
+        return None
+    demos = collect_demonstrations(_env(cfg, beta, seed), make_expert(cfg.imitation_expert, cfg.imitation_horizon),
+                                   cfg.imitation_steps, cfg.ppo.gamma)
+    return behaviour_cloning(model, demos, cfg.imitation_epochs, cfg.ppo.minibatch, cfg.ppo.lr, gen,
+                             cfg.ppo.vf_coef)
+
+
 def _run(env, model, steps: int, cfg: SocialTrainConfig, gen, progress, done0: int, total: int,
          extra: Callable | None = None, on_rollout: Callable | None = None, saved: dict | None = None,
-         checkpoint: Callable[[Callable[[], dict], int, bool], None] | None = None) -> tuple[list[dict], dict]:
+         checkpoint: Callable[[Callable[[], dict], int, bool], None] | None = None,
+         imitation: list[dict] | None = None) -> tuple[list[dict], dict]:
     """PPO iterations until ``steps`` world steps; returns the history and the cost.
+
+    ``imitation`` (the behaviour-cloning history of :func:`_imitate`, if any) is kept in
+    the cost and in the checkpoints' counters, so a resumed phase reports it too.
 
     ``saved`` (a :func:`_snapshot` of an earlier attempt) continues where it stopped: the
     network, Adam, the generators and the worlds as they were, so the rest of the run is
@@ -155,6 +204,7 @@ def _run(env, model, steps: int, cfg: SocialTrainConfig, gen, progress, done0: i
         c = saved["counters"]
         history, done, slot_steps, agent_steps, wall0 = (list(saved["history"]), c["world_steps"],
                                                          c["slot_steps"], c["agent_steps"], c["wall_time_s"])
+        imitation = c.get("imitation")
     t0 = time.perf_counter()
     while done < steps:
         roll, obs, present = collect_rollout(env, obs, present, model.policy, model.value, cfg.ppo, gen)
@@ -169,6 +219,8 @@ def _run(env, model, steps: int, cfg: SocialTrainConfig, gen, progress, done0: i
         if checkpoint is not None:
             counters = {"world_steps": done, "slot_steps": slot_steps, "agent_steps": agent_steps,
                         "wall_time_s": wall0 + time.perf_counter() - t0}
+            if imitation is not None:
+                counters["imitation"] = imitation
             checkpoint(lambda counters=counters: _snapshot(model, opt, gen, env, history, counters), len(history),
                        done >= steps)
         if progress is not None:
@@ -176,6 +228,8 @@ def _run(env, model, steps: int, cfg: SocialTrainConfig, gen, progress, done0: i
     wall = wall0 + time.perf_counter() - t0
     cost = {"world_steps": done, "agent_steps": agent_steps, "slot_steps": slot_steps, "wall_time_s": wall,
             "world_steps_per_s": done / wall, "agent_steps_per_s": agent_steps / wall}
+    if imitation is not None:
+        cost["imitation"] = imitation
     return history, cost
 
 
@@ -208,8 +262,9 @@ def train_guides(cfg: SocialTrainConfig, steps: int, progress: ProgressFn | None
     env = _env(cfg, DiscreteBetas(BETA_BARS), cfg.seed)
     guides = GuidePolicies(cfg.hidden, len(env.config.social_speeds))
     guides.actor.sample_block_steps = cfg.ppo.sample_block
+    bc = _imitate(cfg, guides, DiscreteBetas(BETA_BARS), cfg.seed + 1000, gen) if saved is None else None
     history, cost = _run(env, guides, steps, cfg, gen, progress, done0, total or steps, saved=saved,
-                         checkpoint=checkpoint)
+                         checkpoint=checkpoint, imitation=bc)
     return guides, history, cost
 
 
@@ -232,6 +287,7 @@ def train_meta(cfg: SocialTrainConfig, guides: GuidePolicies, steps: int, progre
     env = _env(cfg, "uniform:-1,3", cfg.seed + 1)
     meta = MetaPolicy(cfg.hidden, len(env.config.social_speeds))
     meta.actor.sample_block_steps = cfg.ppo.sample_block
+    bc = _imitate(cfg, meta, "uniform:-1,3", cfg.seed + 1001, gen) if saved is None else None
     kl_log: list[float] = []
 
     def extra(roll):
@@ -251,5 +307,5 @@ def train_meta(cfg: SocialTrainConfig, guides: GuidePolicies, steps: int, progre
         kl_log.clear()
 
     history, cost = _run(env, meta, steps, cfg, gen, progress, done0, total or steps, extra, note, saved=saved,
-                         checkpoint=checkpoint)
+                         checkpoint=checkpoint, imitation=bc)
     return meta, history, cost

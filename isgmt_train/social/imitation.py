@@ -1,0 +1,226 @@
+"""Warm start by imitation: behaviour cloning of a rule-based social driver before PPO.
+
+On the roundabout PPO from random weights finds "always the top speed" and stays there:
+its action probabilities are the same where a conflict calls for braking as elsewhere
+(docs/social.md). With ``SocialTrainConfig(init="imitation")`` each phase's network
+starts from weights cloned from an *expert* on the states the expert visits (as
+AlphaStar's and AlphaGo's supervised start); PPO then optimises the unchanged objective
+``r1 + β̄·r2`` (guides) or eq. 3 (meta-policy) from there.
+
+Experts (both act on the learned policies' own discrete speed actions, so they can be
+imitated exactly):
+
+- ``"scripted"``: the simulator's β-dependent model (:class:`isgmt_train.sim.social.ScriptedSocial`)
+  discretised: "stop" (action 0) where its gap acceptance makes the vehicle wait before a
+  zone entry less than ``horizon`` m ahead, else the speed action nearest the vehicle's
+  desired speed. Its gap acceptance depends on the vehicle's β, so the clone is
+  β-dependent from the start;
+- ``"gap-rule"``: :class:`GapRule` (β-independent).
+
+The demonstrations are the expert's own rollouts in the training view
+(:class:`~isgmt_train.sim.multiagent.MultiAgentSocialEnv`, the training's ego and β
+distribution), so the states are those a faithful clone visits. Besides the actor's
+cross-entropy the critic is fitted to the expert's discounted returns (``r1 + β·r2``,
+γ of the PPO settings, bootstrapped with 0 at the demonstrations' end), so PPO's first
+advantages do not come from a random critic that would push the cloned actor away.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from isgmt_data.errors import InputError
+from isgmt_train.sim.multiagent import (
+    BASE_OBS_DIM,
+    CONFLICT_FEATURES,
+    N_CONFLICTING,
+    MultiAgentSocialEnv,
+    agent_observations,
+)
+from isgmt_train.sim.social import ScriptedSocial
+from isgmt_train.sim.state import WorldState
+from isgmt_train.social.ppo import gae
+
+__all__ = ["EXPERTS", "INITS", "Demonstrations", "GapRule", "ScriptedExpert", "behaviour_cloning",
+           "collect_demonstrations", "make_expert"]
+
+#: The ``init`` values of :class:`~isgmt_train.social.train.SocialTrainConfig`.
+INITS = ("random", "imitation")
+#: The experts ``imitation_expert`` names.
+EXPERTS = ("scripted", "gap-rule")
+
+
+class GapRule:
+    """A hand-written social policy on the agent observation: brake to a stop before a conflict, else go.
+
+    Per conflict block of :func:`isgmt_train.sim.multiagent.agent_observations`: a vehicle
+    whose front bumper is less than ``horizon`` m before the shared zone brakes (action 0)
+    when the other vehicle has the right of way there or reaches the entry first, and
+    would reach it within 3 s of itself; otherwise it drives at the top speed (action 2).
+    Same inputs and actions as a learned policy; β is not used.
+
+    Parameters
+    ----------
+    horizon : float
+        Distance to the zone entry [m] within which the rule brakes.
+    """
+
+    def __init__(self, horizon: float = 15.0) -> None:
+        self.horizon = horizon
+
+    def decide(self, state: WorldState) -> np.ndarray:
+        """Speed actions (n_worlds, n_social), int64."""
+        R, vref = state.config.obs_range, state.layout.v_ref
+        o = agent_observations(state)
+        a = np.full(o.shape[:2], len(state.config.social_speeds) - 1, np.int64)
+        t_own_v = np.maximum(o[..., 2] * vref, 1.0)
+        for b in range(N_CONFLICTING):
+            c = BASE_OBS_DIM + CONFLICT_FEATURES * b
+            has, d_own, d_other, v_other, gives_way = (o[..., c + k] for k in range(CONFLICT_FEATURES))
+            t_own = np.maximum(d_own * R, 0) / t_own_v
+            t_other = np.maximum(d_other * R, 0) / np.maximum(v_other * vref, 1.0)
+            wait = ((has > 0) & (d_own > 0) & (d_own * R < self.horizon)
+                    & ((gives_way > 0) | (t_other < t_own)) & (t_other < t_own + 3.0))
+            a = np.where(wait, 0, a)
+        return a
+
+
+class ScriptedExpert:
+    """The scripted β-model's decisions as discrete speed actions (see the module docstring).
+
+    Parameters
+    ----------
+    horizon : float
+        A stop gap (distance to the entry the model waits before) below this [m] is
+        "stop" (action 0); a farther one, or none, is "drive at the desired speed".
+    """
+
+    def __init__(self, horizon: float = 15.0) -> None:
+        self.horizon = horizon
+
+    def decide(self, state: WorldState) -> np.ndarray:
+        """Speed actions (n_worlds, n_social), int64 (0 for empty slots)."""
+        speeds = np.asarray(state.config.social_speeds, float)
+        gap = ScriptedSocial.stop_gaps(state)[:, 1:]
+        go = np.abs(state.v_des[:, 1:, None] - speeds).argmin(-1)
+        a = np.where(gap < self.horizon, 0, go)
+        return np.where(state.valid[:, 1:], a, 0).astype(np.int64)
+
+
+def make_expert(name: str, horizon: float = 15.0):
+    """The expert ``name`` (one of :data:`EXPERTS`)."""
+    if name == "scripted":
+        return ScriptedExpert(horizon)
+    if name == "gap-rule":
+        return GapRule(horizon)
+    raise InputError(f"unknown imitation expert {name!r}; use one of {', '.join(EXPERTS)}")
+
+
+class Demonstrations(NamedTuple):
+    """The expert's present agent samples.
+
+    Attributes
+    ----------
+    obs : ndarray (N, AGENT_OBS_DIM) float32
+    actions : ndarray (N,) int64
+        The expert's action.
+    returns : ndarray (N,) float32
+        Discounted return of ``r1 + β·r2`` from the sample on (0 bootstrap at the end).
+    """
+
+    obs: np.ndarray
+    actions: np.ndarray
+    returns: np.ndarray
+
+
+def collect_demonstrations(env: MultiAgentSocialEnv, expert, n_steps: int, gamma: float) -> Demonstrations:
+    """Roll ``env`` for ``n_steps`` policy steps with ``expert``'s actions; its present samples.
+
+    Parameters
+    ----------
+    env : MultiAgentSocialEnv
+        Reset here.
+    expert : object with ``decide(state) -> actions (n_worlds, n_social)``
+    n_steps : int
+    gamma : float
+        Discount per policy step of the returns.
+    """
+    obs, present = env.reset()
+    T, (W, S), D = n_steps, present.shape, obs.shape[-1]
+    obs_b = np.zeros((T, W, S, D), np.float32)
+    act_b = np.zeros((T, W, S), np.int64)
+    rew_b = np.zeros((T, W, S))
+    pres_b = np.zeros((T, W, S), bool)
+    done_b = np.zeros((T, W, S), bool)
+    term_b = np.zeros((T, W, S), bool)
+    for t in range(T):
+        obs_b[t], pres_b[t] = obs, present
+        a = expert.decide(env.state)
+        act_b[t] = a
+        obs, r, done, _, _ = env.step(a)
+        rew_b[t], done_b[t], term_b[t] = r, done, env.last_terminal
+        present = env.state.valid[:, 1:].copy()
+    # λ = 1 with zero values: the discounted reward sums, a reset cuts with a 0 bootstrap
+    _, ret = gae(rew_b, np.zeros((T + 1, W, S)), pres_b, done_b, done_b, gamma, 1.0)
+    m = pres_b
+    return Demonstrations(obs=obs_b[m], actions=act_b[m], returns=ret[m].astype(np.float32))
+
+
+def behaviour_cloning(model, demos: Demonstrations, epochs: int, minibatch: int, lr: float,
+                      gen: torch.Generator, vf_coef: float = 0.5) -> list[dict[str, float]]:
+    """Fit ``model.policy`` to the expert's actions (cross-entropy) and ``model.value`` to its returns.
+
+    Parameters
+    ----------
+    model : GuidePolicies or MetaPolicy
+        Trained in place (each sample through the head of its own β, as in PPO).
+    demos : Demonstrations
+    epochs, minibatch : int
+    lr : float
+        Adam learning rate (a fresh optimiser: PPO's starts after this).
+    gen : torch.Generator
+        Source of the shuffles.
+    vf_coef : float
+        Weight of the value loss.
+
+    Returns
+    -------
+    list of dict
+        Per epoch: mean ``imitation_loss`` (cross-entropy, nats), ``value_loss`` and
+        ``accuracy`` (argmax = expert action) over the epoch's minibatches; entry 0 is the
+        untrained network on the whole set.
+    """
+    if len(demos.actions) == 0:
+        raise InputError("behaviour cloning: the demonstrations hold no social vehicle")
+    obs = torch.from_numpy(demos.obs)
+    act = torch.from_numpy(demos.actions)
+    ret = torch.from_numpy(demos.returns)
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+
+    def losses(idx):
+        logits = model.policy(obs[idx])
+        ce = torch.nn.functional.cross_entropy(logits, act[idx])
+        vl = ((model.value(obs[idx]) - ret[idx]) ** 2).mean()
+        acc = (logits.argmax(-1) == act[idx]).float().mean()
+        return ce, vl, acc
+
+    with torch.no_grad():
+        ce, vl, acc = losses(torch.arange(len(act)))
+    history = [{"epoch": 0, "imitation_loss": float(ce), "value_loss": float(vl), "accuracy": float(acc)}]
+    n = len(act)
+    for epoch in range(1, epochs + 1):
+        perm = torch.randperm(n, generator=gen)
+        rows = []
+        for lo in range(0, n, minibatch):
+            ce, vl, acc = losses(perm[lo:lo + minibatch])
+            opt.zero_grad()
+            (ce + vf_coef * vl).backward()
+            opt.step()
+            rows.append((float(ce.detach()), float(vl.detach()), float(acc)))
+        m = np.mean(rows, axis=0)
+        history.append({"epoch": epoch, "imitation_loss": float(m[0]), "value_loss": float(m[1]),
+                        "accuracy": float(m[2])})
+    return history

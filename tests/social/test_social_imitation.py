@@ -1,0 +1,125 @@
+"""Warm start by imitation (``init="imitation"``): the expert, behaviour cloning, the recorded option."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from isgmt_data.errors import InputError  # noqa: E402
+from isgmt_train.cli import run  # noqa: E402
+from isgmt_train.sim.config import SimConfig  # noqa: E402
+from isgmt_train.sim.multiagent import MultiAgentSocialEnv  # noqa: E402
+from isgmt_train.sim.social import ScriptedSocial  # noqa: E402
+from isgmt_train.social.guides import BETA_BARS, DiscreteBetas, GuidePolicies  # noqa: E402
+from isgmt_train.social.imitation import (  # noqa: E402
+    GapRule,
+    ScriptedExpert,
+    behaviour_cloning,
+    collect_demonstrations,
+)
+from isgmt_train.social.ppo import PPOConfig  # noqa: E402
+from isgmt_train.social.run import train_social  # noqa: E402
+from isgmt_train.social.train import SocialTrainConfig, train_guides  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread(one_torch_thread):
+    """torch on one thread (fixture in tests/conftest.py)."""
+
+
+def _env(n=16, seed=3):
+    config = SimConfig.from_kwargs(scenario="roundabout", beta=DiscreteBetas(BETA_BARS), beta_mode="vehicle")
+    return MultiAgentSocialEnv(config, n, seed=seed, ego_policy=2)
+
+
+def test_scripted_expert_stops_exactly_where_the_model_waits_close_to_an_entry():
+    env = _env()
+    env.reset()
+    expert = ScriptedExpert(horizon=15.0)
+    speeds = np.asarray(env.config.social_speeds)
+    stops = 0
+    for _ in range(150):
+        st = env.state
+        a = expert.decide(st)
+        gap = ScriptedSocial.stop_gaps(st)[:, 1:]
+        pres = st.valid[:, 1:]
+        wait = pres & (gap < 15.0)
+        assert np.all(a[wait] == 0)
+        go = pres & ~wait
+        want = np.abs(st.v_des[:, 1:][go][:, None] - speeds).argmin(-1)
+        np.testing.assert_array_equal(a[go], want)
+        stops += int(wait.sum())
+        env.step(a)
+    assert stops > 50  # the roundabout makes the model wait
+
+
+def test_behaviour_cloning_lowers_the_imitation_loss_and_fits_the_expert():
+    env = _env(n=32)
+    demos = collect_demonstrations(env, ScriptedExpert(), 200, 0.99)
+    assert len(demos.actions) > 5000 and (demos.actions == 0).mean() > 0.02
+    torch.manual_seed(0)
+    model = GuidePolicies((32, 32))
+    hist = behaviour_cloning(model, demos, epochs=8, minibatch=1024, lr=3e-3, gen=torch.Generator().manual_seed(0))
+    assert hist[0]["imitation_loss"] == pytest.approx(np.log(3), abs=0.05)  # near-uniform start
+    assert hist[-1]["imitation_loss"] < 0.5 * hist[0]["imitation_loss"]
+    assert hist[-1]["value_loss"] < hist[0]["value_loss"]
+    # the clone brakes where the expert brakes, on states it was not trained on
+    test = collect_demonstrations(_env(n=32, seed=11), ScriptedExpert(), 200, 0.99)
+    with torch.no_grad():
+        pick = model.policy(torch.from_numpy(test.obs)).argmax(-1).numpy()
+    stop = test.actions == 0
+    assert (pick[stop] == 0).mean() > 0.6 and (pick[~stop] == 0).mean() < 0.05
+
+
+def test_gap_rule_is_an_expert_too():
+    env = _env()
+    demos = collect_demonstrations(env, GapRule(), 100, 0.99)
+    assert set(np.unique(demos.actions)) <= {0, 2} and (demos.actions == 0).any()
+
+
+def _cfg(**kw):
+    return SocialTrainConfig(scenario="roundabout", timesteps=2 * 256, seed=4, init="imitation",
+                             imitation_steps=40, imitation_epochs=2, ppo=PPOConfig(n_envs=4, minibatch=512), **kw)
+
+
+def test_imitation_start_differs_from_random_and_seeded_runs_reproduce():
+    a, _, cost_a = train_guides(_cfg(), 256)
+    b, _, cost_b = train_guides(_cfg(), 256)
+    r, _, cost_r = train_guides(SocialTrainConfig(scenario="roundabout", timesteps=512, seed=4,
+                                                  ppo=PPOConfig(n_envs=4, minibatch=512)), 256)
+    for (k, va), vb in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
+        np.testing.assert_array_equal(va.numpy(), vb.numpy(), err_msg=k)
+    assert any(not torch.equal(va, vr) for va, vr in zip(a.state_dict().values(), r.state_dict().values(),
+                                                         strict=True))
+    assert cost_a["imitation"] == cost_b["imitation"] and len(cost_a["imitation"]) == 3
+    assert "imitation" not in cost_r
+
+
+def test_the_option_is_recorded_in_the_sidecars(tmp_path):
+    path = train_social(_cfg(), tmp_path, n_episodes=2)
+    side = json.loads(path.with_suffix(".json").read_text(encoding="utf-8"))
+    assert side["init"] == "imitation"
+    assert side["imitation"] == {"expert": "scripted", "steps": 40, "epochs": 2, "horizon_m": 15.0}
+    for phase in ("guides", "meta"):
+        bc = side["training_cost"][phase]["imitation"]
+        assert [h["epoch"] for h in bc] == [0, 1, 2]
+    g = json.loads((tmp_path / "guides.json").read_text(encoding="utf-8"))
+    assert g["init"] == "imitation"
+
+
+def test_bad_init_values():
+    with pytest.raises(InputError, match="--init"):
+        SocialTrainConfig(init="pretrained")
+    with pytest.raises(InputError, match="imitation expert"):
+        SocialTrainConfig(init="imitation", imitation_expert="human")
+
+
+def test_cli_bad_init_exits_2_with_one_line(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert run(["social", "--init", "warm"]) == 2
+    err = [ln for ln in capsys.readouterr().err.strip().splitlines() if ln.startswith("isgmt-train: error:")]
+    assert len(err) == 1 and "--init" in err[0]
