@@ -25,15 +25,23 @@ def main(argv=None) -> None:
     p.add_argument("--timesteps", type=int, default=TIMESTEPS)
     p.add_argument("--episodes", type=int, default=500)
     p.add_argument("--out", default=None, help="default: the package's data folder")
+    p.add_argument("--init", default="random", help="random | imitation (SocialTrainConfig.init)")
+    p.add_argument("--expert", default="gap-rule", help="imitation expert: gap-rule | scripted")
+    p.add_argument("--epochs", type=int, default=3, help="PPO epochs per rollout")
+    p.add_argument("--minibatch", type=int, default=8192, help="PPO samples per gradient step")
+    p.add_argument("--block", type=int, default=1, help="PPO sample_block (coherent sampling)")
     p.add_argument("--reevaluate", action="store_true",
                    help="keep the trained weights, recompute the behaviour table and checks")
     args = p.parse_args(argv)
     from isgmt_train.social.defaults import DEFAULTS_DIR
+    from isgmt_train.social.ppo import PPOConfig
     from isgmt_train.social.run import reevaluate, train_social
     from isgmt_train.social.train import SocialTrainConfig
 
     for scen in args.scenario or ["t-intersection", "roundabout"]:
-        cfg = SocialTrainConfig(scenario=scen, timesteps=args.timesteps, seed=SEED)
+        cfg = SocialTrainConfig(scenario=scen, timesteps=args.timesteps, seed=SEED, init=args.init,
+                                imitation_expert=args.expert,
+                                ppo=PPOConfig(epochs=args.epochs, minibatch=args.minibatch, sample_block=args.block))
         out = Path(args.out) / cfg.scenario if args.out else DEFAULTS_DIR / cfg.scenario
         t0 = time.perf_counter()
         if args.reevaluate:

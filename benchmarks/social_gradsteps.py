@@ -115,18 +115,63 @@ def _line(name: str, r: dict) -> str:
     return s
 
 
+def table(paths) -> str:
+    """Markdown rows of the arms' JSON files (one row per arm and β)."""
+    lines = ["| arm | β | contacts / vehicle | exit | G(γ=0.99) / vehicle | yield (fast ego) | soc–soc CR (fast / careful ego) "
+             "| fast ego CR | p(stop, 4.5, 9) where GapRule brakes | elsewhere |", "|" + "---|" * 10]
+    for path in paths:
+        d = json.loads(Path(path).read_text(encoding="utf-8"))
+        for r in d["rows"]:
+            if "epochs" in d:
+                name = f"e{d['epochs']}/m{d['minibatch']}/b{d['sample_block']}"
+                if d.get("gae_lambda", 0.95) != 0.95:
+                    name += f"/λ{d['gae_lambda']:g}"
+                if d.get("ent_coef", 0.005) != 0.005:
+                    name += f"/ent{d['ent_coef']:g}"
+                if d.get("init", "random") != "random":
+                    name += f", {d['init']}:{d['expert']}" + (f"+DAgger{d['rounds']}" if d.get("rounds") else "")
+                if not d.get("history"):
+                    name += ", before PPO"
+            else:
+                name = r["behaviour"]
+            ret = r["returns"]
+            cells = [name, f"{r['beta']:g}", f"{ret['collide_social']:.3f}", f"{ret['exit']:.3f}",
+                     f"{ret['return_g0.99']:.2f}"]
+            if "always-fast" in r:
+                f, c = r["always-fast"], r["scripted-careful"]
+                cells += [f"{f['yield_rate']:.3f}", f"{f['social_collision_rate']:.4f} / {c['social_collision_rate']:.4f}",
+                          f"{f['ego_collision_rate']:.3f}"]
+            else:
+                cells += ["", "", ""]
+            if "probs" in r:
+                cells += [" ".join(f"{x:.3f}" for x in r["probs"]["p_rule_brakes"]),
+                          " ".join(f"{x:.3f}" for x in r["probs"]["p_other"])]
+            else:
+                cells += ["", ""]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--epochs", type=int, default=3)
     p.add_argument("--minibatch", type=int, default=8192)
     p.add_argument("--block", type=int, default=1)
-    p.add_argument("--init", default="random")
+    p.add_argument("--gae-lambda", type=float, default=0.95)
+    p.add_argument("--ent-coef", type=float, default=0.005)
+    p.add_argument("--init", default="random", help="random | imitation (0 --timesteps: the cloned start)")
+    p.add_argument("--expert", default="scripted", help="imitation expert: scripted | gap-rule")
+    p.add_argument("--rounds", type=int, default=3, help="DAgger rounds of the imitation")
     p.add_argument("--timesteps", type=int, default=240_000, help="world steps of the guide phase")
     p.add_argument("--betas", default="0,3")
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--reference", action="store_true", help="scripted, GapRule and all-9 m/s instead of training")
     p.add_argument("--json", default=None)
+    p.add_argument("--table", nargs="+", default=None, help="print the markdown table of these JSON files and stop")
     args = p.parse_args(argv)
+    if args.table:
+        print(table(args.table))
+        return {}
     import torch
 
     from isgmt_train.social.guides import BETA_BARS
@@ -156,22 +201,33 @@ def main(argv=None) -> dict:
                 print(_line(name, r), flush=True)
         out["rows"] = rows
     else:
-        ppo = PPOConfig(epochs=args.epochs, minibatch=args.minibatch, sample_block=args.block)
-        kw = {"init": args.init} if args.init != "random" else {}
-        cfg = SocialTrainConfig(scenario=SCENARIO, timesteps=2 * args.timesteps, seed=SEED, ppo=ppo, **kw)
+        ppo = PPOConfig(epochs=args.epochs, minibatch=args.minibatch, sample_block=args.block,
+                        gae_lambda=args.gae_lambda, ent_coef=args.ent_coef)
+        kw = ({"init": args.init, "imitation_expert": args.expert, "imitation_rounds": args.rounds}
+              if args.init != "random" else {})
+        cfg = SocialTrainConfig(scenario=SCENARIO, timesteps=max(2 * args.timesteps, 2), seed=SEED, ppo=ppo, **kw)
         guides, hist, cost = train_guides(cfg, args.timesteps,
                                           lambda d, t: print(f"{d}/{t} world steps, "
                                                              f"{time.perf_counter() - t0:.0f} s", flush=True))
         out.update({"epochs": args.epochs, "minibatch": args.minibatch, "sample_block": args.block,
-                    "init": args.init, "timesteps": args.timesteps, "training_cost": cost,
+                    "gae_lambda": args.gae_lambda, "ent_coef": args.ent_coef,
+                    "init": args.init, "expert": args.expert if args.init != "random" else None,
+                    "rounds": args.rounds if args.init != "random" else None,
+                    "timesteps": args.timesteps, "training_cost": cost,
                     "history": hist})
-        print(f"trained in {cost['wall_time_s']:.0f} s; reward/agent step first {hist[0]['mean_reward']:.4f} "
-              f"last 3 {np.mean([h['mean_reward'] for h in hist[-3:]]):.4f}", flush=True)
+        if "imitation" in cost:
+            bc = cost["imitation"]
+            print(f"imitation: loss {bc[0]['imitation_loss']:.3f} -> {bc[-1]['imitation_loss']:.3f}, accuracy "
+                  f"{bc[0]['accuracy']:.3f} -> {bc[-1]['accuracy']:.3f}", flush=True)
+        if hist:
+            print(f"trained in {cost['wall_time_s']:.0f} s; reward/agent step first {hist[0]['mean_reward']:.4f} "
+                  f"last 3 {np.mean([h['mean_reward'] for h in hist[-3:]]):.4f}", flush=True)
         for beta in betas:
             k = int(np.argmin(np.abs(BETA_BARS - beta)))
             r = measure(guide_head(guides, k, args.block), beta, args.episodes, with_probs=True)
             rows.append(r)
-            print(_line(f"e{args.epochs}/m{args.minibatch}/b{args.block}/{args.init}", r), flush=True)
+            tag = args.init if args.init == "random" else f"{args.init}:{args.expert}:dagger{args.rounds}"
+            print(_line(f"e{args.epochs}/m{args.minibatch}/b{args.block}/λ{args.gae_lambda:g}/{tag}", r), flush=True)
         out["rows"] = rows
     out["wall_s"] = time.perf_counter() - t0
     if args.json:

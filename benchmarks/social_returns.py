@@ -42,7 +42,7 @@ GAMMAS = (0.99, 0.999)
 
 
 def social_returns(social, scenario: str, beta: float, ego: str, n_worlds: int, n_steps: int,
-                   seed: int = SEED) -> dict:
+                   seed: int = SEED, slots=None) -> dict:
     """Per-vehicle outcome and return statistics of one social behaviour (see the module docstring).
 
     Parameters
@@ -57,6 +57,9 @@ def social_returns(social, scenario: str, beta: float, ego: str, n_worlds: int, 
         Worlds stepped together and policy steps (0.1 s each; worlds reset when the ego
         finishes).
     seed : int
+    slots : array of bool (n_social,), optional
+        Count only the vehicles in these social slots (a slot keeps its vehicle for the
+        vehicle's whole trajectory): the returns of one group of vehicles.
 
     Returns
     -------
@@ -123,6 +126,8 @@ def social_returns(social, scenario: str, beta: float, ego: str, n_worlds: int, 
         now = st.valid[:, 1:]
         fresh = now & (finished | ~prev_valid)
         counted = np.where(fresh, ~done[:, None], counted & now)
+        if slots is not None:
+            counted &= np.asarray(slots, bool)[None, :]
         for g in GAMMAS:
             ret[g][fresh | ~now] = 0.0
         age[fresh | ~now] = 0

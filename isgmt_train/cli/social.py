@@ -30,8 +30,12 @@ def social(
              "stays whole until the new run is complete.")] = False,
     init: Annotated[str, typer.Option(
         "--init", help="Starting weights of the guides and the meta-policy: random, or imitation "
-        "(behaviour cloning of the scripted β-model's discretised decisions before PPO; the "
-        "objective is unchanged).")] = "random",
+        "(behaviour cloning of --imitation-expert with DAgger rounds before PPO; the objective "
+        "is unchanged).")] = "random",
+    imitation_expert: Annotated[str, typer.Option(
+        help="Expert that --init imitation clones: gap-rule (brake before a conflict with priority "
+             "or an earlier arrival, else top speed) or scripted (the β-model's gap acceptance, "
+             "discretised).")] = "gap-rule",
     checkpoint_every: Annotated[int, typer.Option(
         help="Checkpoint every this many PPO rollouts (0: only at the end of each phase). The "
              "checkpoints do not change the result.")] = 20,
@@ -55,7 +59,8 @@ def social(
     if episodes < 1:
         raise InputError(f"--episodes must be >= 1, got {episodes}")
     cfg = SocialTrainConfig(scenario=scenario, timesteps=timesteps, seed=seed,
-                            c=DEFAULT_C if c is None else c, ppo=PPOConfig(n_envs=n_envs), init=init)
+                            c=DEFAULT_C if c is None else c, ppo=PPOConfig(n_envs=n_envs), init=init,
+                            imitation_expert=imitation_expert)
     if checkpoint_every < 0:
         raise InputError(f"--checkpoint-every must be >= 0, got {checkpoint_every}")
     out_dir = out if out is not None else Path("runs") / f"social-{scenario}-s{seed}"

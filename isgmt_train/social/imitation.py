@@ -45,7 +45,7 @@ from isgmt_train.sim.state import WorldState
 from isgmt_train.social.ppo import gae
 
 __all__ = ["EXPERTS", "INITS", "Demonstrations", "GapRule", "ScriptedExpert", "behaviour_cloning",
-           "collect_demonstrations", "make_expert"]
+           "collect_demonstrations", "concat", "make_expert", "sampling_driver"]
 
 #: The ``init`` values of :class:`~isgmt_train.social.train.SocialTrainConfig`.
 INITS = ("random", "imitation")
@@ -136,17 +136,24 @@ class Demonstrations(NamedTuple):
     returns: np.ndarray
 
 
-def collect_demonstrations(env: MultiAgentSocialEnv, expert, n_steps: int, gamma: float) -> Demonstrations:
-    """Roll ``env`` for ``n_steps`` policy steps with ``expert``'s actions; its present samples.
+def collect_demonstrations(env: MultiAgentSocialEnv, expert, n_steps: int, gamma: float,
+                           driver=None) -> Demonstrations:
+    """Roll ``env`` for ``n_steps`` policy steps; the expert's action at every present sample.
 
     Parameters
     ----------
     env : MultiAgentSocialEnv
         Reset here.
     expert : object with ``decide(state) -> actions (n_worlds, n_social)``
+        Gives the labels.
     n_steps : int
     gamma : float
         Discount per policy step of the returns.
+    driver : callable, optional
+        ``(obs (n, D) of the present slots) -> actions (n,)``: who drives. None: the expert
+        (plain behaviour cloning); the clone being trained: DAgger (Ross et al. 2011) —
+        the expert labels the states the clone's own mistakes lead to, which a clone
+        trained only on the expert's states never saw. The returns are the driver's.
     """
     obs, present = env.reset()
     T, (W, S), D = n_steps, present.shape, obs.shape[-1]
@@ -160,6 +167,10 @@ def collect_demonstrations(env: MultiAgentSocialEnv, expert, n_steps: int, gamma
         obs_b[t], pres_b[t] = obs, present
         a = expert.decide(env.state)
         act_b[t] = a
+        if driver is not None:
+            a = np.zeros_like(a)
+            if present.any():
+                a[present] = driver(obs[present])
         obs, r, done, _, _ = env.step(a)
         rew_b[t], done_b[t], term_b[t] = r, done, env.last_terminal
         present = env.state.valid[:, 1:].copy()
@@ -167,6 +178,22 @@ def collect_demonstrations(env: MultiAgentSocialEnv, expert, n_steps: int, gamma
     _, ret = gae(rew_b, np.zeros((T + 1, W, S)), pres_b, done_b, done_b, gamma, 1.0)
     m = pres_b
     return Demonstrations(obs=obs_b[m], actions=act_b[m], returns=ret[m].astype(np.float32))
+
+
+def concat(parts: list[Demonstrations]) -> Demonstrations:
+    """The samples of several demonstration sets in one."""
+    return Demonstrations(*(np.concatenate(x) for x in zip(*parts, strict=True)))
+
+
+def sampling_driver(model, gen: torch.Generator):
+    """``obs -> actions`` sampled from ``model.policy`` with ``gen`` (the clone driving in a DAgger round)."""
+
+    def drive(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            p = torch.softmax(model.policy(torch.from_numpy(obs)), -1)
+        return torch.multinomial(p, 1, generator=gen).squeeze(1).numpy()
+
+    return drive
 
 
 def behaviour_cloning(model, demos: Demonstrations, epochs: int, minibatch: int, lr: float,

@@ -258,7 +258,9 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
               "ego": cfg.ego, "ppo": asdict(cfg.ppo), "hidden": list(cfg.hidden), "init": cfg.init}
     if cfg.init == "imitation":  # how the networks were warm-started (their BC histories: training_cost)
         common["imitation"] = {"expert": cfg.imitation_expert, "steps": cfg.imitation_steps,
-                               "epochs": cfg.imitation_epochs, "horizon_m": cfg.imitation_horizon}
+                               "epochs": cfg.imitation_epochs, "minibatch": cfg.imitation_minibatch,
+                               "rounds": cfg.imitation_rounds,
+                               "horizon_m": cfg.imitation_horizon}
     gpath = save_weights(out_dir / "guides.pt", guides.actor.state_dict(),
                          {"network": {**guides.actor.spec(), "heads": len(BETA_BARS)}, **common,
                           "training_cost": g_cost, "history": _json_safe(g_hist)}, kind="social-guides")

@@ -31,7 +31,9 @@ from isgmt_train.social.imitation import (
     INITS,
     behaviour_cloning,
     collect_demonstrations,
+    concat,
     make_expert,
+    sampling_driver,
 )
 from isgmt_train.social.meta import MetaPolicy, guide_kl, guide_targets
 from isgmt_train.social.ppo import PPOConfig, collect_rollout, ppo_update
@@ -103,12 +105,15 @@ class SocialTrainConfig:
         Starting weights of each phase's network: PyTorch's random initialisation, or
         behaviour cloning of ``imitation_expert`` on its own rollouts
         (:mod:`isgmt_train.social.imitation`; the PPO objective is unchanged).
-    imitation_expert : {"scripted", "gap-rule"}
+    imitation_expert : {"gap-rule", "scripted"}
+        What ``init="imitation"`` clones (docs/social.md: why ``GapRule`` by default).
     imitation_steps : int
         Policy steps of the expert's demonstration rollout (``ppo.n_envs`` worlds).
-    imitation_epochs : int
-        Passes of behaviour cloning over the demonstrations (minibatch ``ppo.minibatch``,
-        learning rate ``ppo.lr``).
+    imitation_epochs, imitation_minibatch : int
+        Passes of behaviour cloning over the demonstrations and samples per gradient step
+        (learning rate ``ppo.lr``).
+    imitation_rounds : int
+        DAgger rounds after the first cloning (the clone drives, the expert labels).
     imitation_horizon : float
         Distance to a zone entry [m] within which the expert's "wait" is a "stop".
     """
@@ -123,9 +128,11 @@ class SocialTrainConfig:
     guide_share: float = 0.5
     ppo: PPOConfig = field(default_factory=PPOConfig)
     init: str = "random"
-    imitation_expert: str = "scripted"
+    imitation_expert: str = "gap-rule"
     imitation_steps: int = 400
-    imitation_epochs: int = 10
+    imitation_epochs: int = 4
+    imitation_minibatch: int = 2048
+    imitation_rounds: int = 3
     imitation_horizon: float = 15.0
 
     def __post_init__(self) -> None:
@@ -142,9 +149,11 @@ class SocialTrainConfig:
             raise InputError(f"--init must be one of {', '.join(INITS)}, got {self.init!r}")
         if self.imitation_expert not in EXPERTS:
             raise InputError(f"imitation expert must be one of {', '.join(EXPERTS)}, got {self.imitation_expert!r}")
-        if self.imitation_steps < 1 or self.imitation_epochs < 0:
-            raise InputError(f"imitation_steps must be >= 1 and imitation_epochs >= 0, got "
-                             f"{self.imitation_steps} / {self.imitation_epochs}")
+        if (self.imitation_steps < 1 or self.imitation_epochs < 0 or self.imitation_minibatch < 1
+                or self.imitation_rounds < 0):
+            raise InputError(f"imitation_steps and imitation_minibatch must be >= 1, imitation_epochs and "
+                             f"imitation_rounds >= 0, got {self.imitation_steps} / {self.imitation_minibatch} / "
+                             f"{self.imitation_epochs} / {self.imitation_rounds}")
 
     def phase_steps(self) -> tuple[int, int]:
         """World steps of the guide phase and of the meta phase."""
@@ -161,15 +170,25 @@ def _env(cfg: SocialTrainConfig, beta: Any, seed: int) -> MultiAgentSocialEnv:
 def _imitate(cfg: SocialTrainConfig, model, beta: Any, seed: int, gen: torch.Generator) -> list[dict] | None:
     """Behaviour cloning of the expert into ``model`` when ``cfg.init == "imitation"`` (else None).
 
-    The demonstrations come from their own worlds (seed ``seed``), so the PPO rollouts
-    that follow start from the same worlds as without imitation.
+    Round 0 clones the expert on its own rollout; each of the ``imitation_rounds`` DAgger
+    rounds then lets the clone drive (sampled), has the expert label the states it
+    visits, and fits again on all samples so far (:mod:`isgmt_train.social.imitation`).
+    The demonstrations come from their own worlds (seeds ``seed + round``), so the PPO
+    rollouts that follow start from the same worlds as without imitation. Returns the
+    per-epoch history with each entry's ``round``.
     """
     if cfg.init != "imitation":
         return None
-    demos = collect_demonstrations(_env(cfg, beta, seed), make_expert(cfg.imitation_expert, cfg.imitation_horizon),
-                                   cfg.imitation_steps, cfg.ppo.gamma)
-    return behaviour_cloning(model, demos, cfg.imitation_epochs, cfg.ppo.minibatch, cfg.ppo.lr, gen,
-                             cfg.ppo.vf_coef)
+    expert = make_expert(cfg.imitation_expert, cfg.imitation_horizon)
+    parts, history = [], []
+    for rnd in range(cfg.imitation_rounds + 1):
+        driver = None if rnd == 0 else sampling_driver(model, gen)
+        parts.append(collect_demonstrations(_env(cfg, beta, seed + rnd), expert, cfg.imitation_steps,
+                                            cfg.ppo.gamma, driver=driver))
+        hist = behaviour_cloning(model, concat(parts), cfg.imitation_epochs, cfg.imitation_minibatch, cfg.ppo.lr,
+                                 gen, cfg.ppo.vf_coef)
+        history += [{"round": rnd, **h} for h in hist]
+    return history
 
 
 def _run(env, model, steps: int, cfg: SocialTrainConfig, gen, progress, done0: int, total: int,
@@ -287,7 +306,7 @@ def train_meta(cfg: SocialTrainConfig, guides: GuidePolicies, steps: int, progre
     env = _env(cfg, "uniform:-1,3", cfg.seed + 1)
     meta = MetaPolicy(cfg.hidden, len(env.config.social_speeds))
     meta.actor.sample_block_steps = cfg.ppo.sample_block
-    bc = _imitate(cfg, meta, "uniform:-1,3", cfg.seed + 1001, gen) if saved is None else None
+    bc = _imitate(cfg, meta, "uniform:-1,3", cfg.seed + 2000, gen) if saved is None else None
     kl_log: list[float] = []
 
     def extra(roll):

@@ -75,6 +75,24 @@ def test_behaviour_cloning_lowers_the_imitation_loss_and_fits_the_expert():
     assert (pick[stop] == 0).mean() > 0.6 and (pick[~stop] == 0).mean() < 0.05
 
 
+def test_dagger_rounds_label_the_drivers_states_with_the_expert():
+    """With a driver the expert still labels, but the states (and returns) are the driver's."""
+    expert = ScriptedExpert()
+    own = collect_demonstrations(_env(seed=5), expert, 120, 0.99)
+    fast = collect_demonstrations(_env(seed=5), expert, 120, 0.99, driver=lambda obs: np.full(len(obs), 2))
+    assert (fast.actions == 0).any() and (own.actions == 0).any()
+    assert not np.array_equal(own.obs[:2000], fast.obs[:2000])
+    # the labels are the expert's decisions at the driver's states, not the driver's actions
+    env = _env(seed=5)
+    obs, present = env.reset()
+    want = []
+    for _ in range(120):
+        want.append(expert.decide(env.state)[present])
+        obs, *_ = env.step(np.full(present.shape, 2))
+        present = env.state.valid[:, 1:].copy()
+    np.testing.assert_array_equal(fast.actions, np.concatenate(want))
+
+
 def test_gap_rule_is_an_expert_too():
     env = _env()
     demos = collect_demonstrations(env, GapRule(), 100, 0.99)
@@ -83,7 +101,8 @@ def test_gap_rule_is_an_expert_too():
 
 def _cfg(**kw):
     return SocialTrainConfig(scenario="roundabout", timesteps=2 * 256, seed=4, init="imitation",
-                             imitation_steps=40, imitation_epochs=2, ppo=PPOConfig(n_envs=4, minibatch=512), **kw)
+                             imitation_steps=40, imitation_epochs=2,
+                             imitation_minibatch=512, imitation_rounds=1, ppo=PPOConfig(n_envs=4, minibatch=512), **kw)
 
 
 def test_imitation_start_differs_from_random_and_seeded_runs_reproduce():
@@ -95,7 +114,7 @@ def test_imitation_start_differs_from_random_and_seeded_runs_reproduce():
         np.testing.assert_array_equal(va.numpy(), vb.numpy(), err_msg=k)
     assert any(not torch.equal(va, vr) for va, vr in zip(a.state_dict().values(), r.state_dict().values(),
                                                          strict=True))
-    assert cost_a["imitation"] == cost_b["imitation"] and len(cost_a["imitation"]) == 3
+    assert cost_a["imitation"] == cost_b["imitation"] and len(cost_a["imitation"]) == 6
     assert "imitation" not in cost_r
 
 
@@ -103,10 +122,11 @@ def test_the_option_is_recorded_in_the_sidecars(tmp_path):
     path = train_social(_cfg(), tmp_path, n_episodes=2)
     side = json.loads(path.with_suffix(".json").read_text(encoding="utf-8"))
     assert side["init"] == "imitation"
-    assert side["imitation"] == {"expert": "scripted", "steps": 40, "epochs": 2, "horizon_m": 15.0}
+    assert side["imitation"] == {"expert": "gap-rule", "steps": 40, "epochs": 2, "minibatch": 512,
+                                 "rounds": 1, "horizon_m": 15.0}
     for phase in ("guides", "meta"):
         bc = side["training_cost"][phase]["imitation"]
-        assert [h["epoch"] for h in bc] == [0, 1, 2]
+        assert [(h["round"], h["epoch"]) for h in bc] == [(0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2)]
     g = json.loads((tmp_path / "guides.json").read_text(encoding="utf-8"))
     assert g["init"] == "imitation"
 
@@ -118,8 +138,10 @@ def test_bad_init_values():
         SocialTrainConfig(init="imitation", imitation_expert="human")
 
 
-def test_cli_bad_init_exits_2_with_one_line(capsys, tmp_path, monkeypatch):
+@pytest.mark.parametrize("argv, match", [(["--init", "warm"], "--init"),
+                                         (["--init", "imitation", "--imitation-expert", "human"], "imitation expert")])
+def test_cli_bad_init_exits_2_with_one_line(argv, match, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert run(["social", "--init", "warm"]) == 2
+    assert run(["social", *argv]) == 2
     err = [ln for ln in capsys.readouterr().err.strip().splitlines() if ln.startswith("isgmt-train: error:")]
-    assert len(err) == 1 and "--init" in err[0]
+    assert len(err) == 1 and match in err[0]
