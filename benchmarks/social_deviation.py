@@ -11,9 +11,10 @@ away from it however well it is initialised.
 
 Measured: the discounted return (γ = 0.99) and outcomes of the vehicles in the social
 slots ``slot % 4 == 0`` (a slot keeps its vehicle for the vehicle's trajectory) (a) when
-every vehicle follows GapRule, (b) when those slots' vehicles drive at the top speed
-and the others follow GapRule, (c) when every vehicle drives at the top speed; same
-worlds, seed, ego and β (``social_returns`` of ``benchmarks/social_returns.py``).
+every vehicle follows GapRule, (b) when those slots' vehicles deviate (:data:`DEVIATIONS`:
+always the top speed; brake later; brake only where their route gives way) and the
+others follow GapRule, (c) when every vehicle drives at the top speed; same worlds,
+seed, ego and β (``social_returns`` of ``benchmarks/social_returns.py``).
 
 Usage::
 
@@ -33,16 +34,52 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from social_returns import GapRule, social_returns  # noqa: E402
 
 
-class Deviants:
-    """GapRule for every vehicle but those in ``mask``'s slots, which always take the top speed."""
+class PriorityOnly(GapRule):
+    """GapRule that brakes only where its route gives way, not for an earlier arrival with priority."""
 
-    def __init__(self, mask: np.ndarray) -> None:
+    def decide(self, state) -> np.ndarray:
+        from isgmt_train.sim.multiagent import (
+            BASE_OBS_DIM,
+            CONFLICT_FEATURES,
+            N_CONFLICTING,
+            agent_observations,
+        )
+
+        R, vref = state.config.obs_range, state.layout.v_ref
+        o = agent_observations(state)
+        a = np.full(o.shape[:2], len(state.config.social_speeds) - 1, np.int64)
+        t_own_v = np.maximum(o[..., 2] * vref, 1.0)
+        for b in range(N_CONFLICTING):
+            c = BASE_OBS_DIM + CONFLICT_FEATURES * b
+            has, d_own, d_other, v_other, gives_way = (o[..., c + k] for k in range(CONFLICT_FEATURES))
+            t_own = np.maximum(d_own * R, 0) / t_own_v
+            t_other = np.maximum(d_other * R, 0) / np.maximum(v_other * vref, 1.0)
+            wait = ((has > 0) & (d_own > 0) & (d_own * R < self.horizon) & (gives_way > 0)
+                    & (t_other < t_own + 3.0))
+            a = np.where(wait, 0, a)
+        return a
+
+
+#: The deviations tried: always the top speed; GapRule braking only 7.5 m before the zone
+#: (later); GapRule without braking for earlier arrivals it has priority over.
+DEVIATIONS = {"fast": None, "late": lambda: GapRule(horizon=7.5), "priority-only": PriorityOnly}
+
+
+class Deviants:
+    """GapRule for every vehicle but those in ``mask``'s slots, which follow ``deviation``."""
+
+    def __init__(self, mask: np.ndarray, deviation: str = "fast") -> None:
         self.mask = np.asarray(mask, bool)
         self.rule = GapRule()
+        make = DEVIATIONS[deviation]
+        self.other = None if make is None else make()
 
     def decide(self, state) -> np.ndarray:
         a = self.rule.decide(state)
-        a[:, self.mask] = len(state.config.social_speeds) - 1
+        if self.other is None:
+            a[:, self.mask] = len(state.config.social_speeds) - 1
+        else:
+            a[:, self.mask] = self.other.decide(state)[:, self.mask]
         return a
 
 
@@ -53,6 +90,7 @@ def main(argv=None) -> dict:
     p.add_argument("--betas", default="0,3")
     p.add_argument("--worlds", type=int, default=256)
     p.add_argument("--steps", type=int, default=300)
+    p.add_argument("--deviations", default="fast,late,priority-only")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
     from isgmt_train.sim.config import SimConfig
@@ -61,12 +99,14 @@ def main(argv=None) -> dict:
     group = np.arange(S) % 4 == 0
     rows = []
     for beta in (float(b) for b in args.betas.split(",")):
-        for name, pol in (("all GapRule", GapRule()), ("group fast, others GapRule", Deviants(group)),
-                          ("all fast", "fast")):
+        pops = [("all GapRule", GapRule())]
+        pops += [(f"group {d}, others GapRule", Deviants(group, d)) for d in args.deviations.split(",")]
+        pops += [("all fast", "fast")]
+        for name, pol in pops:
             for who, slots in (("group", group), ("others", ~group)):
                 r = social_returns(pol, args.scenario, beta, args.ego, args.worlds, args.steps, slots=slots)
                 rows.append({"beta": beta, "population": name, "vehicles_of": who, **r})
-                print(f"β={beta:+.1f} {name:27s} {who:6s} n={r['vehicles']:5d} exit {r['exit']:.3f} "
+                print(f"β={beta:+.1f} {name:36s} {who:6s} n={r['vehicles']:5d} exit {r['exit']:.3f} "
                       f"col-ego {r['collide_ego']:.3f} col-soc {r['collide_social']:.3f} cut {r['cut']:.3f} "
                       f"G.99 {r['return_g0.99']:+.3f}", flush=True)
     out = {"scenario": args.scenario, "ego": args.ego, "worlds": args.worlds, "steps": args.steps,

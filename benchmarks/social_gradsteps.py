@@ -87,24 +87,68 @@ def brake_split(policy, beta: float, n_worlds: int = 128, n_steps: int = 300, se
             "p_other": (sums[False] / max(counts[False], 1)).tolist()}
 
 
-def measure(policy, beta: float, episodes: int, with_probs: bool) -> dict:
-    """The arm's numbers at one β (see the module docstring)."""
+def guides_with_clone_kl(cfg, steps: int, weight: float, progress):
+    """``train_guides`` with ``weight · KL(π_clone(·|s) ‖ π(·|s))`` added to the PPO loss (same seeds and worlds).
+
+    ``π_clone`` is the guides' network right after the imitation, frozen; the KL is over
+    each rollout's visited states (each through its own head), in closed form.
+    """
+    import copy
+
+    import torch
+
+    from isgmt_train.social.guides import BETA_BARS, DiscreteBetas, GuidePolicies
+    from isgmt_train.social.train import _env, _imitate, _run
+
+    if cfg.init != "imitation":
+        raise SystemExit("--clone-kl needs --init imitation")
+    torch.manual_seed(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    env = _env(cfg, DiscreteBetas(BETA_BARS), cfg.seed)
+    guides = GuidePolicies(cfg.hidden, len(env.config.social_speeds))
+    guides.actor.sample_block_steps = cfg.ppo.sample_block
+    bc = _imitate(cfg, guides, DiscreteBetas(BETA_BARS), cfg.seed + 1000, gen)
+    clone = copy.deepcopy(guides)
+
+    def extra(roll):
+        with torch.no_grad():
+            logp = torch.log_softmax(clone.policy(torch.from_numpy(roll.obs)), -1)
+
+        def loss(idx, logits):
+            lp = logp[idx]
+            return weight * (lp.exp() * (lp - torch.log_softmax(logits, -1))).sum(-1).mean()
+
+        return loss
+
+    hist, cost = _run(env, guides, steps, cfg, gen, progress, 0, steps, extra, imitation=bc)
+    return guides, hist, cost
+
+
+def measure(policy, beta: float, episodes: int, with_probs: bool, rows_only: bool = False) -> dict:
+    """The arm's numbers at one β (see the module docstring); ``rows_only``: the behaviour rows only."""
     from isgmt_train.social.behaviour import behaviour_row
 
-    ret = social_returns(policy, SCENARIO, beta, "scripted-careful", 128, 300)
-    row = {"beta": beta, "returns": {k: ret[k] for k in ("vehicles", "exit", "collide_ego", "collide_social",
-                                                         "cut", "return_g0.99", "return_g0.99_finished")}}
+    row: dict = {"beta": beta}
+    if not rows_only:
+        ret = social_returns(policy, SCENARIO, beta, "scripted-careful", 128, 300)
+        row["returns"] = {k: ret[k] for k in ("vehicles", "exit", "collide_ego", "collide_social", "cut",
+                                              "return_g0.99", "return_g0.99_finished")}
     for ego in ("always-fast", "scripted-careful"):
         b = behaviour_row(policy, SCENARIO, beta, ego, episodes, TABLE_SEED)
         row[ego] = {k: b.get(k) for k in ("social_mean_speed", "yield_rate", "ego_collision_rate",
                                           "ego_deadlock_rate", "social_collision_rate")}
-    if with_probs:
+    if with_probs and not rows_only:
         row["probs"] = brake_split(policy, beta)
     return row
 
 
 def _line(name: str, r: dict) -> str:
-    ret, fast = r["returns"], r["always-fast"]
+    fast = r["always-fast"]
+    if "returns" not in r:
+        return (f"{name} β={r['beta']:+.1f}: fast ego: yield {fast['yield_rate']:.3f} soc-soc "
+                f"{fast['social_collision_rate']:.4f} ego CR {fast['ego_collision_rate']:.3f} | careful ego: yield "
+                f"{r['scripted-careful']['yield_rate']:.3f} soc-soc {r['scripted-careful']['social_collision_rate']:.4f}")
+    ret = r["returns"]
     s = (f"{name} β={r['beta']:+.1f}: contacts {ret['collide_social']:.3f} exit {ret['exit']:.3f} "
          f"G.99 {ret['return_g0.99']:+.3f} | fast ego: yield {fast['yield_rate']:.3f} "
          f"soc-soc {fast['social_collision_rate']:.4f} ego CR {fast['ego_collision_rate']:.3f} | careful ego: "
@@ -126,6 +170,8 @@ def table(paths) -> str:
                 name = f"e{d['epochs']}/m{d['minibatch']}/b{d['sample_block']}"
                 if d.get("gae_lambda", 0.95) != 0.95:
                     name += f"/λ{d['gae_lambda']:g}"
+                if d.get("clone_kl"):
+                    name += f"/KL-to-clone {d['clone_kl']:g}"
                 if d.get("ent_coef", 0.005) != 0.005:
                     name += f"/ent{d['ent_coef']:g}"
                 if d.get("init", "random") != "random":
@@ -165,6 +211,10 @@ def main(argv=None) -> dict:
     p.add_argument("--timesteps", type=int, default=240_000, help="world steps of the guide phase")
     p.add_argument("--betas", default="0,3")
     p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--clone-kl", type=float, default=0.0,
+                   help="with --init imitation: add C·KL(clone ‖ π) on the visited states to the PPO loss "
+                        "(AlphaStar's regulariser towards the supervised policy; not in the package)")
+    p.add_argument("--rows-only", action="store_true", help="only the behaviour rows (and their Spearman ρ)")
     p.add_argument("--reference", action="store_true", help="scripted, GapRule and all-9 m/s instead of training")
     p.add_argument("--json", default=None)
     p.add_argument("--table", nargs="+", default=None, help="print the markdown table of these JSON files and stop")
@@ -206,17 +256,19 @@ def main(argv=None) -> dict:
         kw = ({"init": args.init, "imitation_expert": args.expert, "imitation_rounds": args.rounds}
               if args.init != "random" else {})
         cfg = SocialTrainConfig(scenario=SCENARIO, timesteps=max(2 * args.timesteps, 2), seed=SEED, ppo=ppo, **kw)
-        guides, hist, cost = train_guides(cfg, args.timesteps,
-                                          lambda d, t: print(f"{d}/{t} world steps, "
-                                                             f"{time.perf_counter() - t0:.0f} s", flush=True))
+        prog = lambda d, t: print(f"{d}/{t} world steps, {time.perf_counter() - t0:.0f} s", flush=True)  # noqa: E731
+        if args.clone_kl > 0:
+            guides, hist, cost = guides_with_clone_kl(cfg, args.timesteps, args.clone_kl, prog)
+        else:
+            guides, hist, cost = train_guides(cfg, args.timesteps, prog)
         out.update({"epochs": args.epochs, "minibatch": args.minibatch, "sample_block": args.block,
-                    "gae_lambda": args.gae_lambda, "ent_coef": args.ent_coef,
+                    "gae_lambda": args.gae_lambda, "ent_coef": args.ent_coef, "clone_kl": args.clone_kl,
                     "init": args.init, "expert": args.expert if args.init != "random" else None,
                     "rounds": args.rounds if args.init != "random" else None,
                     "timesteps": args.timesteps, "training_cost": cost,
                     "history": hist})
         if "imitation" in cost:
-            bc = cost["imitation"]
+            bc = cost["imitation"]["history"]
             print(f"imitation: loss {bc[0]['imitation_loss']:.3f} -> {bc[-1]['imitation_loss']:.3f}, accuracy "
                   f"{bc[0]['accuracy']:.3f} -> {bc[-1]['accuracy']:.3f}", flush=True)
         if hist:
@@ -224,11 +276,21 @@ def main(argv=None) -> dict:
                   f"last 3 {np.mean([h['mean_reward'] for h in hist[-3:]]):.4f}", flush=True)
         for beta in betas:
             k = int(np.argmin(np.abs(BETA_BARS - beta)))
-            r = measure(guide_head(guides, k, args.block), beta, args.episodes, with_probs=True)
+            r = measure(guide_head(guides, k, args.block), beta, args.episodes, with_probs=True,
+                        rows_only=args.rows_only)
             rows.append(r)
             tag = args.init if args.init == "random" else f"{args.init}:{args.expert}:dagger{args.rounds}"
             print(_line(f"e{args.epochs}/m{args.minibatch}/b{args.block}/λ{args.gae_lambda:g}/{tag}", r), flush=True)
         out["rows"] = rows
+        if len(rows) > 2:
+            from isgmt_train.social.behaviour import spearman
+
+            out["spearman"] = {ego: {c: spearman(betas, [r[ego][c] for r in rows])
+                                     for c in ("yield_rate", "ego_collision_rate")}
+                               for ego in ("always-fast", "scripted-careful")}
+            out["mean_social_collision_rate"] = {ego: float(np.mean([r[ego]["social_collision_rate"] for r in rows]))
+                                                 for ego in ("always-fast", "scripted-careful")}
+            print("Spearman", out["spearman"], "mean soc-soc", out["mean_social_collision_rate"], flush=True)
     out["wall_s"] = time.perf_counter() - t0
     if args.json:
         from isgmt_data._atomic import write_text_atomic

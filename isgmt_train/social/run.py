@@ -244,7 +244,9 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
         meta.actor.sample_block_steps = cfg.ppo.sample_block
         meta.load_state_dict(saved["meta"])
         m_hist, m_cost = saved["state"]["meta_history"], saved["state"]["meta_cost"]
-    train_wall = g_cost["wall_time_s"] + m_cost["wall_time_s"]
+    # PPO's wall time plus the imitation's (its demonstration steps are not in world_steps)
+    train_wall = sum(c["wall_time_s"] + (c["imitation"]["wall_time_s"] if "imitation" in c else 0.0)
+                     for c in (g_cost, m_cost))
     stage("behaviour table")
     steps = g_cost["world_steps"] + m_cost["world_steps"]
     agent = g_cost["agent_steps"] + m_cost["agent_steps"]

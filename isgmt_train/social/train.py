@@ -167,7 +167,7 @@ def _env(cfg: SocialTrainConfig, beta: Any, seed: int) -> MultiAgentSocialEnv:
                                ego_policy=make_ego(cfg.ego, config, cfg.ppo.n_envs))
 
 
-def _imitate(cfg: SocialTrainConfig, model, beta: Any, seed: int, gen: torch.Generator) -> list[dict] | None:
+def _imitate(cfg: SocialTrainConfig, model, beta: Any, seed: int, gen: torch.Generator) -> dict | None:
     """Behaviour cloning of the expert into ``model`` when ``cfg.init == "imitation"`` (else None).
 
     Round 0 clones the expert on its own rollout; each of the ``imitation_rounds`` DAgger
@@ -175,10 +175,12 @@ def _imitate(cfg: SocialTrainConfig, model, beta: Any, seed: int, gen: torch.Gen
     visits, and fits again on all samples so far (:mod:`isgmt_train.social.imitation`).
     The demonstrations come from their own worlds (seeds ``seed + round``), so the PPO
     rollouts that follow start from the same worlds as without imitation. Returns the
-    per-epoch history with each entry's ``round``.
+    per-epoch ``history`` (each entry with its ``round``), the demonstration ``samples``
+    and ``world_steps`` and the ``wall_time_s`` of the whole imitation.
     """
     if cfg.init != "imitation":
         return None
+    t0 = time.perf_counter()
     expert = make_expert(cfg.imitation_expert, cfg.imitation_horizon)
     parts, history = [], []
     for rnd in range(cfg.imitation_rounds + 1):
@@ -188,13 +190,15 @@ def _imitate(cfg: SocialTrainConfig, model, beta: Any, seed: int, gen: torch.Gen
         hist = behaviour_cloning(model, concat(parts), cfg.imitation_epochs, cfg.imitation_minibatch, cfg.ppo.lr,
                                  gen, cfg.ppo.vf_coef)
         history += [{"round": rnd, **h} for h in hist]
-    return history
+    return {"history": history, "samples": int(sum(len(d.actions) for d in parts)),
+            "world_steps": (cfg.imitation_rounds + 1) * cfg.imitation_steps * cfg.ppo.n_envs,
+            "wall_time_s": time.perf_counter() - t0}
 
 
 def _run(env, model, steps: int, cfg: SocialTrainConfig, gen, progress, done0: int, total: int,
          extra: Callable | None = None, on_rollout: Callable | None = None, saved: dict | None = None,
          checkpoint: Callable[[Callable[[], dict], int, bool], None] | None = None,
-         imitation: list[dict] | None = None) -> tuple[list[dict], dict]:
+         imitation: dict | None = None) -> tuple[list[dict], dict]:
     """PPO iterations until ``steps`` world steps; returns the history and the cost.
 
     ``imitation`` (the behaviour-cloning history of :func:`_imitate`, if any) is kept in

@@ -114,7 +114,8 @@ def test_imitation_start_differs_from_random_and_seeded_runs_reproduce():
         np.testing.assert_array_equal(va.numpy(), vb.numpy(), err_msg=k)
     assert any(not torch.equal(va, vr) for va, vr in zip(a.state_dict().values(), r.state_dict().values(),
                                                          strict=True))
-    assert cost_a["imitation"] == cost_b["imitation"] and len(cost_a["imitation"]) == 6
+    assert cost_a["imitation"]["history"] == cost_b["imitation"]["history"]
+    assert len(cost_a["imitation"]["history"]) == 6 and cost_a["imitation"]["world_steps"] == 2 * 40 * 4
     assert "imitation" not in cost_r
 
 
@@ -125,7 +126,7 @@ def test_the_option_is_recorded_in_the_sidecars(tmp_path):
     assert side["imitation"] == {"expert": "gap-rule", "steps": 40, "epochs": 2, "minibatch": 512,
                                  "rounds": 1, "horizon_m": 15.0}
     for phase in ("guides", "meta"):
-        bc = side["training_cost"][phase]["imitation"]
+        bc = side["training_cost"][phase]["imitation"]["history"]
         assert [(h["round"], h["epoch"]) for h in bc] == [(0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2)]
     g = json.loads((tmp_path / "guides.json").read_text(encoding="utf-8"))
     assert g["init"] == "imitation"
@@ -145,3 +146,33 @@ def test_cli_bad_init_exits_2_with_one_line(argv, match, capsys, tmp_path, monke
     assert run(["social", *argv]) == 2
     err = [ln for ln in capsys.readouterr().err.strip().splitlines() if ln.startswith("isgmt-train: error:")]
     assert len(err) == 1 and match in err[0]
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_a_stopped_imitation_run_resumes_to_the_same_files(tmp_path):
+    from isgmt_train.weights import load_weights
+
+    full, part = tmp_path / "full", tmp_path / "part"
+    train_social(_cfg(), full, n_episodes=2, checkpoint_every=1)
+    calls = []
+
+    def stop_after_first(done, total):
+        calls.append(done)
+        if len(calls) == 1:  # one PPO rollout after the guides' imitation
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        train_social(_cfg(), part, stop_after_first, n_episodes=2, checkpoint_every=1)
+    train_social(_cfg(), part, n_episodes=2, checkpoint_every=1, resume=True)
+    for name, kind in (("social.pt", "social"), ("guides.pt", "social-guides")):
+        (sa, ma), (sb, mb) = load_weights(full / name, kind=kind), load_weights(part / name, kind=kind)
+        for k in sa:
+            np.testing.assert_array_equal(sa[k].numpy(), sb[k].numpy(), err_msg=f"{name}: {k}")
+        assert ma["init"] == mb["init"] == "imitation"
+    ca = json.loads((full / "social.json").read_text(encoding="utf-8"))["training_cost"]
+    cb = json.loads((part / "social.json").read_text(encoding="utf-8"))["training_cost"]
+    for phase in ("guides", "meta"):
+        assert ca[phase]["imitation"]["history"] == cb[phase]["imitation"]["history"]
