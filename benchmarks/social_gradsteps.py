@@ -208,6 +208,7 @@ def main(argv=None) -> dict:
     p.add_argument("--init", default="random", help="random | imitation (0 --timesteps: the cloned start)")
     p.add_argument("--expert", default="scripted", help="imitation expert: scripted | gap-rule")
     p.add_argument("--rounds", type=int, default=3, help="DAgger rounds of the imitation")
+    p.add_argument("--imitation-epochs", type=int, default=4, help="behaviour-cloning epochs per round")
     p.add_argument("--timesteps", type=int, default=240_000, help="world steps of the guide phase")
     p.add_argument("--betas", default="0,3")
     p.add_argument("--episodes", type=int, default=200)
@@ -253,8 +254,8 @@ def main(argv=None) -> dict:
     else:
         ppo = PPOConfig(epochs=args.epochs, minibatch=args.minibatch, sample_block=args.block,
                         gae_lambda=args.gae_lambda, ent_coef=args.ent_coef)
-        kw = ({"init": args.init, "imitation_expert": args.expert, "imitation_rounds": args.rounds}
-              if args.init != "random" else {})
+        kw = ({"init": args.init, "imitation_expert": args.expert, "imitation_rounds": args.rounds,
+               "imitation_epochs": args.imitation_epochs} if args.init != "random" else {})
         cfg = SocialTrainConfig(scenario=SCENARIO, timesteps=max(2 * args.timesteps, 2), seed=SEED, ppo=ppo, **kw)
         prog = lambda d, t: print(f"{d}/{t} world steps, {time.perf_counter() - t0:.0f} s", flush=True)  # noqa: E731
         if args.clone_kl > 0:
@@ -265,6 +266,7 @@ def main(argv=None) -> dict:
                     "gae_lambda": args.gae_lambda, "ent_coef": args.ent_coef, "clone_kl": args.clone_kl,
                     "init": args.init, "expert": args.expert if args.init != "random" else None,
                     "rounds": args.rounds if args.init != "random" else None,
+                    "imitation_epochs": args.imitation_epochs if args.init != "random" else None,
                     "timesteps": args.timesteps, "training_cost": cost,
                     "history": hist})
         if "imitation" in cost:
