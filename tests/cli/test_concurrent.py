@@ -51,6 +51,7 @@ def _hold(target: Path, fork_child: bool = False) -> subprocess.Popen:
         from isgmt_data._atomic import output_lock
         with output_lock({str(target)!r}):
             if {fork_child!r} and os.fork() == 0:
+                print("ready", flush=True)  # after fork() returned here: its hooks have run
                 time.sleep(600)  # a worker that outlives its parent
                 os._exit(0)
             print("ready", flush=True)
@@ -59,8 +60,10 @@ def _hold(target: Path, fork_child: bool = False) -> subprocess.Popen:
     proc = subprocess.Popen([sys.executable, "-c", code], env=ENV, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
     _wait_for_holder(target, proc)
-    # the lock shows before the fork: a holder killed in between had no child to test
-    assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
+    # the lock shows before the fork: a holder killed before its child exists, or before
+    # the child's at-fork hook has let go of the lock, would not test the child
+    for _ in range(2 if fork_child else 1):
+        assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
     return proc
 
 
