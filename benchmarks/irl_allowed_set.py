@@ -31,10 +31,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import spearmanr
+import pandas as pd
+from irl_recovery import recovery_metrics  # a sibling script: benchmarks/ is on sys.path when run
 
 from isgmt_data.irl.estimator import MaxEntBetaEstimator
-from isgmt_data.irl.types import DecisionFeatures
+from isgmt_data.irl.types import DecisionFeatures, chosen_first
 from isgmt_data.scenes import get_scene
 from isgmt_data.synth.right_of_way import RightOfWayConfig
 from isgmt_data.synth.traffic import (
@@ -51,15 +52,9 @@ ROUND_SITES = {"neuweiler", "thiergarten", "kackertstrasse"}
 def features(res, valid: np.ndarray, keep: np.ndarray) -> DecisionFeatures:
     """The generator's decisions ``keep`` as IRL features, the chosen candidate first."""
     d = res.decisions
-    k = d["choice"][keep]
-    n_cand = d["r1"].shape[1]
-    order = np.argsort(np.arange(n_cand)[None, :] != k[:, None], axis=1, kind="stable")
-
-    def take(a):
-        return np.take_along_axis(a[keep], order, axis=1)
-
+    r1, r2, ok = chosen_first(d["choice"][keep], d["r1"][keep], d["r2"][keep], valid[keep])
     n_veh = len(res.beta)
-    return DecisionFeatures(r1=take(d["r1"]), r2=take(d["r2"]), valid=take(valid), vehicle=d["vehicle"][keep],
+    return DecisionFeatures(r1=r1, r2=r2, valid=ok, vehicle=d["vehicle"][keep],
                             recording_id=np.zeros(n_veh, np.int64), track_id=np.arange(n_veh),
                             vehicle_class=res.vehicle_class)
 
@@ -72,12 +67,11 @@ def r2_range(r2: np.ndarray, mask: np.ndarray) -> float:
 
 
 def fit_row(res, f: DecisionFeatures) -> dict:
+    """λ̂ and the recovery of β̂ on the identifiable vehicles (:func:`irl_recovery.recovery_metrics`)."""
     est = MaxEntBetaEstimator().fit(f)
     m = est.identifiable_
-    b, bt = est.beta_[m], res.beta[m]
-    return {"lambda_hat": float(est.lambda_), "n_identifiable": int(m.sum()),
-            "spearman": float(spearmanr(b, bt)[0]) if m.sum() > 2 else None,
-            "rmse": float(np.sqrt(np.mean((b - bt) ** 2))) if m.any() else None}
+    joined = pd.DataFrame({"beta": est.beta_[m], "beta_true": res.beta[m], "beta_se": est.beta_se_[m]})
+    return {"lambda_hat": float(est.lambda_), "n_identifiable": int(m.sum()), **recovery_metrics(joined)}
 
 
 def main() -> None:

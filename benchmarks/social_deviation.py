@@ -33,36 +33,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from social_returns import GapRule, social_returns  # noqa: E402
 
-
-class PriorityOnly(GapRule):
-    """GapRule that brakes only where its route gives way, not for an earlier arrival with priority."""
-
-    def decide(self, state) -> np.ndarray:
-        from isgmt_train.sim.multiagent import (
-            BASE_OBS_DIM,
-            CONFLICT_FEATURES,
-            N_CONFLICTING,
-            agent_observations,
-        )
-
-        R, vref = state.config.obs_range, state.layout.v_ref
-        o = agent_observations(state)
-        a = np.full(o.shape[:2], len(state.config.social_speeds) - 1, np.int64)
-        t_own_v = np.maximum(o[..., 2] * vref, 1.0)
-        for b in range(N_CONFLICTING):
-            c = BASE_OBS_DIM + CONFLICT_FEATURES * b
-            has, d_own, d_other, v_other, gives_way = (o[..., c + k] for k in range(CONFLICT_FEATURES))
-            t_own = np.maximum(d_own * R, 0) / t_own_v
-            t_other = np.maximum(d_other * R, 0) / np.maximum(v_other * vref, 1.0)
-            wait = ((has > 0) & (d_own > 0) & (d_own * R < self.horizon) & (gives_way > 0)
-                    & (t_other < t_own + 3.0))
-            a = np.where(wait, 0, a)
-        return a
-
-
 #: The deviations tried: always the top speed; GapRule braking only 7.5 m before the zone
 #: (later); GapRule without braking for earlier arrivals it has priority over.
-DEVIATIONS = {"fast": None, "late": lambda: GapRule(horizon=7.5), "priority-only": PriorityOnly}
+DEVIATIONS = {"fast": None, "late": lambda: GapRule(horizon=7.5), "priority-only": lambda: GapRule(yield_to_earlier=False)}
 
 
 class Deviants:

@@ -66,10 +66,14 @@ class GapRule:
     ----------
     horizon : float
         Distance to the zone entry [m] within which the rule brakes.
+    yield_to_earlier : bool
+        Also brake for a vehicle that reaches the entry first where this one has the right
+        of way; False: brake only where its own route gives way.
     """
 
-    def __init__(self, horizon: float = 15.0) -> None:
+    def __init__(self, horizon: float = 15.0, yield_to_earlier: bool = True) -> None:
         self.horizon = horizon
+        self.yield_to_earlier = yield_to_earlier
 
     def decide(self, state: WorldState) -> np.ndarray:
         """Speed actions (n_worlds, n_social), int64."""
@@ -82,8 +86,8 @@ class GapRule:
             has, d_own, d_other, v_other, gives_way = (o[..., c + k] for k in range(CONFLICT_FEATURES))
             t_own = np.maximum(d_own * R, 0) / t_own_v
             t_other = np.maximum(d_other * R, 0) / np.maximum(v_other * vref, 1.0)
-            wait = ((has > 0) & (d_own > 0) & (d_own * R < self.horizon)
-                    & ((gives_way > 0) | (t_other < t_own)) & (t_other < t_own + 3.0))
+            yields = (gives_way > 0) | (t_other < t_own) if self.yield_to_earlier else gives_way > 0
+            wait = (has > 0) & (d_own > 0) & (d_own * R < self.horizon) & yields & (t_other < t_own + 3.0)
             a = np.where(wait, 0, a)
         return a
 
@@ -162,7 +166,6 @@ def collect_demonstrations(env: MultiAgentSocialEnv, expert, n_steps: int, gamma
     rew_b = np.zeros((T, W, S))
     pres_b = np.zeros((T, W, S), bool)
     done_b = np.zeros((T, W, S), bool)
-    term_b = np.zeros((T, W, S), bool)
     for t in range(T):
         obs_b[t], pres_b[t] = obs, present
         a = expert.decide(env.state)
@@ -172,7 +175,7 @@ def collect_demonstrations(env: MultiAgentSocialEnv, expert, n_steps: int, gamma
             if present.any():
                 a[present] = driver(obs[present])
         obs, r, done, _, _ = env.step(a)
-        rew_b[t], done_b[t], term_b[t] = r, done, env.last_terminal
+        rew_b[t], done_b[t] = r, done
         present = env.state.valid[:, 1:].copy()
     # λ = 1 with zero values: the discounted reward sums, a reset cuts with a 0 bootstrap
     _, ret = gae(rew_b, np.zeros((T + 1, W, S)), pres_b, done_b, done_b, gamma, 1.0)
