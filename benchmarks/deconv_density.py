@@ -69,11 +69,15 @@ def generate(cache: Path, spec: str) -> None:
     from isgmt_data.irl import extract_betas, write_betas
     from isgmt_data.synth import generate_dataset
 
-    name, ds, loc, n, dur, seed, dens = spec.split(":")
+    from isgmt_data.synth.traffic import TrafficConfig
+
+    # NAME:DATASET:LOCATION:N:SECONDS:SEED:DENSITY[:ARRIVAL_RATE per entry, 1/s]
+    name, ds, loc, n, dur, seed, dens, *rate = spec.split(":")
+    traffic = TrafficConfig(arrival_rate=float(rate[0])) if rate else None
     root = cache / name / f"{ds}-dataset-v1.1"
     if not (root / "groundtruth" / "density.json").is_file():
         generate_dataset(root, dataset=ds, location=loc, n_recordings=int(n), duration_s=float(dur),
-                         seed=int(seed), density=dens)
+                         seed=int(seed), density=dens, traffic=traffic)
     if not (cache / name / "betas.parquet").is_file():
         t0 = time.perf_counter()
         table, prov = extract_betas(root, ds, loc)
@@ -128,6 +132,8 @@ def chain(cache: Path, n_bootstrap: int, names: list[str] | None = None) -> list
             "share_negative_truth": share_true,
             "share_negative_deconvolution": unc["share_negative"],
             "share_negative_within_interval": bool(unc["share_negative"][1] <= share_true <= unc["share_negative"][2]),
+            # the recorded drivers' own share (the truth above is the stand-in's population share)
+            "share_negative_sample": float((truth["beta"] < 0).mean()),
             "mean_truth": float(np.trapezoid(x * p, x)),
             "mean_deconvolution": unc["mean"],
             "posterior_interval_coverage": float(np.mean((lo <= bt) & (bt <= hi))),
