@@ -63,6 +63,15 @@ def synth(
             "whose roundabouts can lock, docs/synthetic-data.md).",
         ),
     ] = False,
+    arrival_rate: Annotated[
+        float | None,
+        typer.Option(
+            "--arrival-rate",
+            help="Mean arrivals per second on each entry arm [1/s]. Default by scene kind: "
+            "0.2 at intersections and 0.06 at roundabouts without right of way (faster "
+            "roundabouts can lock), 0.1 / 0.05 / 0.08 (T / 4-way / roundabout) with it.",
+        ),
+    ] = None,
 ) -> None:
     """Write synthetic drone recordings whose drivers have known aggressiveness β.
 
@@ -78,6 +87,10 @@ def synth(
     from isgmt_data.synth.traffic import TrafficConfig
 
     ds, _loc, _lam = check_request(dataset, location, recordings, duration, lam)
+    if arrival_rate is not None and not 0.0 < arrival_rate < float("inf"):
+        from isgmt_data.errors import InputError
+
+        raise InputError(f"--arrival-rate must be a positive number of arrivals per second, got {arrival_rate:g}")
     density_for(density, _loc.slug)  # an unknown name fails before anything is written
     check_output(dataset_root(out, ds), "folder")
     # two runs would interleave their recordings: one at a time, by --out as given (the same
@@ -100,7 +113,7 @@ def synth(
             progress=lambda k: bar.advance(task, k),
             density=density,
             measurement=MeasurementConfig() if measured else None,
-            traffic=TrafficConfig(right_of_way=RightOfWayConfig(enabled=right_of_way)),
+            traffic=TrafficConfig(arrival_rate=arrival_rate, right_of_way=RightOfWayConfig(enabled=right_of_way)),
         )
     print(
         f"wrote {recordings} synthetic recording(s) to {root / 'data'} "

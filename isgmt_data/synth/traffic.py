@@ -68,7 +68,11 @@ TRUCK_WIDTH: tuple[float, float] = (2.4, 2.6)
 #: 0.05 does not (seeds 0 and 1).
 DEFAULT_ARRIVAL_RATE: dict[str, float] = {"t-intersection": 0.1, "4-way": 0.05, "roundabout": 0.08}
 #: Default arrivals per second on each entry arm without right of way (the earlier model).
-FREE_ARRIVAL_RATE: dict[str, float] = {"t-intersection": 0.2, "4-way": 0.2, "roundabout": 0.1}
+#: At a roundabout without priority the ring can lock (two cooperative drivers each waiting
+#: for the other, docs/synthetic-data.md): at 0.1 3 of 16 runs of 1800 s locked (Thiergarten
+#: and Neuweiler, seeds 0-7), at 0.08 and 0.06 none, the longest standing 41 s and 15 s
+#: (``benchmarks/synth_lock_rate.py``, ninth session).
+FREE_ARRIVAL_RATE: dict[str, float] = {"t-intersection": 0.2, "4-way": 0.2, "roundabout": 0.06}
 
 
 @dataclass(frozen=True)

@@ -194,6 +194,24 @@ def test_cli(tmp_path, capsys):
     assert run(["synth", "--help"]) == 0
 
 
+def test_cli_arrival_rate(tmp_path, capsys):
+    """--arrival-rate reaches the traffic (fewer vehicles at a lower rate); a bad one is refused."""
+    from isgmt_data.cli import run
+
+    counts = {}
+    for rate in ("0.02", "0.3"):
+        root = tmp_path / rate / "inD-dataset-v1.1"
+        assert run(["synth", "--out", str(root), "--duration", "60", "--seed", "3", "--arrival-rate", rate]) == 0
+        counts[rate] = len((root / "data" / "30_tracksMeta.csv").read_text().splitlines()) - 1
+    assert counts["0.02"] < counts["0.3"] / 3, counts
+    capsys.readouterr()
+    for bad in ("0", "-0.1", "inf"):
+        assert run(["synth", "--out", str(tmp_path / "bad"), "--arrival-rate", bad]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "--arrival-rate" in err
+    assert not (tmp_path / "bad").exists()
+
+
 def _decision_gaps(traffic):
     """Steps between consecutive decisions of each vehicle, and which ones were slow."""
     d = traffic.decisions
