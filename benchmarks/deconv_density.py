@@ -68,7 +68,6 @@ def _share_below_zero(x: np.ndarray, p: np.ndarray) -> float:
 def generate(cache: Path, spec: str) -> None:
     from isgmt_data.irl import extract_betas, write_betas
     from isgmt_data.synth import generate_dataset
-
     from isgmt_data.synth.traffic import TrafficConfig
 
     # NAME:DATASET:LOCATION:N:SECONDS:SEED:DENSITY[:ARRIVAL_RATE per entry, 1/s]
