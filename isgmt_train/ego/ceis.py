@@ -199,6 +199,7 @@ def _train_record(res: TrainResult, training: TrainingDistribution, config: EgoT
         "trained_on_ess_fraction": training.ess_fraction(seed=subseed(config.seed, k, _ESS)),
         "train_steps": res.steps,
         "train_wall_s": round(res.wall_s, 3),
+        "train_wall_complete": res.wall_complete,
         "train_steps_per_s": res.steps_per_s,
         "train_outcomes": res.outcomes,
         "train_mean_return": res.mean_return if math.isfinite(res.mean_return) else None,
@@ -211,11 +212,12 @@ def _train_record(res: TrainResult, training: TrainingDistribution, config: EgoT
 def _result_fields(res: TrainResult) -> dict[str, Any]:
     """What the final sidecar needs of the last training call (kept in checkpoints)."""
     return {"steps": res.steps, "wall_s": res.wall_s, "outcomes": res.outcomes,
-            "mean_return": res.mean_return}
+            "mean_return": res.mean_return, "wall_complete": res.wall_complete}
 
 
 def _result_from(fields: dict[str, Any]) -> TrainResult:
-    return TrainResult(None, fields["steps"], fields["wall_s"], fields["outcomes"], fields["mean_return"])
+    return TrainResult(None, fields["steps"], fields["wall_s"], fields["outcomes"], fields["mean_return"],
+                       wall_complete=fields.get("wall_complete", True))
 
 
 def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | None = None,

@@ -38,7 +38,11 @@ class TrainResult:
     steps : int
         Env steps learned in this call.
     wall_s : float
-        Wall time of ``learn`` [s].
+        Wall time of ``learn`` [s], summed over the sessions of a resumed call.
+    wall_complete : bool
+        False when the call was resumed from a checkpoint that did not record the time
+        spent before it (written before the wall time was carried): ``wall_s`` is then
+        only the time since the resume.
     outcomes : dict of str to int
         Episodes that ended during training, per outcome.
     mean_return : float
@@ -56,10 +60,11 @@ class TrainResult:
     def __init__(self, model: Any, steps: int, wall_s: float, outcomes: dict[str, int],
                  mean_return: float, learning_rates: list[float] | None = None,
                  log_weights: np.ndarray | None = None,
-                 curve: list[dict[str, float]] | None = None) -> None:
+                 curve: list[dict[str, float]] | None = None, wall_complete: bool = True) -> None:
         self.model = model
         self.steps = steps
         self.wall_s = wall_s
+        self.wall_complete = wall_complete
         self.outcomes = outcomes
         self.mean_return = mean_return
         self.learning_rates = list(learning_rates or [])
@@ -316,8 +321,12 @@ def train_model(config: EgoTrainConfig, training: Any, *, seed: int | None = Non
         model.set_random_seed(seed)
         fresh, start, first = False, model.num_timesteps, 0
     cb = _callback(steps, progress, start)
+    # the wall time carries over a resume (a run of the paper's budget spans sessions)
+    wall_before, wall_complete = 0.0, True
     if resume is not None:
         cb.load_state(resume["callback"])
+        wall_complete = "wall_s" in resume
+        wall_before = float(resume.get("wall_s", 0.0))
     t0 = time.perf_counter()
     for c in range(first, n_chunks):
         if c > 0:
@@ -332,14 +341,15 @@ def train_model(config: EgoTrainConfig, training: Any, *, seed: int | None = Non
         model.learn(total_timesteps=call, callback=cb, reset_num_timesteps=fresh and c == 0,
                     progress_bar=False)
         if on_chunk is not None and c < n_chunks - 1:
-            on_chunk(model, {"start": start, "chunk": c + 1, "callback": cb.state()})
-    wall = time.perf_counter() - t0
+            on_chunk(model, {"start": start, "chunk": c + 1, "callback": cb.state(),
+                             "wall_s": wall_before + time.perf_counter() - t0})
+    wall = wall_before + time.perf_counter() - t0
     if progress is not None:
         progress(steps, steps)
     mean_ret = cb.ret_sum / cb.n_ep if cb.n_ep else float("nan")
     return TrainResult(model, model.num_timesteps - start, wall, dict(cb.outcomes), mean_ret,
                        learning_rates=cb.lrs, log_weights=np.asarray(cb.log_w, np.float64),
-                       curve=cb.curve)
+                       curve=cb.curve, wall_complete=wall_complete)
 
 
 def restore_model(config: Any, training: Any, social: Any, seed: int, blob: dict[str, Any]) -> Any:
@@ -404,6 +414,7 @@ def sidecar_fields(config: EgoTrainConfig, training: Any, result: TrainResult,
         "steps": int(steps_total if steps_total is not None else result.steps),
         "package_version": package_version(),
         "wall_time_s": round(result.wall_s, 3),
+        "wall_time_complete": result.wall_complete,
         "steps_per_s": _finite(result.steps_per_s),
         "sim_options": opts,
         "train_outcomes": result.outcomes,
