@@ -44,7 +44,7 @@ from isgmt_train.sim.social import ScriptedSocial
 from isgmt_train.sim.state import WorldState
 from isgmt_train.social.ppo import gae
 
-__all__ = ["EXPERTS", "INITS", "Demonstrations", "GapRule", "ScriptedExpert", "behaviour_cloning",
+__all__ = ["EXPERTS", "INITS", "Demonstrations", "EgoGapRule", "GapRule", "ScriptedExpert", "behaviour_cloning",
            "collect_demonstrations", "concat", "make_expert", "sampling_driver"]
 
 #: The ``init`` values of :class:`~isgmt_train.social.train.SocialTrainConfig`.
@@ -90,6 +90,97 @@ class GapRule:
             wait = (has > 0) & (d_own > 0) & (d_own * R < self.horizon) & yields & (t_other < t_own + 3.0)
             a = np.where(wait, 0, a)
         return a
+
+
+class EgoGapRule(GapRule):
+    """:class:`GapRule` that also treats the ego as a conflict block, with a β-dependent margin.
+
+    The social blocks are GapRule's. For the ego, the shared zone of the vehicle's and the
+    ego's routes is found as :func:`isgmt_train.sim.multiagent.world_conflicts` finds it for
+    two social vehicles (the layout's ``conf`` table; neither has cleared it, both front
+    bumpers less than ``obs_range`` before its entry; of several zones the one the ego
+    reaches first). The vehicle brakes to a stop (action 0) when its front bumper is
+    before that zone's entry and less than ``horizon`` m from it and the ego would reach
+    the entry less than ``margin(β) = margin0 + margin_slope·(β + 1)`` s after the vehicle
+    itself (times: distance / max(speed, 1 m/s), as GapRule's). Small (or negative)
+    margins at low β: the vehicle goes first unless the ego is clearly ahead; large ones
+    at high β: it yields to an ego that is still far away. The ego's right of way is not
+    read: whom β makes yield is the point.
+
+    Reads the state (the ego's arc length on its route), not only the agent observation:
+    the observation holds the ego's position, velocity and distance to *its* next zone,
+    from which the shared zone's distances follow only through the layout, so a clone
+    must learn that map.
+
+    Parameters
+    ----------
+    horizon : float
+        Distance to a zone entry [m] within which the rule brakes (social blocks and ego).
+    margin0 : float
+        Margin at β = −1 [s].
+    margin_slope : float
+        Margin increase per unit β [s].
+    ego_speed_floor : float
+        Speed floor of the ego's arrival time [m/s]; the scripted model's 0.1 m/s by
+        default, so a standing ego (the careful ego waiting at its stop line) is not
+        waited for.
+    priority_relief : float
+        Margin reduction [s] where the vehicle's route has the right of way over the ego's
+        in the shared zone (the scripted model's ``priority_relief`` idea).
+    """
+
+    def __init__(self, horizon: float = 15.0, margin0: float = 0.5, margin_slope: float = 0.75,
+                 ego_speed_floor: float = 0.1, priority_relief: float = 0.0) -> None:
+        super().__init__(horizon)
+        self.margin0 = margin0
+        self.margin_slope = margin_slope
+        self.ego_speed_floor = ego_speed_floor
+        self.priority_relief = priority_relief
+
+    def margin(self, beta: np.ndarray) -> np.ndarray:
+        """Accepted time margin [s] before the ego, per vehicle (β NaN reads as 0)."""
+        return self.margin0 + self.margin_slope * (np.nan_to_num(beta) + 1.0)
+
+    def ego_block(self, state: WorldState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The ego as a conflict block of every social slot.
+
+        Returns
+        -------
+        has : ndarray (n_worlds, n_social) bool
+            A live shared zone exists (False for empty slots).
+        d_own, d_ego : ndarray (n_worlds, n_social)
+            Front-bumper distances of the vehicle and the ego to that zone's entry [m]
+            (negative inside).
+        gives_way : ndarray (n_worlds, n_social) bool
+            The vehicle's route gives way to the ego's there.
+        """
+        lay, cfg = state.layout, state.config
+        half, R = 0.5 * cfg.vehicle_length, float(cfg.obs_range)
+        r = state.route[:, 1:]
+        e = lay.ego_route
+        ok = lay.conf_ok[r, e] & state.valid[:, 1:, None]  # (W, S, K), the social route as "a"
+        s_i = state.s[:, 1:, None]
+        s_e = state.s[:, :1, None]
+        d_i = lay.conf_alo[r, e] - half - s_i
+        d_e = lay.conf_blo[r, e] - half - s_e
+        live = (ok & (lay.conf_ahi[r, e] + half - s_i > 0) & (lay.conf_bhi[r, e] + half - s_e > 0)
+                & (d_i < R) & (d_e < R))
+        # urgency max(d_e, 0) / max(v_ego, 1): one ego speed per world, so the nearest entry
+        k = np.where(live, np.maximum(d_e, 0), np.inf).argmin(-1)[..., None]
+        take = lambda x: np.take_along_axis(x, k, -1)[..., 0]  # noqa: E731
+        return take(live), take(d_i), take(d_e), take(lay.conf_a_yields[r, e])
+
+    def decide(self, state: WorldState) -> np.ndarray:
+        """Speed actions (n_worlds, n_social), int64."""
+        a = super().decide(state)
+        has, d_own, d_ego, gives_way = self.ego_block(state)
+        t_own = np.maximum(d_own, 0) / np.maximum(state.v[:, 1:], 1.0)
+        # a standing ego is not waited for (the scripted model's 0.1 m/s floor): the careful
+        # ego waits at its stop line for the vehicle, and waiting for it would jam both
+        t_ego = np.maximum(d_ego, 0) / np.maximum(state.v[:, :1], self.ego_speed_floor)
+        margin = self.margin(state.beta[:, 1:]) - np.where(gives_way, 0.0, self.priority_relief)
+        wait = has & (d_own > 0) & (d_own < self.horizon) & (t_ego < t_own + margin)
+        return np.where(wait, 0, a)
 
 
 class ScriptedExpert:

@@ -11,11 +11,13 @@ torch = pytest.importorskip("torch")
 
 from isgmt_data.errors import InputError  # noqa: E402
 from isgmt_train.cli import run  # noqa: E402
+from isgmt_train.sim import core  # noqa: E402
 from isgmt_train.sim.config import SimConfig  # noqa: E402
 from isgmt_train.sim.multiagent import MultiAgentSocialEnv  # noqa: E402
 from isgmt_train.sim.social import ScriptedSocial  # noqa: E402
 from isgmt_train.social.guides import BETA_BARS, DiscreteBetas, GuidePolicies  # noqa: E402
 from isgmt_train.social.imitation import (  # noqa: E402
+    EgoGapRule,
     GapRule,
     ScriptedExpert,
     behaviour_cloning,
@@ -176,3 +178,62 @@ def test_a_stopped_imitation_run_resumes_to_the_same_files(tmp_path):
     cb = json.loads((part / "social.json").read_text(encoding="utf-8"))["training_cost"]
     for phase in ("guides", "meta"):
         assert ca[phase]["imitation"]["history"] == cb[phase]["imitation"]["history"]
+
+
+def _ego_meeting(betas, lead_s, name="N-E", gives_way=True):
+    """Roundabout worlds with one social vehicle on route ``name``, 10 m before the zone it shares with the ego (E-W)
+    at 9 m/s, and the ego at 9 m/s reaching that zone ``lead_s`` s after it; β of the vehicle per world."""
+    cfg = SimConfig.from_kwargs(scenario="roundabout")
+    st = core.reset(cfg, 0, len(betas))
+    lay, half = st.layout, 0.5 * cfg.vehicle_length
+    r = lay.names.index(name)
+    assert lay.conf_ok[r, lay.ego_route, 0] and lay.conf_a_yields[r, lay.ego_route, 0] == gives_way
+    valid = np.zeros_like(st.valid)
+    valid[:, :2] = True
+    route, s, v, beta = st.route.copy(), st.s.copy(), st.v.copy(), st.beta.copy()
+    route[:, 1] = r
+    s[:, 1] = lay.conf_alo[r, lay.ego_route, 0] - half - 10.0
+    s[:, 0] = lay.conf_blo[r, lay.ego_route, 0] - half - 9.0 * (10.0 / 9.0 + lead_s)
+    v[:, :2] = 9.0
+    beta[:, 1] = betas
+    return st.replace(valid=valid, route=route, s=s, v=v, beta=beta)
+
+
+def test_ego_gap_rule_yields_to_the_ego_at_a_high_beta_margin_only():
+    """The ego reaches the shared zone 1 s after the vehicle: margin −1 s at β = −1 (go), 3 s at β = 3 (stop)."""
+    st = _ego_meeting([-1.0, 0.0, 1.0, 3.0], lead_s=1.0)
+    rule = EgoGapRule(margin0=-1.0, margin_slope=1.0)
+    has, d_own, d_ego, gives_way = rule.ego_block(st)
+    assert has[:, 0].all() and gives_way[:, 0].all() and not has[:, 1:].any()
+    np.testing.assert_allclose(d_own[:, 0], 10.0, atol=1e-9)
+    np.testing.assert_allclose(d_ego[:, 0], 19.0, atol=1e-9)
+    # margins −1, 0, 1, 3 s against the ego's 1 s lag: go, go, go (1 is not < 1), stop
+    np.testing.assert_array_equal(rule.decide(st)[:, 0], [2, 2, 2, 0])
+    np.testing.assert_array_equal(GapRule().decide(st)[:, 0], [2, 2, 2, 2])  # GapRule ignores the ego
+    # priority_relief lowers the margin only where the vehicle has the right of way (S-N on the ring vs the
+    # entering ego): β = 3's 3 s becomes 0.5 s < 1 s, so it goes; on N-E (it gives way) it still stops
+    relieved = EgoGapRule(margin0=-1.0, margin_slope=1.0, priority_relief=2.5)
+    np.testing.assert_array_equal(relieved.decide(st)[:, 0], [2, 2, 2, 0])
+    ring = _ego_meeting([-1.0, 3.0], lead_s=1.0, name="S-N", gives_way=False)
+    np.testing.assert_array_equal(rule.decide(ring)[:, 0], [2, 0])
+    np.testing.assert_array_equal(relieved.decide(ring)[:, 0], [2, 2])
+    # an ego far beyond the observation range is not a conflict
+    far = _ego_meeting([3.0], lead_s=10.0)
+    assert not rule.ego_block(far)[0].any() and rule.decide(far)[0, 0] == 2
+
+
+def test_ego_gap_rule_adds_only_stops_to_gap_rule_and_gap_rule_is_unchanged():
+    """On roundabout rollouts EgoGapRule's actions are GapRule's except extra stops where the ego block is live."""
+    env = _env(n=16, seed=7)
+    env.reset()
+    base, rule = GapRule(), EgoGapRule(margin0=-1.0, margin_slope=1.0, priority_relief=1.5)
+    assert (base.horizon, base.yield_to_earlier) == (15.0, True)
+    extra = 0
+    for _ in range(150):
+        a0, a = base.decide(env.state), rule.decide(env.state)
+        diff = a != a0
+        has, d_own, *_ = rule.ego_block(env.state)
+        assert np.all(a[diff] == 0) and np.all(has[diff]) and np.all((d_own[diff] > 0) & (d_own[diff] < 15.0))
+        extra += int(diff.sum())
+        env.step(a)
+    assert extra > 20

@@ -1,0 +1,83 @@
+"""The behaviour table of :class:`~isgmt_train.social.imitation.EgoGapRule` (no training) beside the scripted model's.
+
+The candidate β-dependent expert of ``--init imitation`` (docs/social.md, "A β-dependent
+expert that sees the ego"): GapRule plus the ego as a conflict block with the accepted
+margin ``margin0 + margin_slope·(β + 1)`` [s]. Rows of ``behaviour_table`` over the nine
+β̄, both scripted egos, ``--episodes`` worlds per row, seed 2033 (the tables' seed); the
+scripted model's table (``--reference``) and plain GapRule's (``--gap-rule``) are run
+with the same episodes and seed in the same call. Usage::
+
+    python benchmarks/social_ego_rule.py --scenario roundabout [--margin0 0.5 --margin-slope 0.75]
+        [--horizon 15] [--ego-speed-floor 0.1] [--priority-relief 0] [--episodes 200] [--reference] [--gap-rule] [--json OUT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+SEED = 2026 + 7
+
+
+def summary(name: str, table: dict) -> None:
+    """Print the rows' key columns and the checks of one table."""
+    for e, c in table["checks"].items():
+        rs = [r for r in table["rows"] if r["ego"] == e]
+        col = lambda k, nd=3, rs=rs: " ".join(f"{r[k]:.{nd}f}" for r in rs)  # noqa: E731
+        print(f"{name} / {e}: yield {col('yield_rate')} | ego CR {col('ego_collision_rate')} | "
+              f"ego DL {col('ego_deadlock_rate')} | soc-soc {col('social_collision_rate', 4)} | "
+              f"speed {col('social_mean_speed', 2)}")
+        print(f"{name} / {e}: yield rho {c['yield_spearman']:+.2f}, ego CR rho {c['collision_spearman']:+.2f}, "
+              f"ego DL rho {c['deadlock_spearman']:+.2f}, mean soc-soc {c['mean_social_collision_rate']:.4f}, "
+              f"mean soc DL {c['mean_social_deadlock_rate']:.4f}", flush=True)
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scenario", default="roundabout")
+    p.add_argument("--margin0", type=float, default=0.5)
+    p.add_argument("--margin-slope", type=float, default=0.75)
+    p.add_argument("--horizon", type=float, default=15.0)
+    p.add_argument("--ego-speed-floor", type=float, default=0.1)
+    p.add_argument("--priority-relief", type=float, default=0.0)
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--reference", action="store_true", help="also the scripted model's table")
+    p.add_argument("--gap-rule", action="store_true", help="also plain GapRule's table")
+    p.add_argument("--json", default=None)
+    args = p.parse_args(argv)
+    from isgmt_train.social.behaviour import behaviour_table
+    from isgmt_train.social.guides import BETA_BARS
+    from isgmt_train.social.imitation import EgoGapRule, GapRule
+
+    pols = {f"ego-rule m0={args.margin0} k={args.margin_slope} h={args.horizon} floor={args.ego_speed_floor} relief={args.priority_relief}":
+            EgoGapRule(args.horizon, args.margin0, args.margin_slope, args.ego_speed_floor, args.priority_relief)}
+    if args.gap_rule:
+        pols["gap-rule"] = GapRule(args.horizon)
+    if args.reference:
+        pols["scripted"] = "scripted"
+    out = {"scenario": args.scenario, "episodes": args.episodes, "seed": SEED, "tables": {}}
+    for name, pol in pols.items():
+        t0 = time.perf_counter()
+        out["tables"][name] = tab = behaviour_table(pol, args.scenario, BETA_BARS, n_episodes=args.episodes, seed=SEED)
+        tab["wall_time_s"] = time.perf_counter() - t0
+        summary(name, tab)
+    if args.json:
+        from isgmt_data._atomic import write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(_safe(out), indent=2))
+    return out
+
+
+def _safe(obj):
+    if isinstance(obj, dict):
+        return {k: _safe(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_safe(v) for v in obj]
+    if isinstance(obj, float) and obj != obj:
+        return None
+    return obj
+
+
+if __name__ == "__main__":
+    main()
