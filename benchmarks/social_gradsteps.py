@@ -200,13 +200,14 @@ def table(paths) -> str:
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scenario", default=SCENARIO, help="roundabout (the arms of docs/social.md) | t-intersection")
     p.add_argument("--epochs", type=int, default=3)
     p.add_argument("--minibatch", type=int, default=8192)
     p.add_argument("--block", type=int, default=1)
     p.add_argument("--gae-lambda", type=float, default=0.95)
     p.add_argument("--ent-coef", type=float, default=0.005)
     p.add_argument("--init", default="random", help="random | imitation (0 --timesteps: the cloned start)")
-    p.add_argument("--expert", default="scripted", help="imitation expert: scripted | gap-rule")
+    p.add_argument("--expert", default="scripted", help="imitation expert: scripted | gap-rule | gap-rule-ego")
     p.add_argument("--rounds", type=int, default=3, help="DAgger rounds of the imitation")
     p.add_argument("--imitation-epochs", type=int, default=4, help="behaviour-cloning epochs per round")
     p.add_argument("--timesteps", type=int, default=240_000, help="world steps of the guide phase")
@@ -220,6 +221,8 @@ def main(argv=None) -> dict:
     p.add_argument("--json", default=None)
     p.add_argument("--table", nargs="+", default=None, help="print the markdown table of these JSON files and stop")
     args = p.parse_args(argv)
+    global SCENARIO
+    SCENARIO = args.scenario
     if args.table:
         print(table(args.table))
         return {}

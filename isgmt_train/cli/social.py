@@ -34,7 +34,8 @@ def social(
         "is unchanged).")] = "random",
     imitation_expert: Annotated[str, typer.Option(
         help="Expert that --init imitation clones: gap-rule (brake before a conflict with priority "
-             "or an earlier arrival, else top speed) or scripted (the β-model's gap acceptance, "
+             "or an earlier arrival, else top speed), gap-rule-ego (gap-rule that also yields to "
+             "the ego within a margin rising with β) or scripted (the β-model's gap acceptance, "
              "discretised).")] = "gap-rule",
     checkpoint_every: Annotated[int, typer.Option(
         help="Checkpoint every this many PPO rollouts (0: only at the end of each phase). The "

@@ -15,7 +15,10 @@ imitated exactly):
   zone entry less than ``horizon`` m ahead, else the speed action nearest the vehicle's
   desired speed. Its gap acceptance depends on the vehicle's β, so the clone is
   β-dependent from the start;
-- ``"gap-rule"``: :class:`GapRule` (β-independent).
+- ``"gap-rule"``: :class:`GapRule` (β-independent);
+- ``"gap-rule-ego"``: :class:`EgoGapRule` with :data:`EGO_RULE_DEFAULTS`: GapRule plus the
+  ego as a conflict block with a margin rising with β. It reads the ego's arc length from
+  the state, which the observation holds only indirectly.
 
 The demonstrations are the expert's own rollouts in the training view
 (:class:`~isgmt_train.sim.multiagent.MultiAgentSocialEnv`, the training's ego and β
@@ -44,13 +47,15 @@ from isgmt_train.sim.social import ScriptedSocial
 from isgmt_train.sim.state import WorldState
 from isgmt_train.social.ppo import gae
 
-__all__ = ["EXPERTS", "INITS", "Demonstrations", "EgoGapRule", "GapRule", "ScriptedExpert", "behaviour_cloning",
+__all__ = ["EGO_RULE_DEFAULTS", "EXPERTS", "INITS", "Demonstrations", "EgoGapRule", "GapRule", "ScriptedExpert", "behaviour_cloning",
            "collect_demonstrations", "concat", "make_expert", "sampling_driver"]
 
 #: The ``init`` values of :class:`~isgmt_train.social.train.SocialTrainConfig`.
 INITS = ("random", "imitation")
 #: The experts ``imitation_expert`` names.
-EXPERTS = ("scripted", "gap-rule")
+EXPERTS = ("scripted", "gap-rule", "gap-rule-ego")
+#: The margin law of the ``"gap-rule-ego"`` expert (:class:`EgoGapRule` keywords; docs/social.md: how it was chosen).
+EGO_RULE_DEFAULTS = {"margin0": -1.0, "margin_slope": 1.0, "ego_speed_floor": 0.1, "priority_relief": 1.5}
 
 
 class GapRule:
@@ -211,6 +216,8 @@ def make_expert(name: str, horizon: float = 15.0):
         return ScriptedExpert(horizon)
     if name == "gap-rule":
         return GapRule(horizon)
+    if name == "gap-rule-ego":
+        return EgoGapRule(horizon, **EGO_RULE_DEFAULTS)
     raise InputError(f"unknown imitation expert {name!r}; use one of {', '.join(EXPERTS)}")
 
 

@@ -25,6 +25,7 @@ from isgmt_train.sim.multiagent import MultiAgentSocialEnv
 from isgmt_train.social.behaviour import behaviour_row, behaviour_table
 from isgmt_train.social.checkpoint import SocialCheckpoint, check_same_run
 from isgmt_train.social.guides import BETA_BARS, DiscreteBetas, GuidePolicies
+from isgmt_train.social.imitation import EGO_RULE_DEFAULTS
 from isgmt_train.social.meta import MetaPolicy
 from isgmt_train.social.ppo import PPOConfig
 from isgmt_train.social.train import SocialTrainConfig, make_ego, train_guides, train_meta
@@ -263,6 +264,8 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
                                "epochs": cfg.imitation_epochs, "minibatch": cfg.imitation_minibatch,
                                "rounds": cfg.imitation_rounds,
                                "horizon_m": cfg.imitation_horizon}
+        if cfg.imitation_expert == "gap-rule-ego":  # the expert's margin law, so the clone's origin is on file
+            common["imitation"]["ego_margin"] = dict(EGO_RULE_DEFAULTS)
     gpath = save_weights(out_dir / "guides.pt", guides.actor.state_dict(),
                          {"network": {**guides.actor.spec(), "heads": len(BETA_BARS)}, **common,
                           "training_cost": g_cost, "history": _json_safe(g_hist)}, kind="social-guides")

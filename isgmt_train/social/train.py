@@ -105,7 +105,7 @@ class SocialTrainConfig:
         Starting weights of each phase's network: PyTorch's random initialisation, or
         behaviour cloning of ``imitation_expert`` on its own rollouts
         (:mod:`isgmt_train.social.imitation`; the PPO objective is unchanged).
-    imitation_expert : {"gap-rule", "scripted"}
+    imitation_expert : {"gap-rule", "gap-rule-ego", "scripted"}
         What ``init="imitation"`` clones (docs/social.md: why ``GapRule`` by default).
     imitation_steps : int
         Policy steps of the expert's demonstration rollout (``ppo.n_envs`` worlds).

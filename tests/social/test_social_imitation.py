@@ -17,11 +17,13 @@ from isgmt_train.sim.multiagent import MultiAgentSocialEnv  # noqa: E402
 from isgmt_train.sim.social import ScriptedSocial  # noqa: E402
 from isgmt_train.social.guides import BETA_BARS, DiscreteBetas, GuidePolicies  # noqa: E402
 from isgmt_train.social.imitation import (  # noqa: E402
+    EGO_RULE_DEFAULTS,
     EgoGapRule,
     GapRule,
     ScriptedExpert,
     behaviour_cloning,
     collect_demonstrations,
+    make_expert,
 )
 from isgmt_train.social.ppo import PPOConfig  # noqa: E402
 from isgmt_train.social.run import train_social  # noqa: E402
@@ -132,6 +134,15 @@ def test_the_option_is_recorded_in_the_sidecars(tmp_path):
         assert [(h["round"], h["epoch"]) for h in bc] == [(0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2)]
     g = json.loads((tmp_path / "guides.json").read_text(encoding="utf-8"))
     assert g["init"] == "imitation"
+
+
+def test_the_ego_rule_expert_and_its_margin_law_are_recorded(tmp_path):
+    path = train_social(_cfg(imitation_expert="gap-rule-ego"), tmp_path, n_episodes=2)
+    side = json.loads(path.with_suffix(".json").read_text(encoding="utf-8"))
+    assert side["imitation"]["expert"] == "gap-rule-ego"
+    assert side["imitation"]["ego_margin"] == EGO_RULE_DEFAULTS
+    rule = make_expert("gap-rule-ego", 12.0)
+    assert isinstance(rule, EgoGapRule) and rule.horizon == 12.0 and rule.margin0 == EGO_RULE_DEFAULTS["margin0"]
 
 
 def test_bad_init_values():
