@@ -199,8 +199,9 @@ def table(paths) -> str:
 
 
 def main(argv=None) -> dict:
+    global SCENARIO
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--scenario", default=SCENARIO, help="roundabout (the arms of docs/social.md) | t-intersection")
+    p.add_argument("--scenario", default="roundabout", help="roundabout (the arms of docs/social.md) | t-intersection")
     p.add_argument("--epochs", type=int, default=3)
     p.add_argument("--minibatch", type=int, default=8192)
     p.add_argument("--block", type=int, default=1)
@@ -221,7 +222,6 @@ def main(argv=None) -> dict:
     p.add_argument("--json", default=None)
     p.add_argument("--table", nargs="+", default=None, help="print the markdown table of these JSON files and stop")
     args = p.parse_args(argv)
-    global SCENARIO
     SCENARIO = args.scenario
     if args.table:
         print(table(args.table))
