@@ -110,7 +110,7 @@ def guides_with_clone_kl(cfg, steps: int, weight: float, progress):
     bc = _imitate(cfg, guides, DiscreteBetas(BETA_BARS), cfg.seed + 1000, gen)
     clone = copy.deepcopy(guides)
 
-    def extra(roll):
+    def extra(roll, done=0, steps=0):
         with torch.no_grad():
             logp = torch.log_softmax(clone.policy(torch.from_numpy(roll.obs)), -1)
 

@@ -37,6 +37,11 @@ def social(
              "or an earlier arrival, else top speed), gap-rule-ego (gap-rule that also yields to "
              "the ego within a margin rising with β) or scripted (the β-model's gap acceptance, "
              "discretised).")] = "gap-rule",
+    clone_kl: Annotated[float, typer.Option(
+        help="With --init imitation: add C·KL(clone ‖ π) over the visited states to each phase's "
+             "PPO loss, the clone frozen after the imitation (0: none).")] = 0.0,
+    clone_kl_anneal: Annotated[bool, typer.Option(
+        help="Lower the --clone-kl weight linearly to 0 over each phase.")] = False,
     checkpoint_every: Annotated[int, typer.Option(
         help="Checkpoint every this many PPO rollouts (0: only at the end of each phase). The "
              "checkpoints do not change the result.")] = 20,
@@ -61,7 +66,8 @@ def social(
         raise InputError(f"--episodes must be >= 1, got {episodes}")
     cfg = SocialTrainConfig(scenario=scenario, timesteps=timesteps, seed=seed,
                             c=DEFAULT_C if c is None else c, ppo=PPOConfig(n_envs=n_envs), init=init,
-                            imitation_expert=imitation_expert)
+                            imitation_expert=imitation_expert, clone_kl=clone_kl,
+                            clone_kl_anneal=clone_kl_anneal)
     if checkpoint_every < 0:
         raise InputError(f"--checkpoint-every must be >= 0, got {checkpoint_every}")
     out_dir = out if out is not None else Path("runs") / f"social-{scenario}-s{seed}"

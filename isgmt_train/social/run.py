@@ -156,8 +156,9 @@ def _checkpoint_writer(ckpt: SocialCheckpoint, every: int | None, phase: str, se
         if not every or finished or n_rollouts % every:
             return  # a phase's end is checkpointed by train_social, with its cost
         s = snapshot()
+        clone = {"clone": s["clone"]} if "clone" in s else {}  # the frozen clone of the clone KL
         ckpt.save({"model": s["model"], "optimizer": s["optimizer"], "generator": s["generator"],
-                   "torch_rng": s["torch_rng"], **tensors}, s["world"],
+                   "torch_rng": s["torch_rng"], **clone, **tensors}, s["world"],
                   {"settings": settings, "phase": phase, "history": s["history"], "counters": s["counters"],
                    **state})
 
@@ -169,7 +170,7 @@ def _phase_saved(saved: dict | None, phase: str) -> dict | None:
     if saved is None or saved["state"]["phase"] != phase or "model" not in saved:
         return None
     st = saved["state"]
-    return {k: saved[k] for k in ("model", "optimizer", "generator", "torch_rng", "world")} | {
+    return {k: saved[k] for k in ("model", "optimizer", "generator", "torch_rng", "world", "clone") if k in saved} | {
         "history": st["history"], "counters": st["counters"]}
 
 
@@ -266,6 +267,8 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
                                "horizon_m": cfg.imitation_horizon}
         if cfg.imitation_expert == "gap-rule-ego":  # the expert's margin law, so the clone's origin is on file
             common["imitation"]["ego_margin"] = dict(EGO_RULE_DEFAULTS)
+    if cfg.clone_kl > 0:  # PPO regularised towards the frozen clone (per rollout: history's clone_kl / _weight)
+        common["clone_kl"] = {"weight": cfg.clone_kl, "anneal": cfg.clone_kl_anneal}
     gpath = save_weights(out_dir / "guides.pt", guides.actor.state_dict(),
                          {"network": {**guides.actor.spec(), "heads": len(BETA_BARS)}, **common,
                           "training_cost": g_cost, "history": _json_safe(g_hist)}, kind="social-guides")

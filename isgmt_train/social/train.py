@@ -13,6 +13,7 @@ callable on ego observations can be given instead.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -116,6 +117,14 @@ class SocialTrainConfig:
         DAgger rounds after the first cloning (the clone drives, the expert labels).
     imitation_horizon : float
         Distance to a zone entry [m] within which the expert's "wait" is a "stop".
+    clone_kl : float
+        Weight C of ``C·KL(π_clone(·|s) ‖ π(·|s))`` added to each phase's PPO loss over the
+        visited states (closed form, each sample through its own head / β), π_clone the
+        phase's network right after the imitation, frozen (AlphaStar's regulariser towards
+        the supervised policy). 0: none. Needs ``init="imitation"``.
+    clone_kl_anneal : bool
+        Lower the weight linearly from C at the phase's start to 0 at its end (by world
+        steps before each rollout); False: C throughout.
     """
 
     scenario: str = "t-intersection"
@@ -134,6 +143,8 @@ class SocialTrainConfig:
     imitation_minibatch: int = 2048
     imitation_rounds: int = 3
     imitation_horizon: float = 15.0
+    clone_kl: float = 0.0
+    clone_kl_anneal: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scenario", normalise_scenario(self.scenario))
@@ -154,6 +165,17 @@ class SocialTrainConfig:
             raise InputError(f"imitation_steps and imitation_minibatch must be >= 1, imitation_epochs and "
                              f"imitation_rounds >= 0, got {self.imitation_steps} / {self.imitation_minibatch} / "
                              f"{self.imitation_epochs} / {self.imitation_rounds}")
+
+        if not self.clone_kl >= 0:
+            raise InputError(f"--clone-kl must be >= 0, got {self.clone_kl}")
+        if self.clone_kl > 0 and self.init != "imitation":
+            raise InputError("--clone-kl needs --init imitation (the clone is the imitation's network)")
+
+    def clone_kl_weight(self, done: int, steps: int) -> float:
+        """Weight of the clone KL for a rollout that starts after ``done`` of the phase's ``steps`` world steps."""
+        if not self.clone_kl_anneal:
+            return self.clone_kl
+        return self.clone_kl * max(0.0, 1.0 - done / max(steps, 1))
 
     def phase_steps(self) -> tuple[int, int]:
         """World steps of the guide phase and of the meta phase."""
@@ -198,8 +220,12 @@ def _imitate(cfg: SocialTrainConfig, model, beta: Any, seed: int, gen: torch.Gen
 def _run(env, model, steps: int, cfg: SocialTrainConfig, gen, progress, done0: int, total: int,
          extra: Callable | None = None, on_rollout: Callable | None = None, saved: dict | None = None,
          checkpoint: Callable[[Callable[[], dict], int, bool], None] | None = None,
-         imitation: dict | None = None) -> tuple[list[dict], dict]:
+         imitation: dict | None = None, clone=None) -> tuple[list[dict], dict]:
     """PPO iterations until ``steps`` world steps; returns the history and the cost.
+
+    ``extra(roll, done, steps)`` gives a rollout's additional minibatch loss (``done``:
+    the phase's world steps before it); ``clone`` (the frozen network of the clone KL,
+    if any) goes into the snapshots.
 
     ``imitation`` (the behaviour-cloning history of :func:`_imitate`, if any) is kept in
     the cost and in the checkpoints' counters, so a resumed phase reports it too.
@@ -231,7 +257,7 @@ def _run(env, model, steps: int, cfg: SocialTrainConfig, gen, progress, done0: i
     t0 = time.perf_counter()
     while done < steps:
         roll, obs, present = collect_rollout(env, obs, present, model.policy, model.value, cfg.ppo, gen)
-        xl = extra(roll) if extra is not None else None
+        xl = extra(roll, done, steps) if extra is not None else None
         stats = ppo_update(model.parameters(), opt, roll, model.policy, model.value, cfg.ppo, gen, xl)
         done += roll.world_steps
         slot_steps += roll.slot_steps
@@ -244,8 +270,8 @@ def _run(env, model, steps: int, cfg: SocialTrainConfig, gen, progress, done0: i
                         "wall_time_s": wall0 + time.perf_counter() - t0}
             if imitation is not None:
                 counters["imitation"] = imitation
-            checkpoint(lambda counters=counters: _snapshot(model, opt, gen, env, history, counters), len(history),
-                       done >= steps)
+            checkpoint(lambda counters=counters: _snapshot(model, opt, gen, env, history, counters, clone),
+                       len(history), done >= steps)
         if progress is not None:
             progress(done0 + done, total)
     wall = wall0 + time.perf_counter() - t0
@@ -256,13 +282,71 @@ def _run(env, model, steps: int, cfg: SocialTrainConfig, gen, progress, done0: i
     return history, cost
 
 
-def _snapshot(model, opt, gen, env, history: list[dict], counters: dict) -> dict:
+def _snapshot(model, opt, gen, env, history: list[dict], counters: dict, clone=None) -> dict:
     """What :func:`_run` needs to continue (references; the checkpoint writer copies what it keeps)."""
     from isgmt_train.social.checkpoint import encode_world
 
-    return {"model": model.state_dict(), "optimizer": opt.state_dict(), "generator": gen.get_state(),
+    snap = {"model": model.state_dict(), "optimizer": opt.state_dict(), "generator": gen.get_state(),
             "torch_rng": torch.get_rng_state(), "world": encode_world(env.state), "history": history,
             "counters": counters}
+    if clone is not None:
+        snap["clone"] = clone.state_dict()
+    return snap
+
+
+def _frozen_clone(cfg: SocialTrainConfig, model, saved: dict | None):
+    """The phase's frozen clone for the clone KL: ``model`` now (just imitated) or the checkpoint's; None if unused."""
+    if cfg.clone_kl <= 0:
+        return None
+    clone = copy.deepcopy(model)
+    if saved is not None:
+        clone.load_state_dict(saved["clone"])
+    for p in clone.parameters():
+        p.requires_grad_(False)
+    return clone
+
+
+def _with_clone_kl(cfg: SocialTrainConfig, clone, extra: Callable | None, log: dict):
+    """``extra`` (rollout → minibatch loss, or None) plus the clone KL of :class:`SocialTrainConfig`.
+
+    The clone's log-probabilities are computed once per rollout; ``log["kl"]`` receives
+    each minibatch's mean KL (nats) and ``log["weight"]`` the rollout's weight, for the
+    history.
+    """
+    if clone is None:
+        return extra
+
+    def both(roll, done, steps):
+        inner = extra(roll, done, steps) if extra is not None else None
+        weight = log["weight"] = cfg.clone_kl_weight(done, steps)
+        with torch.no_grad():
+            logp = torch.log_softmax(clone.policy(torch.from_numpy(roll.obs)), -1)
+
+        def loss(idx, logits):
+            lp = logp[idx]
+            kl = (lp.exp() * (lp - torch.log_softmax(logits, -1))).sum(-1).mean()
+            log["kl"].append(float(kl.detach()))
+            out = weight * kl
+            return out + inner(idx, logits) if inner is not None else out
+
+        return loss
+
+    return both
+
+
+def _note_clone_kl(cfg: SocialTrainConfig, log: dict, note: Callable | None):
+    """``on_rollout`` that also records the rollout's mean clone KL and its weight (None if unused)."""
+    if cfg.clone_kl <= 0:
+        return note
+
+    def both(roll, row):
+        if note is not None:
+            note(roll, row)
+        row["clone_kl"] = float(np.mean(log["kl"])) if log["kl"] else None
+        row["clone_kl_weight"] = log["weight"]
+        log["kl"].clear()
+
+    return both
 
 
 def train_guides(cfg: SocialTrainConfig, steps: int, progress: ProgressFn | None = None, done0: int = 0,
@@ -286,8 +370,10 @@ def train_guides(cfg: SocialTrainConfig, steps: int, progress: ProgressFn | None
     guides = GuidePolicies(cfg.hidden, len(env.config.social_speeds))
     guides.actor.sample_block_steps = cfg.ppo.sample_block
     bc = _imitate(cfg, guides, DiscreteBetas(BETA_BARS), cfg.seed + 1000, gen) if saved is None else None
-    history, cost = _run(env, guides, steps, cfg, gen, progress, done0, total or steps, saved=saved,
-                         checkpoint=checkpoint, imitation=bc)
+    clone, log = _frozen_clone(cfg, guides, saved), {"kl": [], "weight": None}
+    history, cost = _run(env, guides, steps, cfg, gen, progress, done0, total or steps,
+                         _with_clone_kl(cfg, clone, None, log), _note_clone_kl(cfg, log, None), saved=saved,
+                         checkpoint=checkpoint, imitation=bc, clone=clone)
     return guides, history, cost
 
 
@@ -313,7 +399,7 @@ def train_meta(cfg: SocialTrainConfig, guides: GuidePolicies, steps: int, progre
     bc = _imitate(cfg, meta, "uniform:-1,3", cfg.seed + 2000, gen) if saved is None else None
     kl_log: list[float] = []
 
-    def extra(roll):
+    def extra(roll, done, steps):
         if cfg.c == 0:
             return None
         probs, mask = guide_targets(guides, roll.obs, cfg.d)
@@ -329,6 +415,8 @@ def train_meta(cfg: SocialTrainConfig, guides: GuidePolicies, steps: int, progre
         row["guide_kl"] = float(np.mean(kl_log)) if kl_log else None
         kl_log.clear()
 
-    history, cost = _run(env, meta, steps, cfg, gen, progress, done0, total or steps, extra, note, saved=saved,
-                         checkpoint=checkpoint, imitation=bc)
+    clone, log = _frozen_clone(cfg, meta, saved), {"kl": [], "weight": None}
+    history, cost = _run(env, meta, steps, cfg, gen, progress, done0, total or steps,
+                         _with_clone_kl(cfg, clone, extra, log), _note_clone_kl(cfg, log, note), saved=saved,
+                         checkpoint=checkpoint, imitation=bc, clone=clone)
     return meta, history, cost

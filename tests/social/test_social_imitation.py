@@ -104,9 +104,9 @@ def test_gap_rule_is_an_expert_too():
 
 
 def _cfg(**kw):
-    return SocialTrainConfig(scenario="roundabout", timesteps=2 * 256, seed=4, init="imitation",
-                             imitation_steps=40, imitation_epochs=2,
-                             imitation_minibatch=512, imitation_rounds=1, ppo=PPOConfig(n_envs=4, minibatch=512), **kw)
+    kw = {"timesteps": 2 * 256, "ppo": PPOConfig(n_envs=4, minibatch=512), **kw}
+    return SocialTrainConfig(scenario="roundabout", seed=4, init="imitation", imitation_steps=40, imitation_epochs=2,
+                             imitation_minibatch=512, imitation_rounds=1, **kw)
 
 
 def test_imitation_start_differs_from_random_and_seeded_runs_reproduce():
@@ -153,7 +153,9 @@ def test_bad_init_values():
 
 
 @pytest.mark.parametrize("argv, match", [(["--init", "warm"], "--init"),
-                                         (["--init", "imitation", "--imitation-expert", "human"], "imitation expert")])
+                                         (["--init", "imitation", "--imitation-expert", "human"], "imitation expert"),
+                                         (["--clone-kl", "1"], "--clone-kl needs --init imitation"),
+                                         (["--init", "imitation", "--clone-kl", "-1"], "--clone-kl must be >= 0")])
 def test_cli_bad_init_exits_2_with_one_line(argv, match, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert run(["social", *argv]) == 2
@@ -189,6 +191,78 @@ def test_a_stopped_imitation_run_resumes_to_the_same_files(tmp_path):
     cb = json.loads((part / "social.json").read_text(encoding="utf-8"))["training_cost"]
     for phase in ("guides", "meta"):
         assert ca[phase]["imitation"]["history"] == cb[phase]["imitation"]["history"]
+
+
+def test_clone_kl_settings():
+    with pytest.raises(InputError, match="--clone-kl needs --init imitation"):
+        SocialTrainConfig(clone_kl=1.0)
+    with pytest.raises(InputError, match="--clone-kl must be >= 0"):
+        SocialTrainConfig(init="imitation", clone_kl=-0.1)
+    fixed = SocialTrainConfig(init="imitation", clone_kl=2.0)
+    annealed = SocialTrainConfig(init="imitation", clone_kl=2.0, clone_kl_anneal=True)
+    assert [fixed.clone_kl_weight(d, 100) for d in (0, 50, 100)] == [2.0, 2.0, 2.0]
+    assert [annealed.clone_kl_weight(d, 100) for d in (0, 50, 100, 150)] == [2.0, 1.0, 0.0, 0.0]
+
+
+def _kl_to(clone, model, obs):
+    with torch.no_grad():
+        lp = torch.log_softmax(clone.policy(obs), -1)
+        lq = torch.log_softmax(model.policy(obs), -1)
+    return float((lp.exp() * (lp - lq)).sum(-1).mean())
+
+
+def test_clone_kl_keeps_the_guides_near_the_frozen_clone(monkeypatch):
+    """Same seeds, same imitation: PPO with a heavy clone KL ends nearer the clone than PPO without it."""
+    import isgmt_train.social.train as train_mod
+
+    clones = []
+    real = train_mod._frozen_clone
+
+    def keep(cfg, model, saved):
+        clone = real(cfg, model, saved)
+        clones.append(clone)
+        return clone
+
+    monkeypatch.setattr(train_mod, "_frozen_clone", keep)
+    kw = {"timesteps": 2 * 1024, "ppo": PPOConfig(n_envs=4, minibatch=256, epochs=4, lr=3e-3)}
+    free, hist_free, _ = train_guides(_cfg(**kw), 1024)
+    held, hist_held, _ = train_guides(_cfg(clone_kl=10.0, **kw), 1024)
+    clone = clones[-1]
+    assert clones[0] is None and clone is not None
+    assert all(not p.requires_grad for p in clone.parameters())
+    obs = torch.from_numpy(collect_demonstrations(_env(n=16, seed=21), GapRule(), 100, 0.99).obs)
+    kl_free, kl_held = _kl_to(clone, free, obs), _kl_to(clone, held, obs)
+    assert kl_held < 0.5 * kl_free, (kl_held, kl_free)
+    assert all(h["clone_kl_weight"] == 10.0 and h["clone_kl"] >= 0 for h in hist_held)
+    assert "clone_kl" not in hist_free[0]
+
+
+def test_a_stopped_clone_kl_run_resumes_to_the_same_files(tmp_path):
+    """The frozen clone is in the checkpoints: a resumed run with an annealed clone KL writes the same files."""
+    from isgmt_train.weights import load_weights
+
+    cfg = _cfg(timesteps=4 * 256, clone_kl=1.0, clone_kl_anneal=True)
+    full, part = tmp_path / "full", tmp_path / "part"
+    train_social(cfg, full, n_episodes=2, checkpoint_every=1)
+    calls = []
+
+    def stop_after_first(done, total):
+        calls.append(done)
+        if len(calls) == 1:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        train_social(cfg, part, stop_after_first, n_episodes=2, checkpoint_every=1)
+    train_social(cfg, part, n_episodes=2, checkpoint_every=1, resume=True)
+    for name, kind in (("social.pt", "social"), ("guides.pt", "social-guides")):
+        (sa, ma), (sb, mb) = load_weights(full / name, kind=kind), load_weights(part / name, kind=kind)
+        for k in sa:
+            np.testing.assert_array_equal(sa[k].numpy(), sb[k].numpy(), err_msg=f"{name}: {k}")
+        assert ma["clone_kl"] == mb["clone_kl"] == {"weight": 1.0, "anneal": True}
+    ha = json.loads((full / "social.json").read_text(encoding="utf-8"))["history"]
+    hb = json.loads((part / "social.json").read_text(encoding="utf-8"))["history"]
+    assert json.dumps(ha) == json.dumps(hb)
+    assert [h["clone_kl_weight"] for h in ha["guides"]] == [1.0, 0.5]
 
 
 def _ego_meeting(betas, lead_s, name="N-E", gives_way=True):
