@@ -87,43 +87,6 @@ def brake_split(policy, beta: float, n_worlds: int = 128, n_steps: int = 300, se
             "p_other": (sums[False] / max(counts[False], 1)).tolist()}
 
 
-def guides_with_clone_kl(cfg, steps: int, weight: float, progress):
-    """``train_guides`` with ``weight · KL(π_clone(·|s) ‖ π(·|s))`` added to the PPO loss (same seeds and worlds).
-
-    ``π_clone`` is the guides' network right after the imitation, frozen; the KL is over
-    each rollout's visited states (each through its own head), in closed form.
-    """
-    import copy
-
-    import torch
-
-    from isgmt_train.social.guides import BETA_BARS, DiscreteBetas, GuidePolicies
-    from isgmt_train.social.train import _env, _imitate, _run
-
-    if cfg.init != "imitation":
-        raise SystemExit("--clone-kl needs --init imitation")
-    torch.manual_seed(cfg.seed)
-    gen = torch.Generator().manual_seed(cfg.seed)
-    env = _env(cfg, DiscreteBetas(BETA_BARS), cfg.seed)
-    guides = GuidePolicies(cfg.hidden, len(env.config.social_speeds))
-    guides.actor.sample_block_steps = cfg.ppo.sample_block
-    bc = _imitate(cfg, guides, DiscreteBetas(BETA_BARS), cfg.seed + 1000, gen)
-    clone = copy.deepcopy(guides)
-
-    def extra(roll, done=0, steps=0):
-        with torch.no_grad():
-            logp = torch.log_softmax(clone.policy(torch.from_numpy(roll.obs)), -1)
-
-        def loss(idx, logits):
-            lp = logp[idx]
-            return weight * (lp.exp() * (lp - torch.log_softmax(logits, -1))).sum(-1).mean()
-
-        return loss
-
-    hist, cost = _run(env, guides, steps, cfg, gen, progress, 0, steps, extra, imitation=bc)
-    return guides, hist, cost
-
-
 def measure(policy, beta: float, episodes: int, with_probs: bool, rows_only: bool = False) -> dict:
     """The arm's numbers at one β (see the module docstring); ``rows_only``: the behaviour rows only."""
     from isgmt_train.social.behaviour import behaviour_row
@@ -171,7 +134,7 @@ def table(paths) -> str:
                 if d.get("gae_lambda", 0.95) != 0.95:
                     name += f"/λ{d['gae_lambda']:g}"
                 if d.get("clone_kl"):
-                    name += f"/KL-to-clone {d['clone_kl']:g}"
+                    name += f"/KL-to-clone {d['clone_kl']:g}" + (" annealed" if d.get("clone_kl_anneal") else "")
                 if d.get("ent_coef", 0.005) != 0.005:
                     name += f"/ent{d['ent_coef']:g}"
                 if d.get("init", "random") != "random":
@@ -216,7 +179,8 @@ def main(argv=None) -> dict:
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--clone-kl", type=float, default=0.0,
                    help="with --init imitation: add C·KL(clone ‖ π) on the visited states to the PPO loss "
-                        "(AlphaStar's regulariser towards the supervised policy; not in the package)")
+                        "(SocialTrainConfig.clone_kl; AlphaStar's regulariser towards the supervised policy)")
+    p.add_argument("--clone-kl-anneal", action="store_true", help="the clone KL's weight linearly to 0 over the phase")
     p.add_argument("--rows-only", action="store_true", help="only the behaviour rows (and their Spearman ρ)")
     p.add_argument("--reference", action="store_true", help="scripted, GapRule and all-9 m/s instead of training")
     p.add_argument("--json", default=None)
@@ -258,15 +222,14 @@ def main(argv=None) -> dict:
         ppo = PPOConfig(epochs=args.epochs, minibatch=args.minibatch, sample_block=args.block,
                         gae_lambda=args.gae_lambda, ent_coef=args.ent_coef)
         kw = ({"init": args.init, "imitation_expert": args.expert, "imitation_rounds": args.rounds,
-               "imitation_epochs": args.imitation_epochs} if args.init != "random" else {})
+               "imitation_epochs": args.imitation_epochs, "clone_kl": args.clone_kl,
+               "clone_kl_anneal": args.clone_kl_anneal} if args.init != "random" else {})
         cfg = SocialTrainConfig(scenario=SCENARIO, timesteps=max(2 * args.timesteps, 2), seed=SEED, ppo=ppo, **kw)
         prog = lambda d, t: print(f"{d}/{t} world steps, {time.perf_counter() - t0:.0f} s", flush=True)  # noqa: E731
-        if args.clone_kl > 0:
-            guides, hist, cost = guides_with_clone_kl(cfg, args.timesteps, args.clone_kl, prog)
-        else:
-            guides, hist, cost = train_guides(cfg, args.timesteps, prog)
+        guides, hist, cost = train_guides(cfg, args.timesteps, prog)
         out.update({"epochs": args.epochs, "minibatch": args.minibatch, "sample_block": args.block,
                     "gae_lambda": args.gae_lambda, "ent_coef": args.ent_coef, "clone_kl": args.clone_kl,
+                    "clone_kl_anneal": args.clone_kl_anneal,
                     "init": args.init, "expert": args.expert if args.init != "random" else None,
                     "rounds": args.rounds if args.init != "random" else None,
                     "imitation_epochs": args.imitation_epochs if args.init != "random" else None,
