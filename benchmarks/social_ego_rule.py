@@ -9,6 +9,7 @@ with the same episodes and seed in the same call. Usage::
 
     python benchmarks/social_ego_rule.py --scenario roundabout [--margin0 0.5 --margin-slope 0.75]
         [--horizon 15] [--ego-speed-floor 0.1] [--priority-relief 0] [--episodes 200] [--reference] [--gap-rule] [--json OUT]
+    python benchmarks/social_ego_rule.py --table benchmarks/social_ego_rule/*.json
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 SEED = 2026 + 7
 
@@ -33,6 +35,30 @@ def summary(name: str, table: dict) -> None:
               f"mean soc DL {c['mean_social_deadlock_rate']:.4f}", flush=True)
 
 
+def table(paths) -> str:
+    """Markdown rows (one per table and ego) of the JSON files this script wrote."""
+    lines = ["| scenario | policy | ego | yield β = −1 → 3 (ρ) | ego contact rate β = −1 → 3 (ρ) | ego deadlock rate "
+             "(mean) | soc–soc CR mean | social speed [m/s] |", "|" + "---|" * 8]
+    for path in paths:
+        d = json.loads(Path(path).read_text(encoding="utf-8"))
+        for name, tab in d["tables"].items():
+            for e, c in tab["checks"].items():
+                rs = [r for r in tab["rows"] if r["ego"] == e]
+                f = lambda x: "nan" if x is None else f"{x:+.2f}"  # noqa: E731
+                y = [r["yield_rate"] for r in rs]
+                cr = [r["ego_collision_rate"] for r in rs]
+                lines.append(
+                    f"| {d['scenario']} | {name} | {e} | {_n(y[0])} → {_n(y[-1])} ({f(c['yield_spearman'])}) | "
+                    f"{cr[0]:.3f} → {cr[-1]:.3f} ({f(c['collision_spearman'])}) | "
+                    f"{sum(r['ego_deadlock_rate'] for r in rs) / len(rs):.3f} | {c['mean_social_collision_rate']:.4f} | "
+                    f"{rs[0]['social_mean_speed']:.2f} → {rs[-1]['social_mean_speed']:.2f} |")
+    return "\n".join(lines)
+
+
+def _n(x) -> str:
+    return "nan" if x is None else f"{x:.3f}"
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default="roundabout")
@@ -45,7 +71,11 @@ def main(argv=None) -> dict:
     p.add_argument("--reference", action="store_true", help="also the scripted model's table")
     p.add_argument("--gap-rule", action="store_true", help="also plain GapRule's table")
     p.add_argument("--json", default=None)
+    p.add_argument("--table", nargs="+", default=None, help="print the markdown rows of these JSON files and stop")
     args = p.parse_args(argv)
+    if args.table:
+        print(table(args.table))
+        return {}
     from isgmt_train.social.behaviour import behaviour_table
     from isgmt_train.social.guides import BETA_BARS
     from isgmt_train.social.imitation import EgoGapRule, GapRule
