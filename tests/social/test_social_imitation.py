@@ -11,15 +11,19 @@ torch = pytest.importorskip("torch")
 
 from isgmt_data.errors import InputError  # noqa: E402
 from isgmt_train.cli import run  # noqa: E402
+from isgmt_train.sim import core  # noqa: E402
 from isgmt_train.sim.config import SimConfig  # noqa: E402
 from isgmt_train.sim.multiagent import MultiAgentSocialEnv  # noqa: E402
 from isgmt_train.sim.social import ScriptedSocial  # noqa: E402
 from isgmt_train.social.guides import BETA_BARS, DiscreteBetas, GuidePolicies  # noqa: E402
 from isgmt_train.social.imitation import (  # noqa: E402
+    EGO_RULE_DEFAULTS,
+    EgoGapRule,
     GapRule,
     ScriptedExpert,
     behaviour_cloning,
     collect_demonstrations,
+    make_expert,
 )
 from isgmt_train.social.ppo import PPOConfig  # noqa: E402
 from isgmt_train.social.run import train_social  # noqa: E402
@@ -100,9 +104,9 @@ def test_gap_rule_is_an_expert_too():
 
 
 def _cfg(**kw):
-    return SocialTrainConfig(scenario="roundabout", timesteps=2 * 256, seed=4, init="imitation",
-                             imitation_steps=40, imitation_epochs=2,
-                             imitation_minibatch=512, imitation_rounds=1, ppo=PPOConfig(n_envs=4, minibatch=512), **kw)
+    kw = {"timesteps": 2 * 256, "ppo": PPOConfig(n_envs=4, minibatch=512), **kw}
+    return SocialTrainConfig(scenario="roundabout", seed=4, init="imitation", imitation_steps=40, imitation_epochs=2,
+                             imitation_minibatch=512, imitation_rounds=1, **kw)
 
 
 def test_imitation_start_differs_from_random_and_seeded_runs_reproduce():
@@ -132,6 +136,15 @@ def test_the_option_is_recorded_in_the_sidecars(tmp_path):
     assert g["init"] == "imitation"
 
 
+def test_the_ego_rule_expert_and_its_margin_law_are_recorded(tmp_path):
+    path = train_social(_cfg(imitation_expert="gap-rule-ego"), tmp_path, n_episodes=2)
+    side = json.loads(path.with_suffix(".json").read_text(encoding="utf-8"))
+    assert side["imitation"]["expert"] == "gap-rule-ego"
+    assert side["imitation"]["ego_margin"] == EGO_RULE_DEFAULTS
+    rule = make_expert("gap-rule-ego", 12.0)
+    assert isinstance(rule, EgoGapRule) and rule.horizon == 12.0 and rule.margin0 == EGO_RULE_DEFAULTS["margin0"]
+
+
 def test_bad_init_values():
     with pytest.raises(InputError, match="--init"):
         SocialTrainConfig(init="pretrained")
@@ -140,7 +153,9 @@ def test_bad_init_values():
 
 
 @pytest.mark.parametrize("argv, match", [(["--init", "warm"], "--init"),
-                                         (["--init", "imitation", "--imitation-expert", "human"], "imitation expert")])
+                                         (["--init", "imitation", "--imitation-expert", "human"], "imitation expert"),
+                                         (["--clone-kl", "1"], "--clone-kl needs --init imitation"),
+                                         (["--init", "imitation", "--clone-kl", "-1"], "--clone-kl must be >= 0")])
 def test_cli_bad_init_exits_2_with_one_line(argv, match, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert run(["social", *argv]) == 2
@@ -176,3 +191,134 @@ def test_a_stopped_imitation_run_resumes_to_the_same_files(tmp_path):
     cb = json.loads((part / "social.json").read_text(encoding="utf-8"))["training_cost"]
     for phase in ("guides", "meta"):
         assert ca[phase]["imitation"]["history"] == cb[phase]["imitation"]["history"]
+
+
+def test_clone_kl_settings():
+    with pytest.raises(InputError, match="--clone-kl needs --init imitation"):
+        SocialTrainConfig(clone_kl=1.0)
+    with pytest.raises(InputError, match="--clone-kl must be >= 0"):
+        SocialTrainConfig(init="imitation", clone_kl=-0.1)
+    fixed = SocialTrainConfig(init="imitation", clone_kl=2.0)
+    annealed = SocialTrainConfig(init="imitation", clone_kl=2.0, clone_kl_anneal=True)
+    assert [fixed.clone_kl_weight(d, 100) for d in (0, 50, 100)] == [2.0, 2.0, 2.0]
+    assert [annealed.clone_kl_weight(d, 100) for d in (0, 50, 100, 150)] == [2.0, 1.0, 0.0, 0.0]
+
+
+def _kl_to(clone, model, obs):
+    with torch.no_grad():
+        lp = torch.log_softmax(clone.policy(obs), -1)
+        lq = torch.log_softmax(model.policy(obs), -1)
+    return float((lp.exp() * (lp - lq)).sum(-1).mean())
+
+
+def test_clone_kl_keeps_the_guides_near_the_frozen_clone(monkeypatch):
+    """Same seeds, same imitation: PPO with a heavy clone KL ends nearer the clone than PPO without it."""
+    import isgmt_train.social.train as train_mod
+
+    clones = []
+    real = train_mod._frozen_clone
+
+    def keep(cfg, model, saved):
+        clone = real(cfg, model, saved)
+        clones.append(clone)
+        return clone
+
+    monkeypatch.setattr(train_mod, "_frozen_clone", keep)
+    kw = {"timesteps": 2 * 1024, "ppo": PPOConfig(n_envs=4, minibatch=256, epochs=4, lr=3e-3)}
+    free, hist_free, _ = train_guides(_cfg(**kw), 1024)
+    held, hist_held, _ = train_guides(_cfg(clone_kl=10.0, **kw), 1024)
+    clone = clones[-1]
+    assert clones[0] is None and clone is not None
+    assert all(not p.requires_grad for p in clone.parameters())
+    obs = torch.from_numpy(collect_demonstrations(_env(n=16, seed=21), GapRule(), 100, 0.99).obs)
+    kl_free, kl_held = _kl_to(clone, free, obs), _kl_to(clone, held, obs)
+    assert kl_held < 0.5 * kl_free, (kl_held, kl_free)
+    assert all(h["clone_kl_weight"] == 10.0 and h["clone_kl"] >= 0 for h in hist_held)
+    assert "clone_kl" not in hist_free[0]
+
+
+def test_a_stopped_clone_kl_run_resumes_to_the_same_files(tmp_path):
+    """The frozen clone is in the checkpoints: a resumed run with an annealed clone KL writes the same files."""
+    from isgmt_train.weights import load_weights
+
+    cfg = _cfg(timesteps=4 * 256, clone_kl=1.0, clone_kl_anneal=True)
+    full, part = tmp_path / "full", tmp_path / "part"
+    train_social(cfg, full, n_episodes=2, checkpoint_every=1)
+    calls = []
+
+    def stop_after_first(done, total):
+        calls.append(done)
+        if len(calls) == 1:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        train_social(cfg, part, stop_after_first, n_episodes=2, checkpoint_every=1)
+    train_social(cfg, part, n_episodes=2, checkpoint_every=1, resume=True)
+    for name, kind in (("social.pt", "social"), ("guides.pt", "social-guides")):
+        (sa, ma), (sb, mb) = load_weights(full / name, kind=kind), load_weights(part / name, kind=kind)
+        for k in sa:
+            np.testing.assert_array_equal(sa[k].numpy(), sb[k].numpy(), err_msg=f"{name}: {k}")
+        assert ma["clone_kl"] == mb["clone_kl"] == {"weight": 1.0, "anneal": True}
+    ha = json.loads((full / "social.json").read_text(encoding="utf-8"))["history"]
+    hb = json.loads((part / "social.json").read_text(encoding="utf-8"))["history"]
+    assert json.dumps(ha) == json.dumps(hb)
+    assert [h["clone_kl_weight"] for h in ha["guides"]] == [1.0, 0.5]
+
+
+def _ego_meeting(betas, lead_s, name="N-E", gives_way=True):
+    """Roundabout worlds with one social vehicle on route ``name``, 10 m before the zone it shares with the ego (E-W)
+    at 9 m/s, and the ego at 9 m/s reaching that zone ``lead_s`` s after it; β of the vehicle per world."""
+    cfg = SimConfig.from_kwargs(scenario="roundabout")
+    st = core.reset(cfg, 0, len(betas))
+    lay, half = st.layout, 0.5 * cfg.vehicle_length
+    r = lay.names.index(name)
+    assert lay.conf_ok[r, lay.ego_route, 0] and lay.conf_a_yields[r, lay.ego_route, 0] == gives_way
+    valid = np.zeros_like(st.valid)
+    valid[:, :2] = True
+    route, s, v, beta = st.route.copy(), st.s.copy(), st.v.copy(), st.beta.copy()
+    route[:, 1] = r
+    s[:, 1] = lay.conf_alo[r, lay.ego_route, 0] - half - 10.0
+    s[:, 0] = lay.conf_blo[r, lay.ego_route, 0] - half - 9.0 * (10.0 / 9.0 + lead_s)
+    v[:, :2] = 9.0
+    beta[:, 1] = betas
+    return st.replace(valid=valid, route=route, s=s, v=v, beta=beta)
+
+
+def test_ego_gap_rule_yields_to_the_ego_at_a_high_beta_margin_only():
+    """The ego reaches the shared zone 1 s after the vehicle: margin −1 s at β = −1 (go), 3 s at β = 3 (stop)."""
+    st = _ego_meeting([-1.0, 0.0, 1.0, 3.0], lead_s=1.0)
+    rule = EgoGapRule(margin0=-1.0, margin_slope=1.0)
+    has, d_own, d_ego, gives_way = rule.ego_block(st)
+    assert has[:, 0].all() and gives_way[:, 0].all() and not has[:, 1:].any()
+    np.testing.assert_allclose(d_own[:, 0], 10.0, atol=1e-9)
+    np.testing.assert_allclose(d_ego[:, 0], 19.0, atol=1e-9)
+    # margins −1, 0, 1, 3 s against the ego's 1 s lag: go, go, go (1 is not < 1), stop
+    np.testing.assert_array_equal(rule.decide(st)[:, 0], [2, 2, 2, 0])
+    np.testing.assert_array_equal(GapRule().decide(st)[:, 0], [2, 2, 2, 2])  # GapRule ignores the ego
+    # priority_relief lowers the margin only where the vehicle has the right of way (S-N on the ring vs the
+    # entering ego): β = 3's 3 s becomes 0.5 s < 1 s, so it goes; on N-E (it gives way) it still stops
+    relieved = EgoGapRule(margin0=-1.0, margin_slope=1.0, priority_relief=2.5)
+    np.testing.assert_array_equal(relieved.decide(st)[:, 0], [2, 2, 2, 0])
+    ring = _ego_meeting([-1.0, 3.0], lead_s=1.0, name="S-N", gives_way=False)
+    np.testing.assert_array_equal(rule.decide(ring)[:, 0], [2, 0])
+    np.testing.assert_array_equal(relieved.decide(ring)[:, 0], [2, 2])
+    # an ego far beyond the observation range is not a conflict
+    far = _ego_meeting([3.0], lead_s=10.0)
+    assert not rule.ego_block(far)[0].any() and rule.decide(far)[0, 0] == 2
+
+
+def test_ego_gap_rule_adds_only_stops_to_gap_rule_and_gap_rule_is_unchanged():
+    """On roundabout rollouts EgoGapRule's actions are GapRule's except extra stops where the ego block is live."""
+    env = _env(n=16, seed=7)
+    env.reset()
+    base, rule = GapRule(), EgoGapRule(margin0=-1.0, margin_slope=1.0, priority_relief=1.5)
+    assert (base.horizon, base.yield_to_earlier) == (15.0, True)
+    extra = 0
+    for _ in range(150):
+        a0, a = base.decide(env.state), rule.decide(env.state)
+        diff = a != a0
+        has, d_own, *_ = rule.ego_block(env.state)
+        assert np.all(a[diff] == 0) and np.all(has[diff]) and np.all((d_own[diff] > 0) & (d_own[diff] < 15.0))
+        extra += int(diff.sum())
+        env.step(a)
+    assert extra > 20
