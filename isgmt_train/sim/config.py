@@ -12,6 +12,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any
 
+import numpy as np
+
 from isgmt_data.behaviour import BETA_MIN, C_COL, C_EXIT, C_V, DT, RewardParams
 from isgmt_data.errors import InputError
 from isgmt_data.shapes import ROUNDABOUT, T_INTERSECTION, normalize_shape
@@ -120,6 +122,17 @@ class SimConfig:
         Scripted social model: a vehicle gives way only if it can stop braking at
         ``commit_decel_min + commit_decel_slope·(β − β_min)`` [m/s²] (capped at
         ``max_brake``; the slope in m/s² per unit of β); otherwise it goes.
+    diverge_leaders : bool
+        Off (the default): a vehicle leads another only while the centres of both are
+        on a lane segment their routes share, so at a diverge the follower stops seeing
+        the vehicle ahead once that one's centre passes the splitting point, though the
+        boxes still overlap for about 8 m (social–social contacts just after a diverge,
+        ``docs/simulator.md``, Dynamics). On: each segment that ends at a diverge is
+        extended on both routes by the pair's geometric clearance
+        (:meth:`~isgmt_train.sim.scenarios.Layout.diverge_clearance`, 6.3–8.2 m on the
+        two scenes), in the step and in :func:`~isgmt_train.sim.dynamics.leaders` (the
+        learned policies' observations). Off is bit-identical to the simulator before
+        the option.
     speed_reward, goal_reward, collision_reward : float
         Ego reward per physics step, the behaviour model's ``r1`` (SPEC §3,
         :func:`isgmt_data.behaviour.r1` with ``v_ref`` = v_max, the top ego speed):
@@ -162,6 +175,7 @@ class SimConfig:
     commit_decel: float = 4.0
     commit_decel_min: float = 2.0
     commit_decel_slope: float = 1.5
+    diverge_leaders: bool = False
     speed_reward: float = C_V
     goal_reward: float = C_EXIT
     collision_reward: float = -C_COL
@@ -217,6 +231,9 @@ class SimConfig:
             )
         if self.max_vehicles_per_episode < 1:
             raise InputError("SimConfig.max_vehicles_per_episode must be >= 1")
+        if not isinstance(self.diverge_leaders, (bool, np.bool_)):
+            raise InputError(f"SimConfig.diverge_leaders must be True or False, got {self.diverge_leaders!r}")
+        object.__setattr__(self, "diverge_leaders", bool(self.diverge_leaders))
         if not (isinstance(self.beta, (int, float, str)) or callable(self.beta)):
             raise InputError(
                 f"SimConfig.beta must be a number, a spec string like 'normal:1.5,0.5' or a "

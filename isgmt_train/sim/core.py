@@ -22,7 +22,7 @@ from isgmt_data.behaviour import DT, r1, step_reward
 from isgmt_data.errors import InputError
 from isgmt_train.sim import _kernels, _random
 from isgmt_train.sim.config import SimConfig
-from isgmt_train.sim.dynamics import attach_trig, heading_trig, poses, poses_trig
+from isgmt_train.sim.dynamics import attach_trig, heading_trig, lane_table, poses, poses_trig
 from isgmt_train.sim.outcomes import COLLISION, SUCCESS, TIMEOUT
 from isgmt_train.sim.scenarios import Layout, layout_for
 from isgmt_train.sim.social import ScriptedSocial, SocialCommand, command_from_actions
@@ -372,7 +372,7 @@ def physics_step(state: WorldState, ego_v_des: np.ndarray, command: SocialComman
         (state.idm_accel, state.idm_decel, state.idm_s0, state.idm_time_headway),
         (f64(command.v_des, shape), f64(ego_v_des, (n_w,)),
          f64(command.stop_gap, shape) if has_stop else state.s, has_stop),
-        tables.lanes, tables.path, tables.routes, params.advance, moved, (exited, hit, standing, ego_col, goal, deadlock, b_soc),
+        lane_table(cfg, lay), tables.path, tables.routes, params.advance, moved, (exited, hit, standing, ego_col, goal, deadlock, b_soc),
     )
 
     soc_valid = state.valid[:, 1:]

@@ -74,14 +74,27 @@ def idm_inverse_desired_speed(v, acc, *, accel, delta: float = 4.0):
         return np.where(ratio > 0, v / ratio ** (1.0 / delta), np.inf)
 
 
+def lane_table(config, layout: Layout) -> tuple:
+    """The ``lanes`` table the leader kernel reads under ``config`` (module docstring of ``_kernels``).
+
+    ``layout.kernel_tables.lanes`` by default; with ``config.diverge_leaders`` the table
+    whose diverging segments run on by their clearance (:meth:`Layout.diverge_lanes`).
+    """
+    if getattr(config, "diverge_leaders", False):
+        return layout.diverge_lanes(config.vehicle_length, config.vehicle_width)
+    return layout.kernel_tables.lanes
+
+
 def leaders(state, length: float):
     """Nearest vehicle ahead on the same lane or a lane it merges into / diverges from.
 
     A vehicle ``j`` leads ``i`` when both are on a lane segment their routes share (``j``
     already on it, ``i`` on it or approaching it) and ``j``'s position mapped onto ``i``'s
     route is ahead of ``i``. A vehicle still on its own approach before a merge is not a
-    leader: that is the conflict zones' business (yielding, gap acceptance). Computed per
-    world over its present vehicles by :func:`isgmt_train.sim._kernels.leaders`.
+    leader: that is the conflict zones' business (yielding, gap acceptance). With
+    ``state.config.diverge_leaders`` a segment ending at a diverge counts on by its
+    clearance (:func:`lane_table`), as in the step. Computed per world over its present
+    vehicles by :func:`isgmt_train.sim._kernels.leaders`.
 
     Parameters
     ----------
@@ -99,7 +112,7 @@ def leaders(state, length: float):
     """
     gap = np.empty(state.s.shape)
     v_lead = np.empty(state.s.shape)
-    _kernels.leaders((state.valid, state.route, state.s, state.v), state.layout.kernel_tables.lanes,
+    _kernels.leaders((state.valid, state.route, state.s, state.v), lane_table(state.config, state.layout),
                      float(length), gap, v_lead)
     return gap, v_lead
 

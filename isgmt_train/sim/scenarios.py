@@ -205,6 +205,90 @@ class Layout:
             entries=(self.entry_xy, self.entry_count, self.entry_routes, self.v_desired),
         )
 
+    def diverge_lanes(self, length: float, width: float) -> tuple:
+        """The ``lanes`` tuple with every shared segment that ends at a diverge extended by its clearance.
+
+        Past the splitting point two diverging lanes are still closer than a box width
+        for several metres (tangent arcs part quadratically: 0.25 m 2 m after the split,
+        1.5 m after 5 m on Neuweiler), so a vehicle whose centre has just passed the
+        split still blocks the other lane. Here the end of such a segment (``a1``,
+        ``b1``) moves on, on both routes, by :meth:`diverge_clearance` of the pair; a
+        segment that ends where a route ends is left as it is. ``SimConfig.diverge_leaders``
+        switches the step and :func:`~isgmt_train.sim.dynamics.leaders` to this table
+        (the leader kernel is unchanged; only its table differs).
+
+        Parameters
+        ----------
+        length, width : float
+            Vehicle box [m].
+
+        Returns
+        -------
+        tuple
+            ``(n_routes, share, share_multi)`` like ``kernel_tables.lanes``
+            (:mod:`isgmt_train.sim._kernels`), built once per box size.
+        """
+        key = (float(length), float(width))
+        cache = self._diverge_cache
+        if key not in cache:
+            ext = self.diverge_clearance(*key)  # (R, R, MAX_SHARED) [m]
+            share = self.stacked["share"].copy()
+            R = self.n_routes
+            for k in range(MAX_SHARED):
+                e = ext[:, :, k].reshape(R * R).astype(np.float32)
+                share[k, :, 1] += e  # NaN rows (no segment k) stay NaN
+                share[k, :, 3] += e
+            cache[key] = (self.n_routes, np.ascontiguousarray(share), self.stacked["share_multi"])
+        return cache[key]
+
+    @functools.cached_property
+    def _diverge_cache(self) -> dict:
+        return {}
+
+    def diverge_clearance(self, length: float, width: float, step: float = 0.05,
+                          reach: float = 30.0) -> np.ndarray:
+        """How far past the split [m] a vehicle on ``b`` still overlaps a vehicle on ``a`` just behind it.
+
+        For each shared segment ``k`` of an ordered pair ``(a, b)`` whose lanes go on
+        after it (a diverge): the largest offset ``e`` (on a grid of ``step``, up to
+        ``reach``) such that the box of a vehicle centred at ``b1 + e`` on ``b`` overlaps
+        the box of a vehicle centred at ``a1 + e − d`` on ``a`` for some ``d`` in
+        ``[0, 2·length]`` (the follower up to two car lengths behind the leader's
+        position mapped onto its route), plus ``step``. 0 for segments that end where a
+        route ends and for a route with itself.
+
+        Parameters
+        ----------
+        length, width : float
+            Vehicle box [m].
+        step, reach : float
+            Grid step and largest offset searched [m].
+
+        Returns
+        -------
+        ndarray of shape (R, R, MAX_SHARED), float64
+            Clearance [m] (0 where there is no segment).
+        """
+        from isgmt_train.sim.collision import obb_overlap
+        from isgmt_train.sim.dynamics import poses
+
+        R = self.n_routes
+        out = np.zeros((R, R, MAX_SHARED))
+        es = np.arange(0.0, reach + 0.5 * step, step)
+        ds = np.arange(0.0, 2.0 * length + 0.5 * step, 2 * step)
+        for a, b, k in zip(*np.nonzero(self.share_ok), strict=True):
+            a1, b1 = self.share_a1[a, b, k], self.share_b1[a, b, k]
+            if a == b or a1 >= self.lengths[a] - 1e-6 or b1 >= self.lengths[b] - 1e-6:
+                continue
+            sb = np.minimum(b1 + es, self.lengths[b])
+            sa = np.clip(a1 + es[:, None] - ds[None, :], 0.0, self.lengths[a])
+            xb, yb, tb = poses(self, b, sb)
+            xa, ya, ta = poses(self, a, sa)
+            hit = obb_overlap(xa, ya, ta, xb[:, None], yb[:, None], tb[:, None], length, width).any(axis=1)
+            if hit.any():
+                out[a, b, k] = es[np.flatnonzero(hit)[-1]] + step
+        return out
+
     @functools.cached_property
     def reward_params(self) -> RewardParams:
         """The social reward's parameters for this layout (``v_ref``; built once, not every step)."""
