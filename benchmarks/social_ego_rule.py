@@ -5,10 +5,12 @@ expert that sees the ego"): GapRule plus the ego as a conflict block with the ac
 margin ``margin0 + margin_slope·(β + 1)`` [s]. Rows of ``behaviour_table`` over the nine
 β̄, both scripted egos, ``--episodes`` worlds per row, seed 2033 (the tables' seed); the
 scripted model's table (``--reference``) and plain GapRule's (``--gap-rule``) are run
-with the same episodes and seed in the same call. Usage::
+with the same episodes and seed in the same call; ``--diverge-leaders`` runs every table
+with ``SimConfig.diverge_leaders`` (recorded as ``sim_options``). Usage::
 
     python benchmarks/social_ego_rule.py --scenario roundabout [--margin0 0.5 --margin-slope 0.75]
-        [--horizon 15] [--ego-speed-floor 0.1] [--priority-relief 0] [--episodes 200] [--reference] [--gap-rule] [--json OUT]
+        [--horizon 15] [--ego-speed-floor 0.1] [--priority-relief 0] [--episodes 200] [--reference] [--gap-rule]
+        [--diverge-leaders] [--json OUT]
     python benchmarks/social_ego_rule.py --table benchmarks/social_ego_rule/*.json
 """
 
@@ -47,8 +49,9 @@ def table(paths) -> str:
                 f = lambda x: "nan" if x is None else f"{x:+.2f}"  # noqa: E731
                 y = [r["yield_rate"] for r in rs]
                 cr = [r["ego_collision_rate"] for r in rs]
+                opt = " (diverge_leaders)" if (d.get("sim_options") or {}).get("diverge_leaders") else ""
                 lines.append(
-                    f"| {d['scenario']} | {name} | {e} | {_n(y[0])} → {_n(y[-1])} ({f(c['yield_spearman'])}) | "
+                    f"| {d['scenario']} | {name}{opt} | {e} | {_n(y[0])} → {_n(y[-1])} ({f(c['yield_spearman'])}) | "
                     f"{cr[0]:.3f} → {cr[-1]:.3f} ({f(c['collision_spearman'])}) | "
                     f"{sum(r['ego_deadlock_rate'] for r in rs) / len(rs):.3f} | {c['mean_social_collision_rate']:.4f} | "
                     f"{rs[0]['social_mean_speed']:.2f} → {rs[-1]['social_mean_speed']:.2f} |")
@@ -70,6 +73,7 @@ def main(argv=None) -> dict:
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--reference", action="store_true", help="also the scripted model's table")
     p.add_argument("--gap-rule", action="store_true", help="also plain GapRule's table")
+    p.add_argument("--diverge-leaders", action="store_true", help="SimConfig.diverge_leaders=True in every table")
     p.add_argument("--json", default=None)
     p.add_argument("--table", nargs="+", default=None, help="print the markdown rows of these JSON files and stop")
     args = p.parse_args(argv)
@@ -86,10 +90,12 @@ def main(argv=None) -> dict:
         pols["gap-rule"] = GapRule(args.horizon)
     if args.reference:
         pols["scripted"] = "scripted"
-    out = {"scenario": args.scenario, "episodes": args.episodes, "seed": SEED, "tables": {}}
+    opts = {"diverge_leaders": True} if args.diverge_leaders else None
+    out = {"scenario": args.scenario, "episodes": args.episodes, "seed": SEED, "sim_options": opts or {}, "tables": {}}
     for name, pol in pols.items():
         t0 = time.perf_counter()
-        out["tables"][name] = tab = behaviour_table(pol, args.scenario, BETA_BARS, n_episodes=args.episodes, seed=SEED)
+        out["tables"][name] = tab = behaviour_table(pol, args.scenario, BETA_BARS, n_episodes=args.episodes, seed=SEED,
+                                                    sim_options=opts)
         tab["wall_time_s"] = time.perf_counter() - t0
         summary(name, tab)
     if args.json:

@@ -49,7 +49,7 @@ _COLUMNS = ("social_mean_speed", "yield_rate", "ego_collision_rate", "ego_deadlo
 
 
 def behaviour_row(social: Any, scenario: str, beta: float, ego: str, n_episodes: int = 500,
-                  seed: int = 0) -> dict[str, float]:
+                  seed: int = 0, sim_options: dict[str, Any] | None = None) -> dict[str, float]:
     """One row of the table (see the module docstring for the columns).
 
     Parameters
@@ -62,8 +62,11 @@ def behaviour_row(social: Any, scenario: str, beta: float, ego: str, n_episodes:
     n_episodes : int
         Worlds (one episode each).
     seed : int
+    sim_options : dict, optional
+        Further ``SimConfig`` keywords (e.g. ``{"diverge_leaders": True}``); not
+        ``scenario``, ``beta`` or ``beta_mode``.
     """
-    cfg = SimConfig.from_kwargs(scenario=scenario, beta=float(beta), beta_mode="scenario")
+    cfg = SimConfig.from_kwargs(scenario=scenario, beta=float(beta), beta_mode="scenario", **(sim_options or {}))
     lay = layout_for(cfg)
     drive = scripted_ego(ego, cfg)
     soc = None if isinstance(social, str) and social == "scripted" else social
@@ -154,8 +157,12 @@ def spearman(x, y) -> float:
 
 
 def behaviour_table(social: Any, scenario: str, betas, egos=("scripted-careful", "always-fast"),
-                    n_episodes: int = 500, seed: int = 0) -> dict[str, Any]:
+                    n_episodes: int = 500, seed: int = 0,
+                    sim_options: dict[str, Any] | None = None) -> dict[str, Any]:
     """Rows at every β for every ego, and the checks of issue 11.
+
+    ``sim_options``: further ``SimConfig`` keywords of every row (:func:`behaviour_row`);
+    recorded in the result when given.
 
     Returns
     -------
@@ -165,7 +172,7 @@ def behaviour_table(social: Any, scenario: str, betas, egos=("scripted-careful",
         rate vs β; negative when it falls), ``deadlock_spearman`` (the ego's deadlock
         rate vs β), ``mean_social_collision_rate``, ``mean_social_deadlock_rate``.
     """
-    rows = [behaviour_row(social, scenario, b, e, n_episodes, seed) for e in egos for b in betas]
+    rows = [behaviour_row(social, scenario, b, e, n_episodes, seed, sim_options) for e in egos for b in betas]
     checks = {}
     for e in egos:
         rs = [r for r in rows if r["ego"] == e]
@@ -175,4 +182,7 @@ def behaviour_table(social: Any, scenario: str, betas, egos=("scripted-careful",
                      "deadlock_spearman": spearman(b, [r["ego_deadlock_rate"] for r in rs]),
                      "mean_social_collision_rate": float(np.mean([r["social_collision_rate"] for r in rs])),
                      "mean_social_deadlock_rate": float(np.mean([r["social_deadlock_rate"] for r in rs]))}
-    return {"rows": rows, "checks": checks, "columns": list(_COLUMNS), "n_episodes": n_episodes}
+    out = {"rows": rows, "checks": checks, "columns": list(_COLUMNS), "n_episodes": n_episodes}
+    if sim_options:
+        out["sim_options"] = dict(sim_options)
+    return out
