@@ -28,6 +28,7 @@ scenario of the same kind. Usage::
     python benchmarks/bench_sim.py --quick    # smaller counts
     python benchmarks/bench_sim.py --json out.json
     python benchmarks/bench_sim.py --social-only   # the scripted and learned social rows only
+    python benchmarks/bench_sim.py --diverge-leaders   # scripted rows with SimConfig.diverge_leaders off / on
 """
 
 from __future__ import annotations
@@ -105,19 +106,19 @@ def learned_social_policy(scenario: str = "t-intersection", seed: int = 0):
 
 
 def bench_isgmt(scenario: str, num_envs: int, steps: int, seed: int = 0, action_repeat: int = 1,
-                blocks: int = 3, social=None, social_label: str = "") -> dict:
+                blocks: int = 3, social=None, social_label: str = "", **sim_options) -> dict:
     """Random ego actions over ``num_envs`` batched worlds (vector env with autoreset).
 
     ``action_repeat`` physics steps of 0.1 s per policy step (1: the default rows). The
     ``steps`` are timed in ``blocks`` consecutive blocks and the median block's rate is
     reported (``block_steps_per_s`` lists all): one block of a fast row lasts a few
     tenths of a second, short enough for a neighbour's burst of load on a shared machine
-    to halve it.
+    to halve it. ``sim_options``: further ``SimConfig`` keywords (named in the label).
     """
     from isgmt_train.sim import make_vector_env
 
     env = make_vector_env(scenario, num_envs, seed=seed, beta="uniform:-1,3", action_repeat=action_repeat,
-                          social=social if social is not None else "scripted")
+                          social=social if social is not None else "scripted", **sim_options)
     env.reset()
     rng = np.random.default_rng(seed)
     acts = rng.integers(0, 3, size=(blocks * steps + 5, num_envs))
@@ -138,6 +139,8 @@ def bench_isgmt(scenario: str, num_envs: int, steps: int, seed: int = 0, action_
     label = f"isgmt {scenario}" + ("" if action_repeat == 1 else f" (policy {1 / dt:g} Hz)")
     if social is not None:
         label += f" learned social ({social_label})"
+    for k, val in sorted(sim_options.items()):
+        label += f" {k}={val}"
     return {"env": label, "num_envs": num_envs, "steps_per_s": sps, "sim_s_per_s": sps * dt,
             "steps": blocks * steps * num_envs, "wall_s": wall, "episodes": ends,
             "block_steps_per_s": rates, "action_repeat": action_repeat, "policy_dt_s": dt}
@@ -180,10 +183,14 @@ def main(argv=None) -> dict:
     p.add_argument("--no-ppo", action="store_true", help="skip the SB3 PPO measurement")
     p.add_argument("--social-only", action="store_true",
                    help="only the scripted and learned social rows (T-intersection, 1024 worlds)")
+    p.add_argument("--diverge-leaders", action="store_true",
+                   help="only the scripted rows at 1024 and 4096 worlds, SimConfig.diverge_leaders off and on")
     args = p.parse_args(argv)
     first = first_steps()
     if args.social_only:
         return social_rows(args, first)
+    if args.diverge_leaders:
+        return diverge_rows(args, first)
     q = args.quick
     hw_steps = 60 if q else 200
     world_steps = {1: 300 if q else 1000, 256: 60 if q else 200, 1024: 30 if q else 100, 4096: 10 if q else 40}
@@ -279,6 +286,42 @@ def social_rows(args, first: float) -> dict:
     import os
 
     out = {"rows": out_rows, "first_steps_s": first, "policy": how, "load_average": list(os.getloadavg())}
+    if args.json:
+        from isgmt_data._atomic import write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(out, indent=2))
+    return out
+
+
+def diverge_rows(args, first: float) -> dict:
+    """The scripted rows of both scenarios at 1024 and 4096 worlds, ``diverge_leaders`` off and on, alternated.
+
+    Three repeats in alternation (a neighbour's burst of load hits both alike); each row
+    reports its best repeat and all of them, and the on / off ratio of the best ones.
+    """
+    import os
+
+    steps = {1024: 30 if args.quick else 100, 4096: 10 if args.quick else 40}
+    rows = []
+    for _ in range(3):
+        for scen in ("t-intersection", "roundabout"):
+            for n, k in steps.items():
+                for on in (False, True):
+                    r = bench_isgmt(scen, n, k, diverge_leaders=on)
+                    rows.append(r | {"scenario": scen, "diverge_leaders": on})
+    out_rows = []
+    for label in {r["env"]: None for r in rows}:
+        for n in steps:
+            rs = [r for r in rows if r["env"] == label and r["num_envs"] == n]
+            best = max(rs, key=lambda r: r["steps_per_s"])
+            out_rows.append(best | {"repeats_steps_per_s": [r["steps_per_s"] for r in rs]})
+    print(f"{'environment':<60}{'worlds':>7}{'env steps/s':>14}{'on / off':>10}")
+    for r in out_rows:
+        off = next(x for x in out_rows if x["scenario"] == r["scenario"] and x["num_envs"] == r["num_envs"]
+                   and not x["diverge_leaders"])
+        r["ratio_to_off"] = r["steps_per_s"] / off["steps_per_s"]
+        print(f"{r['env']:<60}{r['num_envs']:>7}{r['steps_per_s']:>14,.0f}{r['ratio_to_off']:>10.3f}")
+    out = {"rows": out_rows, "first_steps_s": first, "load_average": list(os.getloadavg())}
     if args.json:
         from isgmt_data._atomic import write_text_atomic
 
