@@ -26,8 +26,14 @@ def _states(scenario, n_worlds=16, steps=120, every=20, seed=8, **options):
 
 
 def _leaders_reference(st, length):
-    """The leader rule pair by pair, in the tables' float32 (ties: last (segment, slot) wins)."""
+    """The leader rule pair by pair, in the tables' float32 (ties: last (segment, slot) wins).
+
+    With ``diverge_leaders`` a segment's ends run on by the pair's clearance (0 elsewhere).
+    """
     lay = st.layout
+    cfg = st.config
+    ext = (lay.diverge_clearance(cfg.vehicle_length, cfg.vehicle_width) if cfg.diverge_leaders
+           else np.zeros(lay.share_ok.shape))
     gap = np.full(st.s.shape, FREE_GAP)
     v_lead = st.v.copy()
     for w, i in zip(*np.nonzero(st.valid), strict=True):
@@ -40,8 +46,9 @@ def _leaders_reference(st, length):
                     continue
                 sj = f32(st.s[w, j])
                 a0, a1, b0, b1 = (f32(getattr(lay, f"share_{c}")[a, b, k]) for c in ("a0", "a1", "b0", "b1"))
+                e = f32(ext[a, b, k])
                 proj = sj - b0 + a0
-                if b0 <= sj <= b1 and si <= a1 and proj > si:
+                if b0 <= sj <= b1 + e and si <= a1 + e and proj > si:
                     g = min(proj - si - f32(length), f32(FREE_GAP))
                     if g <= best:
                         best, vl = g, st.v[w, j]
@@ -105,7 +112,8 @@ _OTHER_SOCIAL = {"stop_margin": 2.5, "commit_decel": 3.0, "commit_decel_min": 1.
                  "commit_decel_slope": 2.5, "gap_base": 0.8, "gap_slope": 0.5, "priority_relief": 1.0}
 
 
-@pytest.mark.parametrize("options", [{}, _OTHER_SOCIAL], ids=["defaults", "other-constants"])
+@pytest.mark.parametrize("options", [{}, _OTHER_SOCIAL, {"diverge_leaders": True}],
+                         ids=["defaults", "other-constants", "diverge-leaders"])
 @pytest.mark.parametrize("scenario", ["roundabout", "t-intersection"])
 def test_leader_and_gap_acceptance_kernels_match_pairwise_references(scenario, options):
     n_follow = n_wait = 0
