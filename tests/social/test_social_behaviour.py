@@ -92,3 +92,16 @@ def test_contacts_and_deadlocks_are_separate_columns_counted_as_defined():
         assert row["social_deadlock_rate"] * row["social_vehicles"] == stuck
         assert row["social_collision_rate"] == 0.0  # standing vehicles never touch each other
     assert row["ego_collision_rate"] + row["ego_deadlock_rate"] > 0
+
+
+def test_sim_options_reach_the_rows_and_are_recorded():
+    """The careful ego's roundabout contacts are rear-end contacts just past a split (docs/social.md):
+    ``diverge_leaders`` removes them, so the option must reach the simulator of every row."""
+    from isgmt_train.social.behaviour import behaviour_table
+
+    kw = {"egos": ("scripted-careful",), "n_episodes": 100, "seed": 2033}
+    off = behaviour_table("scripted", "roundabout", [1.0], **kw)
+    on = behaviour_table("scripted", "roundabout", [1.0], sim_options={"diverge_leaders": True}, **kw)
+    assert off["rows"][0]["ego_collision_rate"] > 0.03
+    assert on["rows"][0]["ego_collision_rate"] == 0.0
+    assert on["sim_options"] == {"diverge_leaders": True} and "sim_options" not in off
