@@ -131,3 +131,16 @@ def test_the_traced_diverge_contact(on):
 def test_bad_value_is_refused():
     with pytest.raises(InputError, match="diverge_leaders"):
         SimConfig(diverge_leaders="yes")
+
+
+def test_the_option_travels_as_a_sim_option():
+    """Envs take it as a keyword, and a sidecar's JSON ``sim_options`` rebuild it."""
+    import json
+
+    from isgmt_train.sim import make_vector_env
+    from isgmt_train.sim.sb3 import make_sb3_env
+
+    assert make_vector_env("roundabout", 2, seed=0, diverge_leaders=True).config.diverge_leaders is True
+    assert make_sb3_env("roundabout", num_envs=2, seed=0, diverge_leaders=True).config.diverge_leaders is True
+    opts = json.loads(json.dumps({"diverge_leaders": True, "time_limit": 50.0}))
+    assert SimConfig.from_kwargs(scenario="roundabout", **opts).diverge_leaders is True
