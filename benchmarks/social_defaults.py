@@ -32,6 +32,8 @@ def main(argv=None) -> None:
     p.add_argument("--epochs", type=int, default=3, help="PPO epochs per rollout")
     p.add_argument("--minibatch", type=int, default=8192, help="PPO samples per gradient step")
     p.add_argument("--block", type=int, default=1, help="PPO sample_block (coherent sampling)")
+    p.add_argument("--diverge-leaders", action="store_true",
+                   help="SimConfig.diverge_leaders=True in every world of the run (sim_options)")
     p.add_argument("--reevaluate", action="store_true",
                    help="keep the trained weights, recompute the behaviour table and checks")
     args = p.parse_args(argv)
@@ -44,6 +46,7 @@ def main(argv=None) -> None:
         cfg = SocialTrainConfig(scenario=scen, timesteps=args.timesteps, seed=SEED, init=args.init,
                                 imitation_expert=args.expert, clone_kl=args.clone_kl,
                                 clone_kl_anneal=args.clone_kl_anneal,
+                                sim_options={"diverge_leaders": True} if args.diverge_leaders else {},
                                 ppo=PPOConfig(epochs=args.epochs, minibatch=args.minibatch, sample_block=args.block))
         out = Path(args.out) / cfg.scenario if args.out else DEFAULTS_DIR / cfg.scenario
         t0 = time.perf_counter()

@@ -45,6 +45,10 @@ def social(
     checkpoint_every: Annotated[int, typer.Option(
         help="Checkpoint every this many PPO rollouts (0: only at the end of each phase). The "
              "checkpoints do not change the result.")] = 20,
+    diverge_leaders: Annotated[bool | None, typer.Option(
+        "--diverge-leaders/--no-diverge-leaders",
+        help="Simulator option: keep a leader past a split until the boxes part (docs/simulator.md). "
+             "Unset: the simulator's default. Recorded in social.json.")] = None,
 ) -> None:
     """Train the nine guides π*_β̄ and the meta-policy π(a|s,β), measure them, write social.pt."""
     from isgmt_data.cli.common import (
@@ -67,7 +71,8 @@ def social(
     cfg = SocialTrainConfig(scenario=scenario, timesteps=timesteps, seed=seed,
                             c=DEFAULT_C if c is None else c, ppo=PPOConfig(n_envs=n_envs), init=init,
                             imitation_expert=imitation_expert, clone_kl=clone_kl,
-                            clone_kl_anneal=clone_kl_anneal)
+                            clone_kl_anneal=clone_kl_anneal,
+                            sim_options={} if diverge_leaders is None else {"diverge_leaders": diverge_leaders})
     if checkpoint_every < 0:
         raise InputError(f"--checkpoint-every must be >= 0, got {checkpoint_every}")
     out_dir = out if out is not None else Path("runs") / f"social-{scenario}-s{seed}"

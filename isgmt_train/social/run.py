@@ -52,7 +52,8 @@ def guide_reproduction(guides: GuidePolicies, meta: MetaPolicy, cfg: SocialTrain
     KL(π*_β̄k ‖ π(·|s, β̄_k)); ``kl_neighbours`` = mean over the adjacent guides j = k ± 1 of
     KL(π*_β̄k(·|s) ‖ π*_β̄j(·|s)) (both at their own β̄).
     """
-    config = SimConfig.from_kwargs(scenario=cfg.scenario, beta=DiscreteBetas(BETA_BARS), beta_mode="vehicle")
+    config = SimConfig.from_kwargs(scenario=cfg.scenario, beta=DiscreteBetas(BETA_BARS), beta_mode="vehicle",
+                                   **cfg.sim_options)
     env = MultiAgentSocialEnv(config, n_worlds, seed=seed, ego_policy=make_ego(cfg.ego, config, n_worlds))
     pol = as_learned(meta, deterministic=False)
     obs, present = env.reset()
@@ -78,9 +79,11 @@ def guide_reproduction(guides: GuidePolicies, meta: MetaPolicy, cfg: SocialTrain
     return out
 
 
-def interpolation(policy: LearnedSocial, scenario: str, n_episodes: int, seed: int) -> dict[str, Any]:
+def interpolation(policy: LearnedSocial, scenario: str, n_episodes: int, seed: int,
+                  sim_options: dict[str, Any] | None = None) -> dict[str, Any]:
     """Behaviour at β = 0, 0.25, 0.5 against the always-fast ego; ``between`` per column."""
-    rows = {b: behaviour_row(policy, scenario, b, "always-fast", n_episodes, seed) for b in (0.0, 0.25, 0.5)}
+    rows = {b: behaviour_row(policy, scenario, b, "always-fast", n_episodes, seed, sim_options)
+            for b in (0.0, 0.25, 0.5)}
     between = {}
     for col in ("social_mean_speed", "yield_rate", "ego_collision_rate"):
         lo, mid, hi = rows[0.0][col], rows[0.25][col], rows[0.5][col]
@@ -110,10 +113,11 @@ def evaluate_social(meta: MetaPolicy, guides: GuidePolicies, cfg: SocialTrainCon
     (docs/social.md shows the deterministic table of the same policy).
     """
     sampled = as_learned(meta, deterministic=False)
-    table = behaviour_table(sampled, cfg.scenario, BETA_BARS, n_episodes=n_episodes, seed=cfg.seed + 7)
+    table = behaviour_table(sampled, cfg.scenario, BETA_BARS, n_episodes=n_episodes, seed=cfg.seed + 7,
+                            sim_options=cfg.sim_options or None)
     table["actions"] = "sampled"
     return {"behaviour_table": table, "guide_reproduction": guide_reproduction(guides, meta, cfg),
-            "interpolation": interpolation(sampled, cfg.scenario, n_episodes, cfg.seed + 7)}
+            "interpolation": interpolation(sampled, cfg.scenario, n_episodes, cfg.seed + 7, cfg.sim_options or None)}
 
 
 def reevaluate(social_pt: str | Path, n_episodes: int = 500) -> Path:
@@ -134,7 +138,8 @@ def reevaluate(social_pt: str | Path, n_episodes: int = 500) -> Path:
     block = int(side["network"].get("sample_block_steps", 1))
     meta.actor.sample_block_steps = guides.actor.sample_block_steps = block
     cfg = SocialTrainConfig(scenario=side["scenario"], timesteps=side["steps"], seed=side["seed"], c=side["c"],
-                            d=side["d"], hidden=hidden, ego=side["ego"], ppo=PPOConfig(sample_block=block))
+                            d=side["d"], hidden=hidden, ego=side["ego"], ppo=PPOConfig(sample_block=block),
+                            sim_options=dict(side.get("sim_options") or {}))
     t1 = time.perf_counter()
     keep = {k: v for k, v in side.items() if k not in ("format", "schema", "kind", "weights_sha256",
                                                        "content_sha256")}
@@ -267,6 +272,8 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
                                "horizon_m": cfg.imitation_horizon}
         if cfg.imitation_expert == "gap-rule-ego":  # the expert's margin law, so the clone's origin is on file
             common["imitation"]["ego_margin"] = dict(EGO_RULE_DEFAULTS)
+    if cfg.sim_options:  # the dynamics the policy was trained in (an ego run should use the same)
+        common["sim_options"] = dict(cfg.sim_options)
     if cfg.clone_kl > 0:  # PPO regularised towards the frozen clone (per rollout: history's clone_kl / _weight)
         common["clone_kl"] = {"weight": cfg.clone_kl, "anneal": cfg.clone_kl_anneal}
     gpath = save_weights(out_dir / "guides.pt", guides.actor.state_dict(),

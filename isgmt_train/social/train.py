@@ -125,6 +125,10 @@ class SocialTrainConfig:
     clone_kl_anneal : bool
         Lower the weight linearly from C at the phase's start to 0 at its end (by world
         steps before each rollout); False: C throughout.
+    sim_options : dict
+        Further :class:`~isgmt_train.sim.config.SimConfig` keywords of every world the run
+        makes (training, demonstrations, the behaviour table), e.g.
+        ``{"diverge_leaders": True}``; recorded in ``social.json``.
     """
 
     scenario: str = "t-intersection"
@@ -145,6 +149,7 @@ class SocialTrainConfig:
     imitation_horizon: float = 15.0
     clone_kl: float = 0.0
     clone_kl_anneal: bool = False
+    sim_options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scenario", normalise_scenario(self.scenario))
@@ -170,6 +175,10 @@ class SocialTrainConfig:
             raise InputError(f"--clone-kl must be >= 0, got {self.clone_kl}")
         if self.clone_kl > 0 and self.init != "imitation":
             raise InputError("--clone-kl needs --init imitation (the clone is the imitation's network)")
+        reserved = {"scenario", "beta", "beta_mode"} & set(self.sim_options)
+        if reserved:
+            raise InputError(f"sim_options cannot set {', '.join(sorted(reserved))}: the social run chooses them")
+        SimConfig.from_kwargs(scenario=self.scenario, **self.sim_options)  # unknown keys: a one-line error
 
     def clone_kl_weight(self, done: int, steps: int) -> float:
         """Weight of the clone KL for a rollout that starts after ``done`` of the phase's ``steps`` world steps."""
@@ -184,7 +193,7 @@ class SocialTrainConfig:
 
 
 def _env(cfg: SocialTrainConfig, beta: Any, seed: int) -> MultiAgentSocialEnv:
-    config = SimConfig.from_kwargs(scenario=cfg.scenario, beta=beta, beta_mode="vehicle")
+    config = SimConfig.from_kwargs(scenario=cfg.scenario, beta=beta, beta_mode="vehicle", **cfg.sim_options)
     return MultiAgentSocialEnv(config, cfg.ppo.n_envs, seed=seed,
                                ego_policy=make_ego(cfg.ego, config, cfg.ppo.n_envs))
 

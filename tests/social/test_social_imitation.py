@@ -322,3 +322,31 @@ def test_ego_gap_rule_adds_only_stops_to_gap_rule_and_gap_rule_is_unchanged():
         extra += int(diff.sum())
         env.step(a)
     assert extra > 20
+
+
+def test_sim_options_reach_every_world_of_the_run_and_the_sidecar(tmp_path, monkeypatch):
+    import isgmt_train.sim.multiagent as multiagent
+
+    seen = []
+    init = multiagent.MultiAgentSocialEnv.__init__
+
+    def spy(self, config, *a, **kw):
+        seen.append(config.diverge_leaders)
+        init(self, config, *a, **kw)
+
+    monkeypatch.setattr(multiagent.MultiAgentSocialEnv, "__init__", spy)
+    path = train_social(_cfg(sim_options={"diverge_leaders": True}), tmp_path, n_episodes=2)
+    side = json.loads(path.with_suffix(".json").read_text(encoding="utf-8"))
+    # guides, meta, their demonstrations (2 rounds each) and the guide reproduction: all with the option
+    assert len(seen) >= 7 and all(seen), seen
+    assert side["sim_options"] == {"diverge_leaders": True}
+    assert side["behaviour_table"]["sim_options"] == {"diverge_leaders": True}
+    seen.clear()
+    train_social(_cfg(), tmp_path / "plain", n_episodes=2)
+    assert seen and not any(seen)
+
+
+@pytest.mark.parametrize("opts, match", [({"warp": 1}, "unknown option"), ({"beta": 1.0}, "cannot set beta")])
+def test_bad_sim_options_are_refused(opts, match):
+    with pytest.raises(InputError, match=match):
+        SocialTrainConfig(sim_options=opts)
