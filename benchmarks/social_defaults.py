@@ -29,6 +29,9 @@ def main(argv=None) -> None:
     p.add_argument("--expert", default="gap-rule", help="imitation expert: gap-rule | gap-rule-ego | scripted")
     p.add_argument("--clone-kl", type=float, default=0.0, help="SocialTrainConfig.clone_kl (needs --init imitation)")
     p.add_argument("--clone-kl-anneal", action="store_true", help="SocialTrainConfig.clone_kl_anneal")
+    p.add_argument("--no-clone-kl-meta", action="store_true",
+                   help="SocialTrainConfig.clone_kl_meta=False: the meta phase's loss is eq. 3 alone")
+    p.add_argument("--c", type=float, default=None, help="guide KL weight c (default: DEFAULT_C)")
     p.add_argument("--epochs", type=int, default=3, help="PPO epochs per rollout")
     p.add_argument("--minibatch", type=int, default=8192, help="PPO samples per gradient step")
     p.add_argument("--block", type=int, default=1, help="PPO sample_block (coherent sampling)")
@@ -45,7 +48,8 @@ def main(argv=None) -> None:
     for scen in args.scenario or ["t-intersection", "roundabout"]:
         cfg = SocialTrainConfig(scenario=scen, timesteps=args.timesteps, seed=SEED, init=args.init,
                                 imitation_expert=args.expert, clone_kl=args.clone_kl,
-                                clone_kl_anneal=args.clone_kl_anneal,
+                                clone_kl_anneal=args.clone_kl_anneal, clone_kl_meta=not args.no_clone_kl_meta,
+                                **({} if args.c is None else {"c": args.c}),
                                 sim_options={"diverge_leaders": True} if args.diverge_leaders else {},
                                 ppo=PPOConfig(epochs=args.epochs, minibatch=args.minibatch, sample_block=args.block))
         out = Path(args.out) / cfg.scenario if args.out else DEFAULTS_DIR / cfg.scenario

@@ -42,6 +42,10 @@ def social(
              "PPO loss, the clone frozen after the imitation (0: none).")] = 0.0,
     clone_kl_anneal: Annotated[bool, typer.Option(
         help="Lower the --clone-kl weight linearly to 0 over each phase.")] = False,
+    clone_kl_meta: Annotated[bool, typer.Option(
+        "--clone-kl-meta/--no-clone-kl-meta",
+        help="Whether the meta phase carries --clone-kl too; --no-clone-kl-meta: its loss is eq. 3 "
+             "alone, the guides (trained with it) its regulariser.")] = True,
     checkpoint_every: Annotated[int, typer.Option(
         help="Checkpoint every this many PPO rollouts (0: only at the end of each phase). The "
              "checkpoints do not change the result.")] = 20,
@@ -71,7 +75,7 @@ def social(
     cfg = SocialTrainConfig(scenario=scenario, timesteps=timesteps, seed=seed,
                             c=DEFAULT_C if c is None else c, ppo=PPOConfig(n_envs=n_envs), init=init,
                             imitation_expert=imitation_expert, clone_kl=clone_kl,
-                            clone_kl_anneal=clone_kl_anneal,
+                            clone_kl_anneal=clone_kl_anneal, clone_kl_meta=clone_kl_meta,
                             sim_options={} if diverge_leaders is None else {"diverge_leaders": diverge_leaders})
     if checkpoint_every < 0:
         raise InputError(f"--checkpoint-every must be >= 0, got {checkpoint_every}")

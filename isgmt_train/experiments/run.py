@@ -15,6 +15,7 @@ import json
 import math
 import os
 import shutil
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -24,7 +25,7 @@ from isgmt_data.provenance import json_default, package_version
 from isgmt_train.experiments.budgets import budget_named
 from isgmt_train.experiments.specs import SCRIPTED_REFERENCE, RunSpec
 
-__all__ = ["CHECKPOINT_EVERY", "METRICS", "finished_result", "row_metrics", "run_spec"]
+__all__ = ["CHECKPOINT_EVERY", "METRICS", "WallClock", "finished_result", "row_metrics", "run_spec"]
 
 #: PPO rollouts between training checkpoints of a run (part of the run: the same value
 #: gives the same policy, resumed or not).
@@ -125,6 +126,59 @@ def _execute(spec: RunSpec, data: dict[str, str], work: Path) -> list[dict[str, 
     return [_evaluate(policy, spec, natural, work)]
 
 
+class WallClock:
+    """A run's wall time summed over the sessions it took, kept in ``work/wall_time.json``.
+
+    A paper-budget run can be stopped and resumed; the time of a stopped attempt is
+    otherwise lost with its process. A daemon thread rewrites the file (atomically) every
+    ``interval_s`` seconds with the earlier attempts' total plus this one's elapsed time, so
+    a killed attempt loses at most ``interval_s`` of it.
+
+    Use as a context manager; :attr:`total_s`, :attr:`segment_s` and :attr:`segments` are
+    the totals once it has exited.
+    """
+
+    FILE = "wall_time.json"
+
+    def __init__(self, work: Path, interval_s: float = 30.0) -> None:
+        self.path = Path(work) / self.FILE
+        self.interval_s = float(interval_s)
+        try:
+            doc = json.loads(self.path.read_text(encoding="utf-8"))
+            self.before_s, self.segments = float(doc["wall_time_s"]), int(doc["segments"])
+        except (OSError, ValueError, KeyError, TypeError):
+            self.before_s, self.segments = 0.0, 0
+        self.segments += 1
+        self.segment_s = 0.0
+        self._stop = threading.Event()
+
+    @property
+    def total_s(self) -> float:
+        """Wall time of every attempt so far [s]."""
+        return self.before_s + self.segment_s
+
+    def _write(self) -> None:
+        self.segment_s = time.perf_counter() - self._t0
+        write_text_atomic(self.path, json.dumps({"wall_time_s": round(self.total_s, 3),
+                                                 "segments": self.segments}) + "\n")
+
+    def _beat(self) -> None:
+        while not self._stop.wait(self.interval_s):
+            self._write()
+
+    def __enter__(self) -> WallClock:
+        self._t0 = time.perf_counter()
+        self._write()
+        self._thread = threading.Thread(target=self._beat, daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+        self._write()
+
+
 def finished_result(run_dir: Path, spec: RunSpec) -> dict[str, Any] | None:
     """The ``result.json`` of a finished run of ``spec`` in ``run_dir``, or None."""
     f = Path(run_dir) / "result.json"
@@ -167,11 +221,13 @@ def run_spec(spec_dict: dict[str, Any], root: str, data: dict[str, str]) -> dict
         return done
     work = final.with_name(f".{final.name}.partial")  # kept when interrupted: training resumes from it
     work.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    rows = _execute(spec, data, work)
+    with WallClock(work) as clock:
+        rows = _execute(spec, data, work)
+    # wall_time_s: every attempt's (a resumed run's sessions summed, to within the clock's beat)
     result = {"spec": spec.to_dict(), "rows": [{"row": r, **v} for r, v in zip(spec.rows, rows, strict=True)],
               "budget": budget_named(spec.budget).to_dict(), "package_version": package_version(),
-              "wall_time_s": round(time.perf_counter() - t0, 3)}
+              "wall_time_s": round(clock.total_s, 3), "wall_time_segments": clock.segments,
+              "wall_time_last_segment_s": round(clock.segment_s, 3)}
     write_text_atomic(work / "result.json", json.dumps(result, indent=2, default=json_default) + "\n")
     if final.exists():  # an older, different spec's folder of the same key cannot exist (hash); a stale one can
         shutil.rmtree(final)

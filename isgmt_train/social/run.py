@@ -275,7 +275,7 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
     if cfg.sim_options:  # the dynamics the policy was trained in (an ego run should use the same)
         common["sim_options"] = dict(cfg.sim_options)
     if cfg.clone_kl > 0:  # PPO regularised towards the frozen clone (per rollout: history's clone_kl / _weight)
-        common["clone_kl"] = {"weight": cfg.clone_kl, "anneal": cfg.clone_kl_anneal}
+        common["clone_kl"] = {"weight": cfg.clone_kl, "anneal": cfg.clone_kl_anneal, "meta": cfg.clone_kl_meta}
     gpath = save_weights(out_dir / "guides.pt", guides.actor.state_dict(),
                          {"network": {**guides.actor.spec(), "heads": len(BETA_BARS)}, **common,
                           "training_cost": g_cost, "history": _json_safe(g_hist)}, kind="social-guides")

@@ -125,6 +125,10 @@ class SocialTrainConfig:
     clone_kl_anneal : bool
         Lower the weight linearly from C at the phase's start to 0 at its end (by world
         steps before each rollout); False: C throughout.
+    clone_kl_meta : bool
+        Whether the meta phase carries the clone KL too. False: the meta-policy's loss is
+        eq. 3 alone (PPO + c·guide KL), its guides (trained with the clone KL) being its
+        regulariser; it still starts from its own clone.
     sim_options : dict
         Further :class:`~isgmt_train.sim.config.SimConfig` keywords of every world the run
         makes (training, demonstrations, the behaviour table), e.g.
@@ -149,6 +153,7 @@ class SocialTrainConfig:
     imitation_horizon: float = 15.0
     clone_kl: float = 0.0
     clone_kl_anneal: bool = False
+    clone_kl_meta: bool = True
     sim_options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -179,6 +184,10 @@ class SocialTrainConfig:
         if reserved:
             raise InputError(f"sim_options cannot set {', '.join(sorted(reserved))}: the social run chooses them")
         SimConfig.from_kwargs(scenario=self.scenario, **self.sim_options)  # unknown keys: a one-line error
+
+    def uses_clone_kl(self, phase: str) -> bool:
+        """Whether ``phase`` (``"guides"`` or ``"meta"``) adds the clone KL to its loss."""
+        return self.clone_kl > 0 and (phase == "guides" or self.clone_kl_meta)
 
     def clone_kl_weight(self, done: int, steps: int) -> float:
         """Weight of the clone KL for a rollout that starts after ``done`` of the phase's ``steps`` world steps."""
@@ -303,9 +312,9 @@ def _snapshot(model, opt, gen, env, history: list[dict], counters: dict, clone=N
     return snap
 
 
-def _frozen_clone(cfg: SocialTrainConfig, model, saved: dict | None):
+def _frozen_clone(cfg: SocialTrainConfig, phase: str, model, saved: dict | None):
     """The phase's frozen clone for the clone KL: ``model`` now (just imitated) or the checkpoint's; None if unused."""
-    if cfg.clone_kl <= 0:
+    if not cfg.uses_clone_kl(phase):
         return None
     clone = copy.deepcopy(model)
     if saved is not None:
@@ -343,9 +352,9 @@ def _with_clone_kl(cfg: SocialTrainConfig, clone, extra: Callable | None, log: d
     return both
 
 
-def _note_clone_kl(cfg: SocialTrainConfig, log: dict, note: Callable | None):
-    """``on_rollout`` that also records the rollout's mean clone KL and its weight (None if unused)."""
-    if cfg.clone_kl <= 0:
+def _note_clone_kl(clone, log: dict, note: Callable | None):
+    """``on_rollout`` that also records the rollout's mean clone KL and its weight (``note`` if no clone)."""
+    if clone is None:
         return note
 
     def both(roll, row):
@@ -379,9 +388,9 @@ def train_guides(cfg: SocialTrainConfig, steps: int, progress: ProgressFn | None
     guides = GuidePolicies(cfg.hidden, len(env.config.social_speeds))
     guides.actor.sample_block_steps = cfg.ppo.sample_block
     bc = _imitate(cfg, guides, DiscreteBetas(BETA_BARS), cfg.seed + 1000, gen) if saved is None else None
-    clone, log = _frozen_clone(cfg, guides, saved), {"kl": [], "weight": None}
+    clone, log = _frozen_clone(cfg, "guides", guides, saved), {"kl": [], "weight": None}
     history, cost = _run(env, guides, steps, cfg, gen, progress, done0, total or steps,
-                         _with_clone_kl(cfg, clone, None, log), _note_clone_kl(cfg, log, None), saved=saved,
+                         _with_clone_kl(cfg, clone, None, log), _note_clone_kl(clone, log, None), saved=saved,
                          checkpoint=checkpoint, imitation=bc, clone=clone)
     return guides, history, cost
 
@@ -424,8 +433,8 @@ def train_meta(cfg: SocialTrainConfig, guides: GuidePolicies, steps: int, progre
         row["guide_kl"] = float(np.mean(kl_log)) if kl_log else None
         kl_log.clear()
 
-    clone, log = _frozen_clone(cfg, meta, saved), {"kl": [], "weight": None}
+    clone, log = _frozen_clone(cfg, "meta", meta, saved), {"kl": [], "weight": None}
     history, cost = _run(env, meta, steps, cfg, gen, progress, done0, total or steps,
-                         _with_clone_kl(cfg, clone, extra, log), _note_clone_kl(cfg, log, note), saved=saved,
+                         _with_clone_kl(cfg, clone, extra, log), _note_clone_kl(clone, log, note), saved=saved,
                          checkpoint=checkpoint, imitation=bc, clone=clone)
     return meta, history, cost

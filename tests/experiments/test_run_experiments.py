@@ -54,13 +54,34 @@ def test_rerun_skips_finished_runs_and_gives_the_same_table(table1_local, tmp_pa
     victim = next((copy / "runs").glob("*__gep__s1__*"))  # trained, then evaluated
     assert (victim / "checkpoint.pt").is_file()
     (victim / "result.json").unlink()
-    victim.rename(victim.with_name(f".{victim.name}.partial"))
+    partial = victim.with_name(f".{victim.name}.partial")
+    victim.rename(partial)
+    # the stopped attempt's clock (what WallClock's beat leaves behind): its time is kept
+    (partial / "wall_time.json").write_text(json.dumps({"wall_time_s": 1000.0, "segments": 1}))
     seen = []
     summary = run_experiment("table1", copy, seeds=2, budget="small", workers=1,
                              on_run=lambda r, i, n: seen.append(bool(r.get("skipped"))))
     assert sorted(seen) == [False] + [True] * 9
     assert sum(r["skipped"] for r in summary["runs"]) == 9
     assert (copy / "table1.csv").read_bytes() == csv_before  # the rerun run is deterministic
+    res = json.loads((victim / "result.json").read_text())
+    assert res["wall_time_segments"] == 2 and 0 < res["wall_time_last_segment_s"] < 1000
+    assert res["wall_time_s"] == pytest.approx(1000.0 + res["wall_time_last_segment_s"], abs=2e-3)
+
+
+def test_wall_clock_beats_so_a_killed_attempt_keeps_its_time(tmp_path):
+    import time
+
+    from isgmt_train.experiments.run import WallClock
+
+    with WallClock(tmp_path, interval_s=0.05) as clock:
+        time.sleep(0.3)
+        mid = json.loads((tmp_path / "wall_time.json").read_text())  # what a kill now would leave
+    assert mid["segments"] == 1 and 0.1 < mid["wall_time_s"] <= clock.total_s
+    again = WallClock(tmp_path)
+    assert again.segments == 2 and again.before_s == pytest.approx(clock.total_s, abs=1e-3)
+    (tmp_path / "wall_time.json").write_text("{broken")
+    assert WallClock(tmp_path).before_s == 0.0  # an unreadable clock starts afresh
 
 
 def test_tables_only_tabulates_the_finished_runs_and_trains_nothing(table1_local, tmp_path):

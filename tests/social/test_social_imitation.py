@@ -27,7 +27,7 @@ from isgmt_train.social.imitation import (  # noqa: E402
 )
 from isgmt_train.social.ppo import PPOConfig  # noqa: E402
 from isgmt_train.social.run import train_social  # noqa: E402
-from isgmt_train.social.train import SocialTrainConfig, train_guides  # noqa: E402
+from isgmt_train.social.train import SocialTrainConfig, train_guides, train_meta  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -218,8 +218,8 @@ def test_clone_kl_keeps_the_guides_near_the_frozen_clone(monkeypatch):
     clones = []
     real = train_mod._frozen_clone
 
-    def keep(cfg, model, saved):
-        clone = real(cfg, model, saved)
+    def keep(cfg, phase, model, saved):
+        clone = real(cfg, phase, model, saved)
         clones.append(clone)
         return clone
 
@@ -258,7 +258,7 @@ def test_a_stopped_clone_kl_run_resumes_to_the_same_files(tmp_path):
         (sa, ma), (sb, mb) = load_weights(full / name, kind=kind), load_weights(part / name, kind=kind)
         for k in sa:
             np.testing.assert_array_equal(sa[k].numpy(), sb[k].numpy(), err_msg=f"{name}: {k}")
-        assert ma["clone_kl"] == mb["clone_kl"] == {"weight": 1.0, "anneal": True}
+        assert ma["clone_kl"] == mb["clone_kl"] == {"weight": 1.0, "anneal": True, "meta": True}
     ha = json.loads((full / "social.json").read_text(encoding="utf-8"))["history"]
     hb = json.loads((part / "social.json").read_text(encoding="utf-8"))["history"]
     assert json.dumps(ha) == json.dumps(hb)
@@ -350,3 +350,25 @@ def test_sim_options_reach_every_world_of_the_run_and_the_sidecar(tmp_path, monk
 def test_bad_sim_options_are_refused(opts, match):
     with pytest.raises(InputError, match=match):
         SocialTrainConfig(sim_options=opts)
+
+
+def test_without_clone_kl_meta_the_meta_phase_is_eq3_alone(monkeypatch):
+    """``clone_kl_meta=False``: the guides keep the clone KL, the meta phase has no clone (and no clone KL rows)."""
+    import isgmt_train.social.train as train_mod
+
+    phases = []
+    real = train_mod._frozen_clone
+
+    def keep(cfg, phase, model, saved):
+        clone = real(cfg, phase, model, saved)
+        phases.append((phase, clone is not None))
+        return clone
+
+    monkeypatch.setattr(train_mod, "_frozen_clone", keep)
+    cfg = _cfg(clone_kl=1.0, clone_kl_meta=False)
+    guides, hist_g, _ = train_guides(cfg, 256)
+    _meta, hist_m, _ = train_meta(cfg, guides, 256)
+    assert phases == [("guides", True), ("meta", False)]
+    assert "clone_kl" in hist_g[0] and "clone_kl" not in hist_m[0] and "guide_kl" in hist_m[0]
+    assert cfg.uses_clone_kl("guides") and not cfg.uses_clone_kl("meta")
+    assert _cfg(clone_kl=1.0).uses_clone_kl("meta") and not _cfg().uses_clone_kl("guides")
