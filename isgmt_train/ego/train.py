@@ -396,8 +396,15 @@ def check_savable(config: EgoTrainConfig) -> None:
 
 def sidecar_fields(config: EgoTrainConfig, training: Any, result: TrainResult,
                    steps_total: int | None = None, **extra: Any) -> dict[str, Any]:
-    """The policy sidecar (SPEC §5): scenario, training distribution, seed, steps, version."""
-    opts = dict(config.sim_options)
+    """The policy sidecar (SPEC §5): scenario, training distribution, seed, steps, version.
+
+    ``sim_options`` are the worlds' options as trained: the config's, the time limit, and a
+    learned social policy's own (:func:`~isgmt_train.sim.vector_env.social_sim_options`),
+    so that an evaluation of the file meets the same dynamics.
+    """
+    from isgmt_train.sim.vector_env import social_sim_options
+
+    opts = {**social_sim_options(resolve_social(config.social)), **config.sim_options}
     opts.setdefault("time_limit", config.time_limit)
     return {
         "trainer": "stable-baselines3 PPO",

@@ -64,9 +64,11 @@ def _scripted(name: str, scenario: str | None, social: Any,
     """A scripted reference ego and the sidecar-like record of it (no file)."""
     from isgmt_train.sim.config import SimConfig
     from isgmt_train.sim.scripted_ego import scripted_ego
+    from isgmt_train.sim.vector_env import social_sim_options
 
     scenario = normalise_scenario(scenario or "t-intersection")
-    opts = dict(sim_options or {})
+    # the dynamics a learned social policy was trained in, unless given (as the rollout does)
+    opts = {**social_sim_options(resolve_social(social)), **(sim_options or {})}
     cfg = SimConfig.from_kwargs(scenario=scenario, **{k: v for k, v in opts.items() if k != "beta"})
     return scripted_ego(name, cfg), {"scheme": name, "scripted": True, "scenario": scenario,
                                      "social": "scripted" if social is None else social,

@@ -134,8 +134,11 @@ def _sampling_actor(sb3_policy: Any) -> Actor:
     return act
 
 
-def _sim_config(scenario: str, sim_options: dict[str, Any] | None) -> SimConfig:
-    opts = dict(sim_options or {})
+def _sim_config(scenario: str, sim_options: dict[str, Any] | None, social: Any = None) -> SimConfig:
+    from isgmt_train.sim.vector_env import social_sim_options
+
+    # a learned social policy's own dynamics, unless the caller sets them
+    opts = {**social_sim_options(social), **(sim_options or {})}
     opts.pop("beta", None)  # β is set per world below
     # SimConfig folds the scenario's spelling itself
     return SimConfig.from_kwargs(scenario=scenario, beta=0.0, beta_mode="scenario", **opts)
@@ -265,7 +268,7 @@ def run_episode_records(
         raise InputError("betas must be a non-empty 1-D array of finite numbers")
     act = policy_actor(policy, deterministic=deterministic)
     social = None if social in (None, "scripted") else social
-    cfg = _sim_config(scenario, sim_options)
+    cfg = _sim_config(scenario, sim_options, social)
     layout = layout_for(cfg)
     parts = [_run_chunk(act, cfg, layout, b[lo:min(lo + max_batch, b.size)], seed, world_offset + lo,
                         social, bool(conflicts)) for lo in range(0, b.size, max_batch)]

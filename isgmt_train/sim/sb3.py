@@ -20,7 +20,12 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from isgmt_train.sim.config import SimConfig
 from isgmt_train.sim.scenarios import Layout
-from isgmt_train.sim.vector_env import BatchedEpisodes, observation_space
+from isgmt_train.sim.vector_env import (
+    BatchedEpisodes,
+    observation_space,
+    resolve_sim_social,
+    social_sim_options,
+)
 
 
 class Sb3VecEnv(VecEnv):
@@ -112,7 +117,8 @@ class Sb3VecEnv(VecEnv):
 def make_sb3_env(scenario: str = "t-intersection", num_envs: int = 256, seed: int | None = None,
                  beta: Any = 1.0, social: Any = "scripted", beta_mode: str = "scenario",
                  *, world_offset: int = 0, **config: Any) -> Sb3VecEnv:
-    """An :class:`Sb3VecEnv` (same arguments as ``make_vector_env``)."""
+    """An :class:`Sb3VecEnv` (same arguments as ``make_vector_env``, a learned policy's own ``sim_options`` too)."""
+    social = resolve_sim_social(social)
     cfg = SimConfig.from_kwargs(scenario=scenario, beta=beta,
-                                beta_mode=beta_mode, **config)
+                                beta_mode=beta_mode, **{**social_sim_options(social), **config})
     return Sb3VecEnv(cfg, num_envs, seed=seed, social=social, world_offset=world_offset)

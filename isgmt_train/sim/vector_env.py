@@ -54,6 +54,18 @@ def resolve_sim_social(social: Any) -> Any:
     return social
 
 
+def social_sim_options(social: Any) -> dict[str, Any]:
+    """The :class:`SimConfig` options a learned social policy was trained in ({} if none).
+
+    A policy file's sidecar records them (``social.json`` ``sim_options``, e.g.
+    ``{"diverge_leaders": True}``); the worlds it drives in use them too, so its vehicles
+    meet the dynamics they learned. The scripted model, a callable and a policy trained on
+    the defaults give {}. Options the caller passes explicitly win over these.
+    """
+    meta = getattr(social, "meta", None)
+    return dict((meta or {}).get("sim_options") or {})
+
+
 def observation_space(config: SimConfig) -> gym.spaces.Box:
     """Box of one world's ego observation (float32, see ``core.ego_observation``)."""
     n = core.ego_observation_size(config)
@@ -229,9 +241,11 @@ def make_vector_env(
         Global index of the first world.
     render_mode : {"rgb_array"} or None
     **config
-        Any other :class:`SimConfig` field (misspelled keys are refused).
+        Any other :class:`SimConfig` field (misspelled keys are refused). A learned social
+        policy's own ``sim_options`` (:func:`social_sim_options`) apply unless given here.
     """
+    social = resolve_sim_social(social)
     cfg = SimConfig.from_kwargs(scenario=scenario, beta=beta,
-                                beta_mode=beta_mode, **config)
+                                beta_mode=beta_mode, **{**social_sim_options(social), **config})
     return IsgmtVectorEnv(cfg, num_envs, seed=seed, social=social, world_offset=world_offset,
                           render_mode=render_mode)

@@ -144,3 +144,27 @@ def test_the_option_travels_as_a_sim_option():
     assert make_sb3_env("roundabout", num_envs=2, seed=0, diverge_leaders=True).config.diverge_leaders is True
     opts = json.loads(json.dumps({"diverge_leaders": True, "time_limit": 50.0}))
     assert SimConfig.from_kwargs(scenario="roundabout", **opts).diverge_leaders is True
+
+
+def test_a_learned_social_policy_brings_the_dynamics_it_was_trained_in():
+    """Its sidecar's ``sim_options`` reach every world it drives in; options passed explicitly win."""
+    from isgmt_train.evaluation.rollout import _sim_config
+    from isgmt_train.sim import make_vector_env
+    from isgmt_train.sim.learned_social import LearnedSocial, network_spec
+    from isgmt_train.sim.sb3 import make_sb3_env
+    from isgmt_train.sim.vector_env import social_sim_options
+
+    spec = network_spec((4,), 3)
+    rng = np.random.default_rng(0)
+    layers = [(rng.normal(size=(4, spec["obs_dim"])), np.zeros(4)), (rng.normal(size=(3, 4)), np.zeros(3))]
+    trained_on = LearnedSocial(layers, spec, meta={"sim_options": {"diverge_leaders": True}})
+    plain = LearnedSocial(layers, spec)
+    assert social_sim_options(trained_on) == {"diverge_leaders": True}
+    assert social_sim_options(plain) == social_sim_options("scripted") == social_sim_options(None) == {}
+    assert make_vector_env("roundabout", 2, seed=0, social=trained_on).config.diverge_leaders is True
+    assert make_sb3_env("roundabout", num_envs=2, seed=0, social=trained_on).config.diverge_leaders is True
+    assert _sim_config("roundabout", {"time_limit": 20.0}, trained_on).diverge_leaders is True
+    assert make_vector_env("roundabout", 2, seed=0, social=plain).config.diverge_leaders is False
+    assert make_vector_env("roundabout", 2, seed=0, social=trained_on,
+                           diverge_leaders=False).config.diverge_leaders is False
+    assert _sim_config("roundabout", {"diverge_leaders": False}, trained_on).diverge_leaders is False
