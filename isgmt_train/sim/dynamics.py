@@ -11,7 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from isgmt_train.sim import _kernels
-from isgmt_train.sim.scenarios import Layout
+
+# the pose lookup reads the layout's tables, so it lives with the layout (scenarios)
+from isgmt_train.sim.scenarios import Layout, poses, poses_trig  # noqa: F401  (re-exported)
 
 #: Gap reported when there is no leader [m].
 FREE_GAP = _kernels.FREE_GAP
@@ -138,40 +140,6 @@ def integrate(s, v, acc, dt: float, max_brake: float):
     s_new, v_new = np.empty(flat[0].shape), np.empty(flat[0].shape)
     _kernels.integrate_array(*flat, float(dt), float(max_brake), s_new, v_new)
     return s_new.reshape(args[0].shape), v_new.reshape(args[0].shape)
-
-
-def poses(layout: Layout, route, s):
-    """Position [m] and heading [rad] of vehicles at arc lengths ``s`` on ``route``.
-
-    Linear interpolation between the grid points of the layout's ``PathTable`` (whose
-    ``xy`` / ``yaw`` it reads as flat 1-d tables, :func:`isgmt_train.sim._kernels.pose`)
-    and the heading of the grid point below. Within the last grid step of a route (under
-    ``TABLE_DS``) it interpolates toward the route's end point over a whole step, where
-    ``PathTable.position`` is exact; the two differ there by at most ``TABLE_DS / 4``
-    (6 cm, at the route's last point, where a vehicle leaves the scene), and the
-    simulator keeps its lookup so rollouts stay bit-identical.
-
-    Returns
-    -------
-    x, y, yaw : ndarray of the shape of ``s``
-    """
-    x, y, yaw, _, _ = poses_trig(layout, route, s)
-    return x, y, yaw
-
-
-def poses_trig(layout: Layout, route, s):
-    """:func:`poses` plus ``cos(yaw)`` and ``sin(yaw)``, gathered from the layout's tables.
-
-    Returns
-    -------
-    x, y, yaw, cos_yaw, sin_yaw : ndarray of the shape of ``s``
-        Position [m], heading [rad] and its cosine / sine.
-    """
-    route, s = np.broadcast_arrays(np.asarray(route, np.int64), np.asarray(s, np.float64))
-    out = tuple(np.empty(s.size) for _ in range(5))
-    _kernels.poses_array(np.ascontiguousarray(route).reshape(-1), np.ascontiguousarray(s).reshape(-1),
-                         layout.kernel_tables.path, out)
-    return tuple(q.reshape(s.shape) for q in out)
 
 
 def heading_trig(state) -> tuple[np.ndarray, np.ndarray]:

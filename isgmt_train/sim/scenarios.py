@@ -23,6 +23,7 @@ from isgmt_data.behaviour import RewardParams
 from isgmt_data.errors import InputError
 from isgmt_data.scenes.geometry import PathTable
 from isgmt_data.shapes import T_INTERSECTION
+from isgmt_train.sim import _kernels
 from isgmt_train.sim.config import normalise_scenario
 
 #: Most shared segments / conflict zones one ordered route pair can have.
@@ -183,7 +184,7 @@ class Layout:
         """cos and sin of the path table's headings, flat like :attr:`flat_path`.
 
         Headings only change where a vehicle moves on the grid, so their trigonometry is
-        done once here and gathered per step (``dynamics.poses_trig``) instead of calling
+        done once here and gathered per step (``poses_trig``) instead of calling
         ``cos`` / ``sin`` on every vehicle of every world each step.
         """
         yaw = self.flat_path[2]
@@ -270,7 +271,6 @@ class Layout:
             Clearance [m] (0 where there is no segment).
         """
         from isgmt_train.sim.collision import obb_overlap
-        from isgmt_train.sim.dynamics import poses
 
         R = self.n_routes
         out = np.zeros((R, R, MAX_SHARED))
@@ -485,3 +485,37 @@ def _cached_layout(scene_name: str, scenario: str, ego_route, social_routes) -> 
 def layout_for(config) -> Layout:
     """The (cached) layout of a :class:`~isgmt_train.sim.config.SimConfig`."""
     return _cached_layout(config.scene_name, config.scenario, config.ego_route, config.social_routes)
+
+
+def poses(layout: Layout, route, s):
+    """Position [m] and heading [rad] of vehicles at arc lengths ``s`` on ``route``.
+
+    Linear interpolation between the grid points of the layout's ``PathTable`` (whose
+    ``xy`` / ``yaw`` it reads as flat 1-d tables, :func:`isgmt_train.sim._kernels.pose`)
+    and the heading of the grid point below. Within the last grid step of a route (under
+    ``TABLE_DS``) it interpolates toward the route's end point over a whole step, where
+    ``PathTable.position`` is exact; the two differ there by at most ``TABLE_DS / 4``
+    (6 cm, at the route's last point, where a vehicle leaves the scene), and the
+    simulator keeps its lookup so rollouts stay bit-identical.
+
+    Returns
+    -------
+    x, y, yaw : ndarray of the shape of ``s``
+    """
+    x, y, yaw, _, _ = poses_trig(layout, route, s)
+    return x, y, yaw
+
+
+def poses_trig(layout: Layout, route, s):
+    """:func:`poses` plus ``cos(yaw)`` and ``sin(yaw)``, gathered from the layout's tables.
+
+    Returns
+    -------
+    x, y, yaw, cos_yaw, sin_yaw : ndarray of the shape of ``s``
+        Position [m], heading [rad] and its cosine / sine.
+    """
+    route, s = np.broadcast_arrays(np.asarray(route, np.int64), np.asarray(s, np.float64))
+    out = tuple(np.empty(s.size) for _ in range(5))
+    _kernels.poses_array(np.ascontiguousarray(route).reshape(-1), np.ascontiguousarray(s).reshape(-1),
+                         layout.kernel_tables.path, out)
+    return tuple(q.reshape(s.shape) for q in out)
