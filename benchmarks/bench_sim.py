@@ -90,7 +90,7 @@ def learned_social_policy(scenario: str = "t-intersection", seed: int = 0):
     from isgmt_train.sim.multiagent import AGENT_OBS_DIM
 
     try:
-        from isgmt_train.social.defaults import default_social_path
+        from isgmt_train.sim.learned_social import default_social_path
 
         path = default_social_path(scenario)
         if path is not None:

@@ -24,9 +24,8 @@ def main(argv=None) -> dict:
     p.add_argument("--episodes", type=int, default=500)
     args = p.parse_args(argv)
     from isgmt_data._atomic import write_text_atomic
-    from isgmt_train.sim.learned_social import load_social_policy
+    from isgmt_train.sim.learned_social import default_social_path, load_social_policy
     from isgmt_train.social.behaviour import behaviour_table
-    from isgmt_train.social.defaults import default_social_path
     from isgmt_train.social.guides import BETA_BARS
 
     out = json.loads(OUT.read_text(encoding="utf-8")) if OUT.exists() else {}

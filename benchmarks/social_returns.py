@@ -159,8 +159,7 @@ def main(argv=None) -> dict:
     p.add_argument("--behaviours", default="scripted,learned,learned-argmax,fast,medium,rule")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
-    from isgmt_train.sim.learned_social import load_social_policy
-    from isgmt_train.social.defaults import default_social_path
+    from isgmt_train.sim.learned_social import default_social_path, load_social_policy
 
     path = args.policy or default_social_path(args.scenario)
     behaviours = {}

@@ -39,11 +39,11 @@ def main(argv=None) -> dict:
     from isgmt_train.sim.dynamics import leaders
     from isgmt_train.sim.learned_social import (
         _scatter_present,
+        default_social_path,
         load_social_policy,
         present_observations,
     )
     from isgmt_train.sim.scenarios import layout_for
-    from isgmt_train.social.defaults import default_social_path
 
     cfg = SimConfig.from_kwargs(scenario="t-intersection", beta="uniform:-1,3", beta_mode="vehicle")
     lay = layout_for(cfg)

@@ -18,10 +18,11 @@ NaturalOpt = Annotated[
 ScenarioOpt = Annotated[str, typer.Option(help="Scenario: t-intersection | roundabout.")]
 SocialOpt = Annotated[
     str,
-    typer.Option(help="Social policy: 'scripted' (β-dependent scripted drivers), or a trained one "
-                 "from 'isgmt-train social' (PATH: its social.pt with social.json, or their "
-                 "folder; read weights-only). Its actions are sampled from seeded per-world "
-                 "streams; PATH:argmax takes the most likely one."),
+    typer.Option(help="Social policy: 'default' (the learned meta-policy shipped for the "
+                 "scenario), 'scripted' (β-dependent scripted drivers), or a trained one from "
+                 "'isgmt-train social' (PATH: its social.pt with social.json, or their folder; "
+                 "read weights-only). A learned policy's actions are sampled from seeded "
+                 "per-world streams; PATH:argmax takes the most likely one."),
 ]
 TimestepsOpt = Annotated[int, typer.Option(help="PPO env steps (0.1 s of simulated time each, "
                                            "summed over worlds), the paper's 1e7 per policy; "
@@ -75,7 +76,7 @@ def _train(scheme: str, natural: str, scenario: str, social: str, timesteps: int
     for spec in (natural, p0, ceis.get("natural_train"), ceis.get("natural_eval")):
         if spec is not None:
             load_density(spec)
-    resolve_social(social)
+    resolve_social(social, scenario)
     out_dir = out if out is not None else Path("runs") / f"{scheme}-{scenario}-s{seed}"
     density_files = [s for s in (natural, p0, ceis.get("natural_train"), ceis.get("natural_eval"))
                      if isinstance(s, str) and Path(s).exists()]
@@ -161,7 +162,7 @@ def _single_round_command(scheme: str, doc: str) -> None:
     """Register ``isgmt-train <scheme>``: the schemes without rounds share one signature."""
 
     def command(natural: NaturalOpt, scenario: ScenarioOpt = "t-intersection",
-                social: SocialOpt = "scripted", timesteps: TimestepsOpt = 10_000_000,
+                social: SocialOpt = "default", timesteps: TimestepsOpt = 10_000_000,
                 seed: SeedOpt = 0, out: OutOpt = None, n_envs: EnvsOpt = 1024, resume: ResumeOpt = False,
                 overwrite: OverwriteOpt = False, checkpoint_every: CheckpointOpt = 50,
                 time_limit: TimeLimitOpt = 50.0) -> None:
@@ -197,7 +198,7 @@ def _ce_sigma(text: str) -> float | str:
 def ceis(
     natural: NaturalOpt,
     scenario: ScenarioOpt = "t-intersection",
-    social: SocialOpt = "scripted",
+    social: SocialOpt = "default",
     timesteps: TimestepsOpt = 10_000_000,
     iterations: Annotated[int, typer.Option(help="K: rounds of train → CE evaluation → new mixture.")] = 3,
     seed: SeedOpt = 0,

@@ -66,6 +66,11 @@ def evaluate(
     scenario: Annotated[str | None, typer.Option(help="Only with a scripted --ego: the scenario "
                                                  "(a policy file brings its own). Default: "
                                                  "t-intersection.")] = None,
+    social: Annotated[str | None, typer.Option(help="Only with a scripted --ego: the social policy "
+                                               "('default': the learned one shipped for the "
+                                               "scenario, 'scripted', or a social.pt path; a "
+                                               "policy file brings its own). Default: "
+                                               "'default'.")] = None,
     time_limit: Annotated[float | None, typer.Option(help="Only with a scripted --ego: episode "
                                                      "time limit [s]. Default: the simulator's.")] = None,
     deterministic: Annotated[bool, typer.Option("--deterministic", help="Act with the policy's "
@@ -111,19 +116,23 @@ def evaluate(
     if not 0 <= alpha < 1:
         raise InputError(f"--alpha must lie in [0, 1), got {alpha}")
     scripted = ego in SCRIPTED_EGOS
-    if not scripted and (scenario is not None or time_limit is not None):
-        raise InputError("--scenario and --time-limit go with a scripted --ego only; a policy file "
-                         "brings its own in its sidecar")
+    if not scripted and (scenario is not None or time_limit is not None or social is not None):
+        raise InputError("--scenario, --social and --time-limit go with a scripted --ego only; a policy "
+                         "file brings its own in its sidecar")
     if scripted:
+        from isgmt_train.evaluation.policy_files import DEFAULT_SOCIAL, resolve_social
         from isgmt_train.sim.config import normalise_scenario
 
         scenario = normalise_scenario(scenario or "t-intersection")
+        social = DEFAULT_SOCIAL if social is None else social
+        resolve_social(social, scenario)  # a bad path or file fails here, with one line
     inputs = ([] if scripted else [Path(ego)]) + ([natural] if Path(natural).exists() else [])
     check_output(out, "folder", inputs=inputs)
     sigma_value = proposal_sigma(sigma, load_density(natural))  # a bad spec or σ fails before torch loads
     if not scripted:
         load_policy(ego)
-    extra = ({"scenario": scenario, "sim_options": {} if time_limit is None else {"time_limit": time_limit}}
+    extra = ({"scenario": scenario, "social": social,
+              "sim_options": {} if time_limit is None else {"time_limit": time_limit}}
              if scripted else {})
     # every input is checked: one evaluation (or training) at a time writes --out; holding
     # it, the staging folder a killed evaluation left beside --out is removed (and named)

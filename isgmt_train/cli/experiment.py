@@ -41,6 +41,10 @@ def experiment(
                                               "comma-separated (heckstrasse, aseag, neuweiler, "
                                               "thiergarten); a later run with all of them reuses "
                                               "the finished runs. Default: all.")] = None,
+    social: Annotated[str, typer.Option(help="Social traffic of every run: 'default' (the learned "
+                                            "meta-policy shipped per scenario), 'scripted' (the "
+                                            "scripted model: the committed tables in results/ were "
+                                            "run with it) or a social.pt path.")] = "default",
     tables_only: Annotated[bool, typer.Option("--tables-only", help="Train nothing: write the "
                                               "tables from the runs finished so far in --out "
                                               "(an experiment that spans several sessions).")] = False,
@@ -68,7 +72,12 @@ def experiment(
     if workers is not None and workers < 1:
         raise InputError(f"--workers must be >= 1, got {workers}")
     site_list = None if sites is None else sites.split(",")
-    total = len(experiment_runs(name, seeds, budget_named(budget), budget, sites=site_list))
+    from isgmt_train.evaluation.policy_files import resolve_social
+    from isgmt_train.experiments.specs import SITES
+
+    for scenario in sorted({"t-intersection", *SITES.values()}):  # a bad --social fails before any run
+        resolve_social(social, scenario)
+    total = len(experiment_runs(name, seeds, budget_named(budget), budget, sites=site_list, social=social))
     out = claim_output(check_output(out or Path("results") / name, "folder"))
     with progress() as bar:
         task = bar.add_task(f"{name}: runs", total=total)
@@ -81,7 +90,7 @@ def experiment(
 
         summary = run_experiment(name, out, seeds=seeds, budget=budget, backend=backend, workers=workers,
                                  address=address, data=data, on_run=on_run, tables_only=tables_only,
-                                 sites=site_list)
+                                 sites=site_list, social=social)
     skipped = sum(r["skipped"] for r in summary["runs"])
     typer.echo((out / f"{name}.md").read_text(encoding="utf-8"))
     typer.echo(f"wrote {out / (name + '.csv')}, {name}.md, {name}.png, {name}.json "

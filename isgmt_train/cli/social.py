@@ -28,31 +28,32 @@ def social(
     overwrite: Annotated[bool, typer.Option(
         help="Replace a finished --out (and drop an interrupted run's OUT.partial). The old --out "
              "stays whole until the new run is complete.")] = False,
-    init: Annotated[str, typer.Option(
+    init: Annotated[str | None, typer.Option(
         "--init", help="Starting weights of the guides and the meta-policy: random, or imitation "
         "(behaviour cloning of --imitation-expert with DAgger rounds before PPO; the objective "
-        "is unchanged).")] = "random",
-    imitation_expert: Annotated[str, typer.Option(
+        "is unchanged). Default: imitation (the shipped recipe).")] = None,
+    imitation_expert: Annotated[str | None, typer.Option(
         help="Expert that --init imitation clones: gap-rule (brake before a conflict with priority "
              "or an earlier arrival, else top speed), gap-rule-ego (gap-rule that also yields to "
              "the ego within a margin rising with β) or scripted (the β-model's gap acceptance, "
-             "discretised).")] = "gap-rule",
-    clone_kl: Annotated[float, typer.Option(
+             "discretised). Default: gap-rule-ego (the shipped recipe).")] = None,
+    clone_kl: Annotated[float | None, typer.Option(
         help="With --init imitation: add C·KL(clone ‖ π) over the visited states to each phase's "
-             "PPO loss, the clone frozen after the imitation (0: none).")] = 0.0,
+             "PPO loss, the clone frozen after the imitation (0: none). Default: 1 with --init "
+             "imitation, else 0.")] = None,
     clone_kl_anneal: Annotated[bool, typer.Option(
         help="Lower the --clone-kl weight linearly to 0 over each phase.")] = False,
     clone_kl_meta: Annotated[bool, typer.Option(
         "--clone-kl-meta/--no-clone-kl-meta",
-        help="Whether the meta phase carries --clone-kl too; --no-clone-kl-meta: its loss is eq. 3 "
-             "alone, the guides (trained with it) its regulariser.")] = True,
+        help="Whether the meta phase carries --clone-kl too; --no-clone-kl-meta (default): its loss "
+             "is eq. 3 alone, the guides (trained with it) its regulariser.")] = False,
     checkpoint_every: Annotated[int, typer.Option(
         help="Checkpoint every this many PPO rollouts (0: only at the end of each phase). The "
              "checkpoints do not change the result.")] = 20,
-    diverge_leaders: Annotated[bool | None, typer.Option(
+    diverge_leaders: Annotated[bool, typer.Option(
         "--diverge-leaders/--no-diverge-leaders",
         help="Simulator option: keep a leader past a split until the boxes part (docs/simulator.md). "
-             "Unset: the simulator's default. Recorded in social.json.")] = None,
+             "Recorded in social.json, and the worlds the policy drives in later use it too.")] = True,
 ) -> None:
     """Train the nine guides π*_β̄ and the meta-policy π(a|s,β), measure them, write social.pt."""
     from isgmt_data.cli.common import (
@@ -65,18 +66,22 @@ def social(
     from isgmt_train.cli._run_folders import check_run_folder, start_run_folder
     from isgmt_train.sim.config import normalise_scenario
     from isgmt_train.social.ppo import PPOConfig
-    from isgmt_train.social.train import DEFAULT_C, SocialTrainConfig
+    from isgmt_train.social.train import DEFAULT_C, SHIPPED_RECIPE, SocialTrainConfig
 
     scenario = normalise_scenario(scenario)
     if n_envs < 1:
         raise InputError(f"--n-envs must be >= 1, got {n_envs}")
     if episodes < 1:
         raise InputError(f"--episodes must be >= 1, got {episodes}")
-    cfg = SocialTrainConfig(scenario=scenario, timesteps=timesteps, seed=seed,
-                            c=DEFAULT_C if c is None else c, ppo=PPOConfig(n_envs=n_envs), init=init,
-                            imitation_expert=imitation_expert, clone_kl=clone_kl,
-                            clone_kl_anneal=clone_kl_anneal, clone_kl_meta=clone_kl_meta,
-                            sim_options={} if diverge_leaders is None else {"diverge_leaders": diverge_leaders})
+    # the shipped recipe unless told otherwise (SocialTrainConfig.shipped)
+    init = "imitation" if init is None else init
+    if clone_kl is None:
+        clone_kl = SHIPPED_RECIPE["clone_kl"] if init == "imitation" else 0.0
+    cfg = SocialTrainConfig.shipped(scenario=scenario, timesteps=timesteps, seed=seed,
+                                    c=DEFAULT_C if c is None else c, ppo=PPOConfig(n_envs=n_envs), init=init,
+                                    imitation_expert=imitation_expert or SHIPPED_RECIPE["imitation_expert"],
+                                    clone_kl=clone_kl, clone_kl_anneal=clone_kl_anneal,
+                                    clone_kl_meta=clone_kl_meta, sim_options={"diverge_leaders": diverge_leaders})
     if checkpoint_every < 0:
         raise InputError(f"--checkpoint-every must be >= 0, got {checkpoint_every}")
     out_dir = out if out is not None else Path("runs") / f"social-{scenario}-s{seed}"

@@ -288,7 +288,7 @@ def train_ceis(config: EgoTrainConfig, progress: Callable[[int, int], None] | No
     from isgmt_train.ego.train import restore_model, run_settings
 
     check_savable(config)
-    social = resolve_social(config.social)
+    social = resolve_social(config.social, config.scenario)
     nat = natural_densities(config)
     p_train_nat, p_eval = nat["train"], nat["eval"]
     # σ of every CE Gaussian: "natural" is sd(p_eval), the density the searches run under

@@ -46,9 +46,10 @@ class EgoTrainConfig:
     """Density of CEIS's intermediate CE searches (the proposals its mixture is built
     from): the KDE of the evaluation recordings. None: ``natural``."""
 
-    social: str = "scripted"
-    """Social policy: ``scripted`` (the simulator's β-dependent model) or a policy path
-    (trained social policies are not built yet, see ``train.resolve_social``)."""
+    social: str = "default"
+    """Social policy: ``default`` (the meta-policy shipped for the scenario, issue 11),
+    ``scripted`` (the simulator's β-dependent scripted model) or the path of a trained
+    one (:func:`isgmt_train.evaluation.policy_files.resolve_social`)."""
 
     timesteps: int = 10_000_000
     """Env steps of PPO training (summed over worlds; one step = 0.1 s simulated), the

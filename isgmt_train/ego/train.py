@@ -404,7 +404,7 @@ def sidecar_fields(config: EgoTrainConfig, training: Any, result: TrainResult,
     """
     from isgmt_train.sim.vector_env import social_sim_options
 
-    opts = {**social_sim_options(resolve_social(config.social)), **config.sim_options}
+    opts = {**social_sim_options(resolve_social(config.social, config.scenario)), **config.sim_options}
     opts.setdefault("time_limit", config.time_limit)
     return {
         "trainer": "stable-baselines3 PPO",
@@ -415,7 +415,7 @@ def sidecar_fields(config: EgoTrainConfig, training: Any, result: TrainResult,
         "natural_source": source_record(config.natural),
         "social": config.social,
         # which social policy the ego met, by content hash (a path says nothing elsewhere)
-        "social_policy": social_record(config.social),
+        "social_policy": social_record(config.social, config.scenario),
         "training_distribution": training.describe(),
         "seed": config.seed,
         "steps": int(steps_total if steps_total is not None else result.steps),
@@ -482,7 +482,7 @@ def train_ego(config: EgoTrainConfig, progress: Progress | None = None, *,
     from isgmt_train.ego.schemes import make_training_distribution
 
     check_savable(config)
-    social = resolve_social(config.social)
+    social = resolve_social(config.social, config.scenario)
     p_nat = load_density(config.natural)
     if training is None:
         if config.scheme == "ceis":

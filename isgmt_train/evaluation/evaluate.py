@@ -19,7 +19,7 @@ from isgmt_data._validate import check_int
 from isgmt_data.errors import InputError
 from isgmt_data.provenance import package_version
 from isgmt_train.evaluation.cross_entropy import CEResult, cross_entropy_search
-from isgmt_train.evaluation.policy_files import load_policy, resolve_social
+from isgmt_train.evaluation.policy_files import DEFAULT_SOCIAL, load_policy, resolve_social
 from isgmt_train.evaluation.rollout import FAILURE_LEVEL, episode_runner, policy_actor
 from isgmt_train.evaluation.seeds import subseed
 from isgmt_train.sim.config import normalise_scenario
@@ -68,10 +68,10 @@ def _scripted(name: str, scenario: str | None, social: Any,
 
     scenario = normalise_scenario(scenario or "t-intersection")
     # the dynamics a learned social policy was trained in, unless given (as the rollout does)
-    opts = {**social_sim_options(resolve_social(social)), **(sim_options or {})}
+    opts = {**social_sim_options(resolve_social(social, scenario)), **(sim_options or {})}
     cfg = SimConfig.from_kwargs(scenario=scenario, **{k: v for k, v in opts.items() if k != "beta"})
     return scripted_ego(name, cfg), {"scheme": name, "scripted": True, "scenario": scenario,
-                                     "social": "scripted" if social is None else social,
+                                     "social": DEFAULT_SOCIAL if social is None else social,
                                      "sim_options": opts}
 
 
@@ -93,7 +93,7 @@ def _policy_and_sidecar(ego: Any, scenario: str | None, social: Any,
     if scenario is None:
         raise InputError("scenario is needed with a policy object (a policy file has it in its sidecar)")
     return ego, {"scenario": normalise_scenario(scenario),
-                 "social": "scripted" if social is None else social,
+                 "social": DEFAULT_SOCIAL if social is None else social,
                  "sim_options": dict(sim_options or {})}
 
 
@@ -162,8 +162,9 @@ def evaluate_policy(
         Seeds the β draws and the simulator worlds: same seed, same estimate.
     scenario : {"t-intersection", "roundabout"}, optional
         Only with a policy object (required) or a scripted ego.
-    social : "scripted" or path, optional
-        Only with a policy object or a scripted ego (default ``"scripted"``).
+    social : "default", "scripted" or path, optional
+        Only with a policy object or a scripted ego (default ``"default"``: the meta-policy
+        shipped for the scenario).
     sim_options : dict, optional
         Only with a policy object or a scripted ego: extra :class:`~isgmt_train.sim.config.SimConfig`
         fields (e.g. ``{"time_limit": 8.0}``, seconds).
@@ -216,8 +217,8 @@ def evaluate_policy(
 
         # one intra-op thread: torch's spinning workers slow the small batched MLP ~5x here
         torch.set_num_threads(1)
-    social_model = resolve_social(meta.get("social", "scripted"))
     scenario = meta["scenario"]
+    social_model = resolve_social(meta.get("social", "scripted"), scenario)
     run = episode_runner(model, scenario, subseed(seed, _WORLDS), event=event,
                          social=social_model, sim_options=meta.get("sim_options") or {},
                          on_batch=on_episodes, deterministic=deterministic,

@@ -29,7 +29,7 @@ from typing import Any
 
 from isgmt_data.errors import InputError, MissingInputError
 
-__all__ = ["ACTIVATIONS", "POLICY_KIND", "build_policy", "import_sb3", "load_policy", "policy_network",
+__all__ = ["ACTIVATIONS", "DEFAULT_SOCIAL", "POLICY_KIND", "build_policy", "import_sb3", "load_policy", "policy_network",
            "resolve_social", "save_policy", "social_record"]
 
 #: ``kind`` of ego policy files in :mod:`isgmt_train.weights`.
@@ -336,9 +336,30 @@ def import_sb3(zip_path: str | os.PathLike[str], out_dir: str | os.PathLike[str]
     return save_policy(policy, Path(out_dir) / "ego.pt", side)
 
 
-def resolve_social(social: str | os.PathLike[str] | None) -> Any:
+#: ``--social`` value naming the shipped meta-policy of the run's scenario.
+DEFAULT_SOCIAL = "default"
+
+
+def _shipped_social(social: Any, scenario: str | None) -> Any:
+    """``social`` with ``"default"`` replaced by the path of the scenario's shipped policy."""
+    if social is None or str(social).strip().lower() != DEFAULT_SOCIAL:
+        return social
+    from isgmt_train.sim.learned_social import default_social_path
+
+    if scenario is None:
+        raise InputError("--social default needs the scenario (the shipped policy is one per scenario)")
+    path = default_social_path(scenario)
+    if path is None:
+        raise MissingInputError(f"--social default: no social policy is shipped for {scenario!r}; "
+                                "pass 'scripted' or the path of a trained one")
+    return path
+
+
+def resolve_social(social: str | os.PathLike[str] | None, scenario: str | None = None) -> Any:
     """The simulator's ``social`` argument for ``--social``.
 
+    ``"default"`` is the meta-policy shipped for ``scenario``
+    (``isgmt_train/social/data/<scenario>/social.pt``, :func:`isgmt_train.sim.learned_social.default_social_path`).
     ``"scripted"`` (or None) is the simulator's β-dependent scripted model. A path is a
     trained social policy (``social.pt`` + ``social.json`` from ``isgmt-train social``,
     or a folder holding them), loaded weights-only with
@@ -349,8 +370,10 @@ def resolve_social(social: str | os.PathLike[str] | None) -> Any:
     Parameters
     ----------
     social : str, path-like or None
-        ``"scripted"`` (case-insensitive), None, or the path of a social policy file,
-        optionally suffixed ``:argmax`` or ``:sampled``.
+        ``"default"``, ``"scripted"`` (case-insensitive), None, or the path of a social
+        policy file, optionally suffixed ``:argmax`` or ``:sampled``.
+    scenario : str, optional
+        The run's scenario (needed for ``"default"``).
 
     Returns
     -------
@@ -364,6 +387,7 @@ def resolve_social(social: str | os.PathLike[str] | None) -> Any:
     InputError
         Not an isgmt social policy (foreign, corrupt, an ego policy, another layout).
     """
+    social = _shipped_social(social, scenario)
     if social is None or str(social).strip().lower() == "scripted":
         return "scripted"
     from isgmt_train.sim.learned_social import load_social_policy, split_action_mode
@@ -377,12 +401,14 @@ def resolve_social(social: str | os.PathLike[str] | None) -> Any:
     return load_social_policy(social)
 
 
-def social_record(social: str | os.PathLike[str] | None) -> dict[str, Any]:
+def social_record(social: str | os.PathLike[str] | None, scenario: str | None = None) -> dict[str, Any]:
     """How an ego sidecar names the social policy its ego met (by content, not by path).
 
     Parameters
     ----------
     social : str, path-like or None
+        As for :func:`resolve_social`.
+    scenario : str, optional
         As for :func:`resolve_social`.
 
     Returns
@@ -398,12 +424,17 @@ def social_record(social: str | os.PathLike[str] | None) -> dict[str, Any]:
         A path without a social policy file and sidecar (the weights themselves are
         checked where they are loaded, by :func:`resolve_social`).
     """
+    shipped = social is not None and str(social).strip().lower() == DEFAULT_SOCIAL
+    social = _shipped_social(social, scenario)
     if social is None or str(social).strip().lower() == "scripted":
         return {"kind": "scripted"}
     from isgmt_train.sim.learned_social import social_policy_file, split_action_mode
     from isgmt_train.weights import read_sidecar
 
     path = social_policy_file(social)
-    return {"kind": "learned", "file": path.name,
-            "content_sha256": read_sidecar(path, kind="social")["content_sha256"],
-            "actions": "argmax" if split_action_mode(social)[1] else "sampled"}
+    rec = {"kind": "learned", "file": path.name,
+           "content_sha256": read_sidecar(path, kind="social")["content_sha256"],
+           "actions": "argmax" if split_action_mode(social)[1] else "sampled"}
+    if shipped:
+        rec["shipped"] = True  # the package's default of the scenario at the time
+    return rec

@@ -91,7 +91,8 @@ def run_experiment(name: str, out: str | Path, *, seeds: int = 5, budget: str = 
                    workers: int | None = None, address: str | None = None,
                    data: str | Path | dict[str, str] | None = None,
                    on_run: Callable[[dict[str, Any], int, int], None] | None = None,
-                   tables_only: bool = False, sites: list[str] | None = None) -> dict[str, Any]:
+                   tables_only: bool = False, sites: list[str] | None = None,
+                   social: str = "default") -> dict[str, Any]:
     """Run experiment ``name`` into ``out`` and write its tables; return the summary.
 
     Parameters
@@ -118,6 +119,9 @@ def run_experiment(name: str, out: str | Path, *, seeds: int = 5, budget: str = 
         spans several sessions); the summary's ``finished`` says how many of all.
     sites : list of str, optional
         Table III / iterations: only these sites' columns (see :func:`experiment_runs`).
+    social : str, default "default"
+        Social traffic of every run: the learned meta-policy shipped per scenario,
+        ``"scripted"`` (the runs of the committed tables in ``results/``) or a path.
 
     Returns
     -------
@@ -126,7 +130,7 @@ def run_experiment(name: str, out: str | Path, *, seeds: int = 5, budget: str = 
     """
     out = Path(out)
     b = budget_named(budget)
-    specs = experiment_runs(name, seeds, b, budget, sites=sites)
+    specs = experiment_runs(name, seeds, b, budget, sites=sites, social=social)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     sites = _sites(specs)
@@ -167,7 +171,7 @@ def run_experiment(name: str, out: str | Path, *, seeds: int = 5, budget: str = 
     _copy_proposal_figures(out, results)
     summary = {
         "experiment": name, "title": title, "seeds": seeds, "budget": budget, "budget_values": b.to_dict(),
-        "backend": backend, "sites": _sites(specs), "package_version": package_version(),
+        "backend": backend, "sites": _sites(specs), "social": social, "package_version": package_version(),
         "runs": [{"key": RunSpec.from_dict(r["spec"]).key(), "wall_time_s": r["wall_time_s"],
                   "skipped": bool(r.get("skipped"))} for r in sorted(results, key=lambda r: json.dumps(r["spec"]))],
         "finished": f"{len(results)}/{len(specs)}",

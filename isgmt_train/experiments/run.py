@@ -84,7 +84,7 @@ def _train_config(spec: RunSpec, data: dict[str, str], out_dir: Path) -> Any:
         scheme=spec.method, scenario=spec.scenario, seed=spec.seed, out_dir=str(out_dir),
         natural=_resolve_density(spec.natural, data),
         natural_train=_resolve_density(spec.natural_train, data),
-        natural_eval=_resolve_density(spec.natural_eval, data),
+        natural_eval=_resolve_density(spec.natural_eval, data), social=spec.social,
         timesteps=b.timesteps, iterations=spec.iterations, ce_episodes=b.ce_episodes,
         ce_final_episodes=b.episodes, ce_max_iter=b.ce_max_iter, check_episodes=b.check_episodes,
         **{**b.train, **spec.extra})
@@ -106,14 +106,19 @@ def _evaluate(ego: Any, spec: RunSpec, natural: str, out_dir: Path, **policy_obj
 def _execute(spec: RunSpec, data: dict[str, str], work: Path) -> list[dict[str, Any]]:
     natural = _resolve_density(spec.natural, data)
     if spec.method == SCRIPTED_REFERENCE:
+        from isgmt_train.evaluation.policy_files import resolve_social
         from isgmt_train.sim.config import SimConfig
         from isgmt_train.sim.scripted_ego import scripted_ego
+        from isgmt_train.sim.vector_env import social_sim_options
 
         b = budget_named(spec.budget)
-        sim_options = {"time_limit": b.train["time_limit"]} if "time_limit" in b.train else {}
+        # the dynamics of a learned social policy, as a trained ego's runs have them
+        sim_options = social_sim_options(resolve_social(spec.social, spec.scenario))
+        if "time_limit" in b.train:
+            sim_options["time_limit"] = b.train["time_limit"]
         cfg = SimConfig.from_kwargs(scenario=spec.scenario, **sim_options)
         return [_evaluate(scripted_ego(spec.method, cfg), spec, natural, work, scenario=spec.scenario,
-                          sim_options=sim_options)]
+                          social=spec.social, sim_options=sim_options)]
     cfg = _train_config(spec, data, work)
     if spec.method == "ceis":
         from isgmt_train.ego.ceis import train_ceis

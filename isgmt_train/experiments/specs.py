@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 from isgmt_data.errors import InputError
@@ -61,6 +61,10 @@ class RunSpec:
         The budget's name (its values are in :mod:`budgets`).
     extra : dict
         Further :class:`~isgmt_train.ego.config.EgoTrainConfig` fields.
+    social : str
+        The social traffic of training and evaluation (``--social``: ``default``,
+        ``scripted`` or a path). ``scripted`` is left out of :meth:`to_dict`, so the runs
+        made before the field existed (all scripted) keep their keys and are reused.
     """
 
     experiment: str
@@ -77,17 +81,20 @@ class RunSpec:
     iterations: int = 1
     budget: str = "paper"
     extra: dict[str, Any] = field(default_factory=dict)
+    social: str = "scripted"
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as JSON-able data."""
         d = asdict(self)
         d["rows"] = list(self.rows)
+        if d["social"] == "scripted":
+            del d["social"]
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> RunSpec:
         """The spec written by :meth:`to_dict`."""
-        return cls(**{**d, "rows": tuple(d["rows"])})
+        return cls(**{"social": "scripted", **d, "rows": tuple(d["rows"])})
 
     def key(self) -> str:
         """The run's folder name: readable, and unique by a hash of the whole spec."""
@@ -166,7 +173,7 @@ EXPERIMENTS = {
 
 
 def experiment_runs(name: str, seeds: int, budget: Budget, budget_name: str,
-                    sites: list[str] | None = None) -> list[RunSpec]:
+                    sites: list[str] | None = None, social: str = "default") -> list[RunSpec]:
     """Every run of experiment ``name`` for seeds ``0 .. seeds-1``.
 
     Parameters
@@ -181,6 +188,9 @@ def experiment_runs(name: str, seeds: int, budget: Budget, budget_name: str,
         Table III / iterations: only the columns of these sites (keys of :data:`SITES`),
         e.g. while one site's data are being remade; a later run with every site reuses
         the finished runs. Default: all of the experiment's sites.
+    social : str, default "default"
+        Social traffic of every run (:attr:`RunSpec.social`); ``"scripted"`` gives the
+        runs of the tables in ``results/`` (made before the learned default).
 
     Raises
     ------
@@ -192,7 +202,7 @@ def experiment_runs(name: str, seeds: int, budget: Budget, budget_name: str,
         raise InputError(f"unknown experiment {name!r}; choose one of {', '.join(EXPERIMENTS)}")
     if not isinstance(seeds, int) or seeds < 1:
         raise InputError(f"--seeds must be an integer >= 1, got {seeds!r}")
-    specs = EXPERIMENTS[name][1](range(seeds), budget, budget_name)
+    specs = [replace(s, social=str(social)) for s in EXPERIMENTS[name][1](range(seeds), budget, budget_name)]
     if sites is None:
         return specs
     have = sorted({s.column.split("/", 1)[1] for s in specs if "/" in s.column})

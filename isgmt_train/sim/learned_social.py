@@ -26,6 +26,11 @@ File format: the weights-only policy files of :mod:`isgmt_train.weights` with
 ``kind="social"``; the sidecar's ``network`` entry is :func:`network_spec`'s dict and
 the state dict holds ``layers.{i}.weight`` (out, in) and ``layers.{i}.bias`` for the
 ``len(hidden) + 1`` linear layers (the torch module's layout, ``torch.nn.Linear``).
+
+The shipped policies, one meta-policy per scenario, lie in the package under
+``isgmt_train/social/data/<scenario>/`` (:data:`SHIPPED_DIR`, :func:`default_social_path`),
+produced by the committed command ``python benchmarks/social_defaults.py`` (fixed seed);
+``--social default`` names them.
 """
 
 from __future__ import annotations
@@ -40,12 +45,13 @@ from numba import njit
 
 from isgmt_data.errors import InputError
 from isgmt_train.sim import _kernels, _random
+from isgmt_train.sim.config import normalise_scenario
 from isgmt_train.sim.dynamics import FREE_GAP, leaders
 from isgmt_train.sim.multiagent import AGENT_OBS_DIM, BASE_OBS_DIM, world_conflicts
 from isgmt_train.sim.social import SocialCommand, command_from_actions
 from isgmt_train.sim.state import WorldState
 
-__all__ = ["ACTION_MODES", "NETWORK_TYPE", "OBSERVATION_VERSION", "LearnedSocial", "action_uniforms", "load_social_policy",
+__all__ = ["SHIPPED_DIR", "default_social_path", "ACTION_MODES", "NETWORK_TYPE", "OBSERVATION_VERSION", "LearnedSocial", "action_uniforms", "load_social_policy",
            "network_spec", "present_observations", "social_policy_file", "softmax_sample", "split_action_mode"]
 
 #: Suffixes of a policy path that choose the action mode (``PATH:argmax``); none: sampled.
@@ -523,3 +529,13 @@ def load_social_policy(path: str | os.PathLike[str], *, deterministic: bool | No
     state, meta = load_weights(p, kind="social")
     layers = _layers_from_state(state, meta["network"], f"social policy {p}")
     return LearnedSocial(layers, meta["network"], deterministic=deterministic, meta=meta)
+
+
+#: Folder of the shipped social policies (package data of :mod:`isgmt_train.social`).
+SHIPPED_DIR = Path(__file__).resolve().parents[1] / "social" / "data"
+
+
+def default_social_path(scenario: str) -> Path | None:
+    """The shipped ``social.pt`` of ``scenario``, or None when none is shipped."""
+    p = SHIPPED_DIR / normalise_scenario(scenario) / "social.pt"
+    return p if p.is_file() else None

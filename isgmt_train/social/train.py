@@ -39,7 +39,7 @@ from isgmt_train.social.imitation import (
 from isgmt_train.social.meta import MetaPolicy, guide_kl, guide_targets
 from isgmt_train.social.ppo import PPOConfig, collect_rollout, ppo_update
 
-__all__ = ["DEFAULT_C", "DEFAULT_HIDDEN", "MixedEgo", "SocialTrainConfig", "make_ego", "train_guides",
+__all__ = ["DEFAULT_C", "DEFAULT_HIDDEN", "SHIPPED_RECIPE", "MixedEgo", "SocialTrainConfig", "make_ego", "train_guides",
            "train_meta"]
 
 #: Hidden widths of the shipped social networks.
@@ -80,6 +80,11 @@ def make_ego(ego: Any, config: SimConfig, n_worlds: int):
         raise InputError(f"unknown social-training ego {ego!r}; use 'mix', {', '.join(SCRIPTED_EGOS)} "
                          "or a callable on ego observations")
     return ego
+
+
+#: The :meth:`SocialTrainConfig.shipped` recipe (fields that differ from the dataclass defaults).
+SHIPPED_RECIPE: dict[str, Any] = {"init": "imitation", "imitation_expert": "gap-rule-ego", "clone_kl": 1.0,
+                                  "sim_options": {"diverge_leaders": True}}
 
 
 @dataclass(frozen=True)
@@ -126,9 +131,10 @@ class SocialTrainConfig:
         Lower the weight linearly from C at the phase's start to 0 at its end (by world
         steps before each rollout); False: C throughout.
     clone_kl_meta : bool
-        Whether the meta phase carries the clone KL too. False: the meta-policy's loss is
-        eq. 3 alone (PPO + c·guide KL), its guides (trained with the clone KL) being its
-        regulariser; it still starts from its own clone.
+        Whether the meta phase carries the clone KL too (session 9's runs did). False
+        (default): the meta-policy's loss is eq. 3 alone (PPO + c·guide KL), its guides
+        (trained with the clone KL) being its regulariser; it still starts from its own
+        clone.
     sim_options : dict
         Further :class:`~isgmt_train.sim.config.SimConfig` keywords of every world the run
         makes (training, demonstrations, the behaviour table), e.g.
@@ -153,7 +159,7 @@ class SocialTrainConfig:
     imitation_horizon: float = 15.0
     clone_kl: float = 0.0
     clone_kl_anneal: bool = False
-    clone_kl_meta: bool = True
+    clone_kl_meta: bool = False
     sim_options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -184,6 +190,19 @@ class SocialTrainConfig:
         if reserved:
             raise InputError(f"sim_options cannot set {', '.join(sorted(reserved))}: the social run chooses them")
         SimConfig.from_kwargs(scenario=self.scenario, **self.sim_options)  # unknown keys: a one-line error
+
+    @classmethod
+    def shipped(cls, **overrides: Any) -> SocialTrainConfig:
+        """The recipe of the shipped policies (docs/social.md), with ``overrides``.
+
+        The dataclass defaults are the plain recipe (random initialisation, eq. 3 alone);
+        the shipped one warm-starts both phases by DAgger cloning of the ``gap-rule-ego``
+        expert, regularises the guides' PPO by 1·KL to their clone (the meta-policy's
+        loss stays eq. 3, its guides being its regulariser), and runs every world with
+        ``diverge_leaders``. ``isgmt-train social`` and ``benchmarks/social_defaults.py``
+        use it by default.
+        """
+        return cls(**{**SHIPPED_RECIPE, "sim_options": dict(SHIPPED_RECIPE["sim_options"]), **overrides})
 
     def uses_clone_kl(self, phase: str) -> bool:
         """Whether ``phase`` (``"guides"`` or ``"meta"``) adds the clone KL to its loss."""

@@ -154,7 +154,7 @@ def test_bad_init_values():
 
 @pytest.mark.parametrize("argv, match", [(["--init", "warm"], "--init"),
                                          (["--init", "imitation", "--imitation-expert", "human"], "imitation expert"),
-                                         (["--clone-kl", "1"], "--clone-kl needs --init imitation"),
+                                         (["--init", "random", "--clone-kl", "1"], "--clone-kl needs --init imitation"),
                                          (["--init", "imitation", "--clone-kl", "-1"], "--clone-kl must be >= 0")])
 def test_cli_bad_init_exits_2_with_one_line(argv, match, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -258,7 +258,7 @@ def test_a_stopped_clone_kl_run_resumes_to_the_same_files(tmp_path):
         (sa, ma), (sb, mb) = load_weights(full / name, kind=kind), load_weights(part / name, kind=kind)
         for k in sa:
             np.testing.assert_array_equal(sa[k].numpy(), sb[k].numpy(), err_msg=f"{name}: {k}")
-        assert ma["clone_kl"] == mb["clone_kl"] == {"weight": 1.0, "anneal": True, "meta": True}
+        assert ma["clone_kl"] == mb["clone_kl"] == {"weight": 1.0, "anneal": True, "meta": False}
     ha = json.loads((full / "social.json").read_text(encoding="utf-8"))["history"]
     hb = json.loads((part / "social.json").read_text(encoding="utf-8"))["history"]
     assert json.dumps(ha) == json.dumps(hb)
@@ -371,4 +371,4 @@ def test_without_clone_kl_meta_the_meta_phase_is_eq3_alone(monkeypatch):
     assert phases == [("guides", True), ("meta", False)]
     assert "clone_kl" in hist_g[0] and "clone_kl" not in hist_m[0] and "guide_kl" in hist_m[0]
     assert cfg.uses_clone_kl("guides") and not cfg.uses_clone_kl("meta")
-    assert _cfg(clone_kl=1.0).uses_clone_kl("meta") and not _cfg().uses_clone_kl("guides")
+    assert _cfg(clone_kl=1.0, clone_kl_meta=True).uses_clone_kl("meta") and not _cfg().uses_clone_kl("guides")

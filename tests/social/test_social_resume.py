@@ -125,7 +125,8 @@ def test_a_foreign_checkpoint_is_refused(tmp_path):
 
 def _cli(out, *extra):
     return ["social", "--scenario", "roundabout", "--out", str(out), "--timesteps", str(STEPS), "--seed", "5",
-            "--n-envs", str(N_ENVS), "--episodes", "2", "--checkpoint-every", "1", *extra]
+            "--n-envs", str(N_ENVS), "--episodes", "2", "--checkpoint-every", "1",
+            "--init", "random", "--no-diverge-leaders", *extra]  # _cfg(), not the shipped recipe
 
 
 def test_cli_resume_and_finished_out(uninterrupted, tmp_path, capsys):

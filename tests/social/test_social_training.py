@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +18,8 @@ from isgmt_train.social.meta import MetaPolicy  # noqa: E402
 from isgmt_train.social.ppo import PPOConfig  # noqa: E402
 from isgmt_train.social.run import as_learned  # noqa: E402
 from isgmt_train.social.train import SocialTrainConfig, make_ego, train_meta  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(autouse=True)
@@ -159,8 +162,7 @@ def test_corrupt_or_foreign_social_files_on_ego_commands(tmp_path, capsys, conte
 @pytest.mark.parametrize("scenario", ["t-intersection", "roundabout"])
 def test_shipped_defaults_load_and_carry_their_measurements(scenario):
     from isgmt_train.evaluation.policy_files import resolve_social
-    from isgmt_train.sim.learned_social import LearnedSocial
-    from isgmt_train.social.defaults import default_social_path
+    from isgmt_train.sim.learned_social import LearnedSocial, default_social_path
 
     path = default_social_path(scenario)
     assert path is not None and path.stat().st_size + path.with_suffix(".json").stat().st_size < 2_000_000
@@ -173,6 +175,34 @@ def test_shipped_defaults_load_and_carry_their_measurements(scenario):
     assert meta["scenario"] == scenario and meta["d"] == 0.5 and len(meta["beta_bars"]) == 9
     assert len(meta["behaviour_table"]["rows"]) == 18
     assert all(r["episodes"] >= 500 for r in meta["behaviour_table"]["rows"])
+    # what made them the default: the table's checks against the always-fast ego, and the
+    # dynamics they were trained in, which travel with them
+    fast = meta["behaviour_table"]["checks"]["always-fast"]
+    assert fast["yield_spearman"] >= 0.9 and fast["collision_spearman"] < -0.9
+    scripted = json.loads((ROOT / "benchmarks" / "social_scripted_table_diverge_leaders.json").read_text())
+    for ego, check in meta["behaviour_table"]["checks"].items():
+        assert check["mean_social_collision_rate"] <= scripted[scenario]["checks"][ego]["mean_social_collision_rate"]
+    assert meta["sim_options"] == {"diverge_leaders": True}
+    assert resolve_social("default", scenario).content_sha256 == pol.content_sha256
+
+
+def test_the_social_command_trains_the_shipped_recipe_by_default(tmp_path, monkeypatch):
+    import isgmt_train.social.run as social_run
+
+    seen = []
+
+    def capture(cfg, *a, **kw):
+        seen.append(cfg)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(social_run, "train_social", capture)
+    run(["social", "--out", str(tmp_path / "a")])
+    run(["social", "--out", str(tmp_path / "b"), "--init", "random", "--no-diverge-leaders"])
+    shipped, plain = seen
+    assert shipped == SocialTrainConfig.shipped(timesteps=shipped.timesteps, ppo=shipped.ppo)
+    assert shipped.init == "imitation" and shipped.clone_kl == 1.0 and not shipped.clone_kl_meta
+    assert shipped.sim_options == {"diverge_leaders": True}
+    assert plain.init == "random" and plain.clone_kl == 0.0 and plain.sim_options == {"diverge_leaders": False}
 
 
 def test_rollout_holds_only_present_slots():
