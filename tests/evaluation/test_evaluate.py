@@ -16,6 +16,7 @@ from isgmt_train.evaluation import (
     subseed,
     write_report,
 )
+from isgmt_train.evaluation.policy_files import resolve_social
 from isgmt_train.sim.outcomes import COLLISION, OUTCOME_CODES, OUTCOMES, TIMEOUT
 
 NAT = "normal:1.5,0.5"
@@ -70,8 +71,9 @@ def test_report_fields_and_counts(go_run):
 def test_final_episodes_are_the_direct_rollouts(go_run):
     # the final episodes run in the worlds after the CE iterations' of the world seed
     _, ce = go_run
-    _, outcome = run_episodes(go, "t-intersection", ce.betas, subseed(0, 1),
-                              world_offset=ce.n_adaptation, sim_options=SIM)
+    # the evaluation's default social traffic is the shipped meta-policy (and its dynamics)
+    _, outcome = run_episodes(go, "t-intersection", ce.betas, subseed(0, 1), world_offset=ce.n_adaptation,
+                              social=resolve_social("default", "t-intersection"), sim_options=SIM)
     np.testing.assert_array_equal(outcome, ce.outcomes)
 
 

@@ -119,3 +119,18 @@ def test_one_seed_uses_the_runs_own_interval_and_csv_is_fixed_format():
     assert parsed[1]["paper_mean"] == "0.110000"
     md = table_markdown(rows, "Table I")
     assert "| t-intersection | CEIS k=1 | CE Gaussian | 1 | 0.800 [" in md and "0.81 ± 0.39" in md
+
+
+def test_social_is_part_of_the_key_and_scripted_keeps_the_committed_runs():
+    """The learned default makes new runs; ``social="scripted"`` finds the committed tables' runs again."""
+    from pathlib import Path
+
+    learned = experiment_runs("table1", 5, BUDGETS["paper"], "paper")
+    scripted = experiment_runs("table1", 5, BUDGETS["paper"], "paper", social="scripted")
+    assert {s.social for s in learned} == {"default"} and {s.social for s in scripted} == {"scripted"}
+    assert "social" not in scripted[0].to_dict() and learned[0].to_dict()["social"] == "default"
+    assert not {s.key() for s in learned} & {s.key() for s in scripted}
+    assert all(RunSpec.from_dict(s.to_dict()) == s for s in learned + scripted)
+    committed = Path(__file__).resolve().parents[2] / "results" / "table1" / "runs"
+    if committed.is_dir():  # results/ holds the paper-budget runs made with the scripted model
+        assert {p.name for p in committed.iterdir() if p.is_dir()} == {s.key() for s in scripted}
