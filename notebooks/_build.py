@@ -249,7 +249,9 @@ for name, colour in (("SR", "tab:green"), ("CR", "tab:red"), ("TR", "tab:orange"
     r = [it["estimate"]["rates"][name] for it in doc["iterations"]]
     p = np.array([v["p"] for v in r])
     lo, hi = np.array([v["ci90"][0] for v in r]), np.array([v["ci90"][1] for v in r])
-    ax.errorbar(k, p, yerr=[p - lo, hi - p], fmt="o-", color=colour, label=name, capsize=3)
+    # the SR complement can sit just outside its [0, 1]-clipped interval: clip the bars
+    ax.errorbar(k, p, yerr=[np.clip(p - lo, 0, None), np.clip(hi - p, 0, None)], fmt="o-", color=colour,
+                label=name, capsize=3)
 ax.set(xlabel="CEIS round k", ylabel="rate under p_nat", ylim=(0, 1), xticks=k)
 ax.legend();"""),
 ]

@@ -73,15 +73,18 @@ def social(
         raise InputError(f"--n-envs must be >= 1, got {n_envs}")
     if episodes < 1:
         raise InputError(f"--episodes must be >= 1, got {episodes}")
-    # the shipped recipe unless told otherwise (SocialTrainConfig.shipped)
+    # the shipped recipe unless told otherwise (SocialTrainConfig.shipped); with --init
+    # random the imitation settings keep the dataclass defaults (they are not used)
     init = "imitation" if init is None else init
-    if clone_kl is None:
-        clone_kl = SHIPPED_RECIPE["clone_kl"] if init == "imitation" else 0.0
-    cfg = SocialTrainConfig.shipped(scenario=scenario, timesteps=timesteps, seed=seed,
-                                    c=DEFAULT_C if c is None else c, ppo=PPOConfig(n_envs=n_envs), init=init,
-                                    imitation_expert=imitation_expert or SHIPPED_RECIPE["imitation_expert"],
-                                    clone_kl=clone_kl, clone_kl_anneal=clone_kl_anneal,
-                                    clone_kl_meta=clone_kl_meta, sim_options={"diverge_leaders": diverge_leaders})
+    given: dict = {"init": init, "clone_kl_anneal": clone_kl_anneal, "clone_kl_meta": clone_kl_meta,
+                   # off is the simulator's default: nothing to record
+                   "sim_options": {"diverge_leaders": True} if diverge_leaders else {}}
+    if imitation_expert is not None or init == "imitation":
+        given["imitation_expert"] = imitation_expert or SHIPPED_RECIPE["imitation_expert"]
+    if clone_kl is not None or init == "imitation":
+        given["clone_kl"] = SHIPPED_RECIPE["clone_kl"] if clone_kl is None else clone_kl
+    cfg = SocialTrainConfig(scenario=scenario, timesteps=timesteps, seed=seed, c=DEFAULT_C if c is None else c,
+                            ppo=PPOConfig(n_envs=n_envs), **given)
     if checkpoint_every < 0:
         raise InputError(f"--checkpoint-every must be >= 0, got {checkpoint_every}")
     out_dir = out if out is not None else Path("runs") / f"social-{scenario}-s{seed}"

@@ -202,7 +202,8 @@ def test_the_social_command_trains_the_shipped_recipe_by_default(tmp_path, monke
     assert shipped == SocialTrainConfig.shipped(timesteps=shipped.timesteps, ppo=shipped.ppo)
     assert shipped.init == "imitation" and shipped.clone_kl == 1.0 and not shipped.clone_kl_meta
     assert shipped.sim_options == {"diverge_leaders": True}
-    assert plain.init == "random" and plain.clone_kl == 0.0 and plain.sim_options == {"diverge_leaders": False}
+    assert plain.init == "random" and plain.clone_kl == 0.0 and plain.sim_options == {}
+    assert plain == SocialTrainConfig(timesteps=plain.timesteps, ppo=plain.ppo)  # the dataclass defaults
 
 
 def test_rollout_holds_only_present_slots():
