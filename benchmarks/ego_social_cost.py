@@ -6,7 +6,7 @@ budget) once against the scripted model and once against the shipped meta-policy
 with CE-IS under p_nat = N(1.5, 0.5²) against both. Prints and writes the env steps/s of
 training, the episodes/s of the evaluation and the ratios. Usage::
 
-    python benchmarks/ego_social_cost.py [--timesteps 262144] [--json benchmarks/ego_social_cost.json]
+    python benchmarks/ego_social_cost.py [--timesteps 524288] [--json benchmarks/ego_social_cost.json]
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import time
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--timesteps", type=int, default=262_144)
+    p.add_argument("--timesteps", type=int, default=524_288)
     p.add_argument("--episodes", type=int, default=2000, help="final episodes of the CE-IS evaluation")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
@@ -32,6 +32,11 @@ def main(argv=None) -> dict:
 
     torch.set_num_threads(1)
     out = {"timesteps": args.timesteps, "load_average_before": list(os.getloadavg()), "rows": []}
+    for scenario in ("t-intersection", "roundabout"):  # warm-up: numba compilation, torch, imports
+        for social in ("scripted", "default"):
+            with tempfile.TemporaryDirectory() as d:
+                train_ego(EgoTrainConfig(scheme="gep", scenario=scenario, natural="normal:1.5,0.5", social=social,
+                                         timesteps=32_768, seed=0, out_dir=d))
     for scenario in ("t-intersection", "roundabout"):
         for social in ("scripted", "default"):
             with tempfile.TemporaryDirectory() as d:
