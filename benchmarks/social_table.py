@@ -21,12 +21,13 @@ def tables(meta: dict) -> str:
            f"seed {meta['seed']}; actions {meta['behaviour_table'].get('actions', 'deterministic')}, "
            f"{meta['behaviour_table']['n_episodes']} episodes per row)", "",
            "| ego | β | social speed [m/s] | yield rate (meetings) | ego collision | ego deadlock | "
-           "ego time to goal [s] | social–social collision | social deadlock |",
-           "|---|---|---|---|---|---|---|---|---|"]
+           "ego success | ego time to goal [s] | social–social collision | social deadlock |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
     for r in meta["behaviour_table"]["rows"]:
         out.append(f"| {r['ego']} | {r['beta']:g} | {_f(r['social_mean_speed'], '.2f')} | "
                    f"{_f(r['yield_rate'])} ({r['meetings']}) | {_f(r['ego_collision_rate'])} | "
-                   f"{_f(r.get('ego_deadlock_rate'))} | {_f(r['ego_time_to_goal_s'], '.1f')} | "
+                   f"{_f(r.get('ego_deadlock_rate'))} | {_f(r.get('ego_success_rate'))} | "
+                   f"{_f(r['ego_time_to_goal_s'], '.1f')} | "
                    f"{_f(r['social_collision_rate'], '.4f')} | {_f(r.get('social_deadlock_rate'), '.4f')} |")
     out += ["", "| ego | Spearman(yield rate, β) | Spearman(ego collision, β) | Spearman(ego deadlock, β) | "
             "mean social–social collision | mean social deadlock |", "|---|---|---|---|---|---|"]
