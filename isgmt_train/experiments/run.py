@@ -103,6 +103,19 @@ def _evaluate(ego: Any, spec: RunSpec, natural: str, out_dir: Path, **policy_obj
     return {"k": None, "metrics": row_metrics(rates), "n_episodes": est["n_episodes"], "proposal": None}
 
 
+def _check_social(spec: RunSpec) -> None:
+    """Refuse a run whose learned social policy is not the one its spec was made with."""
+    if spec.social_sha256 is None:
+        return
+    from isgmt_data.errors import InputError
+    from isgmt_train.evaluation.policy_files import social_record
+
+    now = social_record(spec.social, spec.scenario).get("content_sha256")
+    if now != spec.social_sha256:
+        raise InputError(f"run {spec.key()}: --social {spec.social} is now the policy {str(now)[:12]}, the run "
+                         f"was made for {spec.social_sha256[:12]}; rerun the experiment (new runs get new keys)")
+
+
 def _execute(spec: RunSpec, data: dict[str, str], work: Path) -> list[dict[str, Any]]:
     natural = _resolve_density(spec.natural, data)
     if spec.method == SCRIPTED_REFERENCE:
@@ -224,6 +237,7 @@ def run_spec(spec_dict: dict[str, Any], root: str, data: dict[str, str]) -> dict
     done = finished_result(final, spec)
     if done is not None:
         return done
+    _check_social(spec)
     work = final.with_name(f".{final.name}.partial")  # kept when interrupted: training resumes from it
     work.mkdir(parents=True, exist_ok=True)
     with WallClock(work) as clock:

@@ -65,6 +65,11 @@ class RunSpec:
         The social traffic of training and evaluation (``--social``: ``default``,
         ``scripted`` or a path). ``scripted`` is left out of :meth:`to_dict`, so the runs
         made before the field existed (all scripted) keep their keys and are reused.
+    social_sha256 : str or None
+        Content hash of the learned social policy the run meets (None for ``scripted``),
+        so that a run is tied to the policy, not to a name: a new shipped default makes
+        new runs, and a run whose policy changed under it is refused
+        (:func:`~isgmt_train.experiments.run.run_spec`).
     """
 
     experiment: str
@@ -82,6 +87,7 @@ class RunSpec:
     budget: str = "paper"
     extra: dict[str, Any] = field(default_factory=dict)
     social: str = "scripted"
+    social_sha256: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as JSON-able data."""
@@ -89,12 +95,14 @@ class RunSpec:
         d["rows"] = list(self.rows)
         if d["social"] == "scripted":
             del d["social"]
+        if d["social_sha256"] is None:
+            del d["social_sha256"]
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> RunSpec:
         """The spec written by :meth:`to_dict`."""
-        return cls(**{"social": "scripted", **d, "rows": tuple(d["rows"])})
+        return cls(**{"social": "scripted", "social_sha256": None, **d, "rows": tuple(d["rows"])})
 
     def key(self) -> str:
         """The run's folder name: readable, and unique by a hash of the whole spec."""
@@ -172,6 +180,13 @@ EXPERIMENTS = {
 }
 
 
+def _social_sha256(social: str, scenario: str) -> str | None:
+    """The content hash of the learned social policy ``social`` names for ``scenario`` (None: scripted)."""
+    from isgmt_train.evaluation.policy_files import social_record
+
+    return social_record(social, scenario).get("content_sha256")
+
+
 def experiment_runs(name: str, seeds: int, budget: Budget, budget_name: str,
                     sites: list[str] | None = None, social: str = "default") -> list[RunSpec]:
     """Every run of experiment ``name`` for seeds ``0 .. seeds-1``.
@@ -202,7 +217,8 @@ def experiment_runs(name: str, seeds: int, budget: Budget, budget_name: str,
         raise InputError(f"unknown experiment {name!r}; choose one of {', '.join(EXPERIMENTS)}")
     if not isinstance(seeds, int) or seeds < 1:
         raise InputError(f"--seeds must be an integer >= 1, got {seeds!r}")
-    specs = [replace(s, social=str(social)) for s in EXPERIMENTS[name][1](range(seeds), budget, budget_name)]
+    specs = [replace(s, social=str(social), social_sha256=_social_sha256(str(social), s.scenario))
+             for s in EXPERIMENTS[name][1](range(seeds), budget, budget_name)]
     if sites is None:
         return specs
     have = sorted({s.column.split("/", 1)[1] for s in specs if "/" in s.column})

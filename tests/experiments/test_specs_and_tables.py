@@ -129,8 +129,25 @@ def test_social_is_part_of_the_key_and_scripted_keeps_the_committed_runs():
     scripted = experiment_runs("table1", 5, BUDGETS["paper"], "paper", social="scripted")
     assert {s.social for s in learned} == {"default"} and {s.social for s in scripted} == {"scripted"}
     assert "social" not in scripted[0].to_dict() and learned[0].to_dict()["social"] == "default"
+    from isgmt_train.evaluation.policy_files import resolve_social
+
+    # the key names the policy by content: a new shipped default makes new runs
+    assert {s.social_sha256 for s in learned} == {resolve_social("default", "t-intersection").content_sha256}
+    assert "social_sha256" not in scripted[0].to_dict() and scripted[0].social_sha256 is None
+    other = RunSpec.from_dict({**learned[0].to_dict(), "social_sha256": "0" * 64})
+    assert other.key() != learned[0].key()
     assert not {s.key() for s in learned} & {s.key() for s in scripted}
     assert all(RunSpec.from_dict(s.to_dict()) == s for s in learned + scripted)
     committed = Path(__file__).resolve().parents[2] / "results" / "table1" / "runs"
     if committed.is_dir():  # results/ holds the paper-budget runs made with the scripted model
         assert {p.name for p in committed.iterdir() if p.is_dir()} == {s.key() for s in scripted}
+
+
+def test_a_run_whose_social_policy_changed_is_refused(tmp_path):
+    from isgmt_train.experiments.run import run_spec
+
+    spec = experiment_runs("table1", 1, BUDGETS["small"], "small")[0]
+    stale = RunSpec.from_dict({**spec.to_dict(), "social_sha256": "0" * 64})
+    with pytest.raises(InputError, match="was made for 000000000000"):
+        run_spec(stale.to_dict(), str(tmp_path), {})
+    assert not (tmp_path / "runs").exists()  # refused before anything was written
