@@ -37,6 +37,8 @@ def main(argv=None) -> None:
     p.add_argument("--clone-kl-anneal", action="store_true", help="SocialTrainConfig.clone_kl_anneal")
     p.add_argument("--clone-kl-meta", action=argparse.BooleanOptionalAction, default=False,
                    help="SocialTrainConfig.clone_kl_meta (default off: the meta phase's loss is eq. 3 alone)")
+    p.add_argument("--distil-guides", action=argparse.BooleanOptionalAction,
+                   default=R.get("distil_guides", False), help="SocialTrainConfig.distil_guides")
     p.add_argument("--c", type=float, default=None, help="guide KL weight c (default: DEFAULT_C)")
     p.add_argument("--epochs", type=int, default=3, help="PPO epochs per rollout")
     p.add_argument("--minibatch", type=int, default=8192, help="PPO samples per gradient step")
@@ -56,6 +58,7 @@ def main(argv=None) -> None:
         cfg = SocialTrainConfig(scenario=scen, timesteps=args.timesteps, seed=SEED, init=args.init,
                                 imitation_expert=args.expert, clone_kl=args.clone_kl,
                                 clone_kl_anneal=args.clone_kl_anneal, clone_kl_meta=args.clone_kl_meta,
+                                distil_guides=args.distil_guides,
                                 **({} if args.c is None else {"c": args.c}),
                                 sim_options={"diverge_leaders": args.diverge_leaders},
                                 ppo=PPOConfig(epochs=args.epochs, minibatch=args.minibatch, sample_block=args.block))

@@ -17,7 +17,7 @@ import torch
 from isgmt_train.social.guides import BETA_BARS, GuidePolicies
 from isgmt_train.social.networks import SocialMLP
 
-__all__ = ["MetaPolicy", "guide_kl", "guide_mask", "guide_targets"]
+__all__ = ["MetaPolicy", "distil_guides", "guide_kl", "guide_mask", "guide_targets"]
 
 
 class MetaPolicy(torch.nn.Module):
@@ -92,3 +92,53 @@ def guide_kl(logits: torch.Tensor, probs: torch.Tensor, mask: torch.Tensor) -> t
     logp = torch.log(probs.clamp_min(1e-12))
     kl = (probs * (logp - logq)).sum(-1)
     return (kl * mask).sum(-1)
+
+
+def distil_guides(meta: MetaPolicy, guides: GuidePolicies, obs: np.ndarray, d: float, epochs: int,
+                  minibatch: int, lr: float, gen: torch.Generator) -> list[dict[str, float]]:
+    """Fit ``meta``'s actor to the guides by eq. 3's KL term alone, before PPO.
+
+    The meta-policy's PPO phase starts where its loss's regulariser is smallest: at the
+    states ``obs`` (visited with β ~ U(β_min, β_max)), minimise the mean of
+    ``Σ_β̄ 1(|β̄ − β| ≤ d)·KL(π*_β̄(·|s) ‖ π(·|s, β))`` (:func:`guide_kl`) by Adam. Without
+    it the meta-policy starts from its own clone of the expert, which the guides' PPO has
+    moved away from, and PPO closes that gap only slowly (docs/social.md).
+
+    Parameters
+    ----------
+    meta : MetaPolicy
+        Trained in place (actor only; the critic is left as it is).
+    guides : GuidePolicies
+    obs : ndarray of shape (n, AGENT_OBS_DIM)
+        Visited states, β in column 1.
+    d : float
+        Window half-width of eq. 3.
+    epochs, minibatch : int
+    lr : float
+        Adam learning rate (a fresh optimiser).
+    gen : torch.Generator
+        Source of the shuffles.
+
+    Returns
+    -------
+    list of dict
+        Per epoch the mean ``guide_kl`` over its minibatches; entry 0 is the network before.
+    """
+    probs, mask = guide_targets(guides, obs, d)
+    x = torch.from_numpy(obs)
+    opt = torch.optim.Adam(meta.actor.parameters(), lr=lr)
+    with torch.no_grad():
+        history = [{"epoch": 0, "guide_kl": float(guide_kl(meta.policy(x), probs, mask).mean())}]
+    n = len(x)
+    for epoch in range(1, epochs + 1):
+        perm = torch.randperm(n, generator=gen)
+        vals = []
+        for lo in range(0, n, minibatch):
+            idx = perm[lo:lo + minibatch]
+            loss = guide_kl(meta.policy(x[idx]), probs[idx], mask[idx]).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            vals.append(float(loss.detach()))
+        history.append({"epoch": epoch, "guide_kl": float(np.mean(vals))})
+    return history

@@ -272,6 +272,8 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
                                "horizon_m": cfg.imitation_horizon}
         if cfg.imitation_expert == "gap-rule-ego":  # the expert's margin law, so the clone's origin is on file
             common["imitation"]["ego_margin"] = dict(EGO_RULE_DEFAULTS)
+    if cfg.distil_guides:  # the meta-policy's start: distilled from the guides (history: training_cost)
+        common["distil_guides"] = {"epochs": cfg.distil_epochs, "steps": cfg.imitation_steps}
     if cfg.sim_options:  # the dynamics the policy was trained in (an ego run should use the same)
         common["sim_options"] = dict(cfg.sim_options)
     if cfg.clone_kl > 0:  # PPO regularised towards the frozen clone (per rollout: history's clone_kl / _weight)

@@ -36,7 +36,7 @@ from isgmt_train.social.imitation import (
     make_expert,
     sampling_driver,
 )
-from isgmt_train.social.meta import MetaPolicy, guide_kl, guide_targets
+from isgmt_train.social.meta import MetaPolicy, distil_guides, guide_kl, guide_targets
 from isgmt_train.social.ppo import PPOConfig, collect_rollout, ppo_update
 
 __all__ = ["DEFAULT_C", "DEFAULT_HIDDEN", "SHIPPED_RECIPE", "MixedEgo", "SocialTrainConfig", "make_ego", "train_guides",
@@ -135,6 +135,12 @@ class SocialTrainConfig:
         (default): the meta-policy's loss is eq. 3 alone (PPO + c·guide KL), its guides
         (trained with the clone KL) being its regulariser; it still starts from its own
         clone.
+    distil_guides : bool
+        Before the meta phase's PPO (after its imitation, if any), fit the meta-policy to
+        the trained guides by eq. 3's KL term alone (:func:`~isgmt_train.social.meta.distil_guides`)
+        on ``imitation_steps`` policy steps of states it visits itself (sampled), for
+        ``distil_epochs`` epochs; the loss of the PPO phase is unchanged.
+    distil_epochs : int
     sim_options : dict
         Further :class:`~isgmt_train.sim.config.SimConfig` keywords of every world the run
         makes (training, demonstrations, the behaviour table), e.g.
@@ -160,6 +166,8 @@ class SocialTrainConfig:
     clone_kl: float = 0.0
     clone_kl_anneal: bool = False
     clone_kl_meta: bool = False
+    distil_guides: bool = False
+    distil_epochs: int = 8
     sim_options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -186,6 +194,8 @@ class SocialTrainConfig:
             raise InputError(f"--clone-kl must be >= 0, got {self.clone_kl}")
         if self.clone_kl > 0 and self.init != "imitation":
             raise InputError("--clone-kl needs --init imitation (the clone is the imitation's network)")
+        if self.distil_epochs < 1:
+            raise InputError(f"distil_epochs must be >= 1, got {self.distil_epochs}")
         reserved = {"scenario", "beta", "beta_mode"} & set(self.sim_options)
         if reserved:
             raise InputError(f"sim_options cannot set {', '.join(sorted(reserved))}: the social run chooses them")
@@ -252,6 +262,27 @@ def _imitate(cfg: SocialTrainConfig, model, beta: Any, seed: int, gen: torch.Gen
     return {"history": history, "samples": int(sum(len(d.actions) for d in parts)),
             "world_steps": (cfg.imitation_rounds + 1) * cfg.imitation_steps * cfg.ppo.n_envs,
             "wall_time_s": time.perf_counter() - t0}
+
+
+def _distil(cfg: SocialTrainConfig, meta, guides, gen: torch.Generator, bc: dict | None) -> dict:
+    """:func:`~isgmt_train.social.meta.distil_guides` on states the meta-policy visits; its record in ``bc``.
+
+    The states come from ``imitation_steps`` policy steps of ``ppo.n_envs`` worlds of their
+    own (seed ``seed + 3000``, β ~ U(−1, 3)) with the meta-policy driving (sampled); the
+    expert's labels that :func:`collect_demonstrations` also makes are not used.
+    """
+    t0 = time.perf_counter()
+    demos = collect_demonstrations(_env(cfg, "uniform:-1,3", cfg.seed + 3000),
+                                   make_expert(cfg.imitation_expert, cfg.imitation_horizon), cfg.imitation_steps,
+                                   cfg.ppo.gamma, driver=sampling_driver(meta, gen))
+    hist = distil_guides(meta, guides, demos.obs, cfg.d, cfg.distil_epochs, cfg.imitation_minibatch, cfg.ppo.lr,
+                         gen)
+    wall = time.perf_counter() - t0
+    out = dict(bc) if bc is not None else {"history": [], "samples": 0, "world_steps": 0, "wall_time_s": 0.0}
+    out["distillation"] = {"history": hist, "samples": int(len(demos.obs)),
+                           "world_steps": cfg.imitation_steps * cfg.ppo.n_envs, "wall_time_s": wall}
+    out["wall_time_s"] = out["wall_time_s"] + wall  # the run's cost counts it with the imitation
+    return out
 
 
 def _run(env, model, steps: int, cfg: SocialTrainConfig, gen, progress, done0: int, total: int,
@@ -434,6 +465,8 @@ def train_meta(cfg: SocialTrainConfig, guides: GuidePolicies, steps: int, progre
     meta = MetaPolicy(cfg.hidden, len(env.config.social_speeds))
     meta.actor.sample_block_steps = cfg.ppo.sample_block
     bc = _imitate(cfg, meta, "uniform:-1,3", cfg.seed + 2000, gen) if saved is None else None
+    if cfg.distil_guides and saved is None:
+        bc = _distil(cfg, meta, guides, gen, bc)
     kl_log: list[float] = []
 
     def extra(roll, done, steps):

@@ -372,3 +372,29 @@ def test_without_clone_kl_meta_the_meta_phase_is_eq3_alone(monkeypatch):
     assert "clone_kl" in hist_g[0] and "clone_kl" not in hist_m[0] and "guide_kl" in hist_m[0]
     assert cfg.uses_clone_kl("guides") and not cfg.uses_clone_kl("meta")
     assert _cfg(clone_kl=1.0, clone_kl_meta=True).uses_clone_kl("meta") and not _cfg().uses_clone_kl("guides")
+
+
+def test_distilling_the_guides_brings_the_meta_policy_to_them():
+    """``distil_guides``: the meta phase starts nearer the guides (eq. 3's KL), and the start is recorded."""
+    from isgmt_train.social.meta import guide_kl, guide_targets
+
+    cfg = _cfg(distil_guides=True, distil_epochs=6)
+    guides, _, _ = train_guides(cfg, 256)
+    torch.manual_seed(1)
+    env = _env(n=8, seed=31)
+    obs = collect_demonstrations(env, GapRule(), 60, 0.99).obs
+    obs[:, 1] = np.random.default_rng(0).uniform(-1, 3, len(obs)).astype(np.float32)  # the meta phase's β
+
+    def kl_to_guides(meta):
+        probs, mask = guide_targets(guides, obs, cfg.d)
+        with torch.no_grad():
+            return float(guide_kl(meta.policy(torch.from_numpy(obs)), probs, mask).mean())
+
+    plain, _, cost_plain = train_meta(_cfg(), guides, 1)
+    dist, _, cost = train_meta(cfg, guides, 1)
+    hist = cost["imitation"]["distillation"]["history"]
+    assert [h["epoch"] for h in hist] == list(range(7)) and hist[-1]["guide_kl"] < 0.5 * hist[0]["guide_kl"]
+    assert kl_to_guides(dist) < 0.9 * kl_to_guides(plain)  # on states it was not fitted on (a small set here)
+    assert "distillation" not in cost_plain["imitation"]
+    with pytest.raises(InputError, match="distil_epochs"):
+        _cfg(distil_guides=True, distil_epochs=0)
