@@ -341,10 +341,14 @@ DEFAULT_SOCIAL = "default"
 
 
 def _shipped_social(social: Any, scenario: str | None) -> Any:
-    """``social`` with ``"default"`` replaced by the path of the scenario's shipped policy."""
-    if social is None or str(social).strip().lower() != DEFAULT_SOCIAL:
+    """``social`` with ``"default"`` (or ``default:argmax`` / ``:sampled``) replaced by the shipped policy's path."""
+    if social is None:
         return social
-    from isgmt_train.sim.learned_social import default_social_path
+    from isgmt_train.sim.learned_social import default_social_path, split_action_mode
+
+    name, mode = split_action_mode(str(social).strip())
+    if str(name).lower() != DEFAULT_SOCIAL:
+        return social
 
     if scenario is None:
         raise InputError("--social default needs the scenario (the shipped policy is one per scenario)")
@@ -352,7 +356,7 @@ def _shipped_social(social: Any, scenario: str | None) -> Any:
     if path is None:
         raise MissingInputError(f"--social default: no social policy is shipped for {scenario!r}; "
                                 "pass 'scripted' or the path of a trained one")
-    return path
+    return path if mode is None else f"{path}:{'argmax' if mode else 'sampled'}"
 
 
 def resolve_social(social: str | os.PathLike[str] | None, scenario: str | None = None) -> Any:
@@ -424,7 +428,7 @@ def social_record(social: str | os.PathLike[str] | None, scenario: str | None = 
         A path without a social policy file and sidecar (the weights themselves are
         checked where they are loaded, by :func:`resolve_social`).
     """
-    shipped = social is not None and str(social).strip().lower() == DEFAULT_SOCIAL
+    shipped = social is not None and _shipped_social(social, scenario) != social
     social = _shipped_social(social, scenario)
     if social is None or str(social).strip().lower() == "scripted":
         return {"kind": "scripted"}

@@ -226,3 +226,18 @@ def test_rollout_holds_only_present_slots():
     roll, _, _ = collect_rollout(env, obs, present, g.policy, g.value, cfg, torch.Generator().manual_seed(0))
     assert len(roll.actions) == sum(seen) < roll.slot_steps
     assert (roll.obs[:, 0] == 1.0).all()  # the presence column of every sample
+
+
+def test_default_names_the_shipped_policy_with_its_action_mode():
+    from isgmt_train.evaluation.policy_files import resolve_social, social_record
+
+    sampled, argmax = resolve_social("default", "roundabout"), resolve_social("Default:argmax", "roundabout")
+    assert not sampled.deterministic and argmax.deterministic
+    assert sampled.content_sha256 == argmax.content_sha256
+    rec = social_record("default:argmax", "roundabout")
+    assert rec["shipped"] is True and rec["actions"] == "argmax" and rec["content_sha256"] == sampled.content_sha256
+    from isgmt_train.sim.learned_social import default_social_path
+
+    assert "shipped" not in social_record(str(default_social_path("roundabout")), "roundabout")
+    with pytest.raises(Exception, match="needs the scenario"):
+        resolve_social("default")
