@@ -23,6 +23,7 @@ from isgmt_train.evaluation.policy_files import DEFAULT_SOCIAL, load_policy, res
 from isgmt_train.evaluation.rollout import FAILURE_LEVEL, episode_runner, policy_actor
 from isgmt_train.evaluation.seeds import subseed
 from isgmt_train.sim.config import normalise_scenario
+from isgmt_train.sim.vector_env import social_sim_options
 
 __all__ = ["check_budget", "evaluate_policy", "proposal_sigma"]
 
@@ -64,7 +65,6 @@ def _scripted(name: str, scenario: str | None, social: Any,
     """A scripted reference ego and the sidecar-like record of it (no file)."""
     from isgmt_train.sim.config import SimConfig
     from isgmt_train.sim.scripted_ego import scripted_ego
-    from isgmt_train.sim.vector_env import social_sim_options
 
     scenario = normalise_scenario(scenario or "t-intersection")
     # the dynamics a learned social policy was trained in, unless given (as the rollout does)
@@ -219,8 +219,10 @@ def evaluate_policy(
         torch.set_num_threads(1)
     scenario = meta["scenario"]
     social_model = resolve_social(meta.get("social", "scripted"), scenario)
+    # the worlds' options: the policy's, over those a learned social policy brings (recorded)
+    sim_opts = {**social_sim_options(social_model), **(meta.get("sim_options") or {})}
     run = episode_runner(model, scenario, subseed(seed, _WORLDS), event=event,
-                         social=social_model, sim_options=meta.get("sim_options") or {},
+                         social=social_model, sim_options=sim_opts,
                          on_batch=on_episodes, deterministic=deterministic,
                          collision_measure=collision_measure)
     start = float(p_nat.mean()) if mu0 is None else float(mu0)
@@ -243,6 +245,7 @@ def evaluate_policy(
                      "file" if isinstance(ego, (str, os.PathLike)) else "object"),
         "policy": {k: meta.get(k) for k in _POLICY_FIELDS},
         "scenario": scenario,
+        "sim_options": sim_opts,
         "natural": natural,
         "p_nat": str(getattr(p_nat, "spec", type(p_nat).__name__)),
         "seed": int(seed),

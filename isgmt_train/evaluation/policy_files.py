@@ -399,7 +399,7 @@ def resolve_social(social: str | os.PathLike[str] | None, scenario: str | None =
     path, _mode = split_action_mode(social)
     if not path.exists():
         raise MissingInputError(
-            f"--social {social}: no such file; pass 'scripted' or the path of a trained social "
+            f"--social {social}: no such file; pass 'default', 'scripted' or the path of a trained social "
             "policy (social.pt from 'isgmt-train social', optionally with :argmax or :sampled)"
         )
     return load_social_policy(social)

@@ -150,6 +150,16 @@ def test_evaluate_a_scripted_ego(tmp_path, capsys):
     assert rep["ego"] == "scripted-careful" and rep["ego_kind"] == "scripted"
     assert rep["settings"]["ego_actions"] == "scripted" and rep["settings"]["collision_measure"] == "ttc"
     assert "scripted-careful policy" in capsys.readouterr().out
+    # its default social traffic is the shipped meta-policy, in the dynamics it was trained in
+    assert rep["policy"]["social"] == "default" and rep["sim_options"]["diverge_leaders"] is True
+    assert run(["evaluate", "--ego", "scripted-careful", "--natural", NAT, "--episodes", "30", "--ce-episodes",
+                "20", "--max-iter", "1", "--time-limit", "6", "--social", "scripted", "--out", str(tmp_path / "evs")]) == 0
+    reps = json.loads((tmp_path / "evs" / "report.json").read_text())
+    assert reps["policy"]["social"] == "scripted" and "diverge_leaders" not in reps["sim_options"]
+    capsys.readouterr()
+    assert run(["evaluate", "--ego", "scripted-careful", "--natural", NAT, "--social", str(tmp_path / "no.pt"),
+                "--out", str(tmp_path / "evx")]) == 2
+    assert "pass 'default', 'scripted'" in _one_error_line(capsys)
     # the path-conflict closeness is an option of the criticality, recorded in the report
     assert run(["evaluate", "--ego", "always-fast", "--natural", NAT, "--episodes", "20",
                 "--ce-episodes", "20", "--max-iter", "1", "--time-limit", "6", "--collision-measure",
