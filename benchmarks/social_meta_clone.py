@@ -51,19 +51,11 @@ def main(argv=None) -> dict:
            "imitation": bc, "tables": {f"meta clone ({args.expert})": tab}, "wall_s": time.perf_counter() - t0}
     if args.json:
         from isgmt_data._atomic import write_text_atomic
+        from isgmt_train.social.run import json_safe
 
-        write_text_atomic(args.json, json.dumps(_safe(out), indent=1, default=float))
+        write_text_atomic(args.json, json.dumps(json_safe(out), indent=1, default=float))
     return out
 
-
-def _safe(obj):
-    if isinstance(obj, dict):
-        return {k: _safe(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_safe(v) for v in obj]
-    if isinstance(obj, float) and obj != obj:
-        return None
-    return obj
 
 
 if __name__ == "__main__":

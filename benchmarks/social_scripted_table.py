@@ -33,19 +33,11 @@ def main(argv=None) -> dict:
             print(f"{scen} scripted vs {e}: {c}", flush=True)
     if args.json:
         from isgmt_data._atomic import write_text_atomic
+        from isgmt_train.social.run import json_safe
 
-        write_text_atomic(args.json, json.dumps(_safe(out), indent=2))
+        write_text_atomic(args.json, json.dumps(json_safe(out), indent=2))
     return out
 
-
-def _safe(obj):
-    if isinstance(obj, dict):
-        return {k: _safe(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_safe(v) for v in obj]
-    if isinstance(obj, float) and obj != obj:
-        return None
-    return obj
 
 
 if __name__ == "__main__":

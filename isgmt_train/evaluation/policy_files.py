@@ -428,8 +428,8 @@ def social_record(social: str | os.PathLike[str] | None, scenario: str | None = 
         A path without a social policy file and sidecar (the weights themselves are
         checked where they are loaded, by :func:`resolve_social`).
     """
-    shipped = social is not None and _shipped_social(social, scenario) != social
-    social = _shipped_social(social, scenario)
+    resolved = _shipped_social(social, scenario)
+    shipped, social = resolved is not social, resolved
     if social is None or str(social).strip().lower() == "scripted":
         return {"kind": "scripted"}
     from isgmt_train.sim.learned_social import social_policy_file, split_action_mode

@@ -217,8 +217,9 @@ def experiment_runs(name: str, seeds: int, budget: Budget, budget_name: str,
         raise InputError(f"unknown experiment {name!r}; choose one of {', '.join(EXPERIMENTS)}")
     if not isinstance(seeds, int) or seeds < 1:
         raise InputError(f"--seeds must be an integer >= 1, got {seeds!r}")
-    specs = [replace(s, social=str(social), social_sha256=_social_sha256(str(social), s.scenario))
-             for s in EXPERIMENTS[name][1](range(seeds), budget, budget_name)]
+    specs = EXPERIMENTS[name][1](range(seeds), budget, budget_name)
+    sha = {sc: _social_sha256(str(social), sc) for sc in {s.scenario for s in specs}}  # one sidecar read each
+    specs = [replace(s, social=str(social), social_sha256=sha[s.scenario]) for s in specs]
     if sites is None:
         return specs
     have = sorted({s.column.split("/", 1)[1] for s in specs if "/" in s.column})

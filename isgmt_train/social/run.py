@@ -30,7 +30,7 @@ from isgmt_train.social.meta import MetaPolicy
 from isgmt_train.social.ppo import PPOConfig
 from isgmt_train.social.train import SocialTrainConfig, make_ego, train_guides, train_meta
 
-__all__ = ["AUTHORS_ENV_STEPS_PER_S", "as_learned", "evaluate_social", "guide_reproduction", "interpolation", "reevaluate",
+__all__ = ["AUTHORS_ENV_STEPS_PER_S", "as_learned", "evaluate_social", "guide_reproduction", "interpolation", "json_safe", "reevaluate",
            "train_social"]
 
 #: The paper's reported training throughput (env steps/s, 12 processes + a GPU).
@@ -91,12 +91,12 @@ def interpolation(policy: LearnedSocial, scenario: str, n_episodes: int, seed: i
     return {"rows": [rows[b] for b in (0.0, 0.25, 0.5)], "between": between}
 
 
-def _json_safe(obj: Any) -> Any:
+def json_safe(obj: Any) -> Any:
     """``obj`` with NaN / inf floats as None (JSON has no NaN: a rate with no events)."""
     if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
+        return {k: json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
+        return [json_safe(v) for v in obj]
     if isinstance(obj, (float, np.floating)):
         return float(obj) if np.isfinite(obj) else None
     return obj
@@ -145,7 +145,7 @@ def reevaluate(social_pt: str | Path, n_episodes: int = 500) -> Path:
                                                        "content_sha256")}
     keep.update(evaluate_social(meta, guides, cfg, n_episodes))
     keep["evaluation_wall_s"] = time.perf_counter() - t1
-    return save_weights(social_pt, sd, _json_safe(keep), kind="social")
+    return save_weights(social_pt, sd, json_safe(keep), kind="social")
 
 
 def _run_settings(cfg: SocialTrainConfig, n_episodes: int) -> dict[str, Any]:
@@ -280,12 +280,12 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
         common["clone_kl"] = {"weight": cfg.clone_kl, "anneal": cfg.clone_kl_anneal, "meta": cfg.clone_kl_meta}
     gpath = save_weights(out_dir / "guides.pt", guides.actor.state_dict(),
                          {"network": {**guides.actor.spec(), "heads": len(BETA_BARS)}, **common,
-                          "training_cost": g_cost, "history": _json_safe(g_hist)}, kind="social-guides")
+                          "training_cost": g_cost, "history": json_safe(g_hist)}, kind="social-guides")
     side = {"network": meta.actor.spec(), **common, "training_cost": cost, "guides_file": gpath.name,
             "history": {"guides": g_hist, "meta": m_hist}}
     t1 = time.perf_counter()
     side.update(evaluate_social(meta, guides, cfg, n_episodes))
     side["evaluation_wall_s"] = time.perf_counter() - t1
-    path = save_weights(out_dir / "social.pt", meta.actor.state_dict(), _json_safe(side), kind="social")
+    path = save_weights(out_dir / "social.pt", meta.actor.state_dict(), json_safe(side), kind="social")
     ckpt.remove()
     return path

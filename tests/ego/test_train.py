@@ -260,23 +260,21 @@ def test_resume_carries_the_wall_time(tiny_config, tmp_path, monkeypatch):
     """A resumed run's wall time includes the time before the stop (it spans sessions)."""
     from isgmt_train.ego.checkpoint import Checkpoint
 
-    cfg = tiny_config(out_dir=str(tmp_path / "cut"), timesteps=1024)
-    undo = _stop_after_saves(monkeypatch, 2)
-    with pytest.raises(_Stop):
-        train_ego(cfg, checkpoint_every=1)
-    undo()
-    ck = Checkpoint(tmp_path / "cut")
+    def cut(name):  # a run stopped after its second checkpoint
+        cfg = tiny_config(out_dir=str(tmp_path / name), timesteps=1024)
+        undo = _stop_after_saves(monkeypatch, 2)
+        with pytest.raises(_Stop):
+            train_ego(cfg, checkpoint_every=1)
+        undo()
+        return cfg, Checkpoint(tmp_path / name)
+
+    cfg, ck = cut("cut")
     before = ck.load()["state"]["partial"]["wall_s"]
     assert before > 0
     side = json.loads(train_ego(cfg, checkpoint_every=1, resume=True).with_suffix(".json").read_text())
     assert side["wall_time_s"] > before and side["wall_time_complete"] is True
     # a checkpoint written before the wall time was carried: the sidecar says it is partial
-    cfg2 = tiny_config(out_dir=str(tmp_path / "old"), timesteps=1024)
-    undo = _stop_after_saves(monkeypatch, 2)
-    with pytest.raises(_Stop):
-        train_ego(cfg2, checkpoint_every=1)
-    undo()
-    ck2 = Checkpoint(tmp_path / "old")
+    cfg2, ck2 = cut("old")
     blob = ck2.load()
     del blob["state"]["partial"]["wall_s"]
     ck2.write({k: v for k, v in blob.items() if k != "state"}, blob["state"])
