@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from isgmt_data.behaviour import DT
+from isgmt_data.scenes.boxes import boxes_overlap
 
 #: Frame rate of the levelX recordings [Hz].
 FRAME_RATE: float = 25.0
@@ -104,6 +105,59 @@ def _offset_path(points: np.ndarray, offset: float, length: float) -> np.ndarray
     return p + offset * right
 
 
+#: Least free space between two parked cars on one strip, bumper to bumper [m].
+PARKING_GAP = 1.0
+
+
+def _park(scene, names, routes, s, width, length, reach):
+    """Poses of parked cars on the strips beside their routes, no two overlapping.
+
+    Routes of one entry share their approach, hence its strip: a car whose box would
+    meet an earlier one's is moved along its route to stand ``PARKING_GAP`` behind it
+    (or ahead of it when there is no room behind), and dropped if that still overlaps.
+
+    Returns
+    -------
+    x, y, heading : lists of float
+        Centres [m] and headings [rad] of the kept cars.
+    keep : ndarray of bool
+    """
+    w = scene.lane_width
+    n = len(routes)
+    pose = np.zeros((n, 3))
+    keep = np.ones(n, bool)
+
+    def place(i, si):
+        pl = scene.routes[names[routes[i]]].path
+        h = float(pl.heading(si))
+        p = pl.position(si) + (0.5 * w + 1.2) * np.array([np.sin(h), -np.cos(h)])
+        return np.array([p[0], p[1], h])
+
+    def clash(i):
+        j = np.flatnonzero(keep[:i])
+        if len(j) == 0:
+            return None
+        hit = boxes_overlap(np.repeat(pose[i:i + 1, :2], len(j), 0), np.full(len(j), pose[i, 2]),
+                            np.full(len(j), length[i]), np.full(len(j), width[i]),
+                            pose[j, :2], pose[j, 2], length[j], width[j], margin=0.5 * PARKING_GAP)
+        return int(j[np.argmax(hit)]) if hit.any() else None
+
+    for i in range(n):
+        pose[i] = place(i, s[i])
+        j = clash(i)
+        if j is None:
+            continue
+        step = 0.5 * (length[i] + length[j]) + PARKING_GAP
+        for si in (s[j] - step, s[j] + step):
+            if 1.0 <= si <= max(reach[routes[i]] - 3.0, 1.0):
+                pose[i] = place(i, si)
+                if clash(i) is None:
+                    break
+        else:
+            keep[i] = False
+    return list(pose[keep, 0]), list(pose[keep, 1]), list(pose[keep, 2]), keep
+
+
 def vru_and_parked(
     scene, rng: np.random.Generator, n_frames: int, *, ped_rate: float = 1 / 20,
     bike_rate: float = 1 / 40, n_parked: int = 3,
@@ -160,23 +214,21 @@ def vru_and_parked(
             "f0": f0, "nf": nf, "a_lon": np.zeros(len(s)), "a_lat": np.zeros(len(s)),
         })
     if n_parked:
-        r = rng.choice(len(names), size=min(n_parked, len(names)), replace=False)  # one per strip
+        r = rng.choice(len(names), size=min(n_parked, len(names)), replace=False)
         n_parked = len(r)
-        x, y, hd = [], [], []
-        for k in r:  # a few parked cars
-            pl = scene.routes[names[k]].path
-            s = rng.uniform(5.0, max(min(30.0, reach[k] - 3.0), 6.0))
-            h = float(pl.heading(s))
-            p = pl.position(s) + (0.5 * w + 1.2) * np.array([np.sin(h), -np.cos(h)])
-            x.append(p[0])
-            y.append(p[1])
-            hd.append(h)
+        # the draws keep their order (s per car, then widths, then lengths), so a recording
+        # whose parked cars stand apart is the same as before the overlap fix below
+        s = np.array([rng.uniform(5.0, max(min(30.0, reach[k] - 3.0), 6.0)) for k in r])
+        width, length = rng.uniform(1.7, 2.0, n_parked), rng.uniform(4.0, 5.0, n_parked)
+        x, y, hd, keep = _park(scene, names, r, s, width, length, reach)
+        n_parked = int(keep.sum())
+        width, length = width[keep], length[keep]
         nf = np.full(n_parked, n_frames)
         owner = np.repeat(np.arange(n_parked), nf)
         local = np.arange(nf.sum()) - np.repeat(np.r_[0, np.cumsum(nf)[:-1]], nf)
         groups.append({
-            "class": np.full(n_parked, "car"), "width": rng.uniform(1.7, 2.0, n_parked),
-            "length": rng.uniform(4.0, 5.0, n_parked), "frame": local,
+            "class": np.full(n_parked, "car"), "width": width,
+            "length": length, "frame": local,
             "x": np.asarray(x)[owner], "y": np.asarray(y)[owner], "heading": np.asarray(hd)[owner],
             "v": np.zeros(len(owner)), "f0": np.zeros(n_parked, np.int64), "nf": nf,
             "a_lon": np.zeros(len(owner)), "a_lat": np.zeros(len(owner)),

@@ -254,3 +254,29 @@ def test_progress_adds_up_to_the_simulated_time(tmp_path):
     assert len(seen) == 2 * 7
     assert sum(seen) == pytest.approx(2.0)
     assert max(seen) == pytest.approx(5.0 / 33.0)
+
+
+@pytest.mark.parametrize("location", ["heckstrasse", "neuweiler"])
+def test_parked_cars_never_overlap(location):
+    # routes of one entry share their approach's strip; before the fix two parked cars
+    # drawn on such routes overlapped in ~20-35 % of recordings (64 / 109 pairs in 300)
+    from itertools import combinations
+
+    from isgmt_data.scenes.boxes import boxes_overlap
+    from isgmt_data.scenes.locations import get_scene
+    from isgmt_data.synth.recording import PARKING_GAP, vru_and_parked
+
+    scene = get_scene(location)
+    shared = 0
+    for seed in range(150):
+        groups = vru_and_parked(scene, np.random.default_rng(seed), 25 * 20, ped_rate=0, bike_rate=0)
+        (p,) = [g for g in groups if g["class"][0] == "car"]
+        f = p["frame"] == 0
+        xy, h, ln, w = np.c_[p["x"][f], p["y"][f]], p["heading"][f], p["length"], p["width"]
+        assert 1 <= len(ln) <= 3
+        for i, j in combinations(range(len(ln)), 2):
+            a, b = slice(i, i + 1), slice(j, j + 1)
+            assert not boxes_overlap(xy[a], h[a], ln[a], w[a], xy[b], h[b], ln[b], w[b],
+                                     margin=0.5 * PARKING_GAP - 1e-6)[0], (seed, i, j)
+            shared += bool(np.linalg.norm(xy[i] - xy[j]) < 0.5 * (ln[i] + ln[j]) + 3.0)
+    assert shared > 0  # some seeds do put two cars on one strip, bumper to bumper
