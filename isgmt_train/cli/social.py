@@ -47,6 +47,10 @@ def social(
         "--clone-kl-meta/--no-clone-kl-meta",
         help="Whether the meta phase carries --clone-kl too; --no-clone-kl-meta (default): its loss "
              "is eq. 3 alone, the guides (trained with it) its regulariser.")] = False,
+    polish_epochs: Annotated[int | None, typer.Option(
+        help="After the meta phase's PPO, fit the meta-policy to the guides by eq. 3's KL term "
+             "alone for this many epochs over states it visits (0: none, the paper's recipe). "
+             "Default: the shipped recipe's.")] = None,
     checkpoint_every: Annotated[int, typer.Option(
         help="Checkpoint every this many PPO rollouts (0: only at the end of each phase). The "
              "checkpoints do not change the result.")] = 20,
@@ -81,6 +85,7 @@ def social(
                    "sim_options": {"diverge_leaders": True} if diverge_leaders else {}}
     if imitation_expert is not None or init == "imitation":
         given["imitation_expert"] = imitation_expert or SHIPPED_RECIPE["imitation_expert"]
+    given["polish_epochs"] = SHIPPED_RECIPE.get("polish_epochs", 0) if polish_epochs is None else polish_epochs
     if clone_kl is not None or init == "imitation":
         given["clone_kl"] = SHIPPED_RECIPE["clone_kl"] if clone_kl is None else clone_kl
     cfg = SocialTrainConfig(scenario=scenario, timesteps=timesteps, seed=seed, c=DEFAULT_C if c is None else c,

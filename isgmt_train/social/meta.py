@@ -95,14 +95,15 @@ def guide_kl(logits: torch.Tensor, probs: torch.Tensor, mask: torch.Tensor) -> t
 
 
 def distil_guides(meta: MetaPolicy, guides: GuidePolicies, obs: np.ndarray, d: float, epochs: int,
-                  minibatch: int, lr: float, gen: torch.Generator) -> list[dict[str, float]]:
-    """Fit ``meta``'s actor to the guides by eq. 3's KL term alone, before PPO.
+                  minibatch: int, lr: float, gen: torch.Generator, lr_decay: bool = False) -> list[dict[str, float]]:
+    """Fit ``meta``'s actor to the guides by eq. 3's KL term alone.
 
-    The meta-policy's PPO phase starts where its loss's regulariser is smallest: at the
-    states ``obs`` (visited with β ~ U(β_min, β_max)), minimise the mean of
-    ``Σ_β̄ 1(|β̄ − β| ≤ d)·KL(π*_β̄(·|s) ‖ π(·|s, β))`` (:func:`guide_kl`) by Adam. Without
-    it the meta-policy starts from its own clone of the expert, which the guides' PPO has
-    moved away from, and PPO closes that gap only slowly (docs/social.md).
+    At the states ``obs`` (visited with β ~ U(β_min, β_max)), minimise the mean of
+    ``Σ_β̄ 1(|β̄ − β| ≤ d)·KL(π*_β̄(·|s) ‖ π(·|s, β))`` (:func:`guide_kl`) by Adam. Used
+    before the meta phase's PPO (``SocialTrainConfig.distil_guides``: the phase starts
+    where its regulariser is smallest) and after it (``SocialTrainConfig.polish_epochs``:
+    the PPO phase's few thousand gradient steps leave the meta-policy several times
+    farther from the guides than eq. 3's minimiser, docs/social.md).
 
     Parameters
     ----------
@@ -118,6 +119,8 @@ def distil_guides(meta: MetaPolicy, guides: GuidePolicies, obs: np.ndarray, d: f
         Adam learning rate (a fresh optimiser).
     gen : torch.Generator
         Source of the shuffles.
+    lr_decay : bool
+        Lower the learning rate along a cosine from ``lr`` to 0 over the epochs (False: constant).
 
     Returns
     -------
@@ -127,6 +130,7 @@ def distil_guides(meta: MetaPolicy, guides: GuidePolicies, obs: np.ndarray, d: f
     probs, mask = guide_targets(guides, obs, d)
     x = torch.from_numpy(obs)
     opt = torch.optim.Adam(meta.actor.parameters(), lr=lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, epochs) if lr_decay else None
     with torch.no_grad():
         history = [{"epoch": 0, "guide_kl": float(guide_kl(meta.policy(x), probs, mask).mean())}]
     n = len(x)
@@ -140,5 +144,7 @@ def distil_guides(meta: MetaPolicy, guides: GuidePolicies, obs: np.ndarray, d: f
             loss.backward()
             opt.step()
             vals.append(float(loss.detach()))
+        if sched is not None:
+            sched.step()
         history.append({"epoch": epoch, "guide_kl": float(np.mean(vals))})
     return history

@@ -251,8 +251,8 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
         meta.actor.sample_block_steps = cfg.ppo.sample_block
         meta.load_state_dict(saved["meta"])
         m_hist, m_cost = saved["state"]["meta_history"], saved["state"]["meta_cost"]
-    # PPO's wall time plus the imitation's (its demonstration steps are not in world_steps)
-    train_wall = sum(c["wall_time_s"] + (c["imitation"]["wall_time_s"] if "imitation" in c else 0.0)
+    # PPO's wall time plus the imitation's and the polish's (their steps are not in world_steps)
+    train_wall = sum(c["wall_time_s"] + sum(c[k]["wall_time_s"] for k in ("imitation", "polish") if k in c)
                      for c in (g_cost, m_cost))
     stage("behaviour table")
     steps = g_cost["world_steps"] + m_cost["world_steps"]
@@ -274,6 +274,9 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
             common["imitation"]["ego_margin"] = dict(EGO_RULE_DEFAULTS)
     if cfg.distil_guides:  # the meta-policy's start: distilled from the guides (history: training_cost)
         common["distil_guides"] = {"epochs": cfg.distil_epochs, "steps": cfg.imitation_steps}
+    if cfg.polish_epochs:  # eq. 3's KL term alone after the meta phase's PPO (history: training_cost.meta.polish)
+        common["polish"] = {"epochs": cfg.polish_epochs, "steps": cfg.polish_steps,
+                            "minibatch": cfg.polish_minibatch, "lr": cfg.polish_lr}
     if cfg.sim_options:  # the dynamics the policy was trained in (an ego run should use the same)
         common["sim_options"] = dict(cfg.sim_options)
     if cfg.clone_kl > 0:  # PPO regularised towards the frozen clone (per rollout: history's clone_kl / _weight)

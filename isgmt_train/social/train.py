@@ -141,6 +141,15 @@ class SocialTrainConfig:
         on ``imitation_steps`` policy steps of states it visits itself (sampled), for
         ``distil_epochs`` epochs; the loss of the PPO phase is unchanged.
     distil_epochs : int
+    polish_epochs : int
+        After the meta phase's PPO, fit the meta-policy to the guides by eq. 3's KL term
+        alone (:func:`~isgmt_train.social.meta.distil_guides`, cosine-decayed learning
+        rate) for this many epochs over ``polish_steps`` policy steps of states it visits
+        itself (sampled, β ~ U(−1, 3)); 0: no polish (the paper's recipe). The PPO phase
+        takes the meta-policy only part of the way to eq. 3's minimiser (docs/social.md,
+        "Guide reproduction: the polish").
+    polish_steps, polish_minibatch : int
+    polish_lr : float
     sim_options : dict
         Further :class:`~isgmt_train.sim.config.SimConfig` keywords of every world the run
         makes (training, demonstrations, the behaviour table), e.g.
@@ -168,6 +177,10 @@ class SocialTrainConfig:
     clone_kl_meta: bool = False
     distil_guides: bool = False
     distil_epochs: int = 8
+    polish_epochs: int = 0
+    polish_steps: int = 400
+    polish_minibatch: int = 1024
+    polish_lr: float = 1e-3
     sim_options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -196,6 +209,10 @@ class SocialTrainConfig:
             raise InputError("--clone-kl needs --init imitation (the clone is the imitation's network)")
         if self.distil_epochs < 1:
             raise InputError(f"distil_epochs must be >= 1, got {self.distil_epochs}")
+        if self.polish_epochs < 0 or self.polish_steps < 1 or self.polish_minibatch < 1 or not self.polish_lr > 0:
+            raise InputError(f"polish_epochs must be >= 0, polish_steps and polish_minibatch >= 1 and polish_lr > 0, "
+                             f"got {self.polish_epochs} / {self.polish_steps} / {self.polish_minibatch} / "
+                             f"{self.polish_lr}")
         reserved = {"scenario", "beta", "beta_mode"} & set(self.sim_options)
         if reserved:
             raise InputError(f"sim_options cannot set {', '.join(sorted(reserved))}: the social run chooses them")
@@ -264,25 +281,41 @@ def _imitate(cfg: SocialTrainConfig, model, beta: Any, seed: int, gen: torch.Gen
             "wall_time_s": time.perf_counter() - t0}
 
 
-def _distil(cfg: SocialTrainConfig, meta, guides, gen: torch.Generator, bc: dict | None) -> dict:
-    """:func:`~isgmt_train.social.meta.distil_guides` on states the meta-policy visits; its record in ``bc``.
+def _visited(cfg: SocialTrainConfig, meta, gen: torch.Generator, seed: int, steps: int) -> np.ndarray:
+    """Agent observations of ``steps`` policy steps of ``ppo.n_envs`` worlds of their own
+    (β ~ U(−1, 3)) with the meta-policy driving (sampled); the expert's labels that
+    :func:`collect_demonstrations` also makes are not used."""
+    return collect_demonstrations(_env(cfg, "uniform:-1,3", seed),
+                                  make_expert(cfg.imitation_expert, cfg.imitation_horizon), steps,
+                                  cfg.ppo.gamma, driver=sampling_driver(meta, gen)).obs
 
-    The states come from ``imitation_steps`` policy steps of ``ppo.n_envs`` worlds of their
-    own (seed ``seed + 3000``, β ~ U(−1, 3)) with the meta-policy driving (sampled); the
-    expert's labels that :func:`collect_demonstrations` also makes are not used.
-    """
+
+def _distil(cfg: SocialTrainConfig, meta, guides, gen: torch.Generator, bc: dict | None) -> dict:
+    """:func:`~isgmt_train.social.meta.distil_guides` before PPO on states the meta-policy
+    visits (``imitation_steps`` steps, seed ``seed + 3000``); its record in ``bc``."""
     t0 = time.perf_counter()
-    demos = collect_demonstrations(_env(cfg, "uniform:-1,3", cfg.seed + 3000),
-                                   make_expert(cfg.imitation_expert, cfg.imitation_horizon), cfg.imitation_steps,
-                                   cfg.ppo.gamma, driver=sampling_driver(meta, gen))
-    hist = distil_guides(meta, guides, demos.obs, cfg.d, cfg.distil_epochs, cfg.imitation_minibatch, cfg.ppo.lr,
+    obs = _visited(cfg, meta, gen, cfg.seed + 3000, cfg.imitation_steps)
+    hist = distil_guides(meta, guides, obs, cfg.d, cfg.distil_epochs, cfg.imitation_minibatch, cfg.ppo.lr,
                          gen)
     wall = time.perf_counter() - t0
     out = dict(bc) if bc is not None else {"history": [], "samples": 0, "world_steps": 0, "wall_time_s": 0.0}
-    out["distillation"] = {"history": hist, "samples": int(len(demos.obs)),
+    out["distillation"] = {"history": hist, "samples": int(len(obs)),
                            "world_steps": cfg.imitation_steps * cfg.ppo.n_envs, "wall_time_s": wall}
     out["wall_time_s"] = out["wall_time_s"] + wall  # the run's cost counts it with the imitation
     return out
+
+
+def _polish(cfg: SocialTrainConfig, meta, guides) -> dict:
+    """The polish after PPO (``cfg.polish_epochs``): states from seed ``seed + 4000``, its own
+    generator (so a resumed phase polishes the same way); returns its record."""
+    t0 = time.perf_counter()
+    gen = torch.Generator().manual_seed(cfg.seed + 4000)
+    obs = _visited(cfg, meta, gen, cfg.seed + 4000, cfg.polish_steps)
+    hist = distil_guides(meta, guides, obs, cfg.d, cfg.polish_epochs, cfg.polish_minibatch, cfg.polish_lr, gen,
+                         lr_decay=True)
+    return {"history": hist, "samples": int(len(obs)), "world_steps": cfg.polish_steps * cfg.ppo.n_envs,
+            "epochs": cfg.polish_epochs, "minibatch": cfg.polish_minibatch, "lr": cfg.polish_lr,
+            "wall_time_s": time.perf_counter() - t0}
 
 
 def _run(env, model, steps: int, cfg: SocialTrainConfig, gen, progress, done0: int, total: int,
@@ -489,4 +522,6 @@ def train_meta(cfg: SocialTrainConfig, guides: GuidePolicies, steps: int, progre
     history, cost = _run(env, meta, steps, cfg, gen, progress, done0, total or steps,
                          _with_clone_kl(cfg, clone, extra, log), _note_clone_kl(clone, log, note), saved=saved,
                          checkpoint=checkpoint, imitation=bc, clone=clone)
+    if cfg.polish_epochs:
+        cost["polish"] = _polish(cfg, meta, guides)
     return meta, history, cost

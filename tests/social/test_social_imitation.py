@@ -398,3 +398,35 @@ def test_distilling_the_guides_brings_the_meta_policy_to_them():
     assert "distillation" not in cost_plain["imitation"]
     with pytest.raises(InputError, match="distil_epochs"):
         _cfg(distil_guides=True, distil_epochs=0)
+
+
+def test_the_polish_brings_the_trained_meta_policy_to_the_guides():
+    """``polish_epochs``: after the meta phase's PPO, eq. 3's KL term alone; recorded in the cost."""
+    from isgmt_train.social.meta import guide_kl, guide_targets
+
+    cfg = _cfg(polish_epochs=6, polish_steps=30, polish_minibatch=256)
+    guides, _, _ = train_guides(cfg, 256)
+    env = _env(n=8, seed=37)
+    obs = collect_demonstrations(env, GapRule(), 60, 0.99).obs
+    obs[:, 1] = np.random.default_rng(1).uniform(-1, 3, len(obs)).astype(np.float32)
+
+    def kl_to_guides(meta):
+        probs, mask = guide_targets(guides, obs, cfg.d)
+        with torch.no_grad():
+            return float(guide_kl(meta.policy(torch.from_numpy(obs)), probs, mask).mean())
+
+    plain, _, cost_plain = train_meta(_cfg(), guides, 1)
+    polished, _, cost = train_meta(cfg, guides, 1)
+    hist = cost["polish"]["history"]
+    assert [h["epoch"] for h in hist] == list(range(7))
+    assert all(b["guide_kl"] < a["guide_kl"] for a, b in zip(hist, hist[1:], strict=False))
+    # the same PPO phase (same seeds) before it: the polish is what moves the policy
+    assert hist[0]["guide_kl"] == pytest.approx(kl_to_guides(plain), rel=0.5)
+    assert kl_to_guides(polished) < 0.8 * kl_to_guides(plain)  # on states it was not fitted on
+    assert "polish" not in cost_plain and cost["polish"]["samples"] > 0
+    again, _, _ = train_meta(cfg, guides, 1)  # its own seeded generator: reproducible
+    for a, b in zip(polished.actor.parameters(), again.actor.parameters(), strict=True):
+        assert torch.equal(a, b)
+    for bad in ({"polish_epochs": -1}, {"polish_steps": 0}, {"polish_lr": 0.0}):
+        with pytest.raises(InputError, match="polish"):
+            _cfg(**bad)
