@@ -42,6 +42,7 @@ def main(argv=None) -> None:
     p.add_argument("--polish-epochs", type=int, default=R.get("polish_epochs", 0),
                    help="SocialTrainConfig.polish_epochs (eq. 3's KL term alone after the meta PPO; 0: none)")
     p.add_argument("--hidden", default=None, help="hidden widths, e.g. 64,64 (default: DEFAULT_HIDDEN)")
+    p.add_argument("--meta-hidden", default=None, help="the meta-policy's hidden widths (default: --hidden)")
     p.add_argument("--c", type=float, default=None, help="guide KL weight c (default: DEFAULT_C)")
     p.add_argument("--epochs", type=int, default=3, help="PPO epochs per rollout")
     p.add_argument("--minibatch", type=int, default=8192, help="PPO samples per gradient step")
@@ -63,6 +64,8 @@ def main(argv=None) -> None:
                                 clone_kl_anneal=args.clone_kl_anneal, clone_kl_meta=args.clone_kl_meta,
                                 distil_guides=args.distil_guides, polish_epochs=args.polish_epochs,
                                 **({} if args.hidden is None else {"hidden": tuple(map(int, args.hidden.split(",")))}),
+                                **({} if args.meta_hidden is None
+                                   else {"meta_hidden": tuple(map(int, args.meta_hidden.split(",")))}),
                                 **({} if args.c is None else {"c": args.c}),
                                 sim_options={"diverge_leaders": args.diverge_leaders},
                                 ppo=PPOConfig(epochs=args.epochs, minibatch=args.minibatch, sample_block=args.block))

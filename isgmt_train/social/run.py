@@ -131,14 +131,15 @@ def reevaluate(social_pt: str | Path, n_episodes: int = 500) -> Path:
     social_pt = Path(social_pt)
     sd, side = load_weights(social_pt, kind="social")
     gsd, gside = load_weights(social_pt.parent / side["guides_file"], kind="social-guides")
-    hidden = tuple(side["network"]["hidden"])
-    meta, guides = MetaPolicy(hidden), GuidePolicies(hidden)
+    hidden, g_hidden = tuple(side["network"]["hidden"]), tuple(gside["network"]["hidden"])
+    meta, guides = MetaPolicy(hidden), GuidePolicies(g_hidden)
     meta.actor.load_state_dict(sd)
     guides.actor.load_state_dict(gsd)
     block = int(side["network"].get("sample_block_steps", 1))
     meta.actor.sample_block_steps = guides.actor.sample_block_steps = block
     cfg = SocialTrainConfig(scenario=side["scenario"], timesteps=side["steps"], seed=side["seed"], c=side["c"],
-                            d=side["d"], hidden=hidden, ego=side["ego"], ppo=PPOConfig(sample_block=block),
+                            d=side["d"], hidden=g_hidden, meta_hidden=hidden, ego=side["ego"],
+                            ppo=PPOConfig(sample_block=block),
                             sim_options=dict(side.get("sim_options") or {}))
     t1 = time.perf_counter()
     keep = {k: v for k, v in side.items() if k not in ("format", "schema", "kind", "weights_sha256",
@@ -247,7 +248,7 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
                   {"settings": settings, "phase": "trained", **done_state, "meta_history": m_hist,
                    "meta_cost": m_cost})
     else:
-        meta = MetaPolicy(hidden, n_act)
+        meta = MetaPolicy(cfg.meta_widths(), n_act)
         meta.actor.sample_block_steps = cfg.ppo.sample_block
         meta.load_state_dict(saved["meta"])
         m_hist, m_cost = saved["state"]["meta_history"], saved["state"]["meta_cost"]
@@ -265,6 +266,8 @@ def train_social(cfg: SocialTrainConfig, out_dir: str | Path, progress=None, on_
     common = {"scenario": cfg.scenario, "beta_bars": BETA_BARS.tolist(), "d": cfg.d, "c": cfg.c,
               "steps": steps, "seed": cfg.seed, "package_version": isgmt_train.__version__,
               "ego": cfg.ego, "ppo": asdict(cfg.ppo), "hidden": list(cfg.hidden), "init": cfg.init}
+    if cfg.meta_hidden is not None:  # the meta-policy's own widths (its network entry has them too)
+        common["meta_hidden"] = list(cfg.meta_hidden)
     if cfg.init == "imitation":  # how the networks were warm-started (their BC histories: training_cost)
         common["imitation"] = {"expert": cfg.imitation_expert, "steps": cfg.imitation_steps,
                                "epochs": cfg.imitation_epochs, "minibatch": cfg.imitation_minibatch,

@@ -103,6 +103,10 @@ class SocialTrainConfig:
     d : float
         Window half-width of eq. 3 (β units).
     hidden : tuple of int
+        Hidden widths of the guides' network (and of the meta-policy's unless ``meta_hidden``).
+    meta_hidden : tuple of int, optional
+        Hidden widths of the meta-policy (None: ``hidden``). A wider meta-policy fits the
+        guides more closely per gradient step and costs inference speed (docs/social.md).
     ego : str
         ``"mix"`` (default), ``"scripted-careful"`` or ``"always-fast"``.
     guide_share : float
@@ -162,6 +166,7 @@ class SocialTrainConfig:
     c: float = DEFAULT_C
     d: float = 0.5
     hidden: tuple[int, ...] = DEFAULT_HIDDEN
+    meta_hidden: tuple[int, ...] | None = None
     ego: str = "mix"
     guide_share: float = 0.5
     ppo: PPOConfig = field(default_factory=PPOConfig)
@@ -216,6 +221,10 @@ class SocialTrainConfig:
         reserved = {"scenario", "beta", "beta_mode"} & set(self.sim_options)
         if reserved:
             raise InputError(f"sim_options cannot set {', '.join(sorted(reserved))}: the social run chooses them")
+        for name in ("hidden", "meta_hidden"):
+            widths = getattr(self, name)
+            if widths is not None and (len(widths) == 0 or any(int(w) < 1 for w in widths)):
+                raise InputError(f"{name} must be one or more widths >= 1, got {widths}")
         SimConfig.from_kwargs(scenario=self.scenario, **self.sim_options)  # unknown keys: a one-line error
 
     @classmethod
@@ -230,6 +239,10 @@ class SocialTrainConfig:
         use it by default.
         """
         return cls(**{**SHIPPED_RECIPE, "sim_options": dict(SHIPPED_RECIPE["sim_options"]), **overrides})
+
+    def meta_widths(self) -> tuple[int, ...]:
+        """Hidden widths of the meta-policy (``meta_hidden``, else ``hidden``)."""
+        return tuple(self.meta_hidden) if self.meta_hidden is not None else tuple(self.hidden)
 
     def uses_clone_kl(self, phase: str) -> bool:
         """Whether ``phase`` (``"guides"`` or ``"meta"``) adds the clone KL to its loss."""
@@ -495,7 +508,7 @@ def train_meta(cfg: SocialTrainConfig, guides: GuidePolicies, steps: int, progre
     torch.manual_seed(cfg.seed + 1)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     env = _env(cfg, "uniform:-1,3", cfg.seed + 1)
-    meta = MetaPolicy(cfg.hidden, len(env.config.social_speeds))
+    meta = MetaPolicy(cfg.meta_widths(), len(env.config.social_speeds))
     meta.actor.sample_block_steps = cfg.ppo.sample_block
     bc = _imitate(cfg, meta, "uniform:-1,3", cfg.seed + 2000, gen) if saved is None else None
     if cfg.distil_guides and saved is None:

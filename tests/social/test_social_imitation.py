@@ -404,7 +404,11 @@ def test_the_polish_brings_the_trained_meta_policy_to_the_guides():
     """``polish_epochs``: after the meta phase's PPO, eq. 3's KL term alone; recorded in the cost."""
     from isgmt_train.social.meta import guide_kl, guide_targets
 
-    cfg = _cfg(polish_epochs=6, polish_steps=30, polish_minibatch=256)
+    def plain_cfg(**kw):  # random start: no imitation to pay for
+        return SocialTrainConfig(scenario="roundabout", seed=4, timesteps=512, ppo=PPOConfig(n_envs=4, minibatch=512),
+                                 **kw)
+
+    cfg = plain_cfg(polish_epochs=6, polish_steps=30, polish_minibatch=256)
     guides, _, _ = train_guides(cfg, 256)
     env = _env(n=8, seed=37)
     obs = collect_demonstrations(env, GapRule(), 60, 0.99).obs
@@ -415,7 +419,7 @@ def test_the_polish_brings_the_trained_meta_policy_to_the_guides():
         with torch.no_grad():
             return float(guide_kl(meta.policy(torch.from_numpy(obs)), probs, mask).mean())
 
-    plain, _, cost_plain = train_meta(_cfg(), guides, 1)
+    plain, _, cost_plain = train_meta(plain_cfg(), guides, 1)
     polished, _, cost = train_meta(cfg, guides, 1)
     hist = cost["polish"]["history"]
     assert [h["epoch"] for h in hist] == list(range(7))
@@ -429,4 +433,16 @@ def test_the_polish_brings_the_trained_meta_policy_to_the_guides():
         assert torch.equal(a, b)
     for bad in ({"polish_epochs": -1}, {"polish_steps": 0}, {"polish_lr": 0.0}):
         with pytest.raises(InputError, match="polish"):
-            _cfg(**bad)
+            plain_cfg(**bad)
+
+
+def test_the_meta_policy_can_be_wider_than_the_guides():
+    """``meta_hidden``: the meta-policy's own widths; the guides keep ``hidden``."""
+    cfg = SocialTrainConfig(scenario="roundabout", seed=4, timesteps=512, ppo=PPOConfig(n_envs=4, minibatch=512),
+                            hidden=(16, 16), meta_hidden=(24, 24))  # random start: no imitation to pay for
+    guides, _, _ = train_guides(cfg, 1)
+    meta, _, _ = train_meta(cfg, guides, 1)
+    assert guides.actor.hidden == [16, 16] and meta.actor.hidden == [24, 24] and meta.critic.hidden == [24, 24]
+    assert _cfg(hidden=(16,)).meta_widths() == (16,)
+    with pytest.raises(InputError, match="meta_hidden"):
+        _cfg(meta_hidden=(0, 8))
