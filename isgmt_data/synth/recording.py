@@ -124,6 +124,7 @@ def _park(scene, names, routes, s, width, length, reach):
     """
     w = scene.lane_width
     n = len(routes)
+    s = np.array(s, float)  # where each car stands along its route [m], updated when moved
     pose = np.zeros((n, 3))
     keep = np.ones(n, bool)
 
@@ -152,6 +153,7 @@ def _park(scene, names, routes, s, width, length, reach):
             if 1.0 <= si <= max(reach[routes[i]] - 3.0, 1.0):
                 pose[i] = place(i, si)
                 if clash(i) is None:
+                    s[i] = si
                     break
         else:
             keep[i] = False

@@ -102,8 +102,8 @@ def distil_guides(meta: MetaPolicy, guides: GuidePolicies, obs: np.ndarray, d: f
     ``Σ_β̄ 1(|β̄ − β| ≤ d)·KL(π*_β̄(·|s) ‖ π(·|s, β))`` (:func:`guide_kl`) by Adam. Used
     before the meta phase's PPO (``SocialTrainConfig.distil_guides``: the phase starts
     where its regulariser is smallest) and after it (``SocialTrainConfig.polish_epochs``:
-    the PPO phase's few thousand gradient steps leave the meta-policy several times
-    farther from the guides than eq. 3's minimiser, docs/social.md).
+    the PPO phase's ≈ 1,000 gradient steps leave the meta-policy several times farther
+    from the guides than eq. 3's minimiser, docs/social.md).
 
     Parameters
     ----------

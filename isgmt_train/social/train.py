@@ -151,7 +151,7 @@ class SocialTrainConfig:
         rate) for this many epochs over ``polish_steps`` policy steps of states it visits
         itself (sampled, β ~ U(−1, 3)); 0: no polish (the paper's recipe). The PPO phase
         takes the meta-policy only part of the way to eq. 3's minimiser (docs/social.md,
-        "Guide reproduction: the polish").
+        "Guide reproduction: how far eq. 3 lets the meta-policy come, and the polish").
     polish_steps, polish_minibatch : int
     polish_lr : float
     sim_options : dict
