@@ -1,7 +1,8 @@
 """Fault injection: ``isgmt-train ceis`` killed with SIGKILL at random points, resumed after each.
 
-The command runs in a forked child (the parent has imported torch and SB3 already, so a
-child starts in milliseconds instead of the ~5 s of a fresh interpreter) and is killed
+The command runs in a child forked by a forkserver that has imported torch and SB3 already
+(a child starts in milliseconds instead of the ~5 s of a fresh interpreter, and inherits no
+threads of the pytest worker) and is killed
 with SIGKILL, which no handler can catch: nothing is cleaned up. After every kill the
 same command runs again with ``--resume``. Meanwhile a reader thread looks at ``--out``
 (which holds an older finished run at first) over and over: every time, it must find the
@@ -50,7 +51,12 @@ def _child(argv):
 
 
 def _spawn(argv):
-    ctx = multiprocessing.get_context("fork")
+    # forked from a clean forkserver that has imported torch and the CLI, not from the
+    # pytest worker: a worker that has run torch's parallel ops (or any library's threads)
+    # can leave a lock taken in a forked child, which then hangs (seen once in CI: a
+    # child asleep on a futex for minutes)
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["torch", "stable_baselines3", "isgmt_train.cli"])
     p = ctx.Process(target=_child, args=(argv,))
     p.start()
     return p

@@ -100,7 +100,9 @@ def _read_in_child(args):
 
 def test_concurrent_first_reads(data_dir):
     cache_dir = os.environ["ISGMT_CACHE_DIR"]
-    ctx = mp.get_context("spawn" if os.name == "nt" else "fork")
+    # forkserver, not fork: a child forked from a pytest worker that has run threaded
+    # libraries (torch) can hang on a lock taken at the fork
+    ctx = mp.get_context("spawn" if os.name == "nt" else "forkserver")
     with ctx.Pool(4) as pool:
         results = pool.map(_read_in_child, [(str(data_dir), cache_dir)] * 8)
     ref = read_recording(data_dir, 7, cache=False)
