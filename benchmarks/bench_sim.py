@@ -86,8 +86,7 @@ def bench_highway(env_id: str, steps: int, seed: int = 0) -> dict:
 
 def learned_social_policy(scenario: str = "t-intersection", seed: int = 0):
     """The shipped default social policy of ``scenario``, or a random MLP of its default size."""
-    from isgmt_train.sim.learned_social import LearnedSocial, load_social_policy, network_spec
-    from isgmt_train.sim.multiagent import AGENT_OBS_DIM
+    from isgmt_train.sim.learned_social import load_social_policy
 
     try:
         from isgmt_train.sim.learned_social import default_social_path
@@ -99,10 +98,18 @@ def learned_social_policy(scenario: str = "t-intersection", seed: int = 0):
         pass
     from isgmt_train.social.train import DEFAULT_HIDDEN
 
+    return random_social_mlp(DEFAULT_HIDDEN, seed), "random MLP"
+
+
+def random_social_mlp(hidden, seed: int = 0):
+    """A :class:`LearnedSocial` with random weights of the given hidden widths (throughput does not depend on them)."""
+    from isgmt_train.sim.learned_social import LearnedSocial, network_spec
+    from isgmt_train.sim.multiagent import AGENT_OBS_DIM
+
     rng = np.random.default_rng(seed)
-    sizes = [AGENT_OBS_DIM, *DEFAULT_HIDDEN, 3]
+    sizes = [AGENT_OBS_DIM, *hidden, 3]
     layers = [(rng.normal(0, 1 / np.sqrt(a), (b, a)), np.zeros(b)) for a, b in zip(sizes[:-1], sizes[1:], strict=True)]
-    return LearnedSocial(layers, network_spec(DEFAULT_HIDDEN, 3)), "random MLP"
+    return LearnedSocial(layers, network_spec(tuple(hidden), 3))
 
 
 def bench_isgmt(scenario: str, num_envs: int, steps: int, seed: int = 0, action_repeat: int = 1,

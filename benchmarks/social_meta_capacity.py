@@ -26,73 +26,39 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from isgmt_train.sim.config import SimConfig
 from isgmt_train.sim.learned_social import default_social_path
-from isgmt_train.sim.multiagent import MultiAgentSocialEnv
-from isgmt_train.social.guides import BETA_BARS, DiscreteBetas, GuidePolicies
-from isgmt_train.social.meta import MetaPolicy, guide_kl, guide_targets
-from isgmt_train.social.run import as_learned
-from isgmt_train.social.train import make_ego
+from isgmt_train.social.guides import BETA_BARS, DiscreteBetas
+from isgmt_train.social.meta import MetaPolicy, distil_guides
+from isgmt_train.social.run import guide_kl_table, load_trained, visited_states
 from isgmt_train.weights import load_weights
 
 
 def load_shipped(scenario: str):
-    path = default_social_path(scenario)
-    sd, side = load_weights(path, kind="social")
-    gsd, _ = load_weights(path.parent / side["guides_file"], kind="social-guides")
-    hidden = tuple(side["network"]["hidden"])
-    meta, guides = MetaPolicy(hidden), GuidePolicies(hidden)
-    meta.actor.load_state_dict(sd)
-    guides.actor.load_state_dict(gsd)
-    return meta, guides, side
+    return load_trained(default_social_path(scenario))
 
 
-def visited_states(meta, scenario: str, sim_options: dict, beta, seed: int, n_worlds: int = 128,
-                   n_steps: int = 64, ego: str = "mix") -> np.ndarray:
-    """States the meta-policy visits (sampled actions), as in the check (run.guide_reproduction)."""
-    config = SimConfig.from_kwargs(scenario=scenario, beta=beta, beta_mode="vehicle", **sim_options)
-    env = MultiAgentSocialEnv(config, n_worlds, seed=seed, ego_policy=make_ego(ego, config, n_worlds))
-    pol = as_learned(meta, deterministic=False)
-    obs, present = env.reset()
-    states = []
-    for _ in range(n_steps):
-        states.append(obs[present])
-        obs, *_ = env.step(pol.decide(env.state))
-        present = env.state.valid[:, 1:]
-    return np.concatenate(states).astype(np.float32)
-
-
-def check(guides, policy_at, x: torch.Tensor) -> dict:
-    """Per β̄: KL(π*_k ‖ q_k) for q_k = policy_at(x with β = β̄_k, k) (log-probs), and the neighbours' KL."""
-    out = {"kl": [], "kl_neighbours": []}
-    with torch.no_grad():
-        logg = [guides.log_probs_at(x, k) for k in range(len(BETA_BARS))]
-        for k, b in enumerate(BETA_BARS):
-            xk = x.clone()
-            xk[:, 1] = float(b)
-            logq = policy_at(xk, k, logg)
-            pk = logg[k].exp()
-            out["kl"].append(float((pk * (logg[k] - logq)).sum(-1).mean()))
-            nb = [float((pk * (logg[k] - logg[j])).sum(-1).mean()) for j in (k - 1, k + 1) if 0 <= j < len(BETA_BARS)]
-            out["kl_neighbours"].append(float(np.mean(nb)))
+def check(guides, log_probs_at, x: torch.Tensor) -> dict:
+    """Per β̄: KL(π*_k ‖ q_k) (``log_probs_at(x_k, k)``: log q_k) and the neighbours' KL (run.guide_kl_table)."""
+    rows = guide_kl_table(guides, x, log_probs_at)
+    out = {"kl": [r["kl_meta"] for r in rows], "kl_neighbours": [r["kl_neighbours"] for r in rows]}
     out["below_neighbours"] = int(sum(a < b for a, b in zip(out["kl"], out["kl_neighbours"], strict=True)))
     return out
 
 
-def eq3_floor(side: str):
+def eq3_floor(guides, side: str):
     """q_k = the eq. 3 minimiser just above (side '+') / below ('-') β̄_k, or the two-sided average ('avg')."""
-    def at(xk, k, logg):
+    def at(xk, k):
         n = len(BETA_BARS)
         up = [j for j in (k, k + 1) if j < n]
         dn = [j for j in (k - 1, k) if j >= 0]
         sets = {"+": [up], "-": [dn], "avg": [up, dn]}[side]
-        mix = sum(torch.stack([logg[j].exp() for j in s]).mean(0) for s in sets) / len(sets)
+        mix = sum(torch.stack([guides.log_probs_at(xk, j).exp() for j in st]).mean(0) for st in sets) / len(sets)
         return torch.log(mix.clamp_min(1e-12))
     return at
 
 
 def meta_at(meta):
-    return lambda xk, k, logg: torch.log_softmax(meta.policy(xk), -1)
+    return lambda xk, k: torch.log_softmax(meta.policy(xk), -1)
 
 
 def widened(meta: MetaPolicy, width: int, seed: int) -> MetaPolicy:
@@ -117,29 +83,15 @@ def widened(meta: MetaPolicy, width: int, seed: int) -> MetaPolicy:
 
 def distil(width: int, depth: int, guides, x_train: np.ndarray, d: float, epochs: int, seed: int,
            lr: float = 1e-3, minibatch: int = 4096, init=None) -> tuple[MetaPolicy, list[float]]:
+    """A fresh (or ``init``'s copy of a) meta network fitted by eq. 3's KL term alone
+    (:func:`~isgmt_train.social.meta.distil_guides`, cosine lr); the per-epoch mean losses."""
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
     meta = MetaPolicy((width,) * depth)
     if init is not None:
         meta.actor.load_state_dict(init.actor.state_dict())
-    probs, mask = guide_targets(guides, x_train, d)
-    x = torch.from_numpy(x_train)
-    opt = torch.optim.Adam(meta.actor.parameters(), lr=lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, epochs)
-    hist = []
-    for _ in range(epochs):
-        perm = torch.randperm(len(x), generator=gen)
-        vals = []
-        for lo in range(0, len(x), minibatch):
-            idx = perm[lo:lo + minibatch]
-            loss = guide_kl(meta.policy(x[idx]), probs[idx], mask[idx]).mean()
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            vals.append(float(loss.detach()))
-        sched.step()
-        hist.append(float(np.mean(vals)))
-    return meta, hist
+    hist = distil_guides(meta, guides, x_train, d, epochs, minibatch, lr, gen, lr_decay=True)
+    return meta, [h["guide_kl"] for h in hist[1:]]  # entry 0 is the network before
 
 
 def main() -> None:
@@ -163,14 +115,15 @@ def main() -> None:
     meta, guides, side = load_shipped(args.scenario)
     opts = dict(side.get("sim_options") or {})
     t0 = time.perf_counter()
-    x_check = torch.from_numpy(visited_states(meta, args.scenario, opts, DiscreteBetas(BETA_BARS), 12345))
-    x_train = np.concatenate([visited_states(meta, args.scenario, opts, "uniform:-1,3", s)
+    # the check's own states (run.guide_reproduction) and the meta phase's β for fitting
+    x_check = torch.from_numpy(visited_states(meta, args.scenario, DiscreteBetas(BETA_BARS), 12345, side["ego"], opts))
+    x_train = np.concatenate([visited_states(meta, args.scenario, "uniform:-1,3", s, side["ego"], opts)
                               for s in map(int, args.train_seeds.split(","))])
     res = {"scenario": args.scenario, "check_states": len(x_check), "train_states": len(x_train),
            "d": side["d"], "epochs": args.epochs, "minibatch": args.minibatch, "lr": args.lr, "collect_s": time.perf_counter() - t0, "rows": {}}
     res["rows"]["shipped meta"] = check(guides, meta_at(meta), x_check)
     for s in ("+", "-", "avg"):
-        res["rows"][f"eq. 3 minimiser ({s})"] = check(guides, eq3_floor(s), x_check)
+        res["rows"][f"eq. 3 minimiser ({s})"] = check(guides, eq3_floor(guides, s), x_check)
     print(json.dumps({k: v for k, v in res.items() if k != "rows"}), flush=True)
     for name, r in res["rows"].items():
         print(f"{name:28s} below {r['below_neighbours']}/9  kl " + " ".join(f"{v:.4f}" for v in r["kl"]), flush=True)

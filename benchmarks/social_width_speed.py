@@ -14,18 +14,7 @@ import argparse
 import json
 import os
 
-import numpy as np
-from bench_sim import bench_isgmt
-
-from isgmt_train.sim.learned_social import LearnedSocial, network_spec
-from isgmt_train.sim.multiagent import AGENT_OBS_DIM
-
-
-def random_policy(width: int, seed: int = 0) -> LearnedSocial:
-    rng = np.random.default_rng(seed)
-    sizes = [AGENT_OBS_DIM, width, width, 3]
-    layers = [(rng.normal(0, 1 / np.sqrt(a), (b, a)), np.zeros(b)) for a, b in zip(sizes[:-1], sizes[1:], strict=True)]
-    return LearnedSocial(layers, network_spec((width, width), 3))
+from bench_sim import bench_isgmt, random_social_mlp
 
 
 def main() -> None:
@@ -33,7 +22,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
-    policies = {w: random_policy(w) for w in (32, 64, 128)}
+    policies = {w: random_social_mlp((w, w)) for w in (32, 64, 128)}
     rows: dict[str, list[float]] = {"scripted": [], **{f"learned {w}x{w}": [] for w in policies}}
     for _ in range(3):
         rows["scripted"].append(bench_isgmt("t-intersection", 1024, args.steps)["steps_per_s"])

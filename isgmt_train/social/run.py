@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -30,8 +31,8 @@ from isgmt_train.social.meta import MetaPolicy
 from isgmt_train.social.ppo import PPOConfig
 from isgmt_train.social.train import SocialTrainConfig, make_ego, train_guides, train_meta
 
-__all__ = ["AUTHORS_ENV_STEPS_PER_S", "as_learned", "evaluate_social", "guide_reproduction", "interpolation", "json_safe", "reevaluate",
-           "train_social"]
+__all__ = ["AUTHORS_ENV_STEPS_PER_S", "as_learned", "evaluate_social", "guide_kl_table", "guide_reproduction",
+           "interpolation", "json_safe", "load_trained", "reevaluate", "train_social", "visited_states"]
 
 #: The paper's reported training throughput (env steps/s, 12 processes + a GPU).
 AUTHORS_ENV_STEPS_PER_S = (200.0, 245.0)
@@ -43,6 +44,67 @@ def as_learned(meta: MetaPolicy, deterministic: bool = False, meta_info: dict | 
     return LearnedSocial(layers, meta.actor.spec(), deterministic=deterministic, meta=meta_info)
 
 
+def visited_states(meta: MetaPolicy, scenario: str, beta: Any, seed: int, ego: str = "mix",
+                   sim_options: dict[str, Any] | None = None, n_worlds: int = 128,
+                   n_steps: int = 64) -> np.ndarray:
+    """Agent observations of the present social vehicles while ``meta`` drives (sampled actions).
+
+    Parameters
+    ----------
+    meta : MetaPolicy
+    scenario : str
+    beta : sampler or spec
+        β per vehicle (``SimConfig.beta``), e.g. :class:`DiscreteBetas` or ``"uniform:-1,3"``.
+    seed : int
+        Seed of the worlds.
+    ego : str
+        The ego of the worlds (:func:`~isgmt_train.social.train.make_ego`).
+    sim_options : dict, optional
+        Further ``SimConfig`` keywords.
+    n_worlds, n_steps : int
+        Worlds stepped together and policy steps (0.1 s each).
+
+    Returns
+    -------
+    ndarray of shape (n, AGENT_OBS_DIM), float32
+    """
+    config = SimConfig.from_kwargs(scenario=scenario, beta=beta, beta_mode="vehicle", **(sim_options or {}))
+    env = MultiAgentSocialEnv(config, n_worlds, seed=seed, ego_policy=make_ego(ego, config, n_worlds))
+    pol = as_learned(meta, deterministic=False)
+    obs, present = env.reset()
+    states = []
+    for _ in range(n_steps):
+        states.append(obs[present])
+        obs, *_ = env.step(pol.decide(env.state))
+        present = env.state.valid[:, 1:]
+    return np.concatenate(states).astype(np.float32, copy=False)
+
+
+def guide_kl_table(guides: GuidePolicies, x: torch.Tensor,
+                   log_probs_at: Callable[[torch.Tensor, int], torch.Tensor]) -> list[dict[str, float]]:
+    """Per β̄_k: mean KL(π*_β̄k ‖ q_k) over the states ``x`` and the neighbouring guides' mean KL.
+
+    ``log_probs_at(x_k, k)`` gives log q_k(·|s) of shape (n, n_actions) at the states with
+    β set to β̄_k (the meta-policy's, or any candidate's, e.g. eq. 3's minimiser in
+    ``benchmarks/social_meta_capacity.py``). ``kl_neighbours`` = mean over j = k ± 1 of
+    KL(π*_β̄k ‖ π*_β̄j), both at their own β̄.
+    """
+    out = []
+    with torch.no_grad():
+        logg = [guides.log_probs_at(x, k) for k in range(len(BETA_BARS))]
+        for k, b in enumerate(BETA_BARS):
+            xk = x.clone()
+            xk[:, 1] = float(b)
+            logq = log_probs_at(xk, k)
+            pk = logg[k].exp()
+            kl = float((pk * (logg[k] - logq)).sum(-1).mean())
+            nb = [float((pk * (logg[k] - logg[j])).sum(-1).mean()) for j in (k - 1, k + 1)
+                  if 0 <= j < len(BETA_BARS)]
+            out.append({"beta_bar": float(b), "kl_meta": kl, "kl_neighbours": float(np.mean(nb)),
+                        "states": int(len(x))})
+    return out
+
+
 def guide_reproduction(guides: GuidePolicies, meta: MetaPolicy, cfg: SocialTrainConfig,
                        n_worlds: int = 128, n_steps: int = 64, seed: int = 12345) -> list[dict[str, float]]:
     """Mean KL of the meta-policy to each guide over visited states, against the neighbours' KL.
@@ -52,31 +114,9 @@ def guide_reproduction(guides: GuidePolicies, meta: MetaPolicy, cfg: SocialTrain
     KL(π*_β̄k ‖ π(·|s, β̄_k)); ``kl_neighbours`` = mean over the adjacent guides j = k ± 1 of
     KL(π*_β̄k(·|s) ‖ π*_β̄j(·|s)) (both at their own β̄).
     """
-    config = SimConfig.from_kwargs(scenario=cfg.scenario, beta=DiscreteBetas(BETA_BARS), beta_mode="vehicle",
-                                   **cfg.sim_options)
-    env = MultiAgentSocialEnv(config, n_worlds, seed=seed, ego_policy=make_ego(cfg.ego, config, n_worlds))
-    pol = as_learned(meta, deterministic=False)
-    obs, present = env.reset()
-    states = []
-    for _ in range(n_steps):
-        states.append(obs[present])
-        obs, *_ = env.step(pol.decide(env.state))
-        present = env.state.valid[:, 1:]
-    x = torch.from_numpy(np.concatenate(states))
-    out = []
-    with torch.no_grad():
-        logg = [guides.log_probs_at(x, k) for k in range(len(BETA_BARS))]
-        for k, b in enumerate(BETA_BARS):
-            xk = x.clone()
-            xk[:, 1] = float(b)
-            logm = torch.log_softmax(meta.policy(xk), -1)
-            pk = logg[k].exp()
-            kl_m = float((pk * (logg[k] - logm)).sum(-1).mean())
-            nb = [float((pk * (logg[k] - logg[j])).sum(-1).mean()) for j in (k - 1, k + 1)
-                  if 0 <= j < len(BETA_BARS)]
-            out.append({"beta_bar": float(b), "kl_meta": kl_m, "kl_neighbours": float(np.mean(nb)),
-                        "states": int(len(x))})
-    return out
+    x = torch.from_numpy(visited_states(meta, cfg.scenario, DiscreteBetas(BETA_BARS), seed, cfg.ego,
+                                        cfg.sim_options, n_worlds, n_steps))
+    return guide_kl_table(guides, x, lambda xk, k: torch.log_softmax(meta.policy(xk), -1))
 
 
 def interpolation(policy: LearnedSocial, scenario: str, n_episodes: int, seed: int,
@@ -120,27 +160,41 @@ def evaluate_social(meta: MetaPolicy, guides: GuidePolicies, cfg: SocialTrainCon
             "interpolation": interpolation(sampled, cfg.scenario, n_episodes, cfg.seed + 7, cfg.sim_options or None)}
 
 
+def load_trained(social_pt: str | Path) -> tuple[MetaPolicy, GuidePolicies, dict[str, Any]]:
+    """The meta-policy of a saved run (``social.pt``), its guides (the ``guides_file`` beside it) and its sidecar.
+
+    Each network gets the widths its own file records (the meta-policy may be wider than
+    its guides, ``SocialTrainConfig.meta_hidden``) and the recorded ``sample_block_steps``.
+    """
+    from isgmt_train.weights import load_weights
+
+    social_pt = Path(social_pt)
+    sd, side = load_weights(social_pt, kind="social")
+    gsd, gside = load_weights(social_pt.parent / side["guides_file"], kind="social-guides")
+    meta, guides = MetaPolicy(tuple(side["network"]["hidden"])), GuidePolicies(tuple(gside["network"]["hidden"]))
+    meta.actor.load_state_dict(sd)
+    guides.actor.load_state_dict(gsd)
+    block = int(side["network"].get("sample_block_steps", 1))
+    meta.actor.sample_block_steps = guides.actor.sample_block_steps = block
+    return meta, guides, side
+
+
 def reevaluate(social_pt: str | Path, n_episodes: int = 500) -> Path:
     """Recompute :func:`evaluate_social` for a saved run (``social.pt`` beside ``guides.pt``) and rewrite its sidecar.
 
     The weights and hence the content hash are unchanged.
     """
-    from isgmt_train.weights import load_weights, save_weights
+    from isgmt_train.weights import save_weights
 
     torch.set_num_threads(1)
     social_pt = Path(social_pt)
-    sd, side = load_weights(social_pt, kind="social")
-    gsd, gside = load_weights(social_pt.parent / side["guides_file"], kind="social-guides")
-    hidden, g_hidden = tuple(side["network"]["hidden"]), tuple(gside["network"]["hidden"])
-    meta, guides = MetaPolicy(hidden), GuidePolicies(g_hidden)
-    meta.actor.load_state_dict(sd)
-    guides.actor.load_state_dict(gsd)
-    block = int(side["network"].get("sample_block_steps", 1))
-    meta.actor.sample_block_steps = guides.actor.sample_block_steps = block
+    meta, guides, side = load_trained(social_pt)
+    block = meta.actor.sample_block_steps
     cfg = SocialTrainConfig(scenario=side["scenario"], timesteps=side["steps"], seed=side["seed"], c=side["c"],
-                            d=side["d"], hidden=g_hidden, meta_hidden=hidden, ego=side["ego"],
-                            ppo=PPOConfig(sample_block=block),
+                            d=side["d"], hidden=tuple(guides.actor.hidden), meta_hidden=tuple(meta.actor.hidden),
+                            ego=side["ego"], ppo=PPOConfig(sample_block=block),
                             sim_options=dict(side.get("sim_options") or {}))
+    sd = meta.actor.state_dict()
     t1 = time.perf_counter()
     keep = {k: v for k, v in side.items() if k not in ("format", "schema", "kind", "weights_sha256",
                                                        "content_sha256")}

@@ -374,10 +374,17 @@ def test_without_clone_kl_meta_the_meta_phase_is_eq3_alone(monkeypatch):
     assert _cfg(clone_kl=1.0, clone_kl_meta=True).uses_clone_kl("meta") and not _cfg().uses_clone_kl("guides")
 
 
-def test_distilling_the_guides_brings_the_meta_policy_to_them():
-    """``distil_guides``: the meta phase starts nearer the guides (eq. 3's KL), and the start is recorded."""
+def _kl_to_guides(meta, guides, obs, d):
+    """Mean eq. 3 guide KL of ``meta`` over the states ``obs`` (β in column 1)."""
     from isgmt_train.social.meta import guide_kl, guide_targets
 
+    probs, mask = guide_targets(guides, obs, d)
+    with torch.no_grad():
+        return float(guide_kl(meta.policy(torch.from_numpy(obs)), probs, mask).mean())
+
+
+def test_distilling_the_guides_brings_the_meta_policy_to_them():
+    """``distil_guides``: the meta phase starts nearer the guides (eq. 3's KL), and the start is recorded."""
     cfg = _cfg(distil_guides=True, distil_epochs=6)
     guides, _, _ = train_guides(cfg, 256)
     torch.manual_seed(1)
@@ -385,16 +392,12 @@ def test_distilling_the_guides_brings_the_meta_policy_to_them():
     obs = collect_demonstrations(env, GapRule(), 60, 0.99).obs
     obs[:, 1] = np.random.default_rng(0).uniform(-1, 3, len(obs)).astype(np.float32)  # the meta phase's β
 
-    def kl_to_guides(meta):
-        probs, mask = guide_targets(guides, obs, cfg.d)
-        with torch.no_grad():
-            return float(guide_kl(meta.policy(torch.from_numpy(obs)), probs, mask).mean())
-
     plain, _, cost_plain = train_meta(_cfg(), guides, 1)
     dist, _, cost = train_meta(cfg, guides, 1)
     hist = cost["imitation"]["distillation"]["history"]
     assert [h["epoch"] for h in hist] == list(range(7)) and hist[-1]["guide_kl"] < 0.5 * hist[0]["guide_kl"]
-    assert kl_to_guides(dist) < 0.9 * kl_to_guides(plain)  # on states it was not fitted on (a small set here)
+    # on states it was not fitted on (a small set here)
+    assert _kl_to_guides(dist, guides, obs, cfg.d) < 0.9 * _kl_to_guides(plain, guides, obs, cfg.d)
     assert "distillation" not in cost_plain["imitation"]
     with pytest.raises(InputError, match="distil_epochs"):
         _cfg(distil_guides=True, distil_epochs=0)
@@ -402,8 +405,6 @@ def test_distilling_the_guides_brings_the_meta_policy_to_them():
 
 def test_the_polish_brings_the_trained_meta_policy_to_the_guides():
     """``polish_epochs``: after the meta phase's PPO, eq. 3's KL term alone; recorded in the cost."""
-    from isgmt_train.social.meta import guide_kl, guide_targets
-
     def plain_cfg(**kw):  # random start: no imitation to pay for
         return SocialTrainConfig(scenario="roundabout", seed=4, timesteps=512, ppo=PPOConfig(n_envs=4, minibatch=512),
                                  **kw)
@@ -414,19 +415,15 @@ def test_the_polish_brings_the_trained_meta_policy_to_the_guides():
     obs = collect_demonstrations(env, GapRule(), 60, 0.99).obs
     obs[:, 1] = np.random.default_rng(1).uniform(-1, 3, len(obs)).astype(np.float32)
 
-    def kl_to_guides(meta):
-        probs, mask = guide_targets(guides, obs, cfg.d)
-        with torch.no_grad():
-            return float(guide_kl(meta.policy(torch.from_numpy(obs)), probs, mask).mean())
-
     plain, _, cost_plain = train_meta(plain_cfg(), guides, 1)
     polished, _, cost = train_meta(cfg, guides, 1)
     hist = cost["polish"]["history"]
     assert [h["epoch"] for h in hist] == list(range(7))
     assert all(b["guide_kl"] < a["guide_kl"] for a, b in zip(hist, hist[1:], strict=False))
     # the same PPO phase (same seeds) before it: the polish is what moves the policy
-    assert hist[0]["guide_kl"] == pytest.approx(kl_to_guides(plain), rel=0.5)
-    assert kl_to_guides(polished) < 0.8 * kl_to_guides(plain)  # on states it was not fitted on
+    assert hist[0]["guide_kl"] == pytest.approx(_kl_to_guides(plain, guides, obs, cfg.d), rel=0.5)
+    # on states it was not fitted on
+    assert _kl_to_guides(polished, guides, obs, cfg.d) < 0.8 * _kl_to_guides(plain, guides, obs, cfg.d)
     assert "polish" not in cost_plain and cost["polish"]["samples"] > 0
     again, _, _ = train_meta(cfg, guides, 1)  # its own seeded generator: reproducible
     for a, b in zip(polished.actor.parameters(), again.actor.parameters(), strict=True):
